@@ -1,0 +1,64 @@
+"""Centralized single-agent Gymnasium view: ``gym.make("fleet_env/LeaderFollower-v0")``."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from fleet_env.config import FleetConfig, make_config
+from fleet_env.envs.episode import SingleEpisode
+from fleet_env.envs.validation import torques_from_flat
+
+
+class CentralizedFleetEnv(gym.Env):
+    """One controller for the whole fleet: the same task as :class:`FleetParallelEnv`.
+
+    * Observation: the followers' observations concatenated, ``(n * (12 + 3k),)`` float32.
+    * Action: ``(2n,)`` float32 in ``[-tau_max, tau_max]``:
+      ``[tau_right_0, tau_left_0, tau_right_1, ...]`` [N m] (finite values clipped, counted).
+    * Reward: the sum of the followers' rewards.
+    * ``terminated``/``truncated``: as the parallel env's (all followers end together).
+    * ``info``: every per-agent info key as an ``(n,)`` float64 array.
+
+    Keyword arguments are the fields of :class:`fleet_env.config.FleetConfig`.
+    """
+
+    metadata = {"render_modes": [], "render_fps": 20}
+
+    def __init__(self, config: FleetConfig | None = None, render_mode: str | None = None,
+                 **kwargs: Any) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or "
+                             f"None, got {render_mode!r}")
+        self.config = make_config(config, **kwargs)
+        self.render_mode = render_mode
+        self._episode = SingleEpisode(self.config)
+        n = self.config.n_followers
+        low, high = self._episode.sim.layout.bounds()
+        limit = self.config.robot.torque_limit
+        self.observation_space = spaces.Box(np.tile(low, n), np.tile(high, n), dtype=np.float32)
+        self.action_space = spaces.Box(-limit, limit, (2 * n,), dtype=np.float32)
+
+    @property
+    def simulator(self):
+        """The batched core (B = 1) behind this view."""
+        return self._episode.sim
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        super().reset(seed=seed)
+        result = self._episode.reset(seed, options)
+        return result.observations[0].reshape(-1), self._episode.info_columns(result)
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, np.ndarray]]:
+        if not self._episode.running:
+            raise RuntimeError("step() called before reset() or after the episode ended; "
+                               "call reset() first")
+        torques = torques_from_flat(action, self._episode.agents)
+        result, n_clipped = self._episode.step(torques)
+        info = self._episode.info_columns(result, n_clipped)
+        return (result.observations[0].reshape(-1), float(result.rewards.total[0].sum()),
+                bool(result.terminated[0]), bool(result.truncated[0]), info)

@@ -1,0 +1,159 @@
+"""PettingZoo ParallelEnv view of the fleet (and its AEC conversion)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+from pettingzoo.utils.conversions import parallel_to_aec
+
+from fleet_env.config import FleetConfig, make_config
+from fleet_env.envs.episode import SingleEpisode
+from fleet_env.envs.validation import torques_from_dict
+
+
+class FleetParallelEnv(ParallelEnv):
+    """Leader-follower formation keeping, thesis scenarios, as a PettingZoo ParallelEnv.
+
+    ## Description
+    A leader (a kinematic car) drives a thesis path (SPEC §7.1); ``n_followers`` dynamic
+    differential-drive robots (SPEC §1.3: mass, inertia, CoM offset ``d``) must hold the
+    regular polygon of side ``L`` (circumradius ``r = L/(2 sin(pi/n))``) around the leader's
+    *estimated* pose, using wheel torques.
+
+    ## Agents
+    ``follower_0 ... follower_{n-1}``, all acting simultaneously every ``control_dt``
+    (default 0.05 s = 5 RK4 substeps of 0.01 s, zero-order-hold torques).
+
+    ## Action space
+    ``Box(-tau_max, tau_max, (2,), float32)``: ``[tau_right, tau_left]`` wheel torques [N m],
+    ``tau_max = 5``. Finite out-of-range torques are clipped to the bounds (counted in
+    ``infos["clipped_torques"]``); NaN/inf, wrong shapes and unknown or missing agents raise
+    ``ValueError``/``TypeError`` naming the agent, and leave the state unchanged.
+
+    ## Observation space
+    ``Box(float32)`` of size ``12 + 3k`` (k = ``n_neighbors``), decentralized, world frame,
+    relative to the leader estimate; the layout is :class:`fleet_env.tasks.ObservationLayout`:
+    own position relative to the leader estimate, ``cos/sin`` of own heading, own ``(v, omega)``,
+    the leader estimate's velocity and acceleration, the k nearest followers within
+    ``sensing_range`` (offsets, nearest first) with a validity mask, then ``r`` and ``L``.
+    ``state()`` returns the global state (``6n + 12`` floats) for centralized critics.
+
+    ## Rewards
+    Per follower: ``-potential_weight * (V_c(d_ci) + 1/2 sum_j V_a(d_ij))`` (its share of the
+    once-counted formation potential U of SPEC §3.1 with gains ``center_gain``/``agent_gain``)
+    ``- effort_weight * ||tau||^2 - collision_penalty * collisions``. Each term is also in
+    ``infos`` (``reward_potential``, ``reward_effort``, ``reward_collision``).
+
+    ## Infos (python floats, per agent)
+    ``radius_error``, ``spacing_error``, ``shape_error`` (rotation invariant, SPEC §7.3),
+    ``min_pair_distance``, ``leader_estimate_error``, ``kinetic_energy`` (1/2 nu^T M_bar nu,
+    true parameters), ``potential_energy`` (its share of U), and after a step the reward terms,
+    ``collisions`` and ``clipped_torques``.
+
+    ## Starting state
+    A ring of radius ``start_radius`` about the scenario's start centre (SPEC §7.1), jittered
+    by ``start_jitter``/``start_heading_jitter``, at rest. ``reset(options=...)`` accepts
+    ``follower_poses`` (n, 3) [x, y, theta] and ``follower_velocities`` (n, 2) [v, omega].
+
+    ## Episode end
+    Truncation for all agents at the scenario's end (or after ``max_cycles`` steps). No agent
+    terminates early unless ``terminate_on_collision=True``, which ends the episode for all.
+
+    ## Arguments
+    Every field of :class:`fleet_env.config.FleetConfig` as a keyword argument, or
+    ``config=FleetConfig(...)``; ``render_mode`` (none yet).
+
+    ## Version history
+    * v0: initial release.
+    """
+
+    metadata = {"name": "fleet_leader_follower_v0", "render_modes": [], "render_fps": 20,
+                "is_parallelizable": True}
+
+    def __init__(self, config: FleetConfig | None = None, render_mode: str | None = None,
+                 **kwargs: Any) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or "
+                             f"None, got {render_mode!r}")
+        self.config = make_config(config, **kwargs)
+        self.render_mode = render_mode
+        self._episode = SingleEpisode(self.config)
+        self.possible_agents = list(self.config.agents)
+        self.agents: list[str] = []
+        low, high = self._episode.sim.layout.bounds()
+        limit = self.config.robot.torque_limit
+        self.observation_spaces = {a: spaces.Box(low, high, dtype=np.float32)
+                                   for a in self.possible_agents}
+        self.action_spaces = {a: spaces.Box(-limit, limit, (2,), dtype=np.float32)
+                              for a in self.possible_agents}
+        self.state_space = spaces.Box(-np.inf, np.inf, (self._episode.sim.state_size,),
+                                      dtype=np.float32)
+
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self.observation_spaces[self._known(agent)]
+
+    def action_space(self, agent: str) -> spaces.Box:
+        return self.action_spaces[self._known(agent)]
+
+    def _known(self, agent: str) -> str:
+        if agent not in self.observation_spaces:
+            raise ValueError(f"unknown agent {agent!r}; agents are {self.possible_agents}")
+        return agent
+
+    @property
+    def simulator(self):
+        """The batched core (B = 1) behind this view, for controllers and rendering."""
+        return self._episode.sim
+
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, float]]]:
+        result = self._episode.reset(seed, options)
+        self.agents = list(self.possible_agents)
+        obs = result.observations[0]
+        infos = self._episode.infos(result)
+        return ({a: obs[i] for i, a in enumerate(self.agents)},
+                {a: infos[i] for i, a in enumerate(self.agents)})
+
+    def step(self, actions: dict[str, Any]):
+        if not self.agents:
+            raise RuntimeError("step() called before reset() or after the episode ended; "
+                               "call reset() first")
+        torques = torques_from_dict(actions, self.agents)
+        result, n_clipped = self._episode.step(torques)
+        obs = result.observations[0]
+        rewards = result.rewards.total[0].tolist()
+        infos = self._episode.infos(result, n_clipped)
+        terminated, truncated = bool(result.terminated[0]), bool(result.truncated[0])
+        agents = self.agents
+        if terminated or truncated:
+            self.agents = []
+        return ({a: obs[i] for i, a in enumerate(agents)},
+                {a: rewards[i] for i, a in enumerate(agents)},
+                {a: terminated for a in agents},
+                {a: truncated for a in agents},
+                {a: infos[i] for i, a in enumerate(agents)})
+
+    def state(self) -> np.ndarray:
+        """Global state: per follower [x - x_c_hat, y - y_c_hat, cos, sin, v, omega], then the
+        leader's true-minus-estimated position, cos/sin of its estimated heading, its estimated
+        velocity and acceleration, r, L, the episode duration [s] and the elapsed fraction."""
+        return self._episode.sim.global_state()[0].astype(np.float32)
+
+    def render(self) -> None:
+        return None
+
+    def close(self) -> None:
+        return None
+
+
+def parallel_env(**kwargs: Any) -> FleetParallelEnv:
+    """The fleet as a PettingZoo ParallelEnv; keyword arguments are ``FleetConfig`` fields."""
+    return FleetParallelEnv(**kwargs)
+
+
+def env(**kwargs: Any):
+    """The fleet as a PettingZoo AEC env (``parallel_to_aec`` of :func:`parallel_env`)."""
+    return parallel_to_aec(parallel_env(**kwargs))

@@ -1,0 +1,43 @@
+"""The followers' view of the leader: a pose-estimate interface (SPEC §5.6).
+
+Followers never see the leader's true motion; they see a :class:`LeaderEstimate`, one row per
+env step. ``"truth"`` localization hands out the true track; ``"ekf_slam"`` plugs the leader's
+EKF-SLAM navigation unit in here. Because the leader does not react to the followers, an
+episode's whole estimate is computed at reset.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fleet_env.scenarios import LeaderTrack
+
+
+@dataclass(frozen=True)
+class LeaderEstimate:
+    """Estimated leader motion at env steps k = 0..n_steps (arrays of length n_steps + 1).
+
+    ``position`` is the estimate of the formation centre x_c (rear-axle centre) [m],
+    ``heading`` of phi [rad], ``velocity``/``acceleration`` of x_c_dot [m/s] and
+    x_c_ddot [m/s^2]. ``position_error`` is ``||x_c - x_c_hat||`` [m] (simulator-side truth,
+    reported in ``infos``). ``nees`` and ``map_size`` are NaN/0 without SLAM.
+    """
+
+    position: np.ndarray
+    heading: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    position_error: np.ndarray
+    nees: np.ndarray
+    map_size: np.ndarray
+
+
+def truth_estimate(track: LeaderTrack) -> LeaderEstimate:
+    """Perfect localization: the estimate is the true track."""
+    n = track.n_steps + 1
+    return LeaderEstimate(position=track.position, heading=track.heading,
+                          velocity=track.velocity, acceleration=track.acceleration,
+                          position_error=np.zeros(n), nees=np.full(n, np.nan),
+                          map_size=np.zeros(n, dtype=np.int64))

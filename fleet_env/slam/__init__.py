@@ -1,0 +1,56 @@
+"""Standalone EKF-SLAM for the leader, SPEC §5 (thesis §3.3, (3.17)–(3.47), corrected).
+
+Quick start::
+
+    import numpy as np
+    from fleet_env.slam import EKFSLAM, UnicycleModel
+
+    slam = EKFSLAM(motion=UnicycleModel(), x0=np.zeros(3), P0=np.zeros((3, 3)),
+                   Q=np.diag([0.02**2, 0.01**2]), R=np.diag([0.05**2, np.radians(1) ** 2]),
+                   association="nearest")
+    slam.predict(u=(0.5, 0.1), dt=0.05)          # (v [m/s], ω [rad/s]) for UnicycleModel
+    info = slam.update(np.array([[2.0, 0.3]]))   # (range [m], bearing [rad]); ids=... for "known"
+    slam.pose, slam.pose_cov, slam.landmarks, slam.landmark_ids, info.nis
+
+Conventions: bearings are relative to the heading, 0 straight ahead, positive counter-clockwise,
+wrapped to (−π, π] (``bearing_offset`` β0 = 0 of SPEC §5.2). ``Q`` is the covariance of one
+odometry input sample, ``R`` of one (range, bearing) observation.
+
+Modules: :mod:`.models` (process/observation models and Jacobians), :mod:`.prediction`
+(closed-form many-step prediction), :mod:`.ekf` (the filter), :mod:`.association`,
+:mod:`.consistency` (NEES/NIS bands), :mod:`.laser` and :mod:`.world` (simulation),
+:mod:`.simulate` (a whole simulated episode), :mod:`.victoria_park` (real data).
+"""
+
+from fleet_env.slam.association import AssociationConfig, ObsStatus
+from fleet_env.slam.consistency import average_nees_band, mean_nis_band, nees
+from fleet_env.slam.ekf import EKFSLAM, UpdateInfo
+from fleet_env.slam.laser import LaserConfig, simulate_scan, simulate_scans
+from fleet_env.slam.models import CarLikeModel, MotionModel, SensorLimits, UnicycleModel, wrap_angle
+from fleet_env.slam.simulate import SMALL_CAR, OdometryNoise, SlamRun, run_simulated_slam, simulate_trajectory
+from fleet_env.slam.world import WorldConfig, random_world
+
+__all__ = [
+    "EKFSLAM",
+    "SMALL_CAR",
+    "AssociationConfig",
+    "CarLikeModel",
+    "LaserConfig",
+    "MotionModel",
+    "ObsStatus",
+    "OdometryNoise",
+    "SensorLimits",
+    "SlamRun",
+    "UnicycleModel",
+    "UpdateInfo",
+    "WorldConfig",
+    "average_nees_band",
+    "mean_nis_band",
+    "nees",
+    "random_world",
+    "run_simulated_slam",
+    "simulate_scan",
+    "simulate_scans",
+    "simulate_trajectory",
+    "wrap_angle",
+]

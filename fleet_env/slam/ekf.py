@@ -1,0 +1,530 @@
+"""EKF-SLAM with range–bearing landmarks, SPEC §5 / thesis (3.17)–(3.47).
+
+State ``x = [x, y, φ, m_1x, m_1y, …]`` (vehicle block first, then landmarks), covariance ``P``.
+
+Cost per call, with ``D`` the state size and ``k`` the observations of a scan:
+
+* :meth:`EKFSLAM.predict` / :meth:`EKFSLAM.predict_many`: O(1) in the map size. Only the 3 × 3
+  vehicle block is propagated; the vehicle–map cross-covariance transform ``I + W(Δp) e_φᵀ`` of
+  any number of steps is kept as one displacement and applied (O(D)) before the next update
+  (see :mod:`fleet_env.slam.prediction`).
+* :meth:`EKFSLAM.update`: O(D · k) for gating and the gain, one O(D² · k) rank-2k update of P.
+  ``H`` is never formed densely: only its 3 + 2k non-zero columns are used.
+
+The covariance buffer grows geometrically (capacity doubles), so adding a landmark copies O(D²)
+only when the capacity runs out, and deleting one (tentative-landmark pruning) swaps the last
+landmark into its place (O(D)).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+import scipy.linalg
+
+from fleet_env.slam._validation import check_array, check_covariance, check_finite
+from fleet_env.slam.association import AssociationConfig, ObsStatus, mahalanobis2, nearest_neighbour
+from fleet_env.slam.models import (
+    MotionModel,
+    SensorLimits,
+    inverse_observation_jacobians,
+    inverse_observe,
+    observation_jacobians,
+    observe,
+    wrap_angle,
+)
+from fleet_env.slam.prediction import predict_block
+
+__all__ = ["EKFSLAM", "UpdateInfo"]
+
+Association = Literal["known", "nearest"]
+
+
+@dataclass(frozen=True)
+class UpdateInfo:
+    """Diagnostics of one :meth:`EKFSLAM.update` call.
+
+    Attributes
+    ----------
+    status : ndarray of int8, shape (k,)
+        :class:`~fleet_env.slam.association.ObsStatus` of each observation of the scan.
+    landmark_id : ndarray of int64, shape (k,)
+        Landmark each observation updated or created, −1 otherwise.
+    nis : ndarray, shape (n_associated,)
+        ``νᵀ S⁻¹ ν`` of each associated observation with its own 2 × 2 ``S`` (χ²₂ if consistent),
+        in the order of the scan.
+    joint_nis : float
+        NIS of the stacked innovation of the scan (χ² with ``2 n_associated`` dof), 0 if none.
+    n_pruned : int
+        Tentative landmarks deleted after this scan.
+    """
+
+    status: np.ndarray
+    landmark_id: np.ndarray
+    nis: np.ndarray
+    joint_nis: float = 0.0
+    n_pruned: int = 0
+
+    def count(self, status: ObsStatus) -> int:
+        """Number of observations with ``status``."""
+        return int(np.count_nonzero(self.status == status))
+
+    @property
+    def n_associated(self) -> int:
+        return self.count(ObsStatus.ASSOCIATED)
+
+    @property
+    def n_new(self) -> int:
+        return self.count(ObsStatus.NEW)
+
+    @property
+    def n_rejected(self) -> int:
+        """Observations not used: ambiguous, invalid or out of view."""
+        return self.status.size - self.n_associated - self.n_new
+
+
+@dataclass
+class _Landmarks:
+    """Book-keeping per landmark slot (parallel to the state), grown with the state."""
+
+    ids: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    hits: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    visits: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+
+    def resize(self, capacity: int) -> None:
+        for name in ("ids", "hits", "visits"):
+            old = getattr(self, name)
+            new = np.zeros(capacity, dtype=np.int64)
+            new[: old.size] = old[:capacity]
+            setattr(self, name, new)
+
+
+class EKFSLAM:
+    """Extended-Kalman-filter SLAM for one vehicle with point landmarks, SPEC §5.
+
+    Parameters
+    ----------
+    motion : MotionModel
+        Process model, e.g. ``UnicycleModel()`` (``u = (v [m/s], ω [rad/s])``) or
+        ``CarLikeModel(...)`` (``u = (v_e [m/s], α [rad])``).
+    x0 : array_like, shape (3,)
+        Initial pose ``[x [m], y [m], φ [rad]]`` of the tracked point.
+    P0 : array_like, shape (3, 3)
+        Initial pose covariance (PSD; zeros define the map frame by the start pose).
+    Q : array_like, shape (2, 2)
+        Covariance of one odometry input sample ``u`` (SPEC §5.1 ``Q_u``).
+    R : array_like, shape (2, 2)
+        Covariance of one (range [m], bearing [rad]) observation (positive definite).
+    association : {"known", "nearest"}
+        ``"known"``: :meth:`update` takes landmark ids. ``"nearest"``: χ²-gated nearest neighbour
+        with one-to-one assignment and tentative-landmark pruning (SPEC §5.4).
+    bearing_offset : float
+        ``β0`` [rad] of SPEC §5.2. 0: bearing 0 straight ahead, positive counter-clockwise.
+    sensor : SensorLimits
+        Observations outside are dropped (counted as OUT_OF_VIEW); also defines the "visits" of
+        tentative landmarks.
+    gates : AssociationConfig
+        χ² gates and the tentative-landmark rule (used with ``"nearest"``).
+    model_noise : array_like, shape (3, 3), optional
+        Additive process noise ``Q_f`` per second (step k adds ``Q_f T_k``).
+    invalid : {"drop", "raise"}
+        What :meth:`update` does with a row that is NaN/inf or has range <= 0: drop and count it
+        (status INVALID), or raise ``ValueError``.
+    capacity : int
+        Initial number of landmark slots to allocate.
+
+    Notes
+    -----
+    Bad input never reaches the state: malformed arguments (wrong shapes, non-finite inputs,
+    negative ``dt``, ids in ``"nearest"`` mode, duplicate ids) raise ``ValueError``; invalid or
+    out-of-view observation rows are dropped and counted in :attr:`last_update`.
+    """
+
+    def __init__(
+        self,
+        *,
+        motion: MotionModel,
+        x0: np.ndarray,
+        P0: np.ndarray,
+        Q: np.ndarray,
+        R: np.ndarray,
+        association: Association = "known",
+        bearing_offset: float = 0.0,
+        sensor: SensorLimits | None = None,
+        gates: AssociationConfig | None = None,
+        model_noise: np.ndarray | None = None,
+        invalid: Literal["drop", "raise"] = "drop",
+        capacity: int = 32,
+    ) -> None:
+        if not isinstance(motion, MotionModel):
+            raise ValueError(f"motion must be a MotionModel, got {type(motion).__name__}")
+        if association not in ("known", "nearest"):
+            raise ValueError(f"association must be 'known' or 'nearest', got {association!r}")
+        if invalid not in ("drop", "raise"):
+            raise ValueError(f"invalid must be 'drop' or 'raise', got {invalid!r}")
+        if sensor is not None and not isinstance(sensor, SensorLimits):
+            raise ValueError("sensor must be a SensorLimits")
+        if gates is not None and not isinstance(gates, AssociationConfig):
+            raise ValueError("gates must be an AssociationConfig")
+        if isinstance(capacity, bool) or not isinstance(capacity, (int, np.integer)) or capacity < 1:
+            raise ValueError(f"capacity must be an integer >= 1, got {capacity!r}")
+        self.motion = motion
+        self.association: Association = association
+        self.bearing_offset = check_finite("bearing_offset", bearing_offset)
+        self.sensor = sensor if sensor is not None else SensorLimits()
+        self.gates = gates if gates is not None else AssociationConfig()
+        self.invalid = invalid
+        self.Q = check_covariance("Q", Q, 2)
+        self.R = check_covariance("R", R, 2, definite=True)
+        self.Q_f = None if model_noise is None else check_covariance("model_noise", model_noise, 3)
+        x0 = check_array("x0", x0, (3,))
+        P0 = check_covariance("P0", P0, 3)
+        dim = 3 + 2 * int(capacity)
+        self._x = np.zeros(dim)
+        self._P = np.zeros((dim, dim))
+        self._x[:3] = x0
+        self._x[2] = wrap_angle(x0[2])
+        self._P[:3, :3] = P0
+        self._n = 3
+        self._lm = _Landmarks()
+        self._lm.resize(int(capacity))
+        self._slot: dict[int, int] = {}
+        self._next_id = 0
+        self._pending = np.zeros(2)  # displacement Δp whose transform I + W(Δp) e_φᵀ P_vm still owes
+        self.last_update: UpdateInfo | None = None
+
+    # ------------------------------------------------------------------ public state
+    @property
+    def pose(self) -> np.ndarray:
+        """Estimated pose ``[x [m], y [m], φ [rad]]`` of the tracked point, shape (3,)."""
+        return self._x[:3].copy()
+
+    @property
+    def pose_cov(self) -> np.ndarray:
+        """Pose covariance ``P_vv``, shape (3, 3)."""
+        return self._P[:3, :3].copy()
+
+    @property
+    def n_landmarks(self) -> int:
+        return (self._n - 3) // 2
+
+    @property
+    def landmarks(self) -> np.ndarray:
+        """Estimated landmark positions [m], shape (N, 2), in the order of :attr:`landmark_ids`."""
+        return self._x[3 : self._n].reshape(-1, 2).copy()
+
+    @property
+    def landmark_ids(self) -> np.ndarray:
+        """Landmark ids, shape (N,): the given ids (``"known"``) or creation counters (``"nearest"``)."""
+        return self._lm.ids[: self.n_landmarks].copy()
+
+    @property
+    def landmark_hits(self) -> np.ndarray:
+        """Number of scans in which each landmark was observed (creation included), shape (N,)."""
+        return self._lm.hits[: self.n_landmarks].copy()
+
+    @property
+    def landmark_covs(self) -> np.ndarray:
+        """Marginal covariance of each landmark, shape (N, 2, 2)."""
+        idx = 3 + 2 * np.arange(self.n_landmarks)
+        blk = idx[:, None] + np.arange(2)
+        return self._P[blk[:, :, None], blk[:, None, :]]
+
+    @property
+    def state(self) -> np.ndarray:
+        """Full state vector, shape (D,)."""
+        return self._x[: self._n].copy()
+
+    @property
+    def covariance(self) -> np.ndarray:
+        """Full covariance, shape (D, D)."""
+        self._flush()
+        return self._P[: self._n, : self._n].copy()
+
+    # ------------------------------------------------------------------ prediction
+    def predict(self, u: np.ndarray, dt: float) -> None:
+        """Predict one odometry step, SPEC §5.1 / thesis (3.46) corrected.
+
+        Parameters
+        ----------
+        u : array_like, shape (2,)
+            Odometry input of the motion model.
+        dt : float
+            Step [s], >= 0.
+        """
+        u = np.asarray(u, dtype=np.float64)
+        if u.shape != (2,):
+            raise ValueError(f"u must have shape (2,), got {u.shape}")
+        self.predict_many(u[None], dt)
+
+    def predict_many(self, u: np.ndarray, dt: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Predict n odometry steps at once (same result as n calls of :meth:`predict`).
+
+        Parameters
+        ----------
+        u : array_like, shape (n, 2)
+            Inputs, ``u[k]`` held over step k.
+        dt : float or array_like, shape (n,)
+            Step lengths [s], >= 0.
+
+        Returns
+        -------
+        poses : ndarray, shape (n, 3)
+            Predicted pose after each step.
+        covs : ndarray, shape (n, 3, 3)
+            Pose covariance after each step.
+        """
+        u = np.asarray(u, dtype=np.float64)
+        if u.ndim != 2 or u.shape[1] != 2:
+            raise ValueError(f"u must have shape (n, 2), got {u.shape}")
+        dt = np.broadcast_to(np.asarray(dt, dtype=np.float64), u.shape[:1])
+        if not np.all(np.isfinite(dt)) or np.any(dt < 0.0):
+            raise ValueError("dt must be finite and >= 0")
+        self.motion.check_input(u)
+        if u.shape[0] == 0:
+            return np.zeros((0, 3)), np.zeros((0, 3, 3))
+        poses, covs, displacement = predict_block(
+            self.motion, self._x[:3], self._P[:3, :3], u, dt, self.Q, self.Q_f
+        )
+        self._x[:3] = poses[-1]
+        self._P[:3, :3] = covs[-1]
+        self._pending += displacement
+        return poses, covs
+
+    def _flush(self) -> None:
+        """Apply the pending cross-covariance transform ``P_vm ← (I + W(Δp) e_φᵀ) P_vm``, SPEC §5.1."""
+        n = self._n
+        if n > 3 and np.any(self._pending):
+            P = self._P
+            dx, dy = self._pending
+            P[0, 3:n] -= dy * P[2, 3:n]
+            P[1, 3:n] += dx * P[2, 3:n]
+            P[3:n, 0] = P[0, 3:n]
+            P[3:n, 1] = P[1, 3:n]
+        self._pending[:] = 0.0
+
+    # ------------------------------------------------------------------ update
+    def update(self, z: np.ndarray, ids: np.ndarray | None = None) -> UpdateInfo:
+        """Process one scan: associate, correct (SPEC §5.5), initialise new landmarks (SPEC §5.3).
+
+        Parameters
+        ----------
+        z : array_like, shape (k, 2)
+            Observations (range [m], bearing [rad]); bearings are wrapped to (−π, π] first.
+            ``k = 0`` (an empty scan) is allowed.
+        ids : array_like of int, shape (k,), optional
+            Landmark ids, required with ``association="known"`` and refused otherwise.
+
+        Returns
+        -------
+        UpdateInfo
+            Also stored as :attr:`last_update`.
+        """
+        z = np.array(z, dtype=np.float64)
+        if z.size == 0:
+            z = z.reshape(0, 2)
+        if z.ndim != 2 or z.shape[1] != 2:
+            raise ValueError(f"z must have shape (k, 2), got {z.shape}")
+        k = z.shape[0]
+        ids_arr = self._check_ids(ids, k)
+        status = np.full(k, ObsStatus.INVALID, dtype=np.int8)
+        landmark_id = np.full(k, -1, dtype=np.int64)
+        valid = np.all(np.isfinite(z), axis=1) & (z[:, 0] > 0.0)
+        if self.invalid == "raise" and not np.all(valid):
+            raise ValueError(f"z has {k - int(valid.sum())} rows that are not finite or have range <= 0")
+        z[valid, 1] = wrap_angle(z[valid, 1])
+        in_view = valid.copy()
+        in_view[valid] = self.sensor.contains(z[valid])
+        status[valid & ~in_view] = ObsStatus.OUT_OF_VIEW
+        use = np.flatnonzero(in_view)
+        self._flush()
+
+        if self.association == "known":
+            assert ids_arr is not None  # guaranteed by _check_ids
+            slots = np.array([self._slot.get(int(i), -1) for i in ids_arr[use]], dtype=np.int64)
+            status[use] = np.where(slots >= 0, ObsStatus.ASSOCIATED, ObsStatus.NEW)
+        else:
+            slots, status[use] = nearest_neighbour(self._gating_distances(z[use]), self.gates)
+
+        assoc = use[slots >= 0]
+        nis, joint = self._correct(z[assoc], slots[slots >= 0])
+        landmark_id[assoc] = self._lm.ids[slots[slots >= 0]]
+        self._lm.hits[slots[slots >= 0]] += 1
+        n_before = self.n_landmarks
+
+        new = use[status[use] == ObsStatus.NEW]
+        if self.association == "known":
+            new_ids = ids_arr[new]
+        else:
+            new_ids = self._next_id + np.arange(new.size, dtype=np.int64)
+            self._next_id += new.size
+        self._augment(z[new], new_ids)
+        landmark_id[new] = new_ids
+
+        n_pruned = 0
+        if self.association == "nearest" and self.gates.prunes:
+            n_pruned = self._manage_tentative(n_before, slots[slots >= 0])
+        info = UpdateInfo(status=status, landmark_id=landmark_id, nis=nis, joint_nis=joint, n_pruned=n_pruned)
+        self.last_update = info
+        return info
+
+    def _check_ids(self, ids: np.ndarray | None, k: int) -> np.ndarray | None:
+        if self.association == "nearest":
+            if ids is not None:
+                raise ValueError("ids are only accepted with association='known'")
+            return None
+        if ids is None:
+            raise ValueError("ids are required with association='known'")
+        ids_arr = np.asarray(ids)
+        if ids_arr.size == 0:
+            ids_arr = ids_arr.reshape(0).astype(np.int64)
+        if ids_arr.shape != (k,) or not np.issubdtype(ids_arr.dtype, np.integer):
+            raise ValueError(f"ids must be an integer array of shape ({k},), got {ids_arr.dtype} {ids_arr.shape}")
+        if np.unique(ids_arr).size != k:
+            raise ValueError("ids must be unique within a scan")
+        return ids_arr.astype(np.int64)
+
+    def _landmark_columns(self, slots: np.ndarray) -> np.ndarray:
+        """State indices (k, 2) of landmark slots."""
+        return 3 + 2 * slots[:, None] + np.arange(2)
+
+    def _gating_distances(self, z: np.ndarray) -> np.ndarray:
+        """``D²`` (k, N) of each observation against each landmark with its marginal ``S``, SPEC §5.4 step 1."""
+        N = self.n_landmarks
+        if N == 0 or z.shape[0] == 0:
+            return np.full((z.shape[0], N), np.inf)
+        n, P, x_v = self._n, self._P, self._x[:3]
+        m = self._x[3:n].reshape(N, 2)
+        z_hat = observe(x_v, m, self.bearing_offset)
+        H_v, H_m = observation_jacobians(x_v, m)  # (N, 2, 3), (N, 2, 2)
+        P_vm = P[:3, 3:n].reshape(3, N, 2).transpose(1, 0, 2)  # (N, 3, 2)
+        cols = self._landmark_columns(np.arange(N))
+        P_mm = P[cols[:, :, None], cols[:, None, :]]  # (N, 2, 2)
+        cross = H_v @ P_vm @ H_m.transpose(0, 2, 1)
+        S = H_v @ P[:3, :3] @ H_v.transpose(0, 2, 1) + cross + cross.transpose(0, 2, 1)
+        S += H_m @ P_mm @ H_m.transpose(0, 2, 1) + self.R
+        nu = z[:, None, :] - z_hat[None, :, :]
+        nu[..., 1] = wrap_angle(nu[..., 1])
+        return mahalanobis2(nu, S[None])
+
+    def _correct(self, z: np.ndarray, slots: np.ndarray) -> tuple[np.ndarray, float]:
+        """Stacked EKF update with the Joseph form, SPEC §5.5 / thesis (3.28)–(3.32) corrected.
+
+        ``H`` (2k × D) has non-zeros only in the vehicle columns and the k landmark column pairs.
+        With ``U = P Hᵀ``, ``S = H P Hᵀ + R``, ``K = U S⁻¹`` (Cholesky solve), the Joseph form
+        ``(I − KH) P (I − KH)ᵀ + K R Kᵀ`` equals ``P − K Uᵀ − U Kᵀ + K S Kᵀ = P − (K Vᵀ + V Kᵀ)``
+        with ``V = U − ½ K S``: one rank-2k update, exactly symmetric, O(D² k).
+        Returns the per-observation NIS (k,) and the stacked NIS.
+        """
+        k = z.shape[0]
+        if k == 0:
+            return np.zeros(0), 0.0
+        n = self._n
+        P, x = self._P[:n, :n], self._x[:n]
+        x_v = x[:3]
+        lm_cols = self._landmark_columns(slots)
+        m = x[lm_cols]
+        z_hat = observe(x_v, m, self.bearing_offset)
+        H_v, H_m = observation_jacobians(x_v, m)
+        cols = np.concatenate([np.arange(3), lm_cols.ravel()])
+        a = np.arange(k)
+        H = np.zeros((k, 2, 3 + 2 * k))  # H restricted to its non-zero columns `cols`
+        H[:, :, :3] = H_v
+        H[a[:, None, None], np.arange(2)[:, None], 3 + 2 * a[:, None, None] + np.arange(2)] = H_m
+        H = H.reshape(2 * k, 3 + 2 * k)
+        U = P[:, cols] @ H.T  # P Hᵀ, (D, 2k)
+        S = H @ U[cols] + np.kron(np.eye(k), self.R)
+        S = 0.5 * (S + S.T)
+        nu = z - z_hat
+        # SPEC §5.2: wrap the bearing innovation.
+        nu[:, 1] = wrap_angle(nu[:, 1])
+        nu = nu.ravel()
+        chol = scipy.linalg.cho_factor(S, lower=True, check_finite=False)
+        K = scipy.linalg.cho_solve(chol, U.T, check_finite=False).T  # (D, 2k)
+        x += K @ nu
+        # SPEC §5.2: wrap the heading after every update.
+        x[2] = wrap_angle(x[2])
+        V = U - 0.5 * (K @ S)
+        T = K @ V.T
+        T += T.T
+        P -= T
+        S_blocks = S.reshape(k, 2, k, 2)[a, :, a, :]
+        nis = mahalanobis2(nu.reshape(k, 2), S_blocks)
+        joint = float(nu @ scipy.linalg.cho_solve(chol, nu, check_finite=False))
+        return nis, joint
+
+    # ------------------------------------------------------------------ map management
+    def _reserve(self, n_new: int) -> None:
+        """Make room for ``n_new`` more state entries, doubling the capacity when needed."""
+        need = self._n + n_new
+        cap = self._x.size
+        if need <= cap:
+            return
+        new_cap = max(2 * cap - 3, need)
+        x = np.zeros(new_cap)
+        P = np.zeros((new_cap, new_cap))
+        x[: self._n] = self._x[: self._n]
+        P[: self._n, : self._n] = self._P[: self._n, : self._n]
+        self._x, self._P = x, P
+        self._lm.resize((new_cap - 3) // 2)
+
+    def _augment(self, z: np.ndarray, ids: np.ndarray) -> None:
+        """Append landmarks ``g(x_v, z)`` with full cross-covariance, SPEC §5.3."""
+        k = z.shape[0]
+        if k == 0:
+            return
+        self._reserve(2 * k)
+        n, P, x = self._n, self._P, self._x
+        x_v = x[:3]
+        G_v, G_z = inverse_observation_jacobians(x_v, z, self.bearing_offset)
+        G_v = G_v.reshape(2 * k, 3)
+        rows = G_v @ P[:3, :n]  # P_{m,x} = G_v P_{v,x}, (2k, D)
+        block = rows[:, :3] @ G_v.T
+        block[np.arange(2 * k)[:, None] // 2 == np.arange(2 * k)[None, :] // 2] += (
+            G_z @ self.R @ G_z.transpose(0, 2, 1)
+        ).ravel()
+        P[n : n + 2 * k, :n] = rows
+        P[:n, n : n + 2 * k] = rows.T
+        P[n : n + 2 * k, n : n + 2 * k] = 0.5 * (block + block.T)
+        x[n : n + 2 * k] = inverse_observe(x_v, z, self.bearing_offset).ravel()
+        first = self.n_landmarks
+        slots = first + np.arange(k)
+        self._lm.ids[slots] = ids
+        self._lm.hits[slots] = 1
+        self._lm.visits[slots] = 1
+        self._slot.update(zip(ids.tolist(), slots.tolist()))
+        self._n = n + 2 * k
+
+    def _manage_tentative(self, n_old: int, seen: np.ndarray) -> int:
+        """Count visits of tentative landmarks and delete those that fail probation, SPEC §5.4 step 6."""
+        gates = self.gates
+        lm = self._lm
+        old = np.arange(n_old)
+        tentative = old[lm.hits[:n_old] < gates.min_hits]
+        if tentative.size == 0:
+            return 0
+        m = self._x[self._landmark_columns(tentative)]
+        visible = self.sensor.contains(observe(self._x[:3], m, self.bearing_offset))
+        visible |= np.isin(tentative, seen)
+        lm.visits[tentative[visible]] += 1
+        failed = tentative[(lm.visits[tentative] >= gates.probation_scans) & (lm.hits[tentative] < gates.min_hits)]
+        for slot in np.sort(failed)[::-1].tolist():
+            self._remove(slot)
+        return int(failed.size)
+
+    def _remove(self, slot: int) -> None:
+        """Delete landmark ``slot`` (marginalise it out) by moving the last landmark into its place."""
+        n, P, x, lm = self._n, self._P, self._x, self._lm
+        last = self.n_landmarks - 1
+        del self._slot[int(lm.ids[slot])]
+        if slot != last:
+            s, t = 3 + 2 * slot, 3 + 2 * last
+            x[s : s + 2] = x[t : t + 2]
+            P[s : s + 2, :n] = P[t : t + 2, :n]
+            P[:n, s : s + 2] = P[:n, t : t + 2]
+            for arr in (lm.ids, lm.hits, lm.visits):
+                arr[slot] = arr[last]
+            self._slot[int(lm.ids[slot])] = slot
+        self._n = n - 2

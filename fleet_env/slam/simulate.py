@@ -1,0 +1,221 @@
+"""Run the leader's EKF-SLAM over a whole simulated episode, SPEC §5.6 (small-scale leader) and §7.3 item 9.
+
+The episode is given as the true trajectory of the tracked point (the laser, ``a`` ahead and ``b``
+left of the rear-axle centre) sampled at the odometry rate, with the true inputs; this module
+adds odometry noise, simulates the laser every ``scan_every`` steps and runs :class:`EKFSLAM`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from fleet_env.slam._validation import check_covariance, check_positive
+from fleet_env.slam.association import AssociationConfig, ObsStatus
+from fleet_env.slam.consistency import nees
+from fleet_env.slam.ekf import EKFSLAM, Association
+from fleet_env.slam.laser import LaserConfig, simulate_scans
+from fleet_env.slam.models import CarLikeModel, MotionModel
+
+__all__ = ["SMALL_CAR", "OdometryNoise", "SlamRun", "run_simulated_slam", "simulate_trajectory"]
+
+#: The small-scale car leader of SPEC §5.6: L_w = 0.6 m, a = 0.3 m, b = 0.1 m, H = 0.
+SMALL_CAR = CarLikeModel(wheelbase=0.6, laser_forward=0.3, laser_left=0.1, encoder_offset=0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class OdometryNoise:
+    """Odometry noise of the leader, SPEC §5.6: ``σ_V = 0.02 m/s``, ``σ_α = 2°``.
+
+    Parameters
+    ----------
+    sigma_speed : float
+        Standard deviation of the measured speed input [m/s].
+    sigma_steer : float
+        Standard deviation of the second input [rad] (steering, or yaw rate [rad/s] for a unicycle).
+    """
+
+    sigma_speed: float = 0.02
+    sigma_steer: float = math.radians(2.0)
+
+    def __post_init__(self) -> None:
+        check_positive("sigma_speed", self.sigma_speed, allow_zero=True)
+        check_positive("sigma_steer", self.sigma_steer, allow_zero=True)
+
+    @property
+    def Q(self) -> np.ndarray:
+        """Input covariance ``Q_u = diag(σ_V², σ_α²)``, SPEC §5.1."""
+        return np.diag([self.sigma_speed**2, self.sigma_steer**2])
+
+
+@dataclass(frozen=True)
+class SlamRun:
+    """Result of :func:`run_simulated_slam`; arrays indexed like ``true_poses`` (T + 1 samples).
+
+    Attributes
+    ----------
+    poses : ndarray, shape (T + 1, 3)
+        Estimated pose of the tracked point after each odometry step (after the update at scan steps).
+    pose_covs : ndarray, shape (T + 1, 3, 3)
+        Its covariance.
+    nees : ndarray, shape (T + 1,)
+        Pose NEES ``eᵀ P⁻¹ e`` (3 dof), SPEC §5.5.
+    n_landmarks : ndarray of int, shape (T + 1,)
+        Map size.
+    landmarks : ndarray, shape (N, 2)
+        Final landmark estimates [m].
+    landmark_ids : ndarray of int, shape (N,)
+        Filter ids of ``landmarks``.
+    landmark_truth : ndarray of int, shape (N,)
+        True id of the observation that created each landmark (−1: clutter).
+    scan_steps : ndarray of int, shape (S,)
+        Steps at which a scan was processed.
+    nis : ndarray, shape (M,)
+        NIS of every associated observation (2 dof).
+    n_wrong_associations : int
+        Associated observations whose true id differs from their landmark's (clutter included).
+    """
+
+    poses: np.ndarray
+    pose_covs: np.ndarray
+    nees: np.ndarray
+    n_landmarks: np.ndarray
+    landmarks: np.ndarray
+    landmark_ids: np.ndarray
+    landmark_truth: np.ndarray
+    scan_steps: np.ndarray
+    nis: np.ndarray
+    n_wrong_associations: int
+
+    @property
+    def n_duplicate_landmarks(self) -> int:
+        """Landmarks beyond the first created for the same true landmark (clutter-born ones excluded)."""
+        real = self.landmark_truth[self.landmark_truth >= 0]
+        return int(real.size - np.unique(real).size)
+
+
+def simulate_trajectory(motion: MotionModel, x0: np.ndarray, inputs: np.ndarray, dt: float) -> np.ndarray:
+    """Integrate the process model (SPEC (3.46), noise-free) from ``x0`` (3,) over ``inputs`` (T, 2); returns (T + 1, 3)."""
+    poses = np.empty((inputs.shape[0] + 1, 3))
+    poses[0] = x0
+    for k in range(inputs.shape[0]):  # reference trajectory only; not on the filter's hot path
+        poses[k + 1] = motion.step(poses[k], inputs[k], dt)
+    return poses
+
+
+def run_simulated_slam(
+    true_poses: np.ndarray,
+    true_inputs: np.ndarray,
+    dt: float,
+    world: np.ndarray,
+    laser: LaserConfig,
+    noise: OdometryNoise,
+    rng: np.random.Generator,
+    *,
+    association: Association = "known",
+    motion: MotionModel = SMALL_CAR,
+    scan_every: int = 4,
+    initial_cov: np.ndarray | None = None,
+    gates: AssociationConfig | None = None,
+) -> SlamRun:
+    """Run EKF-SLAM over one simulated episode, SPEC §5 with the constants of §5.6.
+
+    Parameters
+    ----------
+    true_poses : ndarray, shape (T + 1, 3)
+        True pose of the tracked point at times ``k dt``.
+    true_inputs : ndarray, shape (T, 2)
+        True inputs, ``true_inputs[k]`` held over ``[k dt, (k + 1) dt)``.
+    dt : float
+        Odometry period [s] (0.05 s at 20 Hz).
+    world : ndarray, shape (N, 2)
+        True landmarks [m].
+    laser : LaserConfig
+        Laser model (also gives the filter's ``R`` and sensor limits).
+    noise : OdometryNoise
+        Odometry noise added to ``true_inputs`` (also the filter's ``Q``).
+    rng : numpy.random.Generator
+        Source of all randomness (initial error, odometry noise, laser).
+    association : {"known", "nearest"}
+        Filter association mode. With ``"known"`` clutter (id −1) is not passed to the filter.
+    motion : MotionModel
+        Process model of the filter and of ``true_inputs`` (default :data:`SMALL_CAR`).
+    scan_every : int
+        Odometry steps per laser scan (4: 5 Hz laser over 20 Hz odometry); scans at steps
+        ``scan_every, 2 scan_every, …``.
+    initial_cov : ndarray, shape (3, 3), optional
+        Positive-definite prior of the pose; the initial estimate is drawn from
+        ``N(true_poses[0], initial_cov)``. Default ``diag(0.01², 0.01², (0.5°)²)``.
+    gates : AssociationConfig, optional
+        Gates for ``"nearest"``.
+
+    Returns
+    -------
+    SlamRun
+    """
+    true_poses = np.asarray(true_poses, dtype=np.float64)
+    true_inputs = np.asarray(true_inputs, dtype=np.float64)
+    T = true_inputs.shape[0]
+    if true_inputs.ndim != 2 or true_inputs.shape[1] != 2:
+        raise ValueError(f"true_inputs must have shape (T, 2), got {true_inputs.shape}")
+    if true_poses.shape != (T + 1, 3):
+        raise ValueError(f"true_poses must have shape (T + 1, 3) = {(T + 1, 3)}, got {true_poses.shape}")
+    check_positive("dt", dt)
+    if isinstance(scan_every, bool) or not isinstance(scan_every, (int, np.integer)) or scan_every < 1:
+        raise ValueError(f"scan_every must be an integer >= 1, got {scan_every!r}")
+    P0 = check_covariance(
+        "initial_cov", np.diag([0.01**2, 0.01**2, math.radians(0.5) ** 2]) if initial_cov is None else initial_cov, 3,
+        definite=True,
+    )
+    x0 = true_poses[0] + np.linalg.cholesky(P0) @ rng.standard_normal(3)
+    u_meas = true_inputs + rng.standard_normal((T, 2)) * np.sqrt(np.diag(noise.Q))
+    scan_steps = np.arange(scan_every, T + 1, scan_every)
+    scans = simulate_scans(true_poses[scan_steps], world, laser, rng)
+
+    slam = EKFSLAM(
+        motion=motion, x0=x0, P0=P0, Q=noise.Q, R=laser.R, association=association,
+        sensor=laser.limits, gates=gates,
+    )
+    poses = np.empty((T + 1, 3))
+    covs = np.empty((T + 1, 3, 3))
+    n_lm = np.zeros(T + 1, dtype=np.int64)
+    poses[0], covs[0] = slam.pose, slam.pose_cov
+    truth_of: dict[int, int] = {}
+    nis_parts: list[np.ndarray] = []
+    n_wrong = 0
+    start = 0
+    for k, scan in zip(scan_steps.tolist() + [T], scans + [None]):
+        if k > start:
+            poses[start + 1 : k + 1], covs[start + 1 : k + 1] = slam.predict_many(u_meas[start:k], dt)
+            n_lm[start + 1 : k + 1] = slam.n_landmarks
+        start = k
+        if scan is None:
+            break
+        z, ids = scan
+        if association == "known":
+            real = ids >= 0
+            info = slam.update(z[real], ids[real])
+            ids = ids[real]
+        else:
+            info = slam.update(z)
+        new = info.status == ObsStatus.NEW
+        truth_of.update(zip(info.landmark_id[new].tolist(), ids[new].tolist()))
+        used = info.status == ObsStatus.ASSOCIATED
+        n_wrong += sum(truth_of[lid] != tid for lid, tid in zip(info.landmark_id[used].tolist(), ids[used].tolist()))
+        nis_parts.append(info.nis)
+        poses[k], covs[k], n_lm[k] = slam.pose, slam.pose_cov, slam.n_landmarks
+    landmark_ids = slam.landmark_ids
+    return SlamRun(
+        poses=poses,
+        pose_covs=covs,
+        nees=nees(true_poses, poses, covs),
+        n_landmarks=n_lm,
+        landmarks=slam.landmarks,
+        landmark_ids=landmark_ids,
+        landmark_truth=np.array([truth_of[i] for i in landmark_ids.tolist()], dtype=np.int64),
+        scan_steps=scan_steps,
+        nis=np.concatenate(nis_parts) if nis_parts else np.zeros(0),
+        n_wrong_associations=int(n_wrong),
+    )

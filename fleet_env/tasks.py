@@ -1,0 +1,196 @@
+"""What the learner sees: observations, rewards and per-agent metrics (pure, batched).
+
+Observation of follower i (float32, world frame, all relative to the leader *estimate*):
+
+============  =====================  ==================================================
+index          name                   meaning [unit]
+============  =====================  ==================================================
+0:2            relative_position      p_i - x_c_hat [m]
+2:4            heading                cos theta_i, sin theta_i
+4:6            body_velocity          v_i [m/s], omega_i [rad/s]
+6:8            leader_velocity        x_c_hat_dot [m/s]
+8:10           leader_acceleration    x_c_hat_ddot [m/s^2]
+10:10+2k       neighbors              p_j - p_i of the k nearest followers within S_r,
+                                      nearest first, zero where masked [m]
+10+2k:10+3k    neighbor_mask          1 where the neighbour slot is valid, else 0
+10+3k          circumradius           r [m]
+11+3k          side                   L [m]
+
+Observations are clipped to :meth:`ObservationLayout.bounds`.
+============  =====================  ==================================================
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fleet_env.formation import potential_shares
+from fleet_env.geometry import pairwise_deltas
+
+
+@dataclass(frozen=True)
+class ObservationLayout:
+    """Named slices and Box bounds of a follower observation (see the module docstring).
+
+    Positions are bounded by ``position_limit`` [m]; velocities, yaw rates and accelerations
+    by ``rate_limit``; neighbour offsets by ``sensing_range``. Observations are clipped to
+    these bounds (it only bites for robots that ran away or spin fast).
+    """
+
+    n_neighbors: int
+    position_limit: float = 100.0
+    rate_limit: float = 20.0
+    sensing_range: float = 3.0
+    radius: float = 1.0
+    side: float = 1.5
+
+    relative_position = slice(0, 2)
+    heading = slice(2, 4)
+    body_velocity = slice(4, 6)
+    leader_velocity = slice(6, 8)
+    leader_acceleration = slice(8, 10)
+
+    @property
+    def neighbors(self) -> slice:
+        return slice(10, 10 + 2 * self.n_neighbors)
+
+    @property
+    def neighbor_mask(self) -> slice:
+        return slice(10 + 2 * self.n_neighbors, 10 + 3 * self.n_neighbors)
+
+    @property
+    def circumradius(self) -> int:
+        return 10 + 3 * self.n_neighbors
+
+    @property
+    def side_index(self) -> int:
+        return 11 + 3 * self.n_neighbors
+
+    @property
+    def size(self) -> int:
+        return 12 + 3 * self.n_neighbors
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Box bounds (low, high) as float32 arrays."""
+        high = np.empty(self.size, dtype=np.float32)
+        high[self.relative_position] = self.position_limit
+        high[self.heading] = 1.0
+        high[4:10] = self.rate_limit
+        high[self.neighbors] = self.sensing_range
+        high[self.neighbor_mask] = 1.0
+        high[self.circumradius] = high[self.side_index] = self.position_limit
+        low = -high
+        low[self.neighbor_mask] = low[self.circumradius] = low[self.side_index] = 0.0
+        return low, high
+
+    def unpack(self, obs: np.ndarray) -> dict[str, np.ndarray]:
+        """Split observations shaped (..., size) into named float64 arrays."""
+        obs = np.asarray(obs, dtype=np.float64)
+        k = self.n_neighbors
+        return {
+            "relative_position": obs[..., self.relative_position],
+            "heading": np.arctan2(obs[..., 3], obs[..., 2]),
+            "body_velocity": obs[..., self.body_velocity],
+            "leader_velocity": obs[..., self.leader_velocity],
+            "leader_acceleration": obs[..., self.leader_acceleration],
+            "neighbors": obs[..., self.neighbors].reshape(obs.shape[:-1] + (k, 2)),
+            "neighbor_mask": obs[..., self.neighbor_mask] > 0.5,
+            "circumradius": obs[..., self.circumradius],
+            "side": obs[..., self.side_index],
+        }
+
+
+def pair_geometry(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Offsets ``p_j - p_i`` (..., N, N, 2) and distances (..., N, N) with an infinite
+    diagonal, computed once per step and shared by observations, rewards and metrics."""
+    n = p.shape[-2]
+    offsets = -pairwise_deltas(p)                     # [..., i, j] = p_j - p_i
+    dist = np.sqrt(np.einsum("...k,...k->...", offsets, offsets))
+    dist[..., np.arange(n), np.arange(n)] = np.inf
+    return offsets, dist
+
+
+def nearest_neighbors(offsets: np.ndarray, dist: np.ndarray, k: int, sensing_range: float
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """The k nearest other followers within range (from :func:`pair_geometry`): offsets
+    ``p_j - p_i`` (..., N, k, 2) and a validity mask (..., N, k); slots beyond the N - 1
+    other followers or out of range are masked and zero."""
+    n = dist.shape[-1]
+    m = min(k, n - 1)
+    if m < n - 1:
+        nearest = np.argpartition(dist, m - 1, axis=-1)[..., :m]
+        nearest = np.take_along_axis(
+            nearest, np.argsort(np.take_along_axis(dist, nearest, -1), axis=-1), -1)
+    else:
+        nearest = np.argsort(dist, axis=-1)[..., :m]
+    near_dist = np.take_along_axis(dist, nearest, axis=-1)
+    near = np.take_along_axis(offsets, nearest[..., None], axis=-2)
+    mask = near_dist <= sensing_range
+    near = np.where(mask[..., None], near, 0.0)
+    if m < k:
+        pad = k - m
+        near = np.concatenate((near, np.zeros(near.shape[:-2] + (pad, 2))), axis=-2)
+        mask = np.concatenate((mask, np.zeros(mask.shape[:-1] + (pad,), dtype=bool)), axis=-1)
+    return near, mask
+
+
+def build_observations(layout: ObservationLayout, follower_states: np.ndarray,
+                       pairs: tuple[np.ndarray, np.ndarray], leader_position: np.ndarray,
+                       leader_velocity: np.ndarray, leader_acceleration: np.ndarray,
+                       bounds: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """Observations (..., N, size) float32 from follower states (..., N, 5), their
+    :func:`pair_geometry` and the leader estimate (..., 2) (position, velocity, acceleration),
+    clipped to ``bounds`` (from :meth:`ObservationLayout.bounds`)."""
+    p = follower_states[..., :2]
+    theta = follower_states[..., 2]
+    shape = p.shape[:-1]
+    obs = np.empty(shape + (layout.size,), dtype=np.float32)
+    obs[..., layout.relative_position] = p - leader_position[..., None, :]
+    obs[..., 2] = np.cos(theta)
+    obs[..., 3] = np.sin(theta)
+    obs[..., layout.body_velocity] = follower_states[..., 3:5]
+    obs[..., layout.leader_velocity] = leader_velocity[..., None, :]
+    obs[..., layout.leader_acceleration] = leader_acceleration[..., None, :]
+    offsets, mask = nearest_neighbors(*pairs, layout.n_neighbors, layout.sensing_range)
+    obs[..., layout.neighbors] = offsets.reshape(shape + (2 * layout.n_neighbors,))
+    obs[..., layout.neighbor_mask] = mask
+    obs[..., layout.circumradius] = layout.radius
+    obs[..., layout.side_index] = layout.side
+    return np.clip(obs, *bounds, out=obs)
+
+
+@dataclass(frozen=True)
+class RewardTerms:
+    """Per-follower reward decomposition (..., N); ``total`` is their sum."""
+
+    potential: np.ndarray      # -potential_weight * (share of U)
+    effort: np.ndarray         # -effort_weight * ||tau||^2
+    collision: np.ndarray      # -collision_penalty * collisions
+    collisions: np.ndarray     # number of followers or leader closer than collision_distance
+    potential_energy: np.ndarray  # the share of U itself [J]
+
+    @property
+    def total(self) -> np.ndarray:
+        return self.potential + self.effort + self.collision
+
+
+def compute_rewards(p: np.ndarray, pair_distances: np.ndarray, leader_true: np.ndarray,
+                    leader_estimate: np.ndarray, tau: np.ndarray, *, radius: float, side: float,
+                    center_gain: float, agent_gain: float, potential_weight: float,
+                    effort_weight: float, collision_distance: float,
+                    collision_penalty: float) -> RewardTerms:
+    """Per-follower reward: minus its share of the formation potential U around the leader
+    *estimate*, minus control effort ``||tau||^2``, minus a penalty per collision (another
+    follower or the true leader closer than ``collision_distance``)."""
+    share = potential_shares(p, leader_estimate, radius, side, center_gain, agent_gain)
+    to_leader = np.linalg.norm(p - leader_true[..., None, :], axis=-1)
+    collisions = (pair_distances < collision_distance).sum(axis=-1) + (to_leader < collision_distance)
+    return RewardTerms(
+        potential=-potential_weight * share,
+        effort=-effort_weight * np.einsum("...k,...k->...", tau, tau),
+        collision=-collision_penalty * collisions,
+        collisions=collisions,
+        potential_energy=share,
+    )
