@@ -22,7 +22,11 @@ class LeaderEstimate:
     ``position`` is the estimate of the formation centre x_c (rear-axle centre) [m],
     ``heading`` of phi [rad], ``velocity``/``acceleration`` of x_c_dot [m/s] and
     x_c_ddot [m/s^2]. ``position_error`` is ``||x_c - x_c_hat||`` [m] (simulator-side truth,
-    reported in ``infos``). ``nees`` and ``map_size`` are NaN/0 without SLAM.
+    reported in ``infos``). ``nees`` and ``map_size`` are NaN/0 without SLAM;
+    ``pose_covariance`` (n_steps + 1, 3, 3) is zero without SLAM. ``map_landmarks`` (M, 2)
+    holds the final landmark estimates in the order they were first mapped (so the first
+    ``map_size[k]`` rows are those mapped by step k), ``true_landmarks`` (M_true, 2) the
+    world's landmarks; both are empty without SLAM.
     """
 
     position: np.ndarray
@@ -32,6 +36,9 @@ class LeaderEstimate:
     position_error: np.ndarray
     nees: np.ndarray
     map_size: np.ndarray
+    pose_covariance: np.ndarray
+    map_landmarks: np.ndarray
+    true_landmarks: np.ndarray
 
 
 def truth_estimate(track: LeaderTrack) -> LeaderEstimate:
@@ -40,4 +47,6 @@ def truth_estimate(track: LeaderTrack) -> LeaderEstimate:
     return LeaderEstimate(position=track.position, heading=track.heading,
                           velocity=track.velocity, acceleration=track.acceleration,
                           position_error=np.zeros(n), nees=np.full(n, np.nan),
-                          map_size=np.zeros(n, dtype=np.int64))
+                          map_size=np.zeros(n, dtype=np.int64),
+                          pose_covariance=np.zeros((n, 3, 3)), map_landmarks=np.zeros((0, 2)),
+                          true_landmarks=np.zeros((0, 2)))

@@ -67,7 +67,8 @@ class FleetSimulator:
                            if config.dynamics == "unknown" else np.zeros(2))
         # Leader estimates live in a bank (K, n_steps + 1, ...); env b reads row
         # estimate_index[b]. With "truth" localization all envs share the single true track.
-        self.estimate_bank = _stack_estimates([truth_estimate(self.track)])
+        self.estimates: list[LeaderEstimate] = [truth_estimate(self.track)]
+        self.estimate_bank = _stack_estimates(self.estimates)
         self.estimate_index = np.zeros(b, dtype=np.int64)
 
     # ------------------------------------------------------------------ reset
@@ -178,6 +179,6 @@ class FleetSimulator:
 
 def _stack_estimates(estimates: list[LeaderEstimate]) -> dict[str, np.ndarray]:
     names = ("position", "heading", "velocity", "acceleration", "position_error", "nees",
-             "map_size")
+             "map_size", "pose_covariance")
     return {name: np.stack([getattr(e, name) for e in estimates]).astype(float)
             for name in names}

@@ -18,11 +18,11 @@ landmark into its place (O(D)).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
-import scipy.linalg
 
 from fleet_env.slam._validation import check_array, check_covariance, check_finite
 from fleet_env.slam.association import AssociationConfig, ObsStatus, mahalanobis2, nearest_neighbour
@@ -35,11 +35,20 @@ from fleet_env.slam.models import (
     observe,
     wrap_angle,
 )
-from fleet_env.slam.prediction import predict_block
+from fleet_env.slam.prediction import OdometryIncrement, apply_increment, predict_steps
 
 __all__ = ["EKFSLAM", "UpdateInfo"]
 
 Association = Literal["known", "nearest"]
+
+_PAIR = np.arange(2)  # offsets of a landmark's (x, y) in the state
+
+
+@functools.lru_cache(maxsize=64)
+def _landmark_blocks(k: int) -> np.ndarray:
+    """Flat indices of the k landmark 2 × 2 blocks ``H_m`` in the stacked (2k, 3 + 2k) ``H``."""
+    a, i, j = np.meshgrid(np.arange(k), _PAIR, _PAIR, indexing="ij")
+    return ((2 * a + i) * (3 + 2 * k) + 3 + 2 * a + j).ravel()
 
 
 @dataclass(frozen=True)
@@ -128,7 +137,8 @@ class EKFSLAM:
     gates : AssociationConfig
         χ² gates and the tentative-landmark rule (used with ``"nearest"``).
     model_noise : array_like, shape (3, 3), optional
-        Additive process noise ``Q_f`` per second (step k adds ``Q_f T_k``).
+        Additive process noise ``Q_f`` per second in the vehicle frame (forward [m], left [m],
+        heading [rad]); step k adds ``R₃(φ) Q_f R₃(φ)ᵀ T_k``.
     invalid : {"drop", "raise"}
         What :meth:`update` does with a row that is NaN/inf or has range <= 0: drop and count it
         (status INVALID), or raise ``ValueError``.
@@ -194,6 +204,7 @@ class EKFSLAM:
         self._next_id = 0
         self._pending = np.zeros(2)  # displacement Δp whose transform I + W(Δp) e_φᵀ P_vm still owes
         self.last_update: UpdateInfo | None = None
+        self._R_cache: dict[int, np.ndarray] = {}
 
     # ------------------------------------------------------------------ public state
     @property
@@ -285,13 +296,32 @@ class EKFSLAM:
         self.motion.check_input(u)
         if u.shape[0] == 0:
             return np.zeros((0, 3)), np.zeros((0, 3, 3))
-        poses, covs, displacement = predict_block(
-            self.motion, self._x[:3], self._P[:3, :3], u, dt, self.Q, self.Q_f
-        )
-        self._x[:3] = poses[-1]
-        self._P[:3, :3] = covs[-1]
-        self._pending += displacement
+        poses, covs, displacement = predict_steps(self.motion, self._x[:3], self._P[:3, :3], u, dt, self.Q, self.Q_f)
+        self._commit_prediction(poses[-1], covs[-1], displacement)
         return poses, covs
+
+    def predict_increment(self, increment: OdometryIncrement) -> tuple[np.ndarray, np.ndarray]:
+        """Apply pre-integrated odometry (:func:`fleet_env.slam.prediction.preintegrate` with this
+        filter's ``motion``, ``Q`` and ``model_noise``), O(1); same result as :meth:`predict_many`.
+
+        Parameters
+        ----------
+        increment : OdometryIncrement
+            One block: ``poses`` (n, 3), ``covs`` (n, 3, 3), n >= 1.
+
+        Returns
+        -------
+        poses, covs : ndarray, shapes (n, 3) and (n, 3, 3)
+            Pose and covariance after each step.
+        """
+        poses, covs, displacement = apply_increment(self._x[:3], self._P[:3, :3], increment)
+        self._commit_prediction(poses[-1], covs[-1], displacement)
+        return poses, covs
+
+    def _commit_prediction(self, pose: np.ndarray, cov: np.ndarray, displacement: np.ndarray) -> None:
+        self._x[:3] = pose
+        self._P[:3, :3] = cov
+        self._pending += displacement
 
     def _flush(self) -> None:
         """Apply the pending cross-covariance transform ``P_vm ← (I + W(Δp) e_φᵀ) P_vm``, SPEC §5.1."""
@@ -329,30 +359,25 @@ class EKFSLAM:
             raise ValueError(f"z must have shape (k, 2), got {z.shape}")
         k = z.shape[0]
         ids_arr = self._check_ids(ids, k)
-        status = np.full(k, ObsStatus.INVALID, dtype=np.int8)
-        landmark_id = np.full(k, -1, dtype=np.int64)
-        valid = np.all(np.isfinite(z), axis=1) & (z[:, 0] > 0.0)
-        if self.invalid == "raise" and not np.all(valid):
-            raise ValueError(f"z has {k - int(valid.sum())} rows that are not finite or have range <= 0")
-        z[valid, 1] = wrap_angle(z[valid, 1])
-        in_view = valid.copy()
-        in_view[valid] = self.sensor.contains(z[valid])
-        status[valid & ~in_view] = ObsStatus.OUT_OF_VIEW
-        use = np.flatnonzero(in_view)
+        status, use = self._screen(z)
         self._flush()
-
+        n_old = self.n_landmarks
         if self.association == "known":
             assert ids_arr is not None  # guaranteed by _check_ids
-            slots = np.array([self._slot.get(int(i), -1) for i in ids_arr[use]], dtype=np.int64)
+            slots = np.array([self._slot.get(i, -1) for i in ids_arr[use].tolist()], dtype=np.int64)
             status[use] = np.where(slots >= 0, ObsStatus.ASSOCIATED, ObsStatus.NEW)
+            seen = slots[slots >= 0]
+            z_hat, H5 = self._predicted_observations(seen)
         else:
-            slots, status[use] = nearest_neighbour(self._gating_distances(z[use]), self.gates)
-
+            z_hat, H5 = self._predicted_observations(np.arange(n_old))
+            slots, status[use] = nearest_neighbour(self._gating_distances(z[use], z_hat, H5, n_old), self.gates)
+            seen = slots[slots >= 0]
+            z_hat, H5 = z_hat[seen], H5[seen]
         assoc = use[slots >= 0]
-        nis, joint = self._correct(z[assoc], slots[slots >= 0])
-        landmark_id[assoc] = self._lm.ids[slots[slots >= 0]]
-        self._lm.hits[slots[slots >= 0]] += 1
-        n_before = self.n_landmarks
+        nis, joint = self._correct(z[assoc], seen, z_hat, H5)
+        landmark_id = np.full(k, -1, dtype=np.int64)
+        landmark_id[assoc] = self._lm.ids[seen]
+        self._lm.hits[seen] += 1
 
         new = use[status[use] == ObsStatus.NEW]
         if self.association == "known":
@@ -365,10 +390,27 @@ class EKFSLAM:
 
         n_pruned = 0
         if self.association == "nearest" and self.gates.prunes:
-            n_pruned = self._manage_tentative(n_before, slots[slots >= 0])
+            n_pruned = self._manage_tentative(n_old, seen)
         info = UpdateInfo(status=status, landmark_id=landmark_id, nis=nis, joint_nis=joint, n_pruned=n_pruned)
         self.last_update = info
         return info
+
+    def _screen(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Mark invalid and out-of-view rows of ``z`` (k, 2), wrapping the bearings in place.
+
+        Returns the status array (k,) (INVALID / OUT_OF_VIEW set, the rest to be decided) and the
+        indices of the usable rows.
+        """
+        valid = np.isfinite(z).all(axis=1) & (z[:, 0] > 0.0)
+        status = np.where(valid, ObsStatus.AMBIGUOUS, ObsStatus.INVALID).astype(np.int8)
+        if not valid.all():
+            if self.invalid == "raise":
+                raise ValueError(f"z has {int((~valid).sum())} rows that are not finite or have range <= 0")
+            z[~valid] = 0.0  # keep the arithmetic below finite; these rows are never used
+        z[:, 1] = wrap_angle(z[:, 1])
+        in_view = valid & self.sensor.contains(z)
+        status[valid & ~in_view] = ObsStatus.OUT_OF_VIEW
+        return status, np.flatnonzero(in_view)
 
     def _check_ids(self, ids: np.ndarray | None, k: int) -> np.ndarray | None:
         if self.association == "nearest":
@@ -386,36 +428,35 @@ class EKFSLAM:
             raise ValueError("ids must be unique within a scan")
         return ids_arr.astype(np.int64)
 
-    def _landmark_columns(self, slots: np.ndarray) -> np.ndarray:
-        """State indices (k, 2) of landmark slots."""
-        return 3 + 2 * slots[:, None] + np.arange(2)
+    def _predicted_observations(self, slots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Predicted ``ẑ`` (k, 2) and ``H_i = [H_v, H_m]`` (k, 2, 5) of landmark slots, SPEC §5.2."""
+        x_v = self._x[:3]
+        m = self._x[3 + 2 * slots[:, None] + _PAIR]
+        H_v, H_m = observation_jacobians(x_v, m)
+        return observe(x_v, m, self.bearing_offset), np.concatenate([H_v, H_m], axis=2)
 
-    def _gating_distances(self, z: np.ndarray) -> np.ndarray:
-        """``D²`` (k, N) of each observation against each landmark with its marginal ``S``, SPEC §5.4 step 1."""
-        N = self.n_landmarks
+    def _gating_distances(self, z: np.ndarray, z_hat: np.ndarray, H5: np.ndarray, N: int) -> np.ndarray:
+        """``D²`` (k, N) of each observation against each landmark with its marginal ``S``, SPEC §5.4 step 1.
+
+        ``S_i = H_i B_i H_iᵀ + R`` with ``B_i`` the 5 × 5 covariance of (vehicle, landmark i).
+        """
         if N == 0 or z.shape[0] == 0:
             return np.full((z.shape[0], N), np.inf)
-        n, P, x_v = self._n, self._P, self._x[:3]
-        m = self._x[3:n].reshape(N, 2)
-        z_hat = observe(x_v, m, self.bearing_offset)
-        H_v, H_m = observation_jacobians(x_v, m)  # (N, 2, 3), (N, 2, 2)
-        P_vm = P[:3, 3:n].reshape(3, N, 2).transpose(1, 0, 2)  # (N, 3, 2)
-        cols = self._landmark_columns(np.arange(N))
-        P_mm = P[cols[:, :, None], cols[:, None, :]]  # (N, 2, 2)
-        cross = H_v @ P_vm @ H_m.transpose(0, 2, 1)
-        S = H_v @ P[:3, :3] @ H_v.transpose(0, 2, 1) + cross + cross.transpose(0, 2, 1)
-        S += H_m @ P_mm @ H_m.transpose(0, 2, 1) + self.R
+        idx = np.concatenate([np.broadcast_to(np.arange(3), (N, 3)), 3 + 2 * np.arange(N)[:, None] + _PAIR], axis=1)
+        B = self._P[idx[:, :, None], idx[:, None, :]]  # (N, 5, 5)
+        S = H5 @ B @ H5.transpose(0, 2, 1) + self.R
         nu = z[:, None, :] - z_hat[None, :, :]
         nu[..., 1] = wrap_angle(nu[..., 1])
         return mahalanobis2(nu, S[None])
 
-    def _correct(self, z: np.ndarray, slots: np.ndarray) -> tuple[np.ndarray, float]:
+    def _correct(self, z: np.ndarray, slots: np.ndarray, z_hat: np.ndarray, H5: np.ndarray) -> tuple[np.ndarray, float]:
         """Stacked EKF update with the Joseph form, SPEC §5.5 / thesis (3.28)–(3.32) corrected.
 
         ``H`` (2k × D) has non-zeros only in the vehicle columns and the k landmark column pairs.
-        With ``U = P Hᵀ``, ``S = H P Hᵀ + R``, ``K = U S⁻¹`` (Cholesky solve), the Joseph form
+        With ``U = P Hᵀ``, ``S = H P Hᵀ + R``, ``K = U S⁻¹`` (``np.linalg.solve``), the Joseph form
         ``(I − KH) P (I − KH)ᵀ + K R Kᵀ`` equals ``P − K Uᵀ − U Kᵀ + K S Kᵀ = P − (K Vᵀ + V Kᵀ)``
         with ``V = U − ½ K S``: one rank-2k update, exactly symmetric, O(D² k).
+        ``z_hat`` (k, 2) and ``H5`` (k, 2, 5) are the predicted observations of ``slots``.
         Returns the per-observation NIS (k,) and the stacked NIS.
         """
         k = z.shape[0]
@@ -423,37 +464,36 @@ class EKFSLAM:
             return np.zeros(0), 0.0
         n = self._n
         P, x = self._P[:n, :n], self._x[:n]
-        x_v = x[:3]
-        lm_cols = self._landmark_columns(slots)
-        m = x[lm_cols]
-        z_hat = observe(x_v, m, self.bearing_offset)
-        H_v, H_m = observation_jacobians(x_v, m)
-        cols = np.concatenate([np.arange(3), lm_cols.ravel()])
-        a = np.arange(k)
-        H = np.zeros((k, 2, 3 + 2 * k))  # H restricted to its non-zero columns `cols`
-        H[:, :, :3] = H_v
-        H[a[:, None, None], np.arange(2)[:, None], 3 + 2 * a[:, None, None] + np.arange(2)] = H_m
-        H = H.reshape(2 * k, 3 + 2 * k)
+        cols = np.concatenate([np.arange(3), (3 + 2 * slots[:, None] + _PAIR).ravel()])
+        H = np.zeros((2 * k, 3 + 2 * k))  # H restricted to its non-zero columns `cols`
+        H[:, :3] = H5[:, :, :3].reshape(2 * k, 3)
+        H.reshape(-1)[_landmark_blocks(k)] = H5[:, :, 3:].ravel()
         U = P[:, cols] @ H.T  # P Hᵀ, (D, 2k)
-        S = H @ U[cols] + np.kron(np.eye(k), self.R)
+        S = H @ U[cols] + self._stacked_R(k)
         S = 0.5 * (S + S.T)
         nu = z - z_hat
         # SPEC §5.2: wrap the bearing innovation.
         nu[:, 1] = wrap_angle(nu[:, 1])
         nu = nu.ravel()
-        chol = scipy.linalg.cho_factor(S, lower=True, check_finite=False)
-        K = scipy.linalg.cho_solve(chol, U.T, check_finite=False).T  # (D, 2k)
-        x += K @ nu
+        sol = np.linalg.solve(S, np.concatenate([U.T, nu[:, None]], axis=1))  # S⁻¹ [Uᵀ, ν]
+        K = sol[:, :n].T
+        x += U @ sol[:, n]  # K ν
         # SPEC §5.2: wrap the heading after every update.
         x[2] = wrap_angle(x[2])
         V = U - 0.5 * (K @ S)
         T = K @ V.T
         T += T.T
         P -= T
-        S_blocks = S.reshape(k, 2, k, 2)[a, :, a, :]
-        nis = mahalanobis2(nu.reshape(k, 2), S_blocks)
-        joint = float(nu @ scipy.linalg.cho_solve(chol, nu, check_finite=False))
-        return nis, joint
+        a = np.arange(k)
+        nis = mahalanobis2(nu.reshape(k, 2), S.reshape(k, 2, k, 2)[a, :, a, :])
+        return nis, float(nu @ sol[:, n])
+
+    def _stacked_R(self, k: int) -> np.ndarray:
+        """Block-diagonal ``diag(R, …, R)`` (2k, 2k), cached per k."""
+        R_blk = self._R_cache.get(k)
+        if R_blk is None:
+            R_blk = self._R_cache[k] = np.kron(np.eye(k), self.R)
+        return R_blk
 
     # ------------------------------------------------------------------ map management
     def _reserve(self, n_new: int) -> None:
@@ -505,7 +545,7 @@ class EKFSLAM:
         tentative = old[lm.hits[:n_old] < gates.min_hits]
         if tentative.size == 0:
             return 0
-        m = self._x[self._landmark_columns(tentative)]
+        m = self._x[3 + 2 * tentative[:, None] + _PAIR]
         visible = self.sensor.contains(observe(self._x[:3], m, self.bearing_offset))
         visible |= np.isin(tentative, seen)
         lm.visits[tentative[visible]] += 1

@@ -18,6 +18,7 @@ from fleet_env.slam.consistency import nees
 from fleet_env.slam.ekf import EKFSLAM, Association
 from fleet_env.slam.laser import LaserConfig, simulate_scans
 from fleet_env.slam.models import CarLikeModel, MotionModel
+from fleet_env.slam.prediction import preintegrate
 
 __all__ = ["SMALL_CAR", "OdometryNoise", "SlamRun", "run_simulated_slam", "simulate_trajectory"]
 
@@ -185,15 +186,14 @@ def run_simulated_slam(
     truth_of: dict[int, int] = {}
     nis_parts: list[np.ndarray] = []
     n_wrong = 0
-    start = 0
-    for k, scan in zip(scan_steps.tolist() + [T], scans + [None]):
-        if k > start:
-            poses[start + 1 : k + 1], covs[start + 1 : k + 1] = slam.predict_many(u_meas[start:k], dt)
-            n_lm[start + 1 : k + 1] = slam.n_landmarks
-        start = k
-        if scan is None:
-            break
-        z, ids = scan
+    S = scan_steps.size
+    motion.check_input(u_meas)
+    blocks = preintegrate(
+        motion, u_meas[: S * scan_every].reshape(S, scan_every, 2), np.full((S, scan_every), float(dt)), noise.Q
+    )
+    for s, (k, (z, ids)) in enumerate(zip(scan_steps.tolist(), scans)):
+        poses[k - scan_every + 1 : k + 1], covs[k - scan_every + 1 : k + 1] = slam.predict_increment(blocks[s])
+        n_lm[k - scan_every + 1 : k + 1] = slam.n_landmarks
         if association == "known":
             real = ids >= 0
             info = slam.update(z[real], ids[real])
@@ -206,6 +206,10 @@ def run_simulated_slam(
         n_wrong += sum(truth_of[lid] != tid for lid, tid in zip(info.landmark_id[used].tolist(), ids[used].tolist()))
         nis_parts.append(info.nis)
         poses[k], covs[k], n_lm[k] = slam.pose, slam.pose_cov, slam.n_landmarks
+    start = S * scan_every
+    if start < T:
+        poses[start + 1 :], covs[start + 1 :] = slam.predict_many(u_meas[start:], dt)
+        n_lm[start + 1 :] = slam.n_landmarks
     landmark_ids = slam.landmark_ids
     return SlamRun(
         poses=poses,
