@@ -1,0 +1,31 @@
+# Two entry points: `make demo` (the thesis scenario with the reference controllers) and
+# `make test` (the whole test suite). Both create .venv on first use.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+# torch: the CPU build. On this machine `pip install torch==2.13.0` takes the CPU wheel from
+# disk; elsewhere set TORCH_INDEX="--index-url https://download.pytorch.org/whl/cpu".
+TORCH_VERSION ?= 2.13.0
+TORCH_INDEX ?=
+EXTRAS ?= viz,render,rl,test
+DEMO_OUT ?= out/demo
+
+.PHONY: setup demo test clean
+
+$(VENV)/.installed: pyproject.toml Makefile
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet "torch==$(TORCH_VERSION)" $(TORCH_INDEX)
+	$(BIN)/python -m pip install --quiet -e ".[$(EXTRAS)]"
+	touch $@
+
+setup: $(VENV)/.installed
+
+demo: setup
+	$(BIN)/python benchmarks/reproduce_thesis.py --quick --out $(DEMO_OUT)
+
+test: setup
+	$(BIN)/python -m pytest -q
+
+clean:
+	rm -rf $(VENV) out
