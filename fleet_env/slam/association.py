@@ -125,7 +125,7 @@ def nearest_neighbour(D2: np.ndarray, config: AssociationConfig) -> tuple[np.nda
     k = D2.shape[0]
     assignment = greedy_assign(D2, config.accept_gate)
     d2_min = D2.min(axis=1) if D2.shape[1] else np.full(k, np.inf)
-    status = np.full(k, ObsStatus.AMBIGUOUS, dtype=np.int8)
-    status[d2_min > config.new_gate] = ObsStatus.NEW
-    status[assignment >= 0] = ObsStatus.ASSOCIATED
+    status = np.full(k, int(ObsStatus.AMBIGUOUS), dtype=np.int8)
+    status[d2_min > config.new_gate] = int(ObsStatus.NEW)
+    status[assignment >= 0] = int(ObsStatus.ASSOCIATED)
     return assignment, status

@@ -31,8 +31,8 @@ from fleet_env.slam.models import (
     SensorLimits,
     inverse_observation_jacobians,
     inverse_observe,
-    observation_jacobians,
     observe,
+    observe_with_jacobian,
     wrap_angle,
 )
 from fleet_env.slam.prediction import OdometryIncrement, apply_increment, predict_steps
@@ -41,6 +41,8 @@ __all__ = ["EKFSLAM", "UpdateInfo"]
 
 Association = Literal["known", "nearest"]
 
+# plain ints of ObsStatus for the hot path (enum attribute access costs microseconds)
+_ASSOCIATED, _NEW, _AMBIGUOUS, _INVALID, _OUT_OF_VIEW = (int(s) for s in ObsStatus)
 _PAIR = np.arange(2)  # offsets of a landmark's (x, y) in the state
 
 
@@ -82,11 +84,11 @@ class UpdateInfo:
 
     @property
     def n_associated(self) -> int:
-        return self.count(ObsStatus.ASSOCIATED)
+        return self.count(_ASSOCIATED)
 
     @property
     def n_new(self) -> int:
-        return self.count(ObsStatus.NEW)
+        return self.count(_NEW)
 
     @property
     def n_rejected(self) -> int:
@@ -365,7 +367,7 @@ class EKFSLAM:
         if self.association == "known":
             assert ids_arr is not None  # guaranteed by _check_ids
             slots = np.array([self._slot.get(i, -1) for i in ids_arr[use].tolist()], dtype=np.int64)
-            status[use] = np.where(slots >= 0, ObsStatus.ASSOCIATED, ObsStatus.NEW)
+            status[use] = np.where(slots >= 0, _ASSOCIATED, _NEW)
             seen = slots[slots >= 0]
             z_hat, H5 = self._predicted_observations(seen)
         else:
@@ -379,7 +381,7 @@ class EKFSLAM:
         landmark_id[assoc] = self._lm.ids[seen]
         self._lm.hits[seen] += 1
 
-        new = use[status[use] == ObsStatus.NEW]
+        new = use[status[use] == _NEW]
         if self.association == "known":
             new_ids = ids_arr[new]
         else:
@@ -402,14 +404,14 @@ class EKFSLAM:
         indices of the usable rows.
         """
         valid = np.isfinite(z).all(axis=1) & (z[:, 0] > 0.0)
-        status = np.where(valid, ObsStatus.AMBIGUOUS, ObsStatus.INVALID).astype(np.int8)
+        status = np.where(valid, _AMBIGUOUS, _INVALID).astype(np.int8)
         if not valid.all():
             if self.invalid == "raise":
                 raise ValueError(f"z has {int((~valid).sum())} rows that are not finite or have range <= 0")
             z[~valid] = 0.0  # keep the arithmetic below finite; these rows are never used
         z[:, 1] = wrap_angle(z[:, 1])
         in_view = valid & self.sensor.contains(z)
-        status[valid & ~in_view] = ObsStatus.OUT_OF_VIEW
+        status[valid & ~in_view] = _OUT_OF_VIEW
         return status, np.flatnonzero(in_view)
 
     def _check_ids(self, ids: np.ndarray | None, k: int) -> np.ndarray | None:
@@ -424,16 +426,13 @@ class EKFSLAM:
             ids_arr = ids_arr.reshape(0).astype(np.int64)
         if ids_arr.shape != (k,) or not np.issubdtype(ids_arr.dtype, np.integer):
             raise ValueError(f"ids must be an integer array of shape ({k},), got {ids_arr.dtype} {ids_arr.shape}")
-        if np.unique(ids_arr).size != k:
+        if len(set(ids_arr.tolist())) != k:
             raise ValueError("ids must be unique within a scan")
         return ids_arr.astype(np.int64)
 
     def _predicted_observations(self, slots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Predicted ``ẑ`` (k, 2) and ``H_i = [H_v, H_m]`` (k, 2, 5) of landmark slots, SPEC §5.2."""
-        x_v = self._x[:3]
-        m = self._x[3 + 2 * slots[:, None] + _PAIR]
-        H_v, H_m = observation_jacobians(x_v, m)
-        return observe(x_v, m, self.bearing_offset), np.concatenate([H_v, H_m], axis=2)
+        return observe_with_jacobian(self._x[:3], self._x[3 + 2 * slots[:, None] + _PAIR], self.bearing_offset)
 
     def _gating_distances(self, z: np.ndarray, z_hat: np.ndarray, H5: np.ndarray, N: int) -> np.ndarray:
         """``D²`` (k, N) of each observation against each landmark with its marginal ``S``, SPEC §5.4 step 1.
@@ -442,7 +441,9 @@ class EKFSLAM:
         """
         if N == 0 or z.shape[0] == 0:
             return np.full((z.shape[0], N), np.inf)
-        idx = np.concatenate([np.broadcast_to(np.arange(3), (N, 3)), 3 + 2 * np.arange(N)[:, None] + _PAIR], axis=1)
+        idx = np.empty((N, 5), dtype=np.int64)
+        idx[:, :3] = np.arange(3)
+        idx[:, 3:] = 3 + 2 * np.arange(N)[:, None] + _PAIR
         B = self._P[idx[:, :, None], idx[:, None, :]]  # (N, 5, 5)
         S = H5 @ B @ H5.transpose(0, 2, 1) + self.R
         nu = z[:, None, :] - z_hat[None, :, :]

@@ -34,13 +34,18 @@ __all__ = [
     "inverse_observe",
     "observation_jacobians",
     "observe",
+    "observe_with_jacobian",
     "wrap_angle",
 ]
 
 
+_TWO_PI = 2.0 * math.pi
+
+
 def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
     """Wrap angles to (−π, π] [rad] (the one wrapping function of the SLAM code)."""
-    return np.pi - np.mod(np.pi - np.asarray(angle, dtype=np.float64), 2.0 * np.pi)
+    angle = np.asarray(angle, dtype=np.float64)
+    return angle - _TWO_PI * np.ceil((angle - math.pi) / _TWO_PI)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -281,18 +286,29 @@ def observation_jacobians(x_v: np.ndarray, m: np.ndarray) -> tuple[np.ndarray, n
 
     ``H_v = [[−Δx/ρ, −Δy/ρ, 0], [Δy/q, −Δx/q, −1]]`` and ``H_m = −H_v[:, :2]``, with ``q = ρ²``.
     """
-    d = np.asarray(m, dtype=np.float64) - np.asarray(x_v, dtype=np.float64)[..., :2]
-    q = d[..., 0] ** 2 + d[..., 1] ** 2
+    _, H = observe_with_jacobian(x_v, m)
+    return H[..., :3], H[..., 3:]
+
+
+def observe_with_jacobian(
+    x_v: np.ndarray, m: np.ndarray, bearing_offset: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`observe` and the stacked Jacobian ``H = [H_v, H_m]`` (..., 2, 5) in one pass, SPEC §5.2."""
+    x_v = np.asarray(x_v, dtype=np.float64)
+    d = np.asarray(m, dtype=np.float64) - x_v[..., :2]
+    dx, dy = d[..., 0], d[..., 1]
+    q = dx * dx + dy * dy
     rho = np.sqrt(q)
-    H_m = np.empty(d.shape[:-1] + (2, 2))
-    H_m[..., 0, 0] = d[..., 0] / rho
-    H_m[..., 0, 1] = d[..., 1] / rho
-    H_m[..., 1, 0] = -d[..., 1] / q
-    H_m[..., 1, 1] = d[..., 0] / q
-    H_v = np.zeros(d.shape[:-1] + (2, 3))
-    H_v[..., :, :2] = -H_m
-    H_v[..., 1, 2] = -1.0
-    return H_v, H_m
+    H = np.zeros(d.shape[:-1] + (2, 5))
+    H[..., 0, 3] = dx / rho
+    H[..., 0, 4] = dy / rho
+    H[..., 1, 3] = -dy / q
+    H[..., 1, 4] = dx / q
+    H[..., :, :2] = -H[..., :, 3:]
+    H[..., 1, 2] = -1.0
+    # SPEC erratum 18: atan2 of Δ = m − x (thesis prints the ratio (y_L − y_i)/(x_L − x_i)).
+    beta = wrap_angle(np.arctan2(dy, dx) - x_v[..., 2] + bearing_offset)
+    return np.stack([rho, beta], axis=-1), H
 
 
 def inverse_observe(x_v: np.ndarray, z: np.ndarray, bearing_offset: float = 0.0) -> np.ndarray:

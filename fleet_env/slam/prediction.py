@@ -168,6 +168,7 @@ def apply_increment(
     d = inc.poses[:, :2] @ R3[:2, :2].T  # p_j − p_0 in the world frame, (n, 2)
     w = np.column_stack([-d[:, 1], d[:, 0], np.zeros(d.shape[0])])
     covs = _sandwich_e3(P_vv, w) + R3 @ inc.covs @ R3.T
+    covs = 0.5 * (covs + covs.swapaxes(1, 2))
     poses = np.column_stack([x_v[:2] + d, wrap_angle(x_v[2] + inc.poses[:, 2])])
     return poses, covs, d[-1]
 
