@@ -10,10 +10,11 @@ from gymnasium import spaces
 
 from fleet_env.config import FleetConfig, make_config
 from fleet_env.envs.episode import SingleEpisode
+from fleet_env.envs.rendering import RenderingMixin
 from fleet_env.envs.validation import torques_from_flat
 
 
-class CentralizedFleetEnv(gym.Env):
+class CentralizedFleetEnv(RenderingMixin, gym.Env):
     """One controller for the whole fleet: the same task as :class:`FleetParallelEnv`.
 
     * Observation: the followers' observations concatenated, ``(n * (12 + 3k),)`` float32.
@@ -23,18 +24,16 @@ class CentralizedFleetEnv(gym.Env):
     * ``terminated``/``truncated``: as the parallel env's (all followers end together).
     * ``info``: every per-agent info key as an ``(n,)`` float64 array.
 
-    Keyword arguments are the fields of :class:`fleet_env.config.FleetConfig`.
+    Keyword arguments are the fields of :class:`fleet_env.config.FleetConfig`; ``render_mode``
+    and ``render_config`` are those of :class:`FleetParallelEnv`.
     """
 
-    metadata = {"render_modes": [], "render_fps": 20}
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
 
     def __init__(self, config: FleetConfig | None = None, render_mode: str | None = None,
-                 **kwargs: Any) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or "
-                             f"None, got {render_mode!r}")
+                 render_config: Any = None, **kwargs: Any) -> None:
         self.config = make_config(config, **kwargs)
-        self.render_mode = render_mode
+        self._init_rendering(render_mode, render_config, self.config.control_dt)
         self._episode = SingleEpisode(self.config)
         n = self.config.n_followers
         low, high = self._episode.sim.layout.bounds()
@@ -51,6 +50,7 @@ class CentralizedFleetEnv(gym.Env):
               ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         super().reset(seed=seed)
         result = self._episode.reset(seed, options)
+        self._render_human()
         return result.observations[0].reshape(-1), self._episode.info_columns(result)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, np.ndarray]]:
@@ -60,5 +60,6 @@ class CentralizedFleetEnv(gym.Env):
         torques = torques_from_flat(action, self._episode.agents)
         result, n_clipped = self._episode.step(torques)
         info = self._episode.info_columns(result, n_clipped)
+        self._render_human()
         return (result.observations[0].reshape(-1), float(result.rewards.total[0].sum()),
                 bool(result.terminated[0]), bool(result.truncated[0]), info)

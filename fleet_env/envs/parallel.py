@@ -11,10 +11,11 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 from fleet_env.config import FleetConfig, make_config
 from fleet_env.envs.episode import SingleEpisode
+from fleet_env.envs.rendering import RenderingMixin
 from fleet_env.envs.validation import torques_from_dict
 
 
-class FleetParallelEnv(ParallelEnv):
+class FleetParallelEnv(RenderingMixin, ParallelEnv):
     """Leader-follower formation keeping, thesis scenarios, as a PettingZoo ParallelEnv.
 
     ## Description
@@ -64,22 +65,22 @@ class FleetParallelEnv(ParallelEnv):
 
     ## Arguments
     Every field of :class:`fleet_env.config.FleetConfig` as a keyword argument, or
-    ``config=FleetConfig(...)``; ``render_mode`` (none yet).
+    ``config=FleetConfig(...)``; ``render_mode`` (``"human"``: a pygame window, headless
+    with ``SDL_VIDEODRIVER=dummy``; ``"rgb_array"``: frames (H, W, 3) uint8, no display needed)
+    at ``metadata["render_fps"] = 1 / control_dt``; ``render_config``: a
+    :class:`fleet_env.render.RenderConfig` (size, view, layers, colours, controller name).
 
     ## Version history
     * v0: initial release.
     """
 
-    metadata = {"name": "fleet_leader_follower_v0", "render_modes": [], "render_fps": 20,
-                "is_parallelizable": True}
+    metadata = {"name": "fleet_leader_follower_v0", "render_modes": ["human", "rgb_array"],
+                "render_fps": 20, "is_parallelizable": True}
 
     def __init__(self, config: FleetConfig | None = None, render_mode: str | None = None,
-                 **kwargs: Any) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or "
-                             f"None, got {render_mode!r}")
+                 render_config: Any = None, **kwargs: Any) -> None:
         self.config = make_config(config, **kwargs)
-        self.render_mode = render_mode
+        self._init_rendering(render_mode, render_config, self.config.control_dt)
         self._episode = SingleEpisode(self.config)
         self.possible_agents = list(self.config.agents)
         self.agents: list[str] = []
@@ -114,6 +115,7 @@ class FleetParallelEnv(ParallelEnv):
         self.agents = list(self.possible_agents)
         obs = result.observations[0]
         infos = self._episode.infos(result)
+        self._render_human()
         return ({a: obs[i] for i, a in enumerate(self.agents)},
                 {a: infos[i] for i, a in enumerate(self.agents)})
 
@@ -130,6 +132,7 @@ class FleetParallelEnv(ParallelEnv):
         agents = self.agents
         if terminated or truncated:
             self.agents = []
+        self._render_human()
         return ({a: obs[i] for i, a in enumerate(agents)},
                 {a: rewards[i] for i, a in enumerate(agents)},
                 {a: terminated for a in agents},
@@ -141,12 +144,6 @@ class FleetParallelEnv(ParallelEnv):
         leader's true-minus-estimated position, cos/sin of its estimated heading, its estimated
         velocity and acceleration, r, L, the episode duration [s] and the elapsed fraction."""
         return self._episode.sim.global_state()[0].astype(np.float32)
-
-    def render(self) -> None:
-        return None
-
-    def close(self) -> None:
-        return None
 
 
 def parallel_env(**kwargs: Any) -> FleetParallelEnv:
