@@ -1,0 +1,134 @@
+"""Videos of episodes: MP4 (ffmpeg, via imageio-ffmpeg) or GIF (pillow), through imageio.
+
+Two routes, both built on the envs' ``"rgb_array"`` frames:
+
+* :func:`record_video`: any fleet env (ParallelEnv or Gymnasium view) with
+  ``render_mode="rgb_array"``; frames are streamed to the file (optionally every k-th step).
+* :func:`record_gym_video`: ``gymnasium.wrappers.RecordVideo`` around a registered id
+  (moviepy; every step is a frame, held in memory until the episode ends).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fleet_env.recording import EpisodeRecord, record_episode
+
+VIDEO_SUFFIXES = (".mp4", ".gif")
+
+
+def _video_path(path: str | Path) -> Path:
+    path = Path(path)
+    if path.suffix.lower() not in VIDEO_SUFFIXES:
+        raise ValueError(f"video path must end in one of {VIDEO_SUFFIXES}, got {str(path)!r}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def _check_fps(fps: Any) -> float:
+    if not (isinstance(fps, (int, float)) and not isinstance(fps, bool)
+            and np.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps must be a finite number > 0, got {fps!r}")
+    return float(fps)
+
+
+class VideoWriter:
+    """Streams ``(H, W, 3)`` uint8 frames into an MP4 or GIF (chosen by the suffix).
+
+    Use as a context manager; ``frames`` counts what was written.
+    """
+
+    def __init__(self, path: str | Path, fps: float) -> None:
+        import imageio.v2 as imageio   # lazy: only when writing video
+
+        self.path = _video_path(path)
+        self.fps = _check_fps(fps)
+        self.frames = 0
+        if self.path.suffix.lower() == ".gif":
+            self._writer = imageio.get_writer(self.path, mode="I", duration=1000.0 / self.fps,
+                                              loop=0)
+        else:
+            # macro_block_size=2: only odd frame sizes are padded (yuv420p needs even sizes).
+            self._writer = imageio.get_writer(self.path, fps=self.fps, macro_block_size=2)
+
+    def append(self, frame: np.ndarray) -> None:
+        frame = np.asarray(frame)
+        if frame.ndim != 3 or frame.shape[-1] != 3 or frame.dtype != np.uint8:
+            raise ValueError(f"frames must be (H, W, 3) uint8, got {frame.shape} {frame.dtype}")
+        self._writer.append_data(frame)
+        self.frames += 1
+
+    def close(self) -> None:
+        self._writer.close()
+
+    def __enter__(self) -> "VideoWriter":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+
+def write_video(frames: Iterable[np.ndarray], path: str | Path, fps: float) -> Path:
+    """Write frames to ``path`` (``.mp4`` or ``.gif``) at ``fps``; returns the path."""
+    with VideoWriter(path, fps) as writer:
+        for frame in frames:
+            writer.append(frame)
+    if writer.frames == 0:
+        raise ValueError("no frames to write")
+    return writer.path
+
+
+def record_video(env: Any, policy: Callable[[Any], Any], path: str | Path,
+                 seed: int | None = None, *, fps: float | None = None, frame_every: int = 1,
+                 max_steps: int | None = None, options: Mapping[str, Any] | None = None,
+                 label: str = "") -> tuple[Path, EpisodeRecord]:
+    """Run one episode, write every ``frame_every``-th frame to ``path`` and return the path
+    and the :class:`~fleet_env.recording.EpisodeRecord` of the same run.
+
+    ``env`` must have ``render_mode="rgb_array"``. ``fps`` defaults to real time,
+    ``metadata["render_fps"] / frame_every``; a larger value plays the episode faster.
+    """
+    if getattr(env, "render_mode", None) != "rgb_array":
+        raise ValueError(f"record_video needs an env made with render_mode='rgb_array', got "
+                         f"{getattr(env, 'render_mode', None)!r}")
+    if not isinstance(frame_every, int) or isinstance(frame_every, bool) or frame_every < 1:
+        raise ValueError(f"frame_every must be an int >= 1, got {frame_every!r}")
+    fps = env.metadata["render_fps"] / frame_every if fps is None else fps
+    calls = [0]
+    with VideoWriter(path, fps) as writer:
+        def grab() -> None:
+            if calls[0] % frame_every == 0:
+                writer.append(env.render())
+            calls[0] += 1
+
+        record = record_episode(env, policy, seed, options=options, max_steps=max_steps,
+                                label=label, on_step=grab)
+    return writer.path, record
+
+
+def record_gym_video(env_id: str, policy: Callable[[Any], Any], video_folder: str | Path,
+                     seed: int | None = None, *, name_prefix: str = "fleet",
+                     render_config: Any = None, max_steps: int | None = None,
+                     **env_kwargs: Any) -> tuple[Path, EpisodeRecord]:
+    """One episode of a Gymnasium id recorded by ``gymnasium.wrappers.RecordVideo`` (MP4).
+
+    ``env_kwargs`` go to ``gym.make`` (``FleetConfig`` fields, e.g. ``max_cycles``); keep
+    episodes short or frames small, RecordVideo holds every frame in memory.
+    Returns the video path and the episode's record.
+    """
+    import gymnasium as gym
+    from gymnasium.wrappers import RecordVideo
+
+    folder = Path(video_folder)
+    env = RecordVideo(gym.make(env_id, render_mode="rgb_array", render_config=render_config,
+                               **env_kwargs),
+                      str(folder), episode_trigger=lambda episode: True, name_prefix=name_prefix)
+    try:
+        record = record_episode(env, policy, seed, max_steps=max_steps)
+    finally:
+        env.close()            # also writes a recording cut short by max_steps
+    return folder / f"{name_prefix}-episode-0.mp4", record
