@@ -1,0 +1,195 @@
+"""Episode records, the plots made from them, and episode videos (MP4/GIF, RecordVideo)."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import fleet_env
+from fleet_env.recording import EpisodeRecord, EpisodeRecorder, record_episode
+from fleet_env.render import RenderConfig
+
+STEPS = 40
+TORQUES = np.array([[0.6, 0.2], [0.3, 0.5], [9.0, -9.0]])   # the last one gets clipped
+
+
+def _dict_policy(obs):
+    return {a: TORQUES[int(a.split("_")[1])] for a in obs}
+
+
+def _flat_policy(obs):
+    return TORQUES.reshape(-1)
+
+
+@pytest.fixture(scope="module")
+def record() -> EpisodeRecord:
+    env = fleet_env.parallel_env(n_followers=3, scenario="thesis_s2", max_cycles=STEPS)
+    return record_episode(env, _dict_policy, seed=3, label="constant")
+
+
+def test_record_has_arrays_over_time(record):
+    assert record.n_steps == STEPS and record.n_followers == 3
+    assert record.time.shape == (STEPS + 1,)
+    np.testing.assert_allclose(np.diff(record.time), 0.05)
+    assert record.follower_states.shape == (STEPS + 1, 3, 5)
+    assert record.torques.shape == (STEPS, 3, 2) and record.rewards.shape == (STEPS, 3)
+    np.testing.assert_allclose(record.torques[:, 2], np.tile([5.0, -5.0], (STEPS, 1)))
+    assert record.step_infos["clipped_torques"][:, 2].tolist() == [2.0] * STEPS
+    for key in ("radius_error", "shape_error", "potential_energy", "kinetic_energy"):
+        assert record.metrics[key].shape == (STEPS + 1, 3)
+    assert record.truncated and not record.terminated
+    # the states are the simulated ones: follower 0 (equal-ish torques) moved forward
+    assert np.linalg.norm(record.follower_states[-1, 0, :2]
+                          - record.follower_states[0, 0, :2]) > 0.1
+    assert record.window("hold").all() and not record.window("moving").any()
+    assert record.control_cost() == pytest.approx(
+        np.sum(record.torques**2) * record.control_dt)
+
+
+def test_parallel_and_gymnasium_views_record_the_same_episode(record):
+    genv = gym.make("fleet_env/LeaderFollower-v0", n_followers=3, scenario="thesis_s2",
+                    max_cycles=STEPS)
+    other = record_episode(genv, _flat_policy, seed=3)
+    np.testing.assert_allclose(other.follower_states, record.follower_states)
+    np.testing.assert_allclose(other.rewards, record.rewards)
+    for key in record.metrics:
+        np.testing.assert_allclose(other.metrics[key], record.metrics[key])
+
+
+def test_record_round_trips_through_npz(record, tmp_path):
+    loaded = EpisodeRecord.load(record.save(tmp_path / "episode.npz"))
+    assert loaded.label == "constant" and loaded.agents == record.agents
+    assert loaded.scenario == "thesis_s2" and loaded.truncated
+    np.testing.assert_array_equal(loaded.follower_states, record.follower_states)
+    np.testing.assert_array_equal(loaded.step_infos["collisions"], record.step_infos["collisions"])
+
+
+def test_recorder_checks_its_input():
+    env = fleet_env.parallel_env(max_cycles=5)
+    with pytest.raises(TypeError, match="simulator"):
+        EpisodeRecorder(object())
+    recorder = EpisodeRecorder(env)
+    with pytest.raises(RuntimeError, match="start"):
+        recorder.add({}, {})
+    _, infos = env.reset(seed=0)
+    with pytest.raises(ValueError, match="metric"):
+        recorder.start({"follower_0": {}, "follower_1": {}, "follower_2": {}})
+    with pytest.raises(TypeError, match="callable"):
+        record_episode(env, "zero")
+    short = record_episode(env, lambda o: {a: np.zeros(2) for a in o}, seed=0, max_steps=2)
+    assert short.n_steps == 2 and not short.truncated
+
+
+# ---------------------------------------------------------------------- plots
+def _labels(ax):
+    return [line.get_label() for line in ax.get_lines() if not line.get_label().startswith("_")]
+
+
+def test_trajectory_plot(record, tmp_path):
+    from fleet_env.render import plots
+    fig = plots.plot_trajectories(record)
+    (ax,) = fig.axes
+    assert _labels(ax) == ["leader (true)", "leader (estimate)", *record.agents]
+    follower_line = next(line for line in ax.get_lines() if line.get_label() == "follower_0")
+    np.testing.assert_allclose(follower_line.get_xydata(), record.follower_states[:, 0, :2])
+    assert len(ax.patches) == 1            # the final desired polygon
+    path = plots.save_figure(fig, tmp_path / "figs" / "trajectories.png")
+    assert path.stat().st_size > 1000 and path.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_formation_error_plot(record):
+    from fleet_env.render import plots
+    fig = plots.plot_formation_errors(record)
+    assert len(fig.axes) == 3
+    for ax, (key, _) in zip(fig.axes, plots.ERROR_KEYS):
+        assert _labels(ax) == [*record.agents, "RMS"]
+        rms = ax.get_lines()[3].get_ydata()
+        np.testing.assert_allclose(rms, record.fleet_rms(key))
+
+
+def test_effort_lyapunov_and_slam_plots(record):
+    from fleet_env.render import plots
+    effort = plots.plot_control_effort(record)
+    assert len(effort.axes) == 2
+    np.testing.assert_allclose(effort.axes[0].get_lines()[2].get_ydata(), 5.0)  # clipped
+    cost = effort.axes[1].get_lines()[0].get_ydata()
+    assert cost[-1] == pytest.approx(record.control_cost())
+    lyapunov = plots.plot_lyapunov(record)
+    v = lyapunov.axes[0].get_lines()[0].get_ydata()
+    np.testing.assert_allclose(v, record.lyapunov())
+    np.testing.assert_allclose(v, (record.metrics["potential_energy"]
+                                   + record.metrics["kinetic_energy"]).sum(axis=1))
+    slam = plots.plot_slam_error(record)
+    assert len(slam.axes) == 2
+    assert "truth" in slam.axes[1].texts[0].get_text()     # no NEES without SLAM
+    low, high = plots.nees_band()
+    assert low == pytest.approx(0.2158, abs=1e-3) and high == pytest.approx(9.348, abs=1e-3)
+
+
+def test_nees_is_plotted_with_its_band_when_present(record):
+    import dataclasses
+    from fleet_env.render import plots
+    with_nees = dataclasses.replace(record, nees=np.linspace(1.0, 4.0, record.n_steps + 1))
+    ax = plots.plot_slam_error(with_nees).axes[1]
+    assert _labels(ax) == ["NEES"] and len(ax.patches) == 1 and not ax.texts
+
+
+def test_summary_and_comparison_figures(record, tmp_path):
+    from fleet_env.render import plots
+    fig = plots.plot_episode(record)
+    assert len(fig.axes) == 7 and "constant" in fig.get_suptitle()
+    other = record_episode(fleet_env.parallel_env(n_followers=3, max_cycles=STEPS),
+                           lambda o: {a: np.zeros(2) for a in o}, seed=4)
+    comparison = plots.plot_comparison({"constant": [record], "zero": [other, other]})
+    ax, ax_cost = comparison.axes
+    assert _labels(ax) == ["constant (1)", "zero (2)"]
+    assert [p.get_height() for p in ax_cost.patches] == pytest.approx(
+        [record.control_cost(), 0.0])
+    assert plots.save_figure(comparison, tmp_path / "cmp.png").stat().st_size > 1000
+    with pytest.raises(ValueError, match="non-empty"):
+        plots.plot_comparison({})
+    with pytest.raises(TypeError, match="EpisodeRecord"):
+        plots.plot_lyapunov({"time": []})
+
+
+# ---------------------------------------------------------------------- video
+SMALL = RenderConfig(width=96, height=64)
+
+
+@pytest.mark.parametrize("suffix", [".gif", ".mp4"])
+def test_record_video_writes_a_readable_file(tmp_path, suffix):
+    import imageio.v3 as iio
+    from fleet_env.render.video import record_video
+    env = fleet_env.parallel_env(n_followers=3, max_cycles=12, render_mode="rgb_array",
+                                 render_config=SMALL)
+    path, rec = record_video(env, _dict_policy, tmp_path / f"episode{suffix}", seed=0,
+                             frame_every=3)
+    assert rec.n_steps == 12 and path.stat().st_size > 0
+    frames = iio.imread(path, index=None)
+    assert frames.shape == (5, 64, 96, 3)          # reset + steps 3, 6, 9, 12
+    assert np.abs(frames[-1].astype(int) - frames[0]).sum() > 0
+
+
+def test_record_video_checks_its_input(tmp_path):
+    from fleet_env.render.video import record_video, write_video
+    env = fleet_env.parallel_env(max_cycles=3)
+    with pytest.raises(ValueError, match="rgb_array"):
+        record_video(env, _dict_policy, tmp_path / "a.gif")
+    with pytest.raises(ValueError, match="suffix|end in"):
+        write_video([np.zeros((8, 8, 3), np.uint8)], tmp_path / "a.avi", fps=5)
+    with pytest.raises(ValueError, match="fps"):
+        write_video([np.zeros((8, 8, 3), np.uint8)], tmp_path / "a.gif", fps=0)
+    with pytest.raises(ValueError, match="uint8"):
+        write_video([np.zeros((8, 8, 3))], tmp_path / "b.gif", fps=5)
+
+
+def test_gymnasium_record_video_writes_a_playable_mp4(tmp_path):
+    import imageio.v3 as iio
+    from fleet_env.render.video import record_gym_video
+    path, rec = record_gym_video("fleet_env/LeaderFollower-v0", _flat_policy, tmp_path / "video",
+                                 seed=0, render_config=SMALL, n_followers=3, max_cycles=10)
+    assert path.exists() and path.stat().st_size > 0 and rec.n_steps == 10
+    frames = iio.imread(path, index=None)
+    assert frames.shape[1:] == (64, 96, 3)
+    # RecordVideo keeps reset + 10 step frames; moviepy's encoder may drop the last one
+    assert 10 <= len(frames) <= 11
+    assert np.abs(frames[-1].astype(int) - frames[0]).sum() > 0
