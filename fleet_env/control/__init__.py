@@ -1,0 +1,39 @@
+"""Control math of the thesis's reference controllers (pure, batched numpy over (..., N)).
+
+* :mod:`~fleet_env.control.filter`: transformation filter J(theta), SPEC §2 (4.7-4.11);
+* :mod:`~fleet_env.control.linearization`: feedback linearisation (4.5);
+* :mod:`~fleet_env.control.potential`: grad U from one follower's local observation, SPEC §3.1;
+* :mod:`~fleet_env.control.formation_law`: the Lyapunov law (4.79) and the feedforward of §4.3;
+* :mod:`~fleet_env.control.reference`: the reference model (outer loop) of SPEC §6.4;
+* :mod:`~fleet_env.control.neural`: the NN adaptive tracking law of SPEC §6;
+* :mod:`~fleet_env.control.bandwidth`: the inner/outer time-scale rule of SPEC §6.4.
+
+Nothing here imports the env layer; the policies in ``baselines`` wire it to observations.
+"""
+
+from fleet_env.control.bandwidth import (MINIMUM_RATIO, RECOMMENDED_RATIO, bandwidth_ratio,
+                                         check_bandwidth)
+from fleet_env.control.filter import (apply_filter, apply_filter_inverse,
+                                      apply_filter_inverse_derivative, apply_filter_transpose,
+                                      body_acceleration, filter_drift, filter_inverse,
+                                      filter_inverse_derivative, filter_matrix)
+from fleet_env.control.formation_law import (FormationGains, feedforward_velocity,
+                                             formation_acceleration)
+from fleet_env.control.linearization import (linearizing_torques, nominal_inertia,
+                                             velocity_coupling, wheel_torques)
+from fleet_env.control.neural import (INPUT_SIZE, NeuralGains, network_input, network_output,
+                                      sigmoid_derivative, tracking_reference, tuning_rates)
+from fleet_env.control.potential import local_potential_gradient
+from fleet_env.control.reference import (REFERENCE_VARIANTS, ReferenceGains,
+                                         reference_acceleration, reference_energy)
+
+__all__ = [
+    "INPUT_SIZE", "MINIMUM_RATIO", "RECOMMENDED_RATIO", "REFERENCE_VARIANTS", "FormationGains",
+    "NeuralGains", "ReferenceGains", "apply_filter", "apply_filter_inverse",
+    "apply_filter_inverse_derivative", "apply_filter_transpose", "bandwidth_ratio",
+    "body_acceleration", "check_bandwidth", "feedforward_velocity", "filter_drift",
+    "filter_inverse", "filter_inverse_derivative", "filter_matrix", "formation_acceleration",
+    "linearizing_torques", "local_potential_gradient", "network_input", "network_output",
+    "nominal_inertia", "reference_acceleration", "reference_energy", "sigmoid_derivative",
+    "tracking_reference", "tuning_rates", "velocity_coupling", "wheel_torques",
+]

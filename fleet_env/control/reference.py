@@ -1,0 +1,100 @@
+"""Outer formation loop of the NN controller: one virtual holonomic agent per follower,
+SPEC §6.4 (thesis 3.49, with the leader feedforward [BEYOND THESIS]).
+
+``p_d_ddot_i = -(1/m) grad_{p_i} U - (K_v1/m)(p_d_dot_i - x_c_dot) + x_c_ddot``.
+
+The follower only observes positions relative to the leader estimate, so the virtual agent
+is kept in leader-relative coordinates ``delta_i = p_d_i - x_c``; then the feedforward model
+is autonomous, ``delta_ddot = -(grad U + K_v1 delta_dot)/m``, and ``p_d_ddot = delta_ddot +
+x_c_ddot``. The thesis-faithful (3.49) model (``feedforward=False``) damps the absolute
+velocity: ``delta_ddot = -(grad U + K_v1 (delta_dot + x_c_dot))/m - x_c_ddot``.
+
+Where ``grad_{p_i} U`` is evaluated is the ``variant`` (SPEC §6.4 and the decision recorded in
+:class:`ReferenceGains`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fleet_env.control._checks import check_gains
+
+REFERENCE_VARIANTS = ("hybrid", "closed", "open")
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReferenceGains:
+    """Gains and variant of the reference model, SPEC §6.4 / §7.2 (controller C2).
+
+    Attributes
+    ----------
+    center_gain, agent_gain : K_c, K_a of the formation potential [N/m]
+    damping : K_v1, damping of the virtual agent [N s/m]
+    mass : m of the virtual agent [kg] (a design value, not the robot's: C2 knows no
+        dynamic parameters); outer bandwidth ``omega_o = sqrt(K_c / m)``
+    feedforward : use the leader feedforward variant (default) or the thesis's (3.49)
+    variant : where ``grad_{p_i} U`` is evaluated:
+
+        * ``"hybrid"`` (default, decentralized): at the follower's own virtual point
+          ``p_d_i``, with the neighbours' *observed actual* positions. SPEC's "open" variant
+          needs the other followers' virtual points, which a decentralized follower does not
+          observe; the hybrid keeps the own centre spring open-loop (smooth, noise-filtering)
+          while the repulsion closes through the neighbours' real motion, which makes it
+          closer to the "closed" variant for the pair terms.
+        * ``"closed"`` (decentralized): at the actual positions (the follower's and its
+          neighbours'); the outer loop closes through the tracking loop (SPEC §6.4).
+        * ``"open"`` (centralized, for comparison only): at every follower's virtual point;
+          needs the whole fleet's reference states, so a policy using it is not
+          decentralized.
+    """
+
+    center_gain: float = 10.0
+    agent_gain: float = 30.0
+    damping: float = 10.0
+    mass: float = 10.0
+    feedforward: bool = True
+    variant: str = "hybrid"
+
+    def __post_init__(self) -> None:
+        check_gains("ReferenceGains",
+                    positive={"center_gain": self.center_gain, "damping": self.damping,
+                              "mass": self.mass},
+                    nonnegative={"agent_gain": self.agent_gain})
+        if not isinstance(self.feedforward, bool):
+            raise ValueError(f"invalid ReferenceGains.feedforward: must be a bool, "
+                             f"got {self.feedforward!r}")
+        if self.variant not in REFERENCE_VARIANTS:
+            raise ValueError(f"invalid ReferenceGains.variant: must be one of "
+                             f"{REFERENCE_VARIANTS}, got {self.variant!r}")
+
+    @property
+    def outer_bandwidth(self) -> float:
+        """``omega_o = sqrt(K_c / m)`` [rad/s], SPEC §6.4."""
+        return float(np.sqrt(self.center_gain / self.mass))
+
+
+def reference_acceleration(gradient: np.ndarray, relative_velocity: np.ndarray,
+                           leader_velocity: np.ndarray, leader_acceleration: np.ndarray,
+                           gains: ReferenceGains) -> np.ndarray:
+    """Leader-relative acceleration ``delta_ddot`` (..., 2) [m/s^2] of the virtual agent.
+
+    Parameters
+    ----------
+    gradient : (..., 2) ``grad_{p_i} U`` at the variant's evaluation points [N]
+    relative_velocity : (..., 2) ``delta_dot = p_d_dot - x_c_dot`` [m/s]
+    leader_velocity, leader_acceleration : (..., 2) ``x_c_dot``, ``x_c_ddot``
+    """
+    if gains.feedforward:
+        return -(gradient + gains.damping * relative_velocity) / gains.mass
+    absolute_velocity = relative_velocity + leader_velocity
+    return -(gradient + gains.damping * absolute_velocity) / gains.mass - leader_acceleration
+
+
+def reference_energy(potential: np.ndarray, relative_velocity: np.ndarray, mass: float
+                     ) -> np.ndarray:
+    """``W_ref = U(p_d) + sum_i 1/2 m ||p_d_dot_i - x_c_dot||^2`` (...) [J] from ``U`` (...)
+    and ``delta_dot`` (..., N, 2); non-increasing for the open feedforward model (SPEC §6.4)."""
+    return potential + 0.5 * mass * np.einsum("...nk,...nk->...", relative_velocity,
+                                              relative_velocity)
