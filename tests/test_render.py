@@ -30,10 +30,10 @@ def _static_env(**render):
                                   render_mode="rgb_array", render_config=RenderConfig(**render))
 
 
-def _body_point(state):
+def _body_point(state, body_scale=1.0):
     """A point inside a follower's drawn chassis: between the wheel axle and the CoM."""
     x, y, theta = state[:3]
-    return np.array([x, y]) - 0.45 * np.array([np.cos(theta), np.sin(theta)])
+    return np.array([x, y]) - 0.45 * body_scale * np.array([np.cos(theta), np.sin(theta)])
 
 
 @pytest.mark.parametrize("make", [
@@ -74,6 +74,15 @@ def test_followers_are_drawn_where_they_are():
     # and nothing follower-coloured where no follower is
     empty = np.rint(transform.to_pixels(np.array([3.3, -2.3]))).astype(int)
     assert tuple(frame[empty[1], empty[0]]) == PALETTE.background
+    small = _static_env(width=320, height=240, view="fixed", world_box=box, show_text=False,
+                        show_sensing=False, show_grid=False, body_scale=0.4)
+    small.reset(seed=0, options={"follower_poses": poses})
+    frame = small.render()
+    for i, pose in enumerate(poses):
+        inside, outside = (np.rint(transform.to_pixels(_body_point(pose, k))).astype(int)
+                           for k in (0.4, 1.0))
+        assert tuple(frame[inside[1], inside[0]]) == PALETTE.follower(i), i
+        assert tuple(frame[outside[1], outside[0]]) != PALETTE.follower(i), i
 
 
 def test_trails_remember_where_followers_were():
@@ -169,6 +178,10 @@ def test_text_panel_shows_the_controller_name():
     panel = (slice(0, 120), slice(0, 200))
     assert (plain[panel] != no_text[panel]).any()      # time and errors are written
     assert (named[panel] != plain[panel]).any()        # one more line: the controller
+    corner = FrameRenderer(dataclasses.replace(config, show_text=True,
+                                               text_corner="bottom-right")).draw(scene)
+    assert (corner[panel] == no_text[panel]).all()
+    assert (corner[-120:, -200:] != no_text[-120:, -200:]).any()
 
 
 def test_human_mode_runs_headless(monkeypatch):
@@ -237,10 +250,10 @@ def test_render_without_mode_warns_and_returns_none():
     (dict(width=10), "width"), (dict(height=1.5), "height"), (dict(view="side"), "view"),
     (dict(view="fixed"), "world_box"), (dict(view="fixed", world_box=(1, 0, 0, 1)), "world_box"),
     (dict(world_box=(0, 1, 0, 1)), "world_box"), (dict(margin=-1.0), "margin"),
-    (dict(min_span=0.0), "min_span"), (dict(show_grid=1), "show_grid"),
+    (dict(min_span=0.0), "min_span"), (dict(body_scale=0), "body_scale"), (dict(show_grid=1), "show_grid"),
     (dict(trail_length=-1), "trail_length"), (dict(covariance_sigma=float("nan")),
                                                "covariance_sigma"),
-    (dict(controller_name=3), "controller_name"), (dict(palette=(0, 0, 0)), "palette"),
+    (dict(controller_name=3), "controller_name"), (dict(text_corner="top"), "text_corner"), (dict(palette=(0, 0, 0)), "palette"),
 ])
 def test_render_config_rejects_bad_values(kwargs, field):
     with pytest.raises(ValueError, match=field):

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field, fields
 from typing import Any
 
 VIEWS = ("follow", "track", "fixed")
+CORNERS = ("top-left", "top-right", "bottom-left", "bottom-right")
 
 Color = tuple[int, int, int]
 
@@ -40,6 +41,7 @@ class Palette:
     leader: Color = (20, 20, 20)
     estimate: Color = (214, 39, 40)
     covariance: Color = (214, 39, 40)
+    route: Color = (225, 225, 225)
     leader_path: Color = (120, 120, 120)
     estimate_path: Color = (240, 150, 150)
     formation: Color = (44, 160, 44)
@@ -80,9 +82,12 @@ class RenderConfig:
     show_sensing, show_trails, show_landmarks, show_covariance, show_formation, show_paths,
     show_grid, show_text : toggles of the drawn layers.
     trail_length : follower trail points kept (one per rendered frame).
+    body_scale : drawn size of the robots relative to their true size (R = 0.5 m, d = 0.8 m,
+        the leader car); below 1 the robots no longer hide the formation polygon.
     covariance_sigma : the leader-estimate ellipse is this many standard deviations.
     controller_name : shown in the text panel when given (e.g. ``"C1-FF"``).
-    font_size : text panel font size [pixels].
+    font_size : text panel font size [pixels]; ``text_corner`` : where the panel sits, one of
+        ``"top-left"``, ``"top-right"``, ``"bottom-left"``, ``"bottom-right"``.
     palette : colours, see :class:`Palette`.
     """
 
@@ -101,9 +106,11 @@ class RenderConfig:
     show_grid: bool = True
     show_text: bool = True
     trail_length: int = 600
+    body_scale: float = 1.0
     covariance_sigma: float = 3.0
     controller_name: str | None = None
     font_size: int = 18
+    text_corner: str = "top-left"
     palette: Palette = field(default_factory=Palette)
 
     def __post_init__(self) -> None:
@@ -123,7 +130,7 @@ class RenderConfig:
                      f"is only used with view='fixed' (view is {self.view!r})")
         _require(_is_number(self.margin) and self.margin >= 0, "margin",
                  f"must be a finite number >= 0, got {self.margin!r}")
-        for name in ("min_span", "covariance_sigma"):
+        for name in ("min_span", "covariance_sigma", "body_scale"):
             value = getattr(self, name)
             _require(_is_number(value) and value > 0, name,
                      f"must be a finite number > 0, got {value!r}")
@@ -135,6 +142,8 @@ class RenderConfig:
             value = getattr(self, name)
             _require(isinstance(value, int) and not isinstance(value, bool) and value >= low,
                      name, f"must be an int >= {low}, got {value!r}")
+        _require(self.text_corner in CORNERS, "text_corner",
+                 f"must be one of {CORNERS}, got {self.text_corner!r}")
         _require(self.controller_name is None or isinstance(self.controller_name, str),
                  "controller_name", f"must be a str or None, got {self.controller_name!r}")
         _require(isinstance(self.palette, Palette), "palette",

@@ -156,6 +156,7 @@ class FrameRenderer:
             for m in scene.mapped_landmarks:
                 paint.dot(m, 3, colors.mapped_landmark)
         if cfg.show_paths:
+            paint.polyline(scene.route, colors.route, width=3)
             paint.polyline(scene.leader_path, colors.leader_path)
             paint.polyline(scene.estimate_path, colors.estimate_path)
         if cfg.show_formation:
@@ -209,31 +210,33 @@ class FrameRenderer:
             paint.circle(slot, 0.08, colors.formation)
 
     def _draw_leader(self, paint: _Painter, scene: SceneSnapshot) -> None:
-        colors = self.config.palette
-        front, back, half = scene.wheelbase + 0.15, 0.15, 0.25
+        colors, k = self.config.palette, self.config.body_scale
+        front, back, half = k * (scene.wheelbase + 0.15), k * 0.15, k * 0.25
         x, y, heading = scene.leader_pose
         paint.polygon(body_outline(np.array([x, y]), heading, back, front, half), colors.leader)
         ex, ey, est_heading = scene.estimate_pose
         estimate = body_outline(np.array([ex, ey]), est_heading, back, front, half)
         paint.polyline(estimate, colors.estimate, closed=True, width=2)
         forward, _ = _unit(est_heading)
-        paint.polyline(np.stack(([ex, ey], np.array([ex, ey]) + (front + 0.2) * forward)),
+        paint.polyline(np.stack(([ex, ey], np.array([ex, ey]) + (front + k * 0.2) * forward)),
                        colors.estimate, width=2)
 
     def _draw_follower(self, paint: _Painter, scene: SceneSnapshot, state: np.ndarray,
                        color) -> None:
+        k, palette = self.config.body_scale, self.config.palette
         p, heading = state[:2], float(state[2])
         forward, left = _unit(heading)
-        axle = p - scene.offset * forward           # wheel-axle midpoint P0, d behind (x, y)
-        half = 0.8 * scene.half_axle
-        body = body_outline(axle, heading, 0.2, scene.offset + 0.15, half)
-        paint.polygon(body, color, self.config.palette.wheel)
+        offset, half_axle = k * scene.offset, k * scene.half_axle
+        axle = p - offset * forward           # wheel-axle midpoint P0, d behind (x, y)
+        body = body_outline(axle, heading, k * 0.2, offset + k * 0.15, 0.8 * half_axle)
+        paint.polygon(body, color, palette.wheel)
         for side in (1.0, -1.0):
-            wheel = body_outline(axle + side * scene.half_axle * left, heading, 0.15, 0.15, 0.05)
-            paint.polygon(wheel, self.config.palette.wheel)
-        nose = np.stack((p + 0.15 * forward, p - 0.1 * forward + 0.12 * left,
-                         p - 0.1 * forward - 0.12 * left))
-        paint.polygon(nose, self.config.palette.background, self.config.palette.wheel)
+            wheel = body_outline(axle + side * half_axle * left, heading, k * 0.15, k * 0.15,
+                                 k * 0.05)
+            paint.polygon(wheel, palette.wheel)
+        nose = np.stack((p + k * 0.15 * forward, p - k * (0.1 * forward - 0.12 * left),
+                         p - k * (0.1 * forward + 0.12 * left)))
+        paint.polygon(nose, palette.background, palette.wheel)
 
     def _draw_panel(self, scene: SceneSnapshot) -> None:
         cfg, pygame = self.config, self._pygame
@@ -254,4 +257,7 @@ class FrameRenderer:
         panel.fill((*cfg.palette.panel, 215))
         for i, text in enumerate(rendered):
             panel.blit(text, (pad, pad + i * height))
-        self._surface.blit(panel, (8, 8))
+        corner, gap = cfg.text_corner, 8
+        x = gap if corner.endswith("left") else cfg.width - panel.get_width() - gap
+        y = gap if corner.startswith("top") else cfg.height - panel.get_height() - gap
+        self._surface.blit(panel, (x, y))

@@ -26,6 +26,7 @@ class SceneSnapshot:
     estimate_covariance : (2, 2) position block of the estimate's pose covariance [m^2]
         (zero with truth localization).
     leader_path, estimate_path : (k + 1, 2) true and estimated leader positions so far [m].
+    route : (T + 1, 2) the leader's whole path in this scenario [m].
     track_bounds : ``(x_min, x_max, y_min, y_max)`` of the whole scenario's leader path [m].
     followers : (N, 5) ``[x, y, theta, v, omega]``; (x, y) is the CoM / reference point.
     slots : (N, 2) each follower's vertex of the best-fitting desired polygon (the
@@ -44,6 +45,7 @@ class SceneSnapshot:
     estimate_covariance: np.ndarray
     leader_path: np.ndarray
     estimate_path: np.ndarray
+    route: np.ndarray
     track_bounds: tuple[float, float, float, float]
     followers: np.ndarray
     slots: np.ndarray
@@ -104,6 +106,7 @@ def snapshot_of(sim, env_index: int = 0) -> SceneSnapshot:
         estimate_covariance=_readonly(bank["pose_covariance"][row, k, :2, :2]),
         leader_path=_readonly(track.position[:k + 1]),
         estimate_path=_readonly(bank["position"][row, :k + 1]),
+        route=_readonly(track.position),
         track_bounds=(float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1])),
         followers=_readonly(followers),
         slots=_readonly(polygon_slots(followers[:, :2], center, cfg.formation_side, phase)),
