@@ -242,28 +242,33 @@ def _any(flag: Any) -> bool:
     return any(flag.values()) if isinstance(flag, Mapping) else bool(flag)
 
 
-def record_episode(env: Any, policy: Callable[[Any], Any], seed: int | None = None, *,
+def record_episode(env: Any, policy: Any, seed: int | None = None, *,
                    options: Mapping[str, Any] | None = None, max_steps: int | None = None,
                    label: str = "", on_step: Callable[[], None] | None = None) -> EpisodeRecord:
-    """Run one episode of ``env`` with ``policy(observations) -> actions`` and record it.
+    """Run one episode of ``env`` with ``policy`` and record it.
 
-    Works with the ParallelEnv (dict observations and actions) and the centralized Gymnasium
-    env (arrays). ``max_steps`` stops early; ``on_step()`` is called after the reset and after
-    every step (e.g. to grab ``env.render()`` frames).
+    ``policy`` is a callable ``observations -> actions`` or an object with ``act`` (and
+    optionally ``reset(seed)``, called with ``seed`` before the episode), like the
+    ``baselines`` policies. Works with the ParallelEnv (dict observations and actions) and the
+    centralized Gymnasium env (arrays). ``max_steps`` stops early; ``on_step()`` is called
+    after the reset and after every step (e.g. to grab ``env.render()`` frames).
     """
-    if not callable(policy):
-        raise TypeError(f"policy must be callable (observations -> actions), got "
-                        f"{type(policy).__name__}")
+    act = getattr(policy, "act", policy)
+    if not callable(act):
+        raise TypeError(f"policy must be callable (observations -> actions) or have an act() "
+                        f"method, got {type(policy).__name__}")
     if max_steps is not None and (not isinstance(max_steps, int) or max_steps < 0):
         raise ValueError(f"max_steps must be None or an int >= 0, got {max_steps!r}")
     recorder = EpisodeRecorder(env, label)
     observations, infos = env.reset(seed=seed, options=None if options is None else dict(options))
+    if act is not policy and callable(getattr(policy, "reset", None)):
+        policy.reset(seed)
     recorder.start(infos)
     if on_step is not None:
         on_step()
     steps = 0
     while max_steps is None or steps < max_steps:
-        actions = policy(observations)
+        actions = act(observations)
         observations, _, terminated, truncated, infos = env.step(actions)
         recorder.add(actions, infos, terminated, truncated)
         steps += 1

@@ -193,3 +193,20 @@ def test_gymnasium_record_video_writes_a_playable_mp4(tmp_path):
     # RecordVideo keeps reset + 10 step frames; moviepy's encoder may drop the last one
     assert 10 <= len(frames) <= 11
     assert np.abs(frames[-1].astype(int) - frames[0]).sum() > 0
+
+
+def test_policy_objects_are_reset_with_the_seed_and_act():
+    class Counting:
+        def __init__(self):
+            self.seeds, self.calls = [], 0
+
+        def reset(self, seed=None):
+            self.seeds.append(seed)
+
+        def act(self, obs):
+            self.calls += 1
+            return {a: np.zeros(2) for a in obs}
+
+    policy = Counting()
+    rec = record_episode(fleet_env.parallel_env(max_cycles=4), policy, seed=7)
+    assert policy.seeds == [7] and policy.calls == 4 == rec.n_steps

@@ -10,7 +10,7 @@ Two routes, both built on the envs' ``"rgb_array"`` frames:
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -82,14 +82,15 @@ def write_video(frames: Iterable[np.ndarray], path: str | Path, fps: float) -> P
     return writer.path
 
 
-def record_video(env: Any, policy: Callable[[Any], Any], path: str | Path,
+def record_video(env: Any, policy: Any, path: str | Path,
                  seed: int | None = None, *, fps: float | None = None, frame_every: int = 1,
                  max_steps: int | None = None, options: Mapping[str, Any] | None = None,
                  label: str = "") -> tuple[Path, EpisodeRecord]:
     """Run one episode, write every ``frame_every``-th frame to ``path`` and return the path
     and the :class:`~fleet_env.recording.EpisodeRecord` of the same run.
 
-    ``env`` must have ``render_mode="rgb_array"``. ``fps`` defaults to real time,
+    ``policy`` as in :func:`~fleet_env.recording.record_episode`; ``env`` must have
+    ``render_mode="rgb_array"``. ``fps`` defaults to real time,
     ``metadata["render_fps"] / frame_every``; a larger value plays the episode faster.
     """
     if getattr(env, "render_mode", None) != "rgb_array":
@@ -110,7 +111,7 @@ def record_video(env: Any, policy: Callable[[Any], Any], path: str | Path,
     return writer.path, record
 
 
-def record_gym_video(env_id: str, policy: Callable[[Any], Any], video_folder: str | Path,
+def record_gym_video(env_id: str, policy: Any, video_folder: str | Path,
                      seed: int | None = None, *, name_prefix: str = "fleet",
                      render_config: Any = None, max_steps: int | None = None,
                      **env_kwargs: Any) -> tuple[Path, EpisodeRecord]:
