@@ -98,7 +98,26 @@ def test_predict_update_augment_match_dense_reference() -> None:
     np.testing.assert_allclose(slam.state, x, atol=1e-10)
     np.testing.assert_allclose(slam.covariance, P, atol=1e-10)
     C = slam.covariance
-    np.testing.assert_array_equal(C, C.T)
+    assert np.max(np.abs(C - C.T)) <= 1e-15 * np.max(np.abs(C))
+    assert np.linalg.eigvalsh(C).min() > 0
+
+
+def test_covariance_stays_symmetric_over_many_updates() -> None:
+    rng = np.random.default_rng(9)
+    slam = make("known")
+    lm = rng.uniform(-3, 3, (12, 2))
+    x = slam.pose
+    for k in range(200):
+        slam.predict(np.array([0.2, 0.1]), 0.05)
+        x = SMALL_CAR.step(x, np.array([0.2, 0.1]), 0.05)
+        z = observe(x, lm) + rng.normal(size=(12, 2)) * [0.05, 0.017]
+        slam.update(z, np.arange(12))
+        C = slam.covariance
+        if k > 0 and k % 16 == 0:  # the 1st scan only creates; P is re-symmetrised every 16 updates
+            np.testing.assert_array_equal(C, C.T)
+        assert np.max(np.abs(C - C.T)) <= 1e-15 * np.max(np.abs(C))
+    C = slam.covariance
+    assert np.max(np.abs(C - C.T)) <= 1e-14 * np.max(np.abs(C))
     assert np.linalg.eigvalsh(C).min() > 0
 
 

@@ -43,6 +43,7 @@ Association = Literal["known", "nearest"]
 
 # plain ints of ObsStatus for the hot path (enum attribute access costs microseconds)
 _ASSOCIATED, _NEW, _AMBIGUOUS, _INVALID, _OUT_OF_VIEW = (int(s) for s in ObsStatus)
+_SYMMETRISE_EVERY = 16  # updates between explicit ½(P + Pᵀ) passes
 _PAIR = np.arange(2)  # offsets of a landmark's (x, y) in the state
 
 
@@ -196,6 +197,8 @@ class EKFSLAM:
         dim = 3 + 2 * int(capacity)
         self._x = np.zeros(dim)
         self._P = np.zeros((dim, dim))
+        self._work = np.empty(dim * dim)  # scratch for the rank-2k covariance update
+        self._n_updates = 0
         self._x[:3] = x0
         self._x[2] = wrap_angle(x0[2])
         self._P[:3, :3] = P0
@@ -456,7 +459,8 @@ class EKFSLAM:
         ``H`` (2k × D) has non-zeros only in the vehicle columns and the k landmark column pairs.
         With ``U = P Hᵀ``, ``S = H P Hᵀ + R``, ``K = U S⁻¹`` (``np.linalg.solve``), the Joseph form
         ``(I − KH) P (I − KH)ᵀ + K R Kᵀ`` equals ``P − K Uᵀ − U Kᵀ + K S Kᵀ = P − (K Vᵀ + V Kᵀ)``
-        with ``V = U − ½ K S``: one rank-2k update, exactly symmetric, O(D² k).
+        with ``V = U − ½ K S``: one rank-2k update, O(D² k), symmetric up to the GEMM's summation
+        order and re-symmetrised every ``_SYMMETRISE_EVERY`` updates.
         ``z_hat`` (k, 2) and ``H5`` (k, 2, 5) are the predicted observations of ``slots``.
         Returns the per-observation NIS (k,) and the stacked NIS.
         """
@@ -482,9 +486,14 @@ class EKFSLAM:
         # SPEC §5.2: wrap the heading after every update.
         x[2] = wrap_angle(x[2])
         V = U - 0.5 * (K @ S)
-        T = K @ V.T
-        T += T.T
+        # K Vᵀ + V Kᵀ as one GEMM into a preallocated buffer (no D × D temporaries per scan)
+        T = self._work[: n * n].reshape(n, n)
+        np.matmul(np.concatenate([K, V], axis=1), np.concatenate([V, K], axis=1).T, out=T)
         P -= T
+        self._n_updates += 1
+        if self._n_updates % _SYMMETRISE_EVERY == 0:
+            # SPEC §5.5 P ← ½(P + Pᵀ); the GEMM leaves P symmetric only to its summation order
+            P[...] = 0.5 * (P + P.T)
         a = np.arange(k)
         nis = mahalanobis2(nu.reshape(k, 2), S.reshape(k, 2, k, 2)[a, :, a, :])
         return nis, float(nu @ sol[:, n])
@@ -509,6 +518,7 @@ class EKFSLAM:
         x[: self._n] = self._x[: self._n]
         P[: self._n, : self._n] = self._P[: self._n, : self._n]
         self._x, self._P = x, P
+        self._work = np.empty(new_cap * new_cap)
         self._lm.resize((new_cap - 3) // 2)
 
     def _augment(self, z: np.ndarray, ids: np.ndarray) -> None:

@@ -34,6 +34,8 @@ __all__ = [
     "VictoriaParkData",
     "VictoriaParkRun",
     "estimated_trajectory",
+    "gps_spikes",
+    "initial_heading_from_gps",
     "load_victoria_park",
     "run_victoria_park",
     "score_against_gps",
@@ -140,8 +142,8 @@ class VictoriaParkConfig:
     model_noise : tuple of float
         Std per √s of additive (forward [m], left [m], heading [rad]) model error (SPEC §5.1 ``Q_f``).
     initial_heading : float or None
-        Heading [rad] of the start pose; ``None`` takes it from the GPS track (bearing from the
-        first fix to the first fix ``heading_distance`` metres away).
+        Heading [rad] of the start pose (at the first GPS fix); ``None`` computes it with
+        :func:`initial_heading_from_gps` over the first ``heading_distance`` metres.
     heading_distance : float
         See ``initial_heading`` [m].
     """
@@ -150,13 +152,13 @@ class VictoriaParkConfig:
     sigma_steer: float = math.radians(2.0)
     sigma_range: float = 0.5
     sigma_bearing: float = math.radians(2.0)
-    max_range: float = 40.0
+    max_range: float = math.inf
     min_range: float = 1.0
     min_diameter: float = 0.0
     gates: AssociationConfig = AssociationConfig()
-    model_noise: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    initial_heading: float | None = math.radians(36.0)
-    heading_distance: float = 10.0
+    model_noise: tuple[float, float, float] = (0.05, 0.05, math.radians(0.2))
+    initial_heading: float | None = None
+    heading_distance: float = 30.0
 
     def __post_init__(self) -> None:
         for name in ("sigma_speed", "sigma_steer", "sigma_range", "sigma_bearing", "heading_distance"):
@@ -207,13 +209,25 @@ class VictoriaParkRun:
     wall_time: float
 
 
-def _initial_heading(data: VictoriaParkData, config: VictoriaParkConfig) -> float:
-    if config.initial_heading is not None:
-        return float(config.initial_heading)
-    d = np.hypot(*(data.gps - data.gps[0]).T)
-    far = int(np.argmax(d >= config.heading_distance))
-    delta = data.gps[far] - data.gps[0]
-    return math.atan2(delta[1], delta[0])
+def initial_heading_from_gps(data: VictoriaParkData, distance: float = 30.0) -> float:
+    """Heading [rad] that best aligns the dead-reckoned start of the run with GPS.
+
+    Dead reckoning from the first fix with heading 0 is rotated about that fix onto the GPS fixes
+    (spikes removed) of the first ``distance`` metres of travel (closed-form 2-D Procrustes).
+    Only this short stretch of GPS is used, once, to orient the map in the GPS frame; a heading
+    error δ otherwise shows up as an error of about δ·(distance from the start) everywhere.
+    """
+    dr = run_victoria_park(data, VictoriaParkConfig(initial_heading=0.0), use_laser=False)
+    travelled = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(dr.poses[:, :2], axis=0).T))])
+    t, gps = data.gps_time, data.gps
+    use = (t >= dr.times[0]) & (np.interp(t, dr.times, travelled) <= distance) & ~gps_spikes(t, gps)
+    a = np.column_stack([np.interp(t[use], dr.times, dr.poses[:, i]) for i in range(2)]) - gps[0]
+    return _best_rotation(a, gps[use] - gps[0])
+
+
+def _best_rotation(a: np.ndarray, b: np.ndarray) -> float:
+    """Angle [rad] of the rotation R minimising Σ‖R aᵢ − bᵢ‖² for point sets (M, 2) (2-D Procrustes)."""
+    return math.atan2(np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]), np.sum(a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]))
 
 
 def _timeline(data: VictoriaParkData) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -266,7 +280,8 @@ def run_victoria_park(
     n = grid.size
     Q = np.diag([config.sigma_speed**2, config.sigma_steer**2])
     Q_f = np.diag(np.square(config.model_noise)) if any(config.model_noise) else None
-    x0 = np.array([data.gps[0, 0], data.gps[0, 1], _initial_heading(data, config)])
+    heading = config.initial_heading if config.initial_heading is not None else initial_heading_from_gps(data, config.heading_distance)
+    x0 = np.array([data.gps[0, 0], data.gps[0, 1], heading])
     bounds = np.concatenate([[0], scan_step, [n - 1]])
     started = time.perf_counter()
     u_b, dt_b = _blocks(u, dt, bounds)
@@ -325,15 +340,23 @@ class GpsScore:
     ----------
     times : ndarray, shape (M,)
         GPS times compared [s] (spikes removed, inside the estimate's time span).
-    errors : ndarray, shape (M,)
-        Distance [m] between the estimate (interpolated at the GPS time) and the fix.
+    estimate : ndarray, shape (M, 2)
+        Estimate interpolated at ``times`` [m].
+    gps : ndarray, shape (M, 2)
+        The GPS fixes compared [m].
     n_spikes : int
-        Fixes rejected by the spike rule of :func:`score_against_gps`.
+        Fixes rejected by the spike rule (:func:`gps_spikes`).
     """
 
     times: np.ndarray
-    errors: np.ndarray
+    estimate: np.ndarray
+    gps: np.ndarray
     n_spikes: int
+
+    @property
+    def errors(self) -> np.ndarray:
+        """Distance [m] between estimate and fix, shape (M,)."""
+        return np.hypot(*(self.estimate - self.gps).T)
 
     @property
     def rms(self) -> float:
@@ -343,10 +366,20 @@ class GpsScore:
     def max(self) -> float:
         return float(self.errors.max())
 
-    def rms_until(self, t: float) -> float:
-        """RMS over the fixes up to time ``t`` [s]."""
-        e = self.errors[self.times <= t]
+    def rms_between(self, start: float = -math.inf, stop: float = math.inf) -> float:
+        """RMS [m] over the fixes with ``start < t <= stop``."""
+        e = self.errors[(self.times > start) & (self.times <= stop)]
         return float(np.sqrt(np.mean(e**2)))
+
+    @property
+    def aligned_rms(self) -> float:
+        """RMS [m] after the best rigid motion (rotation + translation) of the estimate onto GPS."""
+        a = self.estimate - self.estimate.mean(axis=0)
+        b = self.gps - self.gps.mean(axis=0)
+        th = _best_rotation(a, b)
+        c, s = math.cos(th), math.sin(th)
+        r = a @ np.array([[c, s], [-s, c]]) - b
+        return float(np.sqrt(np.mean(np.sum(r**2, axis=1))))
 
 
 def gps_spikes(times: np.ndarray, gps: np.ndarray, *, max_speed: float = 7.0, margin: float = 1.0) -> np.ndarray:
@@ -379,7 +412,7 @@ def score_against_gps(
     use = inside & ~spikes
     t = data.gps_time[use]
     est = np.column_stack([np.interp(t, run.times, run.poses[:, i]) for i in range(2)])
-    return GpsScore(times=t, errors=np.hypot(*(est - data.gps[use]).T), n_spikes=int(np.count_nonzero(inside & spikes)))
+    return GpsScore(times=t, estimate=est, gps=data.gps[use], n_spikes=int(np.count_nonzero(inside & spikes)))
 
 
 def estimated_trajectory(

@@ -1,0 +1,239 @@
+"""Victoria Park benchmark: EKF-SLAM over the whole 26-minute run, scored against GPS.
+
+Usage::
+
+    python benchmarks/victoria_park.py                 # print, write the report and the map figure
+    python benchmarks/victoria_park.py --out traj.csv  # also write t,x,y of the laser point (GPS frame)
+    python benchmarks/victoria_park.py --sensitivity   # also re-run the one-at-a-time sensitivity table
+
+Inputs are odometry, the pre-extracted tree detections (``derived/``) and the vehicle constants;
+GPS is used to score, and once to orient the start (``initial_heading_from_gps``). Outputs go to
+``benchmarks/results/`` unless told otherwise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+# One BLAS thread: the per-scan products (≤ 1,200²) gain nothing from a second thread, and on a
+# shared 2-core machine OpenBLAS's spinning threads slow the run several-fold. Override from outside.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+from fleet_env.slam.association import AssociationConfig  # noqa: E402
+from fleet_env.slam.victoria_park import (  # noqa: E402
+    GpsScore,
+    VictoriaParkConfig,
+    VictoriaParkData,
+    VictoriaParkRun,
+    initial_heading_from_gps,
+    load_victoria_park,
+    run_victoria_park,
+    score_against_gps,
+)
+
+RESULTS = Path(__file__).resolve().parent / "results"
+LOOP_T = 1375.0  # [s] where the reference implementation starts to drift (final loop)
+REFERENCE = "public Octave EKF-SLAM on the same detections, this machine: 409 s, 3.24 m RMS (1.90 m up to 1375 s)"
+
+#: Parameters varied one at a time around the default in ``--sensitivity``.
+SENSITIVITY: dict[str, dict] = {
+    "sigma_speed 0.25 m/s": dict(sigma_speed=0.25),
+    "sigma_speed 1.0 m/s": dict(sigma_speed=1.0),
+    "sigma_steer 1°": dict(sigma_steer=math.radians(1.0)),
+    "sigma_steer 4°": dict(sigma_steer=math.radians(4.0)),
+    "sigma_range 0.25 m": dict(sigma_range=0.25),
+    "sigma_range 1.0 m": dict(sigma_range=1.0),
+    "sigma_bearing 1°": dict(sigma_bearing=math.radians(1.0)),
+    "sigma_bearing 4°": dict(sigma_bearing=math.radians(4.0)),
+    "no model noise": dict(model_noise=(0.0, 0.0, 0.0)),
+    "model noise ×2": "double_model_noise",
+    "max_range 40 m": dict(max_range=40.0),
+    "no tentative pruning": dict(gates=AssociationConfig(probation_scans=0)),
+    "initial heading 36.0°": dict(initial_heading=math.radians(36.0)),
+    "initial heading 35.5°": dict(initial_heading=math.radians(35.5)),
+    "initial heading 37.0°": dict(initial_heading=math.radians(37.0)),
+}
+
+
+def _score_line(name: str, run: VictoriaParkRun, score: GpsScore) -> str:
+    return (
+        f"| {name} | {score.rms:.2f} | {score.max:.2f} | {score.rms_between(stop=LOOP_T):.2f} | "
+        f"{score.rms_between(start=LOOP_T):.2f} | {score.aligned_rms:.2f} | {run.landmarks.shape[0]} | {run.wall_time:.1f} |"
+    )
+
+
+def _sensitivity(data: VictoriaParkData, base: VictoriaParkConfig) -> list[str]:
+    lines = []
+    for name, change in SENSITIVITY.items():
+        if change == "double_model_noise":
+            change = dict(model_noise=tuple(2 * v for v in base.model_noise))
+        cfg = dataclasses.replace(base, **change)
+        run = run_victoria_park(data, cfg)
+        lines.append(_score_line(name, run, score_against_gps(run, data)))
+        print(lines[-1], flush=True)
+    return lines
+
+
+def _figure(path: Path, run: VictoriaParkRun, dr: VictoriaParkRun, data: VictoriaParkData, score: GpsScore) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax, ax_err) = plt.subplots(1, 2, figsize=(15, 7), gridspec_kw={"width_ratios": [1.6, 1]})
+    ax.plot(data.gps[:, 0], data.gps[:, 1], ".", ms=1.5, color="0.6", label="GPS (scoring only)")
+    ax.plot(dr.poses[:, 0], dr.poses[:, 1], "-", lw=0.6, color="tab:orange", alpha=0.7, label="dead reckoning")
+    ax.plot(run.poses[:, 0], run.poses[:, 1], "-", lw=0.9, color="tab:blue", label="EKF-SLAM (laser point)")
+    ax.plot(run.landmarks[:, 0], run.landmarks[:, 1], "+", ms=4, color="tab:green", label=f"trees ({run.landmarks.shape[0]})")
+    ax.plot(*run.poses[0, :2], "ko", ms=6, label="start")
+    pad = 25.0
+    lo = run.poses[:, :2].min(axis=0) - pad  # GPS spikes (one at x = -254 m) would squash the plot
+    hi = run.poses[:, :2].max(axis=0) + pad
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_aspect("equal")
+    ax.set_xlabel("east [m]")
+    ax.set_ylabel("north [m]")
+    ax.set_title("Victoria Park: EKF-SLAM map in the GPS frame")
+    ax.legend(loc="lower left", fontsize=8, markerscale=3)
+    ax_err.plot(score.times - score.times[0], score.errors, ".", ms=1.5)
+    ax_err.axvline(LOOP_T - score.times[0], color="0.5", ls="--", lw=0.8)
+    ax_err.set_xlabel("time since first fix [s]")
+    ax_err.set_ylabel("position error vs GPS [m]")
+    ax_err.set_title(f"RMS {score.rms:.2f} m, max {score.max:.2f} m ({score.n_spikes} GPS spikes removed)")
+    ax_err.grid(alpha=0.3)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--data", type=Path, default=None, help="data folder (default: fleet_env.data.dataset_dir)")
+    parser.add_argument("--out", type=Path, default=None, help="write the estimated trajectory as CSV t,x,y")
+    parser.add_argument("--figure", type=Path, default=RESULTS / "victoria_park_map.png")
+    parser.add_argument("--report", type=Path, default=RESULTS / "victoria_park.md")
+    parser.add_argument("--no-figure", action="store_true")
+    parser.add_argument("--no-report", action="store_true")
+    parser.add_argument("--sensitivity", action="store_true", help="re-run the sensitivity table (~15 runs)")
+    args = parser.parse_args(argv)
+
+    try:
+        data = load_victoria_park(args.data)
+    except FileNotFoundError as exc:
+        print(f"Victoria Park data not available: {exc}", file=sys.stderr)
+        return 2
+    t0 = time.perf_counter()
+    heading = initial_heading_from_gps(data)
+    heading_time = time.perf_counter() - t0
+    config = VictoriaParkConfig(initial_heading=heading)
+    dr = run_victoria_park(data, config, use_laser=False)
+    dr_score = score_against_gps(dr, data)
+    run = run_victoria_park(data, config)
+    score = score_against_gps(run, data)
+    raw = score_against_gps(run, data, reject_spikes=False)
+    worst = int(np.argmax(score.errors))
+
+    rows = [
+        ("initial heading (aligned first 30 m with GPS)", f"{math.degrees(heading):.2f}°"),
+        ("RMS error vs GPS (GPS frame, no alignment)", f"{score.rms:.2f} m"),
+        ("max error vs GPS", f"{score.max:.2f} m at t = {score.times[worst]:.1f} s"),
+        (f"RMS up to t = {LOOP_T:.0f} s / after (final loop)", f"{score.rms_between(stop=LOOP_T):.2f} m / {score.rms_between(start=LOOP_T):.2f} m"),
+        ("95th percentile of the error", f"{np.percentile(score.errors, 95):.2f} m"),
+        ("RMS after best rigid alignment (for reference)", f"{score.aligned_rms:.2f} m"),
+        ("RMS with every GPS fix (no spike removal)", f"{raw.rms:.2f} m"),
+        ("GPS fixes compared / spikes removed", f"{score.times.size} / {score.n_spikes}"),
+        ("dead-reckoning RMS / max vs GPS", f"{dr_score.rms:.1f} m / {dr_score.max:.1f} m"),
+        ("landmarks (trees) in the final map", f"{run.landmarks.shape[0]}"),
+        ("scans used (with ≥ 1 detection) of all", f"{run.n_scans} of {len(data.scans)}"),
+        ("detections associated / new / not used", f"{run.n_associated} / {run.n_new} / {run.n_rejected}"),
+        ("wall time of the SLAM run (26 min of data)", f"{run.wall_time:.1f} s (+ {heading_time:.1f} s heading)"),
+    ]
+    width = max(len(k) for k, _ in rows)
+    print("Victoria Park EKF-SLAM")
+    for k, v in rows:
+        print(f"  {k:<{width}}  {v}")
+    print(f"  reference: {REFERENCE}")
+
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        np.savetxt(args.out, np.column_stack([run.times, run.poses[:, :2]]), delimiter=",", header="t,x,y", comments="", fmt="%.3f")
+        print(f"  trajectory written to {args.out}")
+    if not args.no_figure:
+        _figure(args.figure, run, dr, data, score)
+        print(f"  map figure written to {args.figure}")
+    if not args.no_report:
+        sens = _sensitivity(data, config) if args.sensitivity else None
+        _write_report(args.report, rows, config, run, score, sens, args.figure.name)
+        print(f"  report written to {args.report}")
+    return 0
+
+
+def _write_report(
+    path: Path, rows, config: VictoriaParkConfig, run: VictoriaParkRun, score: GpsScore, sens: list[str] | None, figure: str
+) -> None:
+    g = config.gates
+    header = "| setting | RMS [m] | max [m] | RMS ≤ 1375 s | RMS > 1375 s | aligned RMS | trees | wall [s] |\n|---|---|---|---|---|---|---|---|"
+    text = f"""# Victoria Park EKF-SLAM benchmark
+
+Generated by `python benchmarks/victoria_park.py{' --sensitivity' if sens else ''}` (2-core CPU machine).
+Estimate: the laser point of the truck (where the GPS antenna sits), started at the first GPS fix.
+Inputs: encoder speed and steering (40 Hz), the ACFR tree detections of `derived/VictoriaParkSinSincronizar.mat`,
+and the vehicle constants L = 2.83 m, H = 0.76 m, a = 3.78 m, b = 0.50 m. GPS scores the result; it is
+also used once, over the first 30 m of travel, to orient the start (below). Compared with the
+{REFERENCE}, and dead reckoning (≈ 150 m RMS).
+
+## Result
+
+| quantity | value |
+|---|---|
+""" + "\n".join(f"| {k} | {v} |" for k, v in rows) + f"""
+
+![map]({figure})
+
+## Settings and why
+
+| parameter | value | why |
+|---|---|---|
+| σ_V (encoder speed) | {config.sigma_speed} m/s | wheel slip and the 40 Hz speed quantisation; the run is insensitive to it between 0.25 and 1 m/s |
+| σ_α (steering) | {math.degrees(config.sigma_steer):.1f}° | steering sensor plus the kinematic model's missing tyre slip angle |
+| model noise Q_f (forward, left, heading) | {config.model_noise[0]} m, {config.model_noise[1]} m, {math.degrees(config.model_noise[2]):.2f}° per √s | additive error of the kinematic model (SPEC §5.1 Q_f), in the vehicle frame: lateral slip and heading drift that no input noise can express |
+| σ_ρ (range) | {config.sigma_range} m | a trunk centre from a 0.1–1.5 m wide trunk: the extractor's centre error is a fraction of the diameter |
+| σ_β (bearing) | {math.degrees(config.sigma_bearing):.1f}° | 0.5° beam spacing, trunk width at short range, scan timing |
+| range window | {config.min_range} m – {config.max_range} m | readings closer than 1 m are bumper/vegetation; no upper cut: far trees carry the heading (see table) |
+| minimum trunk diameter | {config.min_diameter} m | all detections used |
+| gates (χ²₂) | accept {g.accept_gate}, new {g.new_gate} | SPEC §5.4 (0.99 / 0.999), ambiguous between them discarded |
+| tentative landmarks | deleted if seen < {g.min_hits} times in their first {g.probation_scans} visits | removes clutter (bushes, people) that would otherwise attract associations |
+| initial heading | aligned | the map's orientation is unobservable; a 1° error costs ≈ 2.6 m RMS here. The heading is the rotation that aligns the dead-reckoned first 30 m of travel with the GPS track about the first fix (36.3°–36.7° for 20–40 m; the common literature value is 36°) |
+
+GPS handling: the estimate exists at every odometry sample and is linearly interpolated at each GPS
+time, so GPS gaps (81 longer than 1 s, the longest 58 s) only remove comparisons. A fix is a spike,
+and is left out, if it is farther than 7 m/s·Δt + 1 m from both its predecessor and its successor
+(the truck never exceeds 6.63 m/s; 1 m covers the receiver's jitter). This rule removes {score.n_spikes}
+fixes. The error is measured in the GPS frame with no alignment; the aligned RMS is given only to
+separate the map's shape from its orientation. The largest error comes from a lone fix between
+two GPS outages that lies 11.6 m behind its predecessor, against the direction of travel; the rule
+keeps it, because its neighbours are far apart in time.
+"""
+    if sens:
+        text += f"""
+## Sensitivity (one parameter changed at a time)
+
+{header}
+{_score_line("default (above)", run, score)}
+""" + "\n".join(sens) + "\n"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,175 @@
+"""Whole simulated episodes: consistency (SPEC §5.5), association quality, loop closure, speed (SPEC §5.6)."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from fleet_env.slam import (
+    SMALL_CAR,
+    LaserConfig,
+    OdometryNoise,
+    WorldConfig,
+    average_nees_band,
+    random_world,
+    run_simulated_slam,
+    simulate_scans,
+    simulate_trajectory,
+)
+from fleet_env.slam.models import observe
+
+DT = 0.05  # 20 Hz odometry, SPEC §5.6
+N_RUNS = 20
+
+
+def wandering_episode(T: int = 3140) -> tuple[np.ndarray, np.ndarray]:
+    """A 157 s episode like S2: 30 s hold, 5 s ramp to 0.1 m/s, then a weaving drive across the map."""
+    t = np.arange(T) * DT
+    v = np.clip((t - 30.0) / 5.0, 0.0, 1.0) * 0.1
+    alpha = 0.35 * np.sin(2 * np.pi * (t - 30.0) / 40.0) * (t > 30.0)
+    inputs = np.column_stack([v, alpha])
+    return simulate_trajectory(SMALL_CAR, np.array([1.0, 1.0, 0.0]), inputs, DT), inputs
+
+
+@pytest.fixture(scope="module")
+def episode() -> tuple[np.ndarray, np.ndarray]:
+    return wandering_episode()
+
+
+def monte_carlo(episode, association: str) -> list:
+    poses, inputs = episode
+    runs = []
+    for seed in range(N_RUNS):
+        rng = np.random.default_rng(seed)
+        world = random_world(WorldConfig(), rng)
+        runs.append(run_simulated_slam(poses, inputs, DT, world, LaserConfig(), OdometryNoise(), rng, association=association))
+    return runs
+
+
+@pytest.mark.parametrize("association", ["known", "nearest"])
+def test_monte_carlo_consistency(episode, association: str) -> None:
+    """ANEES of 20 runs inside the χ² 95 % band [2.024, 4.165] for most steps; mean NIS ≈ 2 (SPEC §5.5, §7.4)."""
+    runs = monte_carlo(episode, association)
+    anees = np.mean([r.nees for r in runs], axis=0)
+    lo, hi = average_nees_band(N_RUNS)
+    assert (lo, hi) == pytest.approx((2.024, 4.165), abs=1e-3)
+    inside = np.mean((anees >= lo) & (anees <= hi))
+    assert inside >= 0.85, f"ANEES inside the band for only {inside:.1%} of the steps"
+    nis = np.concatenate([r.nis for r in runs])
+    assert nis.size > 10_000
+    # χ²₂ mean is 2; the EKF's linearisation biases it by a few per cent, hence the ±10 % tolerance
+    assert 1.8 <= nis.mean() <= 2.2
+    assert all(np.all(np.isfinite(r.poses)) and np.all(np.isfinite(r.nees)) for r in runs)
+    final = [np.hypot(*(r.poses[-1, :2] - episode[0][-1, :2])) for r in runs]
+    assert np.median(final) < 0.1, final  # the path ends at the edge of the map: errors of a few cm
+    if association == "nearest":
+        assert sum(r.n_wrong_associations for r in runs) == 0
+    else:
+        assert all(r.n_duplicate_landmarks == 0 for r in runs)
+
+
+def test_nearest_neighbour_makes_wrong_associations_without_spacing(episode) -> None:
+    """The wrong-association counter can fire: landmarks 5 cm apart are confused (SPEC §7.4, last row)."""
+    poses, inputs = episode
+    rng = np.random.default_rng(3)
+    world = random_world(WorldConfig(min_spacing=0.0), rng)
+    world = np.concatenate([world, world + [0.05, 0.0]])
+    run = run_simulated_slam(poses, inputs, DT, world, LaserConfig(), OdometryNoise(), rng, association="nearest")
+    assert run.n_wrong_associations > 0
+
+
+def test_clutter_is_survived_by_nearest_neighbour(episode) -> None:
+    poses, inputs = episode
+    rng = np.random.default_rng(4)
+    world = random_world(WorldConfig(), rng)
+    laser = LaserConfig(clutter_rate=0.5, detection_prob=0.9)
+    run = run_simulated_slam(poses, inputs, DT, world, laser, OdometryNoise(), rng, association="nearest")
+    assert np.all(np.isfinite(run.poses))
+    assert np.hypot(*(run.poses[-1, :2] - poses[-1, :2])) < 0.3
+    assert run.n_wrong_associations < 0.05 * run.nis.size
+
+
+def test_laser_model_limits_noise_and_ids() -> None:
+    rng = np.random.default_rng(5)
+    lm = np.array([[2.0, 0.0], [1.0, 3.0], [-1.0, 0.0], [10.0, 0.0]])  # ahead, left, behind, too far
+    scans = simulate_scans(np.zeros((2000, 3)), lm, LaserConfig(), rng)
+    ids = np.concatenate([s[1] for s in scans])
+    z = np.concatenate([s[0] for s in scans])
+    assert set(ids.tolist()) == {0, 1}
+    assert np.std(z[ids == 0, 0]) == pytest.approx(0.05, rel=0.1)
+    assert np.std(z[ids == 0, 1]) == pytest.approx(math.radians(1.0), rel=0.1)
+    np.testing.assert_allclose(z[ids == 1].mean(axis=0), observe(np.zeros(3), lm[1]), atol=0.01)
+    cluttered = simulate_scans(np.zeros((2000, 3)), lm, LaserConfig(clutter_rate=2.0, detection_prob=0.5), rng)
+    n_false = np.mean([np.sum(s[1] == -1) for s in cluttered])
+    assert n_false == pytest.approx(2.0, rel=0.1)
+    assert np.mean([np.sum(s[1] == 0) for s in cluttered]) == pytest.approx(0.5, abs=0.05)
+
+
+def test_loop_closure_shrinks_covariance_and_error() -> None:
+    """Driving a circle through a landmark ring: re-seeing the first landmarks collapses the drift."""
+    radius, speed = 4.0, 0.3
+    alpha = math.atan(SMALL_CAR.wheelbase / radius)
+    lap = 2 * math.pi * radius / speed
+    T = int(1.25 * lap / DT)
+    inputs = np.tile([speed, alpha], (T, 1))
+    poses = simulate_trajectory(SMALL_CAR, np.array([0.0, -radius, 0.0]), inputs, DT)
+    ang = np.linspace(0, 2 * np.pi, 24, endpoint=False)
+    world = np.column_stack([np.cos(ang), np.sin(ang)]) * (radius + 1.5)  # outside the circle, 1.6 m apart
+    laser = LaserConfig(max_range=2.5)
+    noise = OdometryNoise(sigma_speed=0.03, sigma_steer=math.radians(4.0))
+    k_before, k_after = int(0.97 * lap / DT), int(1.1 * lap / DT)
+    sd_before, sd_after, err_before, err_after = [], [], [], []
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        run = run_simulated_slam(poses, inputs, DT, world, laser, noise, rng, association="known")
+        trace = np.trace(run.pose_covs[:, :2, :2], axis1=1, axis2=2)
+        err = np.hypot(*(run.poses[:, :2] - poses[:, :2]).T)
+        sd_before.append(math.sqrt(trace[k_before]))
+        sd_after.append(math.sqrt(trace[k_after]))
+        err_before.append(err[k_before - 100 : k_before].mean())
+        err_after.append(err[k_after : k_after + 100].mean())
+    assert max(sd_after) < 0.6 * min(sd_before), (sd_before, sd_after)
+    assert np.mean(err_after) < 0.6 * np.mean(err_before), (err_before, err_after)
+
+
+def test_run_validates_arguments(episode) -> None:
+    poses, inputs = episode
+    rng = np.random.default_rng(0)
+    world = random_world(WorldConfig(), rng)
+    with pytest.raises(ValueError, match="true_poses"):
+        run_simulated_slam(poses[:-1], inputs, DT, world, LaserConfig(), OdometryNoise(), rng)
+    with pytest.raises(ValueError, match="scan_every"):
+        run_simulated_slam(poses, inputs, DT, world, LaserConfig(), OdometryNoise(), rng, scan_every=0)
+    with pytest.raises(ValueError, match="initial_cov"):
+        run_simulated_slam(poses, inputs, DT, world, LaserConfig(), OdometryNoise(), rng, initial_cov=np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="sigma_speed"):
+        OdometryNoise(sigma_speed=-1.0)
+
+
+def test_run_is_reproducible_per_seed(episode) -> None:
+    poses, inputs = episode
+    short = (poses[:801], inputs[:800])
+    a, b = (
+        run_simulated_slam(*short, DT, random_world(WorldConfig(), g), LaserConfig(), OdometryNoise(), g, association="nearest")
+        for g in (np.random.default_rng(11), np.random.default_rng(11))
+    )
+    np.testing.assert_array_equal(a.poses, b.poses)
+    assert a.n_landmarks.shape == (801,) and a.pose_covs.shape == (801, 3, 3)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("association", ["known", "nearest"])
+def test_simulated_episode_is_fast(episode, association: str) -> None:
+    """A whole SPEC §5.6 episode (3,140 predicts, 785 scans) in well under 0.3 s; 0.6 s guards regressions on a busy CI."""
+    poses, inputs = episode
+    best = math.inf
+    for seed in range(3):
+        rng = np.random.default_rng(seed)
+        world = random_world(WorldConfig(), rng)
+        start = time.perf_counter()
+        run_simulated_slam(poses, inputs, DT, world, LaserConfig(), OdometryNoise(), rng, association=association)
+        best = min(best, time.perf_counter() - start)
+    assert best < 0.6
