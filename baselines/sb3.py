@@ -1,0 +1,79 @@
+"""Adapters between the policy protocol and Stable-Baselines3's ``predict`` style.
+
+SuperSuit's ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1`` flatten ``B`` fleet envs
+of ``N`` followers into ``B * N`` vector entries, env-major (entry ``b * N + i`` is follower
+``i`` of env ``b``). :class:`PredictAdapter` lets a reference policy run where SB3 expects a
+model (e.g. ``stable_baselines3.common.evaluation.evaluate_policy``); :class:`ModelPolicy`
+lets an SB3 model (anything with ``predict``) run where a :class:`~baselines.policy.Policy`
+is expected (e.g. the batched rollouts of :mod:`baselines.rollout`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from baselines.policy import BatchedPolicy, EnvSpec
+
+
+class PredictAdapter:
+    """A batched policy seen through ``predict(observation, state, episode_start,
+    deterministic) -> (actions, state)`` on ``B * N`` flattened follower observations.
+
+    Sub-environments whose ``episode_start`` flag is set restart the policy's per-episode
+    state (fresh seeds from the policy's generator).
+    """
+
+    def __init__(self, policy: BatchedPolicy, num_envs: int, seed: int | None = None) -> None:
+        self.policy = policy
+        self.num_envs = num_envs
+        self.n_agents = len(policy.agents)
+        policy.reset(None if seed is None else [seed + b for b in range(num_envs)])
+
+    def predict(self, observation: np.ndarray, state: Any = None,
+                episode_start: np.ndarray | None = None, deterministic: bool = True
+                ) -> tuple[np.ndarray, None]:
+        b, n = self.num_envs, self.n_agents
+        obs = np.asarray(observation)
+        if obs.shape[0] != b * n:
+            raise ValueError(f"expected {b * n} observations (B * N, env-major), got "
+                             f"{obs.shape[0]}")
+        if episode_start is not None:
+            starts = np.asarray(episode_start, dtype=bool).reshape(b, n).any(axis=1)
+            if starts.any():
+                self.policy.reset_envs(np.flatnonzero(starts))
+        actions = self.policy.act_batch(obs.reshape(b, n, -1))
+        return actions.reshape(b * n, 2).astype(np.float32), None
+
+
+class ModelPolicy:
+    """An SB3 model (or any object with ``predict``) as a stateless
+    :class:`~baselines.policy.Policy` over (B, N, D) observations (deterministic actions)."""
+
+    decentralized = True
+
+    def __init__(self, model: Any, spec: EnvSpec, name: str = "sb3_model") -> None:
+        self.model = model
+        self.spec = spec
+        self.agents = spec.agents
+        self.name = name
+
+    def reset(self, seed: int | Sequence[int | None] | None = None) -> None:
+        """Nothing to reset: a feed-forward SB3 policy keeps no episode state."""
+
+    def act_batch(self, observations: np.ndarray) -> np.ndarray:
+        obs = np.asarray(observations, dtype=np.float32)
+        b, n, size = obs.shape
+        actions, _ = self.model.predict(obs.reshape(b * n, size), deterministic=True)
+        limit = self.spec.torque_limit
+        return np.clip(np.asarray(actions, dtype=np.float64).reshape(b, n, 2), -limit, limit)
+
+    def act(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        stacked = np.stack([np.asarray(observations[a]) for a in self.agents])[None]
+        actions = self.act_batch(stacked)[0].astype(np.float32)
+        return {a: actions[i] for i, a in enumerate(self.agents)}
+
+    def diagnostics(self) -> dict[str, np.ndarray]:
+        return {}

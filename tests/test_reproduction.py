@@ -1,0 +1,77 @@
+"""SPEC §7.3 metrics of batched rollouts, and the thesis-reproduction pipeline."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import stats
+
+import baselines
+from baselines.metrics import episode_metrics, lyapunov_traces, settling_time, summarize
+from baselines.rollout import rollout
+from fleet_env.config import make_config
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_settling_time():
+    t = np.arange(6.0)
+    hold = t <= 4.0
+    error = np.array([[0.5, 0.2, 0.01, 0.2, 0.01, 0.0],    # last above 0.075 at t = 3
+                      [0.01] * 6,                          # never above: 0
+                      [0.5, 0.5, 0.5, 0.5, 0.5, 0.0]])     # above at the end of the hold
+    np.testing.assert_array_equal(settling_time(t, error, hold, side=1.5), [3.0, 0.0, np.inf])
+
+
+def test_summarize_is_the_student_t_interval():
+    values = np.array([1.0, 2.0, 4.0, 3.5, np.inf])
+    interval = summarize(values)
+    finite = values[:4]
+    low, high = stats.t.interval(0.95, 3, loc=finite.mean(), scale=stats.sem(finite))
+    assert interval.mean == pytest.approx(finite.mean())
+    assert interval.half_width == pytest.approx((high - low) / 2)
+    assert (interval.count, interval.total) == (4, 5)
+    assert np.isnan(summarize(np.array([np.inf])).mean)
+
+
+@pytest.fixture(scope="module")
+def short_run():
+    config = make_config(n_followers=3, scenario="thesis_s2", hold_time=3.0, tail_time=1.0,
+                         leader_speed=1.0, dynamics="unknown")
+    return rollout(config, baselines.make_policy("nn_adaptive", config), [0, 1, 2])
+
+
+def test_metrics_agree_with_the_env_infos_and_episode_records(short_run):
+    m = episode_metrics(short_run)
+    assert all(v.shape == (3,) for v in m.values())
+    hold = short_run.time <= short_run.track.moving_start
+    # truth localization: errors about the true leader == the simulator's infos
+    infos = short_run.metrics["radius_error"][:, hold]
+    np.testing.assert_allclose(m["radius_rms_hold"], np.sqrt(np.mean(infos**2, axis=(1, 2))))
+    for b in range(3):
+        record = short_run.episode(b)
+        assert m["effort"][b] == pytest.approx(record.control_cost())
+        v_tilde, _ = lyapunov_traces(short_run)
+        np.testing.assert_allclose(v_tilde[b], record.lyapunov(), rtol=1e-9, atol=1e-12)
+    assert np.all(m["max_output_weight_norm"] > 0)        # C2 learned something
+    assert np.all(np.isfinite(m["nn_tracking_rms_moving"]))
+
+
+@pytest.mark.slow
+def test_quick_reproduction_writes_tables_and_figures(tmp_path):
+    """The script end to end on shortened episodes (a fast leader), as a subprocess."""
+    code = ("import sys; sys.path.insert(0, 'benchmarks'); import reproduce_thesis as r; "
+            f"r.run_reproduction({str(tmp_path)!r}, quick=True, seeds=2, progress=False, "
+            "config_overrides=dict(hold_time=3.0, tail_time=1.0, leader_speed=1.0))")
+    subprocess.run([sys.executable, "-c", code], cwd=ROOT, check=True, timeout=600)
+    table = (tmp_path / "metrics.md").read_text()
+    assert table.count("| S2 | 3 |") == 2 * 8            # 8 cells in each of the two tables
+    for name in ("C1", "C1-FF", "C2", "C2-PD"):
+        assert f"| {name} |" in table
+    header = (tmp_path / "metrics.csv").read_text().splitlines()[0]
+    assert "radius_rms_moving_mean" in header and "radius_rms_moving_ci95" in header
+    for figure in ("fig4_6_fbl_known.png", "fig4_7_nn_unknown.png", "fig4_8_comparison.png",
+                   "fig4_9_map_fbl.png", "fig4_10_map_nn.png", "fig_errors_unknown.png"):
+        assert (tmp_path / figure).stat().st_size > 10_000
