@@ -2,7 +2,13 @@
 
 One core serves every view (PettingZoo ParallelEnv and AEC, the centralized Gymnasium env and
 the vector envs): the views only convert dicts and spaces. A step advances all ``B``
-environments at once; there is no Python loop over environments or agents in it.
+environments at once in one call of the fused compiled kernel (:mod:`fleet_env.kernel`):
+physics substeps, observations, rewards and metrics, with no Python loop over environments or
+agents. ``backend="numpy"`` runs the pure-numpy reference (:mod:`fleet_env.reference`) instead.
+
+The leader does not react to the followers, so each episode's leader estimate is computed
+ahead into a bank of ``K`` rows (:meth:`FleetSimulator.set_leader_estimates`); env ``b`` reads
+row ``estimate_index[b]`` at its ``step_index[b]``, an O(1) lookup per step.
 """
 
 from __future__ import annotations
@@ -11,29 +17,75 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fleet_env import kernel
 from fleet_env.config import FleetConfig
-from fleet_env.dynamics import (PlantParams, generalized_forces, kinetic_energy, rk4_step,
-                                sample_plant)
-from fleet_env.formation import formation_errors
+from fleet_env.dynamics import PlantParams, sample_plant
 from fleet_env.localization import LeaderEstimate, truth_estimate
-from fleet_env.noise import counter_normals, draw_key
+from fleet_env.noise import draw_key
+from fleet_env.reference import run_reference
 from fleet_env.scenarios import LeaderTrack, build_leader_track, start_poses
-from fleet_env.tasks import (ObservationLayout, RewardTerms, build_observations, compute_rewards,
-                             pair_geometry)
+from fleet_env.tasks import METRIC_KEYS, TABLE_COLUMNS, ObservationLayout, RewardTerms
 
-METRIC_KEYS = ("radius_error", "spacing_error", "shape_error", "min_pair_distance",
-               "leader_estimate_error", "kinetic_energy", "potential_energy")
+__all__ = ["BACKENDS", "METRIC_KEYS", "FleetSimulator", "NonFiniteTorqueError", "StepResult"]
+
+BACKENDS = ("numba", "numpy")
+# Batches with fewer agents run on one thread: waking numba's workers costs more than it saves.
+PARALLEL_MIN_AGENTS = 2048
+_COLUMN = {name: i for i, name in enumerate(TABLE_COLUMNS)}
+_TORQUE_FIELDS = ("tau_right", "tau_left")
+
+
+class NonFiniteTorqueError(ValueError):
+    """A torque given to :meth:`FleetSimulator.step` is NaN or infinite (nothing was changed).
+    ``env``, ``agent`` (follower index) and ``component`` (0: tau_right, 1: tau_left) say
+    where."""
+
+    def __init__(self, env: int, agent: int, component: int, value: float) -> None:
+        self.env, self.agent, self.component = env, agent, component
+        super().__init__(f"action of 'follower_{agent}' in env {env} has non-finite "
+                         f"{_TORQUE_FIELDS[component]}: {value}")
 
 
 @dataclass(frozen=True)
 class StepResult:
-    """Arrays produced by one batched step (B = envs, N = followers)."""
+    """Arrays produced by one batched step (B = envs, N = followers); fresh every step.
+
+    ``table`` (B, N, len(TABLE_COLUMNS)) float64 holds every per-agent scalar (metrics,
+    reward terms, the reward) in the columns named by :data:`fleet_env.tasks.TABLE_COLUMNS`;
+    ``rewards`` and ``metrics`` are views of it.
+    """
 
     observations: np.ndarray    # (B, N, obs_size) float32
-    rewards: RewardTerms        # (B, N) terms
-    terminated: np.ndarray      # (B,) bool, all agents of an env end together
-    truncated: np.ndarray       # (B,) bool
-    metrics: dict[str, np.ndarray]  # METRIC_KEYS -> (B, N)
+    table: np.ndarray           # (B, N, C) float64
+    ends: np.ndarray            # (2, B) bool: terminated, truncated (all agents of an env)
+
+    @property
+    def terminated(self) -> np.ndarray:
+        """(B,) bool."""
+        return self.ends[0]
+
+    @property
+    def truncated(self) -> np.ndarray:
+        """(B,) bool."""
+        return self.ends[1]
+
+    def column(self, name: str) -> np.ndarray:
+        """The (B, N) values of one table column."""
+        return self.table[..., _COLUMN[name]]
+
+    @property
+    def rewards(self) -> RewardTerms:
+        """Reward decomposition, (B, N) each."""
+        return RewardTerms(potential=self.column("reward_potential"),
+                           effort=self.column("reward_effort"),
+                           collision=self.column("reward_collision"),
+                           collisions=self.column("collisions").astype(np.int64),
+                           potential_energy=self.column("potential_energy"))
+
+    @property
+    def metrics(self) -> dict[str, np.ndarray]:
+        """METRIC_KEYS -> (B, N)."""
+        return {key: self.column(key) for key in METRIC_KEYS}
 
 
 class FleetSimulator:
@@ -41,20 +93,24 @@ class FleetSimulator:
 
     State arrays: ``follower_states`` (B, N, 5) = [x, y, theta, v, omega] per follower,
     ``step_index`` (B,), the true plant per robot (:class:`PlantParams`, (B, N)), per-env
-    noise keys and the leader estimate of each env's episode.
+    noise keys and the leader estimate bank with each env's row ``estimate_index`` (B,). The
+    arrays are updated in place. ``backend``: ``"numba"`` (the compiled kernel) or
+    ``"numpy"`` (the reference, for checking).
     """
 
-    def __init__(self, config: FleetConfig, num_envs: int = 1) -> None:
-        if not isinstance(num_envs, int) or num_envs < 1:
+    def __init__(self, config: FleetConfig, num_envs: int = 1, backend: str = "numba") -> None:
+        if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
             raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         self.config = config
         self.num_envs = num_envs
+        self.backend = backend
         self.n = config.n_followers
         self.radius = config.circumradius
         self.layout = ObservationLayout(config.n_neighbors, config.observation_position_limit,
                                         config.observation_rate_limit, config.sensing_range,
                                         self.radius, config.formation_side)
-        self._obs_bounds = self.layout.bounds()
         self.track: LeaderTrack = build_leader_track(config)
         self.n_steps = (self.track.n_steps if config.max_cycles is None
                         else min(config.max_cycles, self.track.n_steps))
@@ -63,13 +119,47 @@ class FleetSimulator:
         self.step_index = np.zeros(b, dtype=np.int64)
         self.plant: PlantParams = PlantParams.nominal(config, (b, n))
         self.noise_keys = np.zeros(b, dtype=np.uint64)
-        self._noise_std = (np.asarray(config.plant.disturbance_noise_std)
-                           if config.dynamics == "unknown" else np.zeros(2))
-        # Leader estimates live in a bank (K, n_steps + 1, ...); env b reads row
-        # estimate_index[b]. With "truth" localization all envs share the single true track.
-        self.estimates: list[LeaderEstimate] = [truth_estimate(self.track)]
-        self.estimate_bank = _stack_estimates(self.estimates)
         self.estimate_index = np.zeros(b, dtype=np.int64)
+        # With "truth" localization all envs share the single true track.
+        self.set_leader_estimates([truth_estimate(self.track)])
+
+        self._params = _kernel_params(config, self.radius, self.n_steps, self.layout)
+        self._zero_torques = np.zeros((b, n, 2))
+        self._advance_all = np.full(b, kernel.ADVANCE, dtype=np.int8)
+        self._evaluate_all = np.full(b, kernel.EVALUATE, dtype=np.int8)
+        parallel = b > 1 and b * n >= PARALLEL_MIN_AGENTS
+        if backend == "numpy":
+            self._run_kernel = run_reference
+        else:
+            self._run_kernel = kernel.run_parallel if parallel else kernel.run_serial
+
+    # ------------------------------------------------------------------ leader estimates
+    def set_leader_estimates(self, estimates: list[LeaderEstimate],
+                             index: np.ndarray | None = None) -> None:
+        """Install the bank of ``K`` precomputed leader estimates (each for the whole episode,
+        length ``n_steps + 1`` of the track) and optionally every env's row ``index`` (B,).
+
+        The bank (``estimate_bank``: name -> (K, T+1, ...) float64) is what every step reads;
+        replace it through this method, not by assigning its arrays.
+        """
+        rows = self.track.n_steps + 1
+        if not estimates:
+            raise ValueError("the leader estimate bank needs at least one estimate")
+        for k, estimate in enumerate(estimates):
+            if len(estimate.position) != rows:
+                raise ValueError(f"leader estimate {k} covers {len(estimate.position)} steps; "
+                                 f"the track has {rows}")
+        self.estimates = list(estimates)
+        self.estimate_bank = _stack_estimates(self.estimates)
+        if index is not None:
+            index = np.asarray(index, dtype=np.int64)
+            if index.shape != (self.num_envs,) or index.min() < 0 or index.max() >= len(estimates):
+                raise ValueError(f"estimate index must be (num_envs,) = ({self.num_envs},) "
+                                 f"ints in [0, {len(estimates)}), got {index!r}")
+            self.estimate_index[:] = index
+        elif self.estimate_index.max() >= len(estimates):
+            raise ValueError(f"estimate_index refers to rows beyond the new bank of "
+                             f"{len(estimates)}; pass index=")
 
     # ------------------------------------------------------------------ reset
     def reset_env(self, index: int, rng: np.random.Generator,
@@ -92,68 +182,77 @@ class FleetSimulator:
         bank = self.estimate_bank
         return bank["position"][rows], bank["velocity"][rows], bank["acceleration"][rows]
 
+    def step(self, torques: np.ndarray, advance: np.ndarray | None = None) -> StepResult:
+        """Advance every env (or those where ``advance`` (B,) is True; the others are only
+        evaluated) by one control period with wheel torques (B, N, 2) [N m].
+
+        Finite torques are clipped to ``[-tau_max, tau_max]`` (counted in the
+        ``clipped_torques`` column) and held over ``control_substeps`` RK4 steps of
+        ``physics_dt`` (zero-order hold). A NaN/inf torque of an advancing env raises
+        :class:`NonFiniteTorqueError` before anything changes.
+        """
+        torques = self._torque_array(torques)
+        if advance is None:
+            modes = self._advance_all
+        else:
+            modes = np.where(np.asarray(advance, dtype=bool), kernel.ADVANCE,
+                             kernel.EVALUATE).astype(np.int8)
+        return self._run(torques, modes, None)
+
     def observe(self) -> StepResult:
         """Observations and metrics of the current state (no reward is earned: zero torques)."""
-        return self.evaluate(np.zeros((self.num_envs, self.n, 2)))
-
-    def step(self, torques: np.ndarray) -> StepResult:
-        """Advance every env by one control period with wheel torques (B, N, 2) [N m].
-
-        Torques must already be finite and within the limits (the views validate and clip).
-        They are held over ``control_substeps`` RK4 steps of ``physics_dt`` (zero-order hold).
-        """
-        cfg = self.config
-        dt = cfg.physics_dt
-        forces = generalized_forces(torques, cfg.robot.wheel_radius, cfg.robot.half_axle)
-        state = self.follower_states
-        t = (self.step_index * cfg.control_dt)[:, None]
-        noisy = bool(np.any(self._noise_std > 0))
-        for j in range(cfg.control_substeps):
-            noise = 0.0
-            if noisy:
-                counter = (self.step_index * cfg.control_substeps + j).astype(np.uint64)
-                noise = self._noise_std * counter_normals(self.noise_keys, counter, (self.n, 2))
-            state = rk4_step(state, forces, t + j * dt, dt, self.plant, noise)
-        self.follower_states = state
-        self.step_index = self.step_index + 1
-        return self.evaluate(torques)
+        return self._run(self._zero_torques, self._evaluate_all, None)
 
     def evaluate(self, torques: np.ndarray) -> StepResult:
-        """Observations, rewards (for the torques just applied), episode ends and metrics."""
-        cfg = self.config
-        if not np.isfinite(self.follower_states).all():
-            env, robot = np.argwhere(~np.isfinite(self.follower_states).all(axis=-1))[0]
-            raise FloatingPointError(
-                f"physics diverged in env {env}, follower_{robot}: non-finite state "
-                f"{self.follower_states[env, robot]}")
-        position, velocity, acceleration = self.leader_view()
-        true_leader = self.track.position[self.step_index]
-        p = self.follower_states[..., :2]
-        pairs = pair_geometry(p)
-        rewards = compute_rewards(
-            p, pairs[1], true_leader, position, torques, radius=self.radius,
-            side=cfg.formation_side, center_gain=cfg.center_gain, agent_gain=cfg.agent_gain,
-            potential_weight=cfg.potential_weight, effort_weight=cfg.effort_weight,
-            collision_distance=cfg.collision_distance, collision_penalty=cfg.collision_penalty)
-        obs = build_observations(self.layout, self.follower_states, pairs, position, velocity,
-                                 acceleration, self._obs_bounds)
-        terminated = np.zeros(self.num_envs, dtype=bool)
-        if cfg.terminate_on_collision:
-            terminated = rewards.collisions.sum(axis=-1) > 0
-        truncated = (self.step_index >= self.n_steps) & ~terminated
-        radius_error, spacing_error, shape_error, _ = formation_errors(
-            p, position, self.radius, cfg.formation_side)
-        error = self.estimate_bank["position_error"][self.estimate_index, self.step_index]
-        metrics = {
-            "radius_error": radius_error,
-            "spacing_error": spacing_error,
-            "shape_error": shape_error,
-            "min_pair_distance": pairs[1].min(axis=-1),
-            "leader_estimate_error": np.broadcast_to(error[:, None], radius_error.shape),
-            "kinetic_energy": kinetic_energy(self.follower_states[..., 3:5], self.plant),
-            "potential_energy": rewards.potential_energy,
-        }
-        return StepResult(obs, rewards, terminated, truncated, metrics)
+        """Observations, rewards (for the torques just applied), episode ends and metrics of
+        the current state, without advancing."""
+        return self._run(self._torque_array(torques), self._evaluate_all, None)
+
+    def refresh(self, result: StepResult, envs: np.ndarray) -> None:
+        """Re-evaluate the envs where ``envs`` (B,) is True (e.g. just reset) into ``result``
+        in place, as :meth:`observe` would; the other rows stay as they are."""
+        modes = np.where(envs, kernel.EVALUATE, kernel.SKIP).astype(np.int8)
+        self._run(self._zero_torques, modes, result)
+
+    def _torque_array(self, torques: np.ndarray) -> np.ndarray:
+        torques = np.ascontiguousarray(torques, dtype=np.float64)
+        if torques.shape != (self.num_envs, self.n, 2):
+            raise ValueError(f"torques must have shape (num_envs, n_followers, 2) = "
+                             f"({self.num_envs}, {self.n}, 2), got {torques.shape}")
+        return torques
+
+    def _run(self, torques: np.ndarray, modes: np.ndarray, result: StepResult | None
+             ) -> StepResult:
+        b, n = self.num_envs, self.n
+        if result is None:
+            result = StepResult(np.empty((b, n, self.layout.size), dtype=np.float32),
+                                np.empty((b, n, len(TABLE_COLUMNS))),
+                                np.empty((2, b), dtype=bool))
+        plant, bank = self.plant, self.estimate_bank
+        code, first, second, third = self._run_kernel(
+            self.follower_states, self.step_index, torques, modes, plant.mass, plant.inertia,
+            plant.viscous, plant.coulomb, plant.disturbance_amplitude, self.noise_keys,
+            self.estimate_index, bank["position"], bank["velocity"], bank["acceleration"],
+            bank["position_error"], self.track.position, self._params, result.observations,
+            result.table, result.ends)
+        if code != kernel.OK:
+            self._raise(code, first, second, third, torques)
+        return result
+
+    def _raise(self, code: int, first: int, second: int, third: int,
+               torques: np.ndarray) -> None:
+        if code == kernel.NONFINITE_TORQUE:
+            raise NonFiniteTorqueError(first, second, third, torques[first, second, third])
+        if code == kernel.PAST_EPISODE_DATA:
+            raise RuntimeError(f"env {first} is at step {second}, the end of its leader data "
+                               f"({self.track.n_steps} steps); reset it before stepping")
+        if code == kernel.BAD_ESTIMATE_INDEX:
+            raise ValueError(f"estimate_index of env {first} is {second}, outside the bank of "
+                             f"{len(self.estimates)} leader estimates")
+        env, robot = np.argwhere(~np.isfinite(self.follower_states).all(axis=-1))[0]
+        raise FloatingPointError(
+            f"physics diverged in env {env}, follower_{robot}: non-finite state "
+            f"{self.follower_states[env, robot]}")
 
     def global_state(self) -> np.ndarray:
         """Global state (B, 6N + 12) for centralized critics, see ``FleetParallelEnv.state``."""
@@ -177,8 +276,40 @@ class FleetSimulator:
         return 6 * self.n + 12
 
 
+def _kernel_params(config: FleetConfig, radius: float, n_steps: int,
+                   layout: ObservationLayout) -> np.ndarray:
+    """The parameter vector of :mod:`fleet_env.kernel` for ``config``."""
+    unknown = config.dynamics == "unknown"
+    noise = config.plant.disturbance_noise_std if unknown else (0.0, 0.0)
+    values = {
+        kernel.P_DT: config.physics_dt, kernel.P_CONTROL_DT: config.control_dt,
+        kernel.P_SUBSTEPS: config.control_substeps, kernel.P_OFFSET: config.robot.offset,
+        kernel.P_WHEEL_RADIUS: config.robot.wheel_radius,
+        kernel.P_HALF_AXLE: config.robot.half_axle,
+        kernel.P_SMOOTHING: config.plant.coulomb_smoothing,
+        kernel.P_TORQUE_LIMIT: config.robot.torque_limit, kernel.P_RADIUS: radius,
+        kernel.P_SIDE: config.formation_side, kernel.P_CENTER_GAIN: config.center_gain,
+        kernel.P_AGENT_GAIN: config.agent_gain,
+        kernel.P_POTENTIAL_WEIGHT: config.potential_weight,
+        kernel.P_EFFORT_WEIGHT: config.effort_weight,
+        kernel.P_COLLISION_DISTANCE: config.collision_distance,
+        kernel.P_COLLISION_PENALTY: config.collision_penalty,
+        kernel.P_SENSING_RANGE: config.sensing_range,
+        kernel.P_NOISE_STD_V: noise[0], kernel.P_NOISE_STD_W: noise[1],
+        kernel.P_N_STEPS: n_steps, kernel.P_TERMINATE: float(config.terminate_on_collision),
+        kernel.P_PLANT_ACTIVE: float(unknown),
+    }
+    # z_k exp(-i 2 pi k / n) of the shape fit (SPEC §7.3), as numpy evaluates it
+    n = config.n_followers
+    phases = np.exp(-2j * np.pi * np.arange(n) / n)
+    rotations = np.stack((phases.real, -phases.imag), axis=-1)
+    return kernel.kernel_params(values, rotations, *layout.bounds())
+
+
 def _stack_estimates(estimates: list[LeaderEstimate]) -> dict[str, np.ndarray]:
     names = ("position", "heading", "velocity", "acceleration", "position_error", "nees",
              "map_size", "pose_covariance")
-    return {name: np.stack([getattr(e, name) for e in estimates]).astype(float)
+    return {name: np.ascontiguousarray(np.stack([getattr(e, name) for e in estimates]),
+                                       dtype=np.float64)
             for name in names}
+

@@ -18,6 +18,13 @@ index          name                   meaning [unit]
 
 Observations are clipped to :meth:`ObservationLayout.bounds`.
 ============  =====================  ==================================================
+
+Per-agent scalars of a step (the metrics of SPEC §7.3, the reward terms and the reward) form
+one table ``(..., N, len(TABLE_COLUMNS))`` float64 whose columns are :data:`TABLE_COLUMNS`;
+the views turn its rows into ``infos`` without touching the values.
+
+The functions here are the pure-numpy *reference*; the batched core runs the fused compiled
+kernel :mod:`fleet_env.kernel`, which the tests check against these functions.
 """
 
 from __future__ import annotations
@@ -28,6 +35,15 @@ import numpy as np
 
 from fleet_env.formation import potential_shares
 from fleet_env.geometry import pairwise_deltas
+
+#: Per-agent metrics of SPEC §7.3 (reported in ``infos`` at reset and after every step).
+METRIC_KEYS = ("radius_error", "spacing_error", "shape_error", "min_pair_distance",
+               "leader_estimate_error", "kinetic_energy", "potential_energy")
+#: Reward terms and action bookkeeping (reported in ``infos`` after a step).
+REWARD_KEYS = ("reward_potential", "reward_effort", "reward_collision", "collisions",
+               "clipped_torques")
+#: Columns of a step's per-agent table: ``infos`` keys in order, then the total reward.
+TABLE_COLUMNS = METRIC_KEYS + REWARD_KEYS + ("reward",)
 
 
 @dataclass(frozen=True)
@@ -116,15 +132,11 @@ def nearest_neighbors(offsets: np.ndarray, dist: np.ndarray, k: int, sensing_ran
                       ) -> tuple[np.ndarray, np.ndarray]:
     """The k nearest other followers within range (from :func:`pair_geometry`): offsets
     ``p_j - p_i`` (..., N, k, 2) and a validity mask (..., N, k); slots beyond the N - 1
-    other followers or out of range are masked and zero."""
+    other followers or out of range are masked and zero. Equal distances are ordered by
+    follower index (a stable sort), so symmetric formations give a deterministic order."""
     n = dist.shape[-1]
     m = min(k, n - 1)
-    if m < n - 1:
-        nearest = np.argpartition(dist, m - 1, axis=-1)[..., :m]
-        nearest = np.take_along_axis(
-            nearest, np.argsort(np.take_along_axis(dist, nearest, -1), axis=-1), -1)
-    else:
-        nearest = np.argsort(dist, axis=-1)[..., :m]
+    nearest = np.argsort(dist, axis=-1, kind="stable")[..., :m]
     near_dist = np.take_along_axis(dist, nearest, axis=-1)
     near = np.take_along_axis(offsets, nearest[..., None], axis=-2)
     mask = near_dist <= sensing_range

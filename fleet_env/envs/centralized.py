@@ -9,9 +9,9 @@ import numpy as np
 from gymnasium import spaces
 
 from fleet_env.config import FleetConfig, make_config
-from fleet_env.envs.episode import SingleEpisode
+from fleet_env.envs.episode import SingleEpisode, team_rewards
 from fleet_env.envs.rendering import RenderingMixin
-from fleet_env.envs.validation import torques_from_flat
+from fleet_env.envs.validation import reshape_flat_action
 
 
 class CentralizedFleetEnv(RenderingMixin, gym.Env):
@@ -51,15 +51,15 @@ class CentralizedFleetEnv(RenderingMixin, gym.Env):
         super().reset(seed=seed)
         result = self._episode.reset(seed, options)
         self._render_human()
-        return result.observations[0].reshape(-1), self._episode.info_columns(result)
+        return result.observations[0].reshape(-1), self._episode.info_columns(result, False)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, np.ndarray]]:
         if not self._episode.running:
             raise RuntimeError("step() called before reset() or after the episode ended; "
                                "call reset() first")
-        torques = torques_from_flat(action, self._episode.agents)
-        result, n_clipped = self._episode.step(torques)
-        info = self._episode.info_columns(result, n_clipped)
+        result = self._episode.step(reshape_flat_action(action, self._episode.agents))
+        info = self._episode.info_columns(result, True)
         self._render_human()
-        return (result.observations[0].reshape(-1), float(result.rewards.total[0].sum()),
-                bool(result.terminated[0]), bool(result.truncated[0]), info)
+        terminated, truncated = result.ends[:, 0].tolist()
+        return (result.observations[0].reshape(-1), float(team_rewards(result)[0]), terminated,
+                truncated, info)

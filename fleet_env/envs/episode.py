@@ -1,23 +1,61 @@
-"""Episode bookkeeping for one environment on the batched core (``B = 1``).
+"""Episode bookkeeping on the batched core, shared by every view.
 
-Shared by the PettingZoo and the centralized Gymnasium views: seeding (one
-``np.random.Generator`` per environment, re-made by ``reset(seed=...)``), reset options,
-torque validation and clipping, the end of the episode, and per-agent ``infos``.
+:class:`EpisodeBatch` owns the :class:`~fleet_env.sim.FleetSimulator` of ``B`` environments and
+one ``np.random.Generator`` per environment (re-made by a seed, else its stream continues), and
+resets any subset of them. :class:`SingleEpisode` is its ``B = 1`` use by the PettingZoo and
+the centralized Gymnasium views: the episode's end, and ``infos`` built from one table row per
+agent with no per-value work.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
 from fleet_env.config import FleetConfig
-from fleet_env.envs.validation import clip_torques, reset_overrides
-from fleet_env.sim import METRIC_KEYS, FleetSimulator, StepResult
+from fleet_env.envs.validation import reset_overrides
+from fleet_env.sim import FleetSimulator, StepResult
+from fleet_env.tasks import METRIC_KEYS, REWARD_KEYS, TABLE_COLUMNS
 
-REWARD_INFO_KEYS = ("reward_potential", "reward_effort", "reward_collision", "collisions",
-                    "clipped_torques")
-INFO_KEYS = METRIC_KEYS + REWARD_INFO_KEYS
+REWARD_INFO_KEYS = REWARD_KEYS
+INFO_KEYS = METRIC_KEYS + REWARD_INFO_KEYS     # the leading columns of a step's table
+_REWARD = TABLE_COLUMNS.index("reward")
+
+
+def team_rewards(result: StepResult) -> np.ndarray:
+    """The sum of the followers' rewards of each env, (B,) float64 (the centralized reward)."""
+    return result.table[..., _REWARD].sum(axis=-1)
+
+
+def info_keys(stepped: bool) -> tuple[str, ...]:
+    """The ``infos`` keys after a step (metrics and reward terms) or after a reset (metrics)."""
+    return INFO_KEYS if stepped else METRIC_KEYS
+
+
+class EpisodeBatch:
+    """Seeding and resets of ``num_envs`` environments on one batched simulator."""
+
+    def __init__(self, config: FleetConfig, num_envs: int, backend: str = "numba") -> None:
+        self.config = config
+        self.sim = FleetSimulator(config, num_envs, backend)
+        self.rngs: list[np.random.Generator | None] = [None] * num_envs
+
+    def reset(self, envs: Sequence[int], seeds: Sequence[int | None] | None = None,
+              poses: np.ndarray | None = None, velocities: np.ndarray | None = None) -> None:
+        """Start new episodes in the envs ``envs``; ``seeds[k]`` (for ``envs[k]``) re-creates
+        that env's generator, ``None`` continues its stream (a fresh one the first time).
+        ``poses`` (len(envs), N, 3) / ``velocities`` (len(envs), N, 2) override the starts.
+
+        A loop over the envs being reset (each draws from its own generator), never over the
+        envs of a step."""
+        for k, b in enumerate(envs):
+            seed = None if seeds is None else seeds[k]
+            if seed is not None or self.rngs[b] is None:
+                self.rngs[b] = np.random.default_rng(seed)
+            self.sim.reset_env(b, self.rngs[b], None if poses is None else poses[k],
+                               None if velocities is None else velocities[k])
 
 
 class SingleEpisode:
@@ -25,49 +63,44 @@ class SingleEpisode:
 
     def __init__(self, config: FleetConfig) -> None:
         self.config = config
-        self.sim = FleetSimulator(config, num_envs=1)
+        self._batch = EpisodeBatch(config, 1)
+        self.sim = self._batch.sim
         self.agents = config.agents
-        self.rng: np.random.Generator | None = None
         self.running = False
+
+    @property
+    def rng(self) -> np.random.Generator | None:
+        """The episode's generator (made by the first ``reset``)."""
+        return self._batch.rngs[0]
 
     def reset(self, seed: int | None, options: dict[str, Any] | None) -> StepResult:
         """Start an episode; a seed re-creates the generator, else its stream continues."""
         poses, velocities = reset_overrides(options, self.config.n_followers)
-        if seed is not None or self.rng is None:
-            self.rng = np.random.default_rng(seed)
-        self.sim.reset_env(0, self.rng, poses, velocities)
+        self._batch.reset((0,), (seed,), None if poses is None else poses[None],
+                          None if velocities is None else velocities[None])
         self.running = True
         return self.sim.observe()
 
-    def step(self, torques: np.ndarray) -> tuple[StepResult, np.ndarray]:
-        """Clip finite torques (N, 2) to the limits, advance, and return the result with the
-        number of clipped components per agent."""
+    def step(self, torques: np.ndarray) -> StepResult:
+        """Advance with wheel torques (N, 2): finite values are clipped to the limits (counted
+        in ``clipped_torques``); NaN/inf raise ``ValueError`` naming the agent, and leave the
+        state unchanged."""
         if not self.running:
             raise RuntimeError("step() called before reset() or after the episode ended; "
                                "call reset() first")
-        clipped, n_clipped = clip_torques(torques, self.config.robot.torque_limit)
-        result = self.sim.step(clipped[None])
-        if result.terminated[0] or result.truncated[0]:
+        result = self.sim.step(torques[None])
+        if result.ends[0, 0] or result.ends[1, 0]:
             self.running = False
-        return result, n_clipped
+        return result
 
-    def info_columns(self, result: StepResult, n_clipped: np.ndarray | None = None
-                     ) -> dict[str, np.ndarray]:
+    def info_columns(self, result: StepResult, stepped: bool) -> dict[str, np.ndarray]:
         """Info values as (N,) float64 arrays; the reward terms only after a step."""
-        columns = {key: np.asarray(result.metrics[key][0], dtype=np.float64)
-                   for key in METRIC_KEYS}
-        if n_clipped is not None:
-            terms = result.rewards
-            columns.update(reward_potential=terms.potential[0], reward_effort=terms.effort[0],
-                           reward_collision=terms.collision[0],
-                           collisions=terms.collisions[0].astype(np.float64),
-                           clipped_torques=n_clipped.astype(np.float64))
-        return columns
+        row = result.table[0]
+        return {key: row[:, col] for col, key in enumerate(info_keys(stepped))}
 
-    def infos(self, result: StepResult, n_clipped: np.ndarray | None = None
-              ) -> list[dict[str, float]]:
-        """Per-agent info dicts of python floats."""
-        columns = {key: values.tolist()
-                   for key, values in self.info_columns(result, n_clipped).items()}
-        return [{key: values[i] for key, values in columns.items()}
-                for i in range(len(self.agents))]
+    def rewards_and_infos(self, result: StepResult, stepped: bool
+                          ) -> tuple[list[float], list[dict[str, float]]]:
+        """Per-agent rewards and info dicts of python floats (one ``tolist`` for all)."""
+        rows = result.table[0].tolist()
+        keys = info_keys(stepped)
+        return [row[_REWARD] for row in rows], [dict(zip(keys, row)) for row in rows]

@@ -12,7 +12,7 @@ from pettingzoo.utils.conversions import parallel_to_aec
 from fleet_env.config import FleetConfig, make_config
 from fleet_env.envs.episode import SingleEpisode
 from fleet_env.envs.rendering import RenderingMixin
-from fleet_env.envs.validation import torques_from_dict
+from fleet_env.envs.validation import stack_action_dict
 
 
 class FleetParallelEnv(RenderingMixin, ParallelEnv):
@@ -114,7 +114,7 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
         result = self._episode.reset(seed, options)
         self.agents = list(self.possible_agents)
         obs = result.observations[0]
-        infos = self._episode.infos(result)
+        _, infos = self._episode.rewards_and_infos(result, stepped=False)
         self._render_human()
         return ({a: obs[i] for i, a in enumerate(self.agents)},
                 {a: infos[i] for i, a in enumerate(self.agents)})
@@ -123,12 +123,10 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
         if not self.agents:
             raise RuntimeError("step() called before reset() or after the episode ended; "
                                "call reset() first")
-        torques = torques_from_dict(actions, self.agents)
-        result, n_clipped = self._episode.step(torques)
+        result = self._episode.step(stack_action_dict(actions, self.agents))
         obs = result.observations[0]
-        rewards = result.rewards.total[0].tolist()
-        infos = self._episode.infos(result, n_clipped)
-        terminated, truncated = bool(result.terminated[0]), bool(result.truncated[0])
+        rewards, infos = self._episode.rewards_and_infos(result, stepped=True)
+        terminated, truncated = result.ends[:, 0].tolist()
         agents = self.agents
         if terminated or truncated:
             self.agents = []

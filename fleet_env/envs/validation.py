@@ -46,6 +46,32 @@ def torques_from_dict(actions: Any, agents: Sequence[str]) -> np.ndarray:
     return np.stack([as_torque(a, actions[a]) for a in agents])
 
 
+def stack_action_dict(actions: Any, agents: Sequence[str]) -> np.ndarray:
+    """:func:`torques_from_dict` for the step's hot path: one array conversion when the keys
+    and shapes are right, else the full per-agent checks (and their errors). Finiteness is
+    left to the simulator, which rejects NaN/inf naming the agent and field before it changes
+    anything."""
+    if type(actions) is dict and len(actions) == len(agents):
+        try:
+            array = np.array([actions[a] for a in agents], dtype=np.float64)
+        except (KeyError, TypeError, ValueError):
+            array = None
+        if array is not None and array.shape == (len(agents), 2):
+            return array
+    return torques_from_dict(actions, agents)
+
+
+def reshape_flat_action(action: Any, agents: Sequence[str]) -> np.ndarray:
+    """:func:`torques_from_flat` for the step's hot path (finiteness left to the simulator)."""
+    try:
+        array = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError):
+        array = None
+    if array is not None and array.shape == (2 * len(agents),):
+        return array.reshape(len(agents), 2)
+    return torques_from_flat(action, agents)
+
+
 def torques_from_flat(action: Any, agents: Sequence[str]) -> np.ndarray:
     """A centralized action (2N,) = [tau_right_0, tau_left_0, tau_right_1, ...] as (N, 2)."""
     try:
@@ -56,13 +82,6 @@ def torques_from_flat(action: Any, agents: Sequence[str]) -> np.ndarray:
         raise ValueError(f"action must have shape ({2 * len(agents)},) = [tau_right, tau_left] "
                          f"per follower, got shape {array.shape}")
     return np.stack([as_torque(a, array[2 * i:2 * i + 2]) for i, a in enumerate(agents)])
-
-
-def clip_torques(torques: np.ndarray, limit: float) -> tuple[np.ndarray, np.ndarray]:
-    """Clip finite torques to [-limit, limit] (documented behaviour); also return how many
-    components of each agent were clipped."""
-    clipped = np.clip(torques, -limit, limit)
-    return clipped, (clipped != torques).sum(axis=-1)
 
 
 def reset_overrides(options: Any, n: int) -> tuple[np.ndarray | None, np.ndarray | None]:
