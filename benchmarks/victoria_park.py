@@ -103,7 +103,7 @@ def _figure(path: Path, run: VictoriaParkRun, dr: VictoriaParkRun, data: Victori
     ax.set_xlabel("east [m]")
     ax.set_ylabel("north [m]")
     ax.set_title("Victoria Park: EKF-SLAM map in the GPS frame")
-    ax.legend(loc="lower left", fontsize=8, markerscale=3)
+    ax.legend(loc="lower left", fontsize=8, markerscale=1.5)
     ax_err.plot(score.times - score.times[0], score.errors, ".", ms=1.5)
     ax_err.axvline(LOOP_T - score.times[0], color="0.5", ls="--", lw=0.8)
     ax_err.set_xlabel("time since first fix [s]")
@@ -204,15 +204,15 @@ also used once, over the first 30 m of travel, to orient the start (below). Comp
 
 | parameter | value | why |
 |---|---|---|
-| σ_V (encoder speed) | {config.sigma_speed} m/s | wheel slip and the 40 Hz speed quantisation; the run is insensitive to it between 0.25 and 1 m/s |
+| σ_V (encoder speed) | {config.sigma_speed} m/s | wheel slip and speed quantisation; RMS 1.9–2.2 m anywhere in 0.25–1 m/s (table) |
 | σ_α (steering) | {math.degrees(config.sigma_steer):.1f}° | steering sensor plus the kinematic model's missing tyre slip angle |
 | model noise Q_f (forward, left, heading) | {config.model_noise[0]} m, {config.model_noise[1]} m, {math.degrees(config.model_noise[2]):.2f}° per √s | additive error of the kinematic model (SPEC §5.1 Q_f), in the vehicle frame: lateral slip and heading drift that no input noise can express |
 | σ_ρ (range) | {config.sigma_range} m | a trunk centre from a 0.1–1.5 m wide trunk: the extractor's centre error is a fraction of the diameter |
 | σ_β (bearing) | {math.degrees(config.sigma_bearing):.1f}° | 0.5° beam spacing, trunk width at short range, scan timing |
-| range window | {config.min_range} m – {config.max_range} m | readings closer than 1 m are bumper/vegetation; no upper cut: far trees carry the heading (see table) |
+| range window | {config.min_range} m – {config.max_range} m | readings closer than 1 m are not trunks; no upper cut (the scanner reports ≤ 80 m): far trees constrain the heading best, and a 40 m cut costs 0.2 m RMS |
 | minimum trunk diameter | {config.min_diameter} m | all detections used |
 | gates (χ²₂) | accept {g.accept_gate}, new {g.new_gate} | SPEC §5.4 (0.99 / 0.999), ambiguous between them discarded |
-| tentative landmarks | deleted if seen < {g.min_hits} times in their first {g.probation_scans} visits | removes clutter (bushes, people) that would otherwise attract associations |
+| tentative landmarks | deleted if seen < {g.min_hits} times in their first {g.probation_scans} visits | SPEC §5.4 step 6: drops one-off detections (bushes, people, split trunks); accuracy is the same without it, but the map is 45 % larger and the run slower |
 | initial heading | aligned | the map's orientation is unobservable; a 1° error costs ≈ 2.6 m RMS here. The heading is the rotation that aligns the dead-reckoned first 30 m of travel with the GPS track about the first fix (36.3°–36.7° for 20–40 m; the common literature value is 36°) |
 
 GPS handling: the estimate exists at every odometry sample and is linearly interpolated at each GPS
@@ -223,6 +223,11 @@ fixes. The error is measured in the GPS frame with no alignment; the aligned RMS
 separate the map's shape from its orientation. The largest error comes from a lone fix between
 two GPS outages that lies 11.6 m behind its predecessor, against the direction of travel; the rule
 keeps it, because its neighbours are far apart in time.
+
+Against the reference: {score.rms:.2f} m vs 3.24 m RMS overall, {score.rms_between(start=LOOP_T):.2f} m vs 8–10 m
+after t = 1375 s (the final loop closes: the error returns to its earlier level instead of
+drifting), and {run.wall_time:.0f} s vs 409 s of wall time. Wall times are for one BLAS thread
+(the script's default) and vary by ±50 % with other load on the 2-core machine.
 """
     if sens:
         text += f"""

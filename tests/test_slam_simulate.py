@@ -18,6 +18,7 @@ from fleet_env.slam import (
     run_simulated_slam,
     simulate_scans,
     simulate_trajectory,
+    slam_metrics,
 )
 from fleet_env.slam.models import observe
 
@@ -39,34 +40,34 @@ def episode() -> tuple[np.ndarray, np.ndarray]:
     return wandering_episode()
 
 
-def monte_carlo(episode, association: str) -> list:
+def monte_carlo(episode, association: str) -> tuple[list, list]:
     poses, inputs = episode
-    runs = []
+    runs, worlds = [], []
     for seed in range(N_RUNS):
         rng = np.random.default_rng(seed)
-        world = random_world(WorldConfig(), rng)
-        runs.append(run_simulated_slam(poses, inputs, DT, world, LaserConfig(), OdometryNoise(), rng, association=association))
-    return runs
+        worlds.append(random_world(WorldConfig(), rng))
+        runs.append(run_simulated_slam(poses, inputs, DT, worlds[-1], LaserConfig(), OdometryNoise(), rng, association=association))
+    return runs, worlds
 
 
 @pytest.mark.parametrize("association", ["known", "nearest"])
 def test_monte_carlo_consistency(episode, association: str) -> None:
     """ANEES of 20 runs inside the χ² 95 % band [2.024, 4.165] for most steps; mean NIS ≈ 2 (SPEC §5.5, §7.4)."""
-    runs = monte_carlo(episode, association)
-    anees = np.mean([r.nees for r in runs], axis=0)
-    lo, hi = average_nees_band(N_RUNS)
-    assert (lo, hi) == pytest.approx((2.024, 4.165), abs=1e-3)
-    inside = np.mean((anees >= lo) & (anees <= hi))
-    assert inside >= 0.85, f"ANEES inside the band for only {inside:.1%} of the steps"
-    nis = np.concatenate([r.nis for r in runs])
-    assert nis.size > 10_000
+    runs, worlds = monte_carlo(episode, association)
+    m = slam_metrics(runs, episode[0], worlds)
+    assert average_nees_band(N_RUNS) == pytest.approx((2.024, 4.165), abs=1e-3)
+    # SPEC §7.4 prototype: 94 % (known) and 93 % (NN) of the steps inside the band
+    assert m.anees_in_band >= 0.85, f"ANEES inside the band for only {m.anees_in_band:.1%} of the steps"
+    assert np.isclose(m.anees_in_band, np.mean((m.anees >= 2.024) & (m.anees <= 4.165)), atol=1e-3)
+    assert sum(r.nis.size for r in runs) > 10_000
     # χ²₂ mean is 2; the EKF's linearisation biases it by a few per cent, hence the ±10 % tolerance
-    assert 1.8 <= nis.mean() <= 2.2
+    assert 1.8 <= m.mean_nis <= 2.2
     assert all(np.all(np.isfinite(r.poses)) and np.all(np.isfinite(r.nees)) for r in runs)
     final = [np.hypot(*(r.poses[-1, :2] - episode[0][-1, :2])) for r in runs]
     assert np.median(final) < 0.1, final  # the path ends at the edge of the map: errors of a few cm
+    assert m.pose_rmse < 0.1 and m.map_rmse < 0.1
     if association == "nearest":
-        assert sum(r.n_wrong_associations for r in runs) == 0
+        assert m.n_wrong_associations == 0
     else:
         assert all(r.n_duplicate_landmarks == 0 for r in runs)
 
@@ -120,7 +121,7 @@ def test_loop_closure_shrinks_covariance_and_error() -> None:
     world = np.column_stack([np.cos(ang), np.sin(ang)]) * (radius + 1.5)  # outside the circle, 1.6 m apart
     laser = LaserConfig(max_range=2.5)
     noise = OdometryNoise(sigma_speed=0.03, sigma_steer=math.radians(4.0))
-    k_before, k_after = int(0.97 * lap / DT), int(1.1 * lap / DT)
+    k_before, k_after = int(0.92 * lap / DT), int(1.05 * lap / DT)  # the first landmarks reappear at ~0.96 lap
     sd_before, sd_after, err_before, err_after = [], [], [], []
     for seed in range(5):
         rng = np.random.default_rng(seed)

@@ -23,7 +23,7 @@ Modules: :mod:`.models` (process/observation models and Jacobians), :mod:`.predi
 """
 
 from fleet_env.slam.association import AssociationConfig, ObsStatus
-from fleet_env.slam.consistency import average_nees_band, mean_nis_band, nees
+from fleet_env.slam.consistency import SlamMetrics, average_nees_band, mean_nis_band, nees, slam_metrics
 from fleet_env.slam.ekf import EKFSLAM, UpdateInfo
 from fleet_env.slam.laser import LaserConfig, simulate_scan, simulate_scans
 from fleet_env.slam.models import CarLikeModel, MotionModel, SensorLimits, UnicycleModel, wrap_angle
@@ -40,6 +40,7 @@ __all__ = [
     "ObsStatus",
     "OdometryNoise",
     "SensorLimits",
+    "SlamMetrics",
     "SlamRun",
     "UnicycleModel",
     "UpdateInfo",
@@ -52,5 +53,6 @@ __all__ = [
     "simulate_scan",
     "simulate_scans",
     "simulate_trajectory",
+    "slam_metrics",
     "wrap_angle",
 ]

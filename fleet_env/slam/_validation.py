@@ -59,3 +59,10 @@ def check_covariance(name: str, value: object, dim: int, *, definite: bool = Fal
         kind = "positive definite" if definite else "positive semi-definite"
         raise ValueError(f"{name} must be {kind} (smallest eigenvalue {eig_min:.3g})")
     return 0.5 * (arr + arr.T)
+
+
+def check_count(name: str, value: object, minimum: int = 0) -> int:
+    """Return ``int(value)``; raise ``ValueError`` naming ``name`` unless it is an integer >= ``minimum``."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)

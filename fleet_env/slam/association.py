@@ -13,7 +13,7 @@ from enum import IntEnum
 
 import numpy as np
 
-from fleet_env.slam._validation import check_positive
+from fleet_env.slam._validation import check_count, check_positive
 
 __all__ = ["AssociationConfig", "ObsStatus", "greedy_assign", "mahalanobis2", "nearest_neighbour"]
 
@@ -56,10 +56,8 @@ class AssociationConfig:
         check_positive("new_gate", self.new_gate)
         if self.new_gate < self.accept_gate:
             raise ValueError(f"new_gate must be >= accept_gate, got {self.new_gate} < {self.accept_gate}")
-        for name in ("probation_scans", "min_hits"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-                raise ValueError(f"{name} must be an integer >= 0, got {value!r}")
+        check_count("probation_scans", self.probation_scans)
+        check_count("min_hits", self.min_hits)
 
     @property
     def prunes(self) -> bool:

@@ -24,7 +24,7 @@ from typing import Literal
 
 import numpy as np
 
-from fleet_env.slam._validation import check_array, check_covariance, check_finite
+from fleet_env.slam._validation import check_array, check_count, check_covariance, check_finite
 from fleet_env.slam.association import AssociationConfig, ObsStatus, mahalanobis2, nearest_neighbour
 from fleet_env.slam.models import (
     MotionModel,
@@ -45,6 +45,15 @@ Association = Literal["known", "nearest"]
 _ASSOCIATED, _NEW, _AMBIGUOUS, _INVALID, _OUT_OF_VIEW = (int(s) for s in ObsStatus)
 _SYMMETRISE_EVERY = 16  # updates between explicit ½(P + Pᵀ) passes
 _PAIR = np.arange(2)  # offsets of a landmark's (x, y) in the state
+
+
+@functools.lru_cache(maxsize=8)
+def _joint_blocks(N: int) -> tuple[np.ndarray, np.ndarray]:
+    """Fancy index of the N joint (vehicle, landmark i) 5 × 5 covariance blocks."""
+    idx = np.empty((N, 5), dtype=np.int64)
+    idx[:, :3] = np.arange(3)
+    idx[:, 3:] = 3 + 2 * np.arange(N)[:, None] + _PAIR
+    return idx[:, :, None], idx[:, None, :]
 
 
 @functools.lru_cache(maxsize=64)
@@ -148,6 +157,26 @@ class EKFSLAM:
     capacity : int
         Initial number of landmark slots to allocate.
 
+    Attributes
+    ----------
+    pose, pose_cov : ndarray
+        Estimated pose (3,) of the tracked point and its covariance (3, 3).
+    landmarks, landmark_ids, landmark_covs : ndarray
+        Map (N, 2) [m], ids (N,), marginal covariances (N, 2, 2).
+    last_update : UpdateInfo or None
+        Diagnostics of the latest :meth:`update` (status per observation, NIS, counts).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from fleet_env.slam import EKFSLAM, UnicycleModel
+    >>> slam = EKFSLAM(motion=UnicycleModel(), x0=np.zeros(3), P0=np.zeros((3, 3)),
+    ...                Q=np.diag([0.02**2, 0.01**2]), R=np.diag([0.05**2, 0.02**2]))
+    >>> slam.predict(np.array([0.5, 0.0]), dt=0.1)
+    >>> info = slam.update(np.array([[2.0, 0.1]]), ids=np.array([7]))
+    >>> slam.landmark_ids.tolist(), info.n_new
+    ([7], 1)
+
     Notes
     -----
     Bad input never reaches the state: malformed arguments (wrong shapes, non-finite inputs,
@@ -181,8 +210,7 @@ class EKFSLAM:
             raise ValueError("sensor must be a SensorLimits")
         if gates is not None and not isinstance(gates, AssociationConfig):
             raise ValueError("gates must be an AssociationConfig")
-        if isinstance(capacity, bool) or not isinstance(capacity, (int, np.integer)) or capacity < 1:
-            raise ValueError(f"capacity must be an integer >= 1, got {capacity!r}")
+        check_count("capacity", capacity, 1)
         self.motion = motion
         self.association: Association = association
         self.bearing_offset = check_finite("bearing_offset", bearing_offset)
@@ -368,7 +396,6 @@ class EKFSLAM:
         self._flush()
         n_old = self.n_landmarks
         if self.association == "known":
-            assert ids_arr is not None  # guaranteed by _check_ids
             slots = np.array([self._slot.get(i, -1) for i in ids_arr[use].tolist()], dtype=np.int64)
             status[use] = np.where(slots >= 0, _ASSOCIATED, _NEW)
             seen = slots[slots >= 0]
@@ -417,11 +444,12 @@ class EKFSLAM:
         status[valid & ~in_view] = _OUT_OF_VIEW
         return status, np.flatnonzero(in_view)
 
-    def _check_ids(self, ids: np.ndarray | None, k: int) -> np.ndarray | None:
+    def _check_ids(self, ids: np.ndarray | None, k: int) -> np.ndarray:
+        """Validated ids (k,) int64 for ``"known"``; an empty array for ``"nearest"``."""
         if self.association == "nearest":
             if ids is not None:
                 raise ValueError("ids are only accepted with association='known'")
-            return None
+            return np.zeros(0, dtype=np.int64)
         if ids is None:
             raise ValueError("ids are required with association='known'")
         ids_arr = np.asarray(ids)
@@ -444,10 +472,7 @@ class EKFSLAM:
         """
         if N == 0 or z.shape[0] == 0:
             return np.full((z.shape[0], N), np.inf)
-        idx = np.empty((N, 5), dtype=np.int64)
-        idx[:, :3] = np.arange(3)
-        idx[:, 3:] = 3 + 2 * np.arange(N)[:, None] + _PAIR
-        B = self._P[idx[:, :, None], idx[:, None, :]]  # (N, 5, 5)
+        B = self._P[_joint_blocks(N)]  # (N, 5, 5)
         S = H5 @ B @ H5.transpose(0, 2, 1) + self.R
         nu = z[:, None, :] - z_hat[None, :, :]
         nu[..., 1] = wrap_angle(nu[..., 1])

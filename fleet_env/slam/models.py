@@ -257,6 +257,17 @@ class CarLikeModel(MotionModel):
         return np.stack([dV - b * dw, a * dw, dw], axis=-2)
 
 
+def _range_bearing(x_v: np.ndarray, m: np.ndarray, bearing_offset: float) -> tuple[np.ndarray, ...]:
+    """``Δx, Δy, q = ρ², ρ, β`` of landmarks ``m`` (..., 2) seen from ``x_v`` (..., 3), SPEC §5.2."""
+    x_v = np.asarray(x_v, dtype=np.float64)
+    d = np.asarray(m, dtype=np.float64) - x_v[..., :2]
+    dx, dy = d[..., 0], d[..., 1]
+    q = dx * dx + dy * dy
+    # SPEC erratum 18: atan2 of Δ = m − x (thesis prints the ratio (y_L − y_i)/(x_L − x_i)).
+    beta = wrap_angle(np.arctan2(dy, dx) - x_v[..., 2] + bearing_offset)
+    return dx, dy, q, np.sqrt(q), beta
+
+
 def observe(x_v: np.ndarray, m: np.ndarray, bearing_offset: float = 0.0) -> np.ndarray:
     """Range–bearing observation model, SPEC §5.2 / thesis (3.47) corrected.
 
@@ -274,10 +285,7 @@ def observe(x_v: np.ndarray, m: np.ndarray, bearing_offset: float = 0.0) -> np.n
     ndarray, shape (..., 2)
         ``(ρ [m], β [rad])`` with β wrapped to (−π, π].
     """
-    d = np.asarray(m, dtype=np.float64) - np.asarray(x_v, dtype=np.float64)[..., :2]
-    rho = np.hypot(d[..., 0], d[..., 1])
-    # SPEC erratum 18: atan2 of Δ = m − x (thesis prints the ratio (y_L − y_i)/(x_L − x_i)).
-    beta = wrap_angle(np.arctan2(d[..., 1], d[..., 0]) - x_v[..., 2] + bearing_offset)
+    _, _, _, rho, beta = _range_bearing(x_v, m, bearing_offset)
     return np.stack([rho, beta], axis=-1)
 
 
@@ -294,20 +302,14 @@ def observe_with_jacobian(
     x_v: np.ndarray, m: np.ndarray, bearing_offset: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`observe` and the stacked Jacobian ``H = [H_v, H_m]`` (..., 2, 5) in one pass, SPEC §5.2."""
-    x_v = np.asarray(x_v, dtype=np.float64)
-    d = np.asarray(m, dtype=np.float64) - x_v[..., :2]
-    dx, dy = d[..., 0], d[..., 1]
-    q = dx * dx + dy * dy
-    rho = np.sqrt(q)
-    H = np.zeros(d.shape[:-1] + (2, 5))
+    dx, dy, q, rho, beta = _range_bearing(x_v, m, bearing_offset)
+    H = np.zeros(dx.shape + (2, 5))
     H[..., 0, 3] = dx / rho
     H[..., 0, 4] = dy / rho
     H[..., 1, 3] = -dy / q
     H[..., 1, 4] = dx / q
     H[..., :, :2] = -H[..., :, 3:]
     H[..., 1, 2] = -1.0
-    # SPEC erratum 18: atan2 of Δ = m − x (thesis prints the ratio (y_L − y_i)/(x_L − x_i)).
-    beta = wrap_angle(np.arctan2(dy, dx) - x_v[..., 2] + bearing_offset)
     return np.stack([rho, beta], axis=-1), H
 
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fleet_env.slam._validation import check_covariance, check_positive
+from fleet_env.slam._validation import check_count, check_covariance, check_positive
 from fleet_env.slam.association import AssociationConfig, ObsStatus
 from fleet_env.slam.consistency import nees
 from fleet_env.slam.ekf import EKFSLAM, Association
@@ -164,8 +164,7 @@ def run_simulated_slam(
     if true_poses.shape != (T + 1, 3):
         raise ValueError(f"true_poses must have shape (T + 1, 3) = {(T + 1, 3)}, got {true_poses.shape}")
     check_positive("dt", dt)
-    if isinstance(scan_every, bool) or not isinstance(scan_every, (int, np.integer)) or scan_every < 1:
-        raise ValueError(f"scan_every must be an integer >= 1, got {scan_every!r}")
+    check_count("scan_every", scan_every, 1)
     P0 = check_covariance(
         "initial_cov", np.diag([0.01**2, 0.01**2, math.radians(0.5) ** 2]) if initial_cov is None else initial_cov, 3,
         definite=True,

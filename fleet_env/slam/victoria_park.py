@@ -23,6 +23,7 @@ import numpy as np
 from fleet_env.data import dataset_dir
 from fleet_env.slam._validation import check_finite, check_positive
 from fleet_env.slam.association import AssociationConfig
+from fleet_env.slam.consistency import best_rotation, rigid_align_rms
 from fleet_env.slam.ekf import EKFSLAM
 from fleet_env.slam.models import CarLikeModel, SensorLimits
 from fleet_env.slam.prediction import apply_increment, preintegrate
@@ -222,12 +223,7 @@ def initial_heading_from_gps(data: VictoriaParkData, distance: float = 30.0) -> 
     t, gps = data.gps_time, data.gps
     use = (t >= dr.times[0]) & (np.interp(t, dr.times, travelled) <= distance) & ~gps_spikes(t, gps)
     a = np.column_stack([np.interp(t[use], dr.times, dr.poses[:, i]) for i in range(2)]) - gps[0]
-    return _best_rotation(a, gps[use] - gps[0])
-
-
-def _best_rotation(a: np.ndarray, b: np.ndarray) -> float:
-    """Angle [rad] of the rotation R minimising Σ‖R aᵢ − bᵢ‖² for point sets (M, 2) (2-D Procrustes)."""
-    return math.atan2(np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]), np.sum(a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]))
+    return best_rotation(a, gps[use] - gps[0])
 
 
 def _timeline(data: VictoriaParkData) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -374,12 +370,7 @@ class GpsScore:
     @property
     def aligned_rms(self) -> float:
         """RMS [m] after the best rigid motion (rotation + translation) of the estimate onto GPS."""
-        a = self.estimate - self.estimate.mean(axis=0)
-        b = self.gps - self.gps.mean(axis=0)
-        th = _best_rotation(a, b)
-        c, s = math.cos(th), math.sin(th)
-        r = a @ np.array([[c, s], [-s, c]]) - b
-        return float(np.sqrt(np.mean(np.sum(r**2, axis=1))))
+        return rigid_align_rms(self.estimate, self.gps)
 
 
 def gps_spikes(times: np.ndarray, gps: np.ndarray, *, max_speed: float = 7.0, margin: float = 1.0) -> np.ndarray:

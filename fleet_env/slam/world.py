@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fleet_env.slam._validation import check_finite, check_positive
+from fleet_env.slam._validation import check_count, check_finite, check_positive
 
 __all__ = ["WorldConfig", "random_world"]
 
@@ -34,10 +34,8 @@ class WorldConfig:
     max_draws: int = 100_000
 
     def __post_init__(self) -> None:
-        for name in ("n_landmarks", "max_draws"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-                raise ValueError(f"{name} must be an integer >= 0, got {value!r}")
+        check_count("n_landmarks", self.n_landmarks)
+        check_count("max_draws", self.max_draws)
         for name in ("x_range", "y_range"):
             lo, hi = (check_finite(name, v) for v in getattr(self, name))
             if not lo < hi:
