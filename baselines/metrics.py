@@ -76,9 +76,10 @@ def episode_metrics(rollout: Rollout) -> dict[str, np.ndarray]:
     """SPEC §7.3 items 1-8 for each sub-environment, name -> (B,).
 
     Errors [m] are about the true leader x_c; effort ``J_tau = sum_i int ||tau_i||^2 dt``
-    [N^2 m^2 s]; ``lyapunov_rise_hold`` is max(delta V~) over the hold, ``w_rise`` max(delta W)
-    before the leader's stop at T_end [J]; ``phase_drift`` the rotation rate of the fitted polygon in the
-    moving window [rad/min]; NN entries only for policies reporting them.
+    [N^2 m^2 s]; ``lyapunov_rise_hold`` is max(delta V~) over the hold
+    (``..._after_start``: without the first control step), ``w_rise`` max(delta W)
+    before the leader's stop at T_end [J]; ``phase_drift`` the rotation rate of the fitted
+    polygon in the moving window [rad/min]; NN entries only for policies reporting them.
     """
     cfg, masks = rollout.config, window_masks(rollout)
     p = rollout.states[..., :2]
@@ -117,6 +118,10 @@ def episode_metrics(rollout: Rollout) -> dict[str, np.ndarray]:
     out["saturation"] = (np.abs(rollout.torques) >= limit * (1 - 1e-12)).mean(axis=(1, 2, 3))
     v_tilde, w = lyapunov_traces(rollout)
     out["lyapunov_rise_hold"] = _max_rise(v_tilde, masks["hold"])
+    # the first control interval from rest carries the zero-order-hold error (it shrinks
+    # ~600x from 20 Hz to 100 Hz); after it, V~ of C1 must not rise at all
+    after_start = masks["hold"] & (np.arange(len(rollout.time)) >= 1)
+    out["lyapunov_rise_hold_after_start"] = _max_rise(v_tilde, after_start)
     # W is a Lyapunov function only while x_c_dot is continuous (SPEC §4.3 needs bounded
     # x_c_ddot); the leader stops abruptly at T_end, where e~ jumps by J^-1 x_c_dot.
     out["w_rise"] = _max_rise(w, rollout.time < rollout.track.moving_end)

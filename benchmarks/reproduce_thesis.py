@@ -69,7 +69,8 @@ class Cell:
 
 
 # (key, header, scale, decimals): the columns of the markdown tables
-ACCURACY = [("radius_rms_hold", "e_c hold [mm]", 1e3, 1), ("radius_rms_moving", "e_c mov [mm]", 1e3, 2),
+ACCURACY = [("radius_rms_hold", "e_c hold [mm]", 1e3, 1),
+            ("radius_rms_moving", "e_c mov [mm]", 1e3, 2),
             ("radius_rms_tail", "e_c tail [mm]", 1e3, 2),
             ("spacing_rms_moving", "e_s mov [mm]", 1e3, 2),
             ("shape_rms_hold", "E_shape hold [mm]", 1e3, 1),
@@ -80,11 +81,13 @@ EFFORT = [("min_distance_ff", "d_min FF [m]", 1.0, 2), ("min_distance_fl", "d_mi
           ("effort", "J_τ", 1.0, 2), ("peak_torque", "peak ‖τ‖ [N m]", 1.0, 2),
           ("torque_variation", "TV(τ) [N m/s]", 1.0, 2), ("saturation", "sat. [%]", 100.0, 1),
           ("lyapunov_rise_hold", "max ΔṼ hold [J]", 1.0, 4),
+          ("lyapunov_rise_hold_after_start", "max ΔṼ hold, k ≥ 1 [J]", 1.0, 6),
           ("w_rise", "max ΔW [J]", 1.0, 4),
           ("nn_tracking_rms_moving", "NN trk [mm]", 1e3, 2),
           ("max_output_weight_norm", "max ‖W‖_F", 1.0, 2),
           ("max_hidden_weight_norm", "max ‖V‖_F", 1.0, 2)]
-STUDY = [("radius_rms_moving", "e_c mov [mm]", 1e3, 2), ("spacing_rms_moving", "e_s mov [mm]", 1e3, 2),
+STUDY = [("radius_rms_moving", "e_c mov [mm]", 1e3, 2),
+         ("spacing_rms_moving", "e_s mov [mm]", 1e3, 2),
          ("shape_rms_moving", "E_shape mov [mm]", 1e3, 2), ("settling_time", "t_s [s]", 1.0, 1),
          ("effort", "J_τ", 1.0, 1), ("peak_torque", "peak ‖τ‖ [N m]", 1.0, 2),
          ("nn_tracking_rms_moving", "NN trk [mm]", 1e3, 2),
@@ -325,8 +328,10 @@ def write_figures(results: Sequence[CellResult], out: Path) -> list[Path]:
         fig.suptitle("Fig. 4.5: star formation (S1, n = 3, known dynamics)")
         _save(fig, out / "fig4_5_star_s1.png", written)
     for name, dynamics, controller, title in (
-            ("fig4_6_fbl_known.png", "known", "pf_fbl", "Fig. 4.6: potential field + FBL (C1), known dynamics"),
-            ("fig4_7_nn_unknown.png", "unknown", "nn_adaptive", "Fig. 4.7: potential field + NN (C2), unknown dynamics")):
+            ("fig4_6_fbl_known.png", "known", "pf_fbl",
+             "Fig. 4.6: potential field + FBL (C1), known dynamics"),
+            ("fig4_7_nn_unknown.png", "unknown", "nn_adaptive",
+             "Fig. 4.7: potential field + NN (C2), unknown dynamics")):
         recs = [record("thesis_s2", n, dynamics, controller) for n in (3, 4, 5)]
         recs = [r for r in recs if r is not None]
         if not recs:
@@ -339,7 +344,8 @@ def write_figures(results: Sequence[CellResult], out: Path) -> list[Path]:
             axes[row, 1].set_title(f"n = {rec.n_followers}: x/y responses", fontsize="small")
         fig.suptitle(title)
         _save(fig, out / name, written)
-    pair = [record("thesis_s2", 3, "known", "pf_fbl"), record("thesis_s2", 3, "unknown", "nn_adaptive")]
+    pair = [record("thesis_s2", 3, "known", "pf_fbl"),
+            record("thesis_s2", 3, "unknown", "nn_adaptive")]
     if all(pair):
         fig, axes = _figure(3, 2, (14, 10))
         for col, rec in enumerate(pair):
@@ -359,8 +365,9 @@ def write_figures(results: Sequence[CellResult], out: Path) -> list[Path]:
         fig.suptitle("Fig. 4.8: C1 on the known plant (left) vs C2 on the unknown plant "
                      "(right), S2, n = 3")
         _save(fig, out / "fig4_8_comparison.png", written)
-    for name, rec, title in (("fig4_9_map_fbl.png", pair[0], "Fig. 4.9: fleet map, C1 (FBL), known dynamics"),
-                             ("fig4_10_map_nn.png", pair[1], "Fig. 4.10: fleet map, C2 (NN), unknown dynamics")):
+    for name, rec, title in (
+            ("fig4_9_map_fbl.png", pair[0], "Fig. 4.9: fleet map, C1 (FBL), known dynamics"),
+            ("fig4_10_map_nn.png", pair[1], "Fig. 4.10: fleet map, C2 (NN), unknown dynamics")):
         if rec is None:
             continue
         fig, axes = _figure(1, 1, (12, 4.5))

@@ -235,8 +235,8 @@ def test_nu_space_filtered_error(rng):
 
     def robot_point(t):   # reference point of a robot with constant nu (exact arc)
         th = theta0 + w * t
-        return np.array([v / w * (np.sin(th) - np.sin(theta0)) + D * (np.cos(th) - np.cos(theta0)),
-                         -v / w * (np.cos(th) - np.cos(theta0)) + D * (np.sin(th) - np.sin(theta0))])
+        dc, ds = np.cos(th) - np.cos(theta0), np.sin(th) - np.sin(theta0)
+        return np.array([v / w * ds + D * dc, -v / w * dc + D * ds])
 
     p_d = lambda t: np.array([0.5 * np.sin(t) + 0.2, 0.4 * np.cos(2 * t)])  # noqa: E731
     p_d_dot = lambda t: np.array([0.5 * np.cos(t), -0.8 * np.sin(2 * t)])  # noqa: E731

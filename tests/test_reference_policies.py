@@ -217,6 +217,7 @@ def test_sb3_predict_adapter_and_model_policy():
     env = fleet_env.parallel_env(n_followers=3, max_cycles=40)
     vec = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(env), 2, num_cpus=0,
                                 base_class="stable_baselines3")
+    vec = sb3.common.vec_env.VecMonitor(vec)
     adapter = baselines.PredictAdapter(baselines.make_policy("pf_fbl_ff", env), num_envs=2,
                                        seed=0)
     mean, _ = sb3.common.evaluation.evaluate_policy(adapter, vec, n_eval_episodes=6)

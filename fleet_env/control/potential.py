@@ -4,7 +4,8 @@ A decentralized follower sees only relative positions: ``p_i - x_c_hat`` (to the
 estimate) and the offsets ``p_j - p_i`` of the (masked) neighbours it senses. That is exactly
 what ``grad_{p_i} U`` of the once-counted potential needs (SPEC §3.1):
 
-``grad_{p_i} U = K_c (d_ci - r)(p_i - x_c)/d_ci + sum_{j sensed, d_ij < L} K_a (d_ij - L)(p_i - p_j)/d_ij``.
+``grad_{p_i} U = K_c (d_ci - r)(p_i - x_c)/d_ci
++ sum_{j sensed, d_ij < L} K_a (d_ij - L)(p_i - p_j)/d_ij``.
 
 Since ``V_a = 0`` for ``d_ij >= L`` and the sensing range is ``>= L``, the local gradient
 equals :func:`fleet_env.formation.potential_gradient` whenever every neighbour closer than L
