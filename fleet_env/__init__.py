@@ -7,12 +7,14 @@
 """
 
 from fleet_env.config import FleetConfig, RobotParams, UnknownPlant, make_config
-from fleet_env.envs import CentralizedFleetEnv, FleetParallelEnv, env, parallel_env
+from fleet_env.envs import (CentralizedFleetEnv, FleetParallelEnv, FleetVectorEnv, env,
+                            parallel_env, sb3_vec_env, vector_env)
 from fleet_env.registration import register_envs
 
 __version__ = "0.1.0"
 
 register_envs()
 
-__all__ = ["CentralizedFleetEnv", "FleetConfig", "FleetParallelEnv", "RobotParams",
-           "UnknownPlant", "env", "make_config", "parallel_env", "__version__"]
+__all__ = ["CentralizedFleetEnv", "FleetConfig", "FleetParallelEnv", "FleetVectorEnv",
+           "RobotParams", "UnknownPlant", "env", "make_config", "parallel_env", "sb3_vec_env",
+           "vector_env", "__version__"]

@@ -7,10 +7,15 @@ import gymnasium as gym
 ENV_IDS = {
     "fleet_env/LeaderFollower-v0": "fleet_env.envs.centralized:CentralizedFleetEnv",
 }
+# gym.make_vec(id, num_envs=B) builds the batched vector env instead of B copies
+VECTOR_ENTRY_POINTS = {
+    "fleet_env/LeaderFollower-v0": "fleet_env.envs.vector:FleetVectorEnv",
+}
 
 
 def register_envs() -> None:
     """Register every fleet_env id with Gymnasium (idempotent)."""
     for env_id, entry_point in ENV_IDS.items():
         if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point=entry_point)
+            gym.register(id=env_id, entry_point=entry_point,
+                         vector_entry_point=VECTOR_ENTRY_POINTS.get(env_id))

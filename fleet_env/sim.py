@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from fleet_env import kernel
@@ -195,8 +196,9 @@ class FleetSimulator:
         if advance is None:
             modes = self._advance_all
         else:
-            modes = np.where(np.asarray(advance, dtype=bool), kernel.ADVANCE,
-                             kernel.EVALUATE).astype(np.int8)
+            advance = np.asarray(advance, dtype=bool)
+            modes = np.where(advance, kernel.ADVANCE, kernel.EVALUATE).astype(np.int8)
+            torques = np.where(advance[:, None, None], torques, 0.0)   # no torque applied
         return self._run(torques, modes, None)
 
     def observe(self) -> StepResult:
@@ -234,7 +236,7 @@ class FleetSimulator:
             plant.viscous, plant.coulomb, plant.disturbance_amplitude, self.noise_keys,
             self.estimate_index, bank["position"], bank["velocity"], bank["acceleration"],
             bank["position_error"], self.track.position, self._params, result.observations,
-            result.table, result.ends)
+            result.table, result.ends, numba.get_num_threads())
         if code != kernel.OK:
             self._raise(code, first, second, third, torques)
         return result

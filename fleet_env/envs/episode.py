@@ -43,10 +43,11 @@ class EpisodeBatch:
         self.rngs: list[np.random.Generator | None] = [None] * num_envs
 
     def reset(self, envs: Sequence[int], seeds: Sequence[int | None] | None = None,
-              poses: np.ndarray | None = None, velocities: np.ndarray | None = None) -> None:
+              poses: Sequence[np.ndarray | None] | None = None,
+              velocities: Sequence[np.ndarray | None] | None = None) -> None:
         """Start new episodes in the envs ``envs``; ``seeds[k]`` (for ``envs[k]``) re-creates
         that env's generator, ``None`` continues its stream (a fresh one the first time).
-        ``poses`` (len(envs), N, 3) / ``velocities`` (len(envs), N, 2) override the starts.
+        ``poses[k]`` (N, 3) / ``velocities[k]`` (N, 2), where not None, override the starts.
 
         A loop over the envs being reset (each draws from its own generator), never over the
         envs of a step."""
@@ -76,8 +77,7 @@ class SingleEpisode:
     def reset(self, seed: int | None, options: dict[str, Any] | None) -> StepResult:
         """Start an episode; a seed re-creates the generator, else its stream continues."""
         poses, velocities = reset_overrides(options, self.config.n_followers)
-        self._batch.reset((0,), (seed,), None if poses is None else poses[None],
-                          None if velocities is None else velocities[None])
+        self._batch.reset((0,), (seed,), (poses,), (velocities,))
         self.running = True
         return self.sim.observe()
 

@@ -1,0 +1,232 @@
+"""Gymnasium ``VectorEnv`` of the centralized task: ``B`` fleets stepped in one kernel call.
+
+``fleet_env.vector_env(num_envs=B, ...)`` or ``gym.make_vec("fleet_env/LeaderFollower-v0",
+num_envs=B)``. Sub-env ``b`` is exactly ``gym.make("fleet_env/LeaderFollower-v0")`` reset with
+seed ``seed + b``: same physics, rewards, observations and ``infos``, the same random streams.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from fleet_env.config import FleetConfig, make_config
+from fleet_env.envs.episode import EpisodeBatch, info_keys, team_rewards
+from fleet_env.envs.validation import reset_overrides
+from fleet_env.sim import StepResult
+from fleet_env.tasks import METRIC_KEYS
+
+
+def vector_seeds(seed: int | list[int | None] | None, num_envs: int) -> list[int | None]:
+    """Gymnasium's convention: an int seeds sub-env ``b`` with ``seed + b``; a list gives one
+    seed per sub-env; ``None`` continues every sub-env's stream (fresh the first time)."""
+    if seed is None:
+        return [None] * num_envs
+    if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+        return [int(seed) + b for b in range(num_envs)]
+    seeds = list(seed)
+    if len(seeds) != num_envs:
+        raise ValueError(f"seed must be an int, None or a list of {num_envs} seeds, got "
+                         f"{len(seeds)} seeds")
+    return seeds
+
+
+class FleetVectorEnv(VectorEnv):
+    """``num_envs`` copies of :class:`fleet_env.envs.CentralizedFleetEnv` in contiguous arrays.
+
+    * Observations ``(B, N * (12 + 3k))`` float32; actions ``(B, 2N)`` wheel torques [N m]
+      (finite values clipped to the limit and counted, NaN/inf raise ``ValueError`` naming the
+      sub-env and agent); rewards ``(B,)`` float64, the sum of each fleet's follower rewards.
+    * ``infos``: Gymnasium vector-env dicts, every per-agent key as ``(B, N)`` float64 with its
+      ``"_key"`` mask ``(B,)``; the reward terms are present (mask True) for sub-envs that
+      stepped, absent for those that were reset instead.
+    * Autoreset (``metadata["autoreset_mode"]``): ``NEXT_STEP`` (default): the step after an
+      episode ended resets that sub-env and returns its first observation, reward 0,
+      ``terminated = truncated = False``, ignoring its action. ``SAME_STEP``: the ended
+      sub-env is reset within the step; ``infos["final_obs"]`` and ``infos["final_info"]`` hold
+      its last observation and infos. ``DISABLED``: reset ended sub-envs with
+      ``reset(options={"reset_mask": mask})``; stepping one before raises ``RuntimeError``.
+    * ``reset(seed, options)``: ``seed`` as :func:`vector_seeds`; ``options`` may hold
+      ``reset_mask`` (B,) bool, ``follower_poses`` (B, N, 3) and ``follower_velocities``
+      (B, N, 2).
+
+    Keyword arguments are the fields of :class:`fleet_env.config.FleetConfig`; ``backend``
+    selects the kernel (``"numba"``) or the numpy reference (``"numpy"``).
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(self, num_envs: int = 1, config: FleetConfig | None = None, *,
+                 autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+                 backend: str = "numba", **kwargs: Any) -> None:
+        self.config = make_config(config, **kwargs)
+        self._batch = EpisodeBatch(self.config, num_envs, backend)
+        self.num_envs = num_envs
+        self.autoreset_mode = AutoresetMode(autoreset_mode)
+        self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode,
+                         "render_fps": 1.0 / self.config.control_dt}
+        self.render_mode = None
+        n = self.config.n_followers
+        low, high = self._batch.sim.layout.bounds()
+        limit = self.config.robot.torque_limit
+        self.single_observation_space = spaces.Box(np.tile(low, n), np.tile(high, n),
+                                                   dtype=np.float32)
+        self.single_action_space = spaces.Box(-limit, limit, (2 * n,), dtype=np.float32)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self._ended = np.zeros(num_envs, dtype=bool)   # episode over, reset pending
+        self._started = False
+
+    @property
+    def simulator(self):
+        """The batched core behind this view."""
+        return self._batch.sim
+
+    @property
+    def np_random_generators(self) -> tuple[np.random.Generator | None, ...]:
+        """Each sub-env's generator (``None`` before its first reset)."""
+        return tuple(self._batch.rngs)
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, *, seed: int | list[int | None] | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        b = self.num_envs
+        seeds = vector_seeds(seed, b)
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        if mask is None:
+            mask = np.ones(b, dtype=bool)
+        else:
+            mask = np.asarray(mask)
+            if mask.shape != (b,) or mask.dtype != np.bool_ or not mask.any():
+                raise ValueError(f"options['reset_mask'] must be a (num_envs,) = ({b},) bool "
+                                 f"array with at least one True, got {mask!r}")
+        envs = np.flatnonzero(mask)
+        poses, velocities = self._start_overrides(options, envs)
+        self._batch.reset(envs, [seeds[e] for e in envs], poses, velocities)
+        self._ended[envs] = False
+        self._started = True
+        result = self._batch.sim.observe()
+        return self._observations(result), self._infos(result, present=mask, stepped=None)
+
+    def _start_overrides(self, options: dict[str, Any], envs: np.ndarray
+                         ) -> tuple[list[np.ndarray | None], list[np.ndarray | None]]:
+        """Per reset env, the validated ``follower_poses``/``follower_velocities`` rows."""
+        n = self.config.n_followers
+        batched = {}
+        for key, width in (("follower_poses", 3), ("follower_velocities", 2)):
+            if options.get(key) is not None:
+                value = np.asarray(options[key], dtype=np.float64)
+                if value.shape != (self.num_envs, n, width):
+                    raise ValueError(f"reset option {key!r} must have shape (num_envs, "
+                                     f"n_followers, {width}) = ({self.num_envs}, {n}, {width}), "
+                                     f"got {value.shape}")
+                batched[key] = value
+        reset_overrides({k: v for k, v in options.items() if k not in batched}, n)  # typos
+        checked = [reset_overrides({k: v[e] for k, v in batched.items()}, n) for e in envs]
+        return [c[0] for c in checked], [c[1] for c in checked]
+
+    # ------------------------------------------------------------------ step
+    def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                          dict[str, Any]]:
+        if not self._started:
+            raise RuntimeError("step() called before reset(); call reset() first")
+        torques = self._torques(actions)
+        sim = self._batch.sim
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+            pending = self._ended.copy()
+            if pending.any():
+                self._batch.reset(np.flatnonzero(pending))
+                result = sim.step(torques, advance=~pending)
+            else:
+                result = sim.step(torques)
+            rewards = team_rewards(result)
+            ends = result.ends.copy()
+            if pending.any():
+                rewards[pending] = 0.0
+                ends[:, pending] = False
+            infos = self._infos(result, present=np.ones(self.num_envs, dtype=bool),
+                                stepped=~pending)
+            self._ended = ends[0] | ends[1]
+            return self._observations(result), rewards, ends[0], ends[1], infos
+
+        if self.autoreset_mode == AutoresetMode.DISABLED and self._ended.any():
+            raise RuntimeError(f"sub-env(s) {np.flatnonzero(self._ended).tolist()} ended; reset "
+                               f"them with reset(options={{'reset_mask': mask}}) before stepping")
+        result = sim.step(torques)
+        rewards = team_rewards(result)
+        ends = result.ends.copy()
+        done = ends[0] | ends[1]
+        final = None
+        if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
+            final = self._final(result, done)
+            self._batch.reset(np.flatnonzero(done))
+            sim.refresh(result, done)
+            stepped = ~done
+        else:
+            stepped = np.ones(self.num_envs, dtype=bool)
+            self._ended = done
+        infos = self._infos(result, present=np.ones(self.num_envs, dtype=bool), stepped=stepped)
+        if final is not None:
+            infos.update(final)
+        return self._observations(result), rewards, ends[0], ends[1], infos
+
+    def _torques(self, actions: Any) -> np.ndarray:
+        n = self.config.n_followers
+        try:
+            array = np.asarray(actions, dtype=np.float64)
+        except (TypeError, ValueError) as error:
+            raise TypeError(f"actions must be numeric (num_envs, 2 * n_followers) torques, got "
+                            f"{type(actions).__name__}: {error}") from None
+        if array.shape != (self.num_envs, 2 * n):
+            raise ValueError(f"actions must have shape (num_envs, 2 * n_followers) = "
+                             f"({self.num_envs}, {2 * n}) = [tau_right, tau_left] per follower, "
+                             f"got shape {array.shape}")
+        return array.reshape(self.num_envs, n, 2)
+
+    # ------------------------------------------------------------------ outputs
+    def _observations(self, result: StepResult) -> np.ndarray:
+        return result.observations.reshape(self.num_envs, -1)
+
+    def _infos(self, result: StepResult, present: np.ndarray, stepped: np.ndarray | None
+               ) -> dict[str, np.ndarray]:
+        """Vector infos of the envs in ``present``; the reward keys only for ``stepped`` ones
+        (``None``: a reset, metrics only). Absent entries are zero, as Gymnasium's own vector
+        envs fill them."""
+        infos: dict[str, np.ndarray] = {}
+        for col, key in enumerate(info_keys(stepped is not None)):
+            mask = present if key in METRIC_KEYS else stepped
+            values = result.table[..., col]
+            if not mask.all():
+                values = np.where(mask[:, None], values, 0.0)
+            infos[key] = values
+            infos[f"_{key}"] = mask.copy()
+        return infos
+
+    def _final(self, result: StepResult, done: np.ndarray) -> dict[str, Any]:
+        """``final_obs`` (object array of the ended sub-envs' last observations) and
+        ``final_info`` (their last infos), before they are reset."""
+        final_obs = np.full(self.num_envs, None, dtype=object)
+        observations = result.observations.reshape(self.num_envs, -1)
+        for b in np.flatnonzero(done):
+            final_obs[b] = observations[b].copy()
+        final_info = self._infos(result, present=done, stepped=done)
+        final_info = {key: np.array(value) for key, value in final_info.items()}
+        return {"final_obs": final_obs, "_final_obs": done.copy(), "final_info": final_info,
+                "_final_info": done.copy()}
+
+    def close_extras(self, **kwargs: Any) -> None:
+        """Nothing to release: the sub-envs are arrays of one in-process simulator."""
+
+
+def vector_env(num_envs: int = 1, **kwargs: Any) -> FleetVectorEnv:
+    """``num_envs`` fleets as one Gymnasium ``VectorEnv`` (the centralized task); keyword
+    arguments are ``FleetConfig`` fields, ``autoreset_mode`` and ``backend``."""
+    return FleetVectorEnv(num_envs=num_envs, **kwargs)
+
+
+__all__ = ["FleetVectorEnv", "vector_env", "vector_seeds"]
