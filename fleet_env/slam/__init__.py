@@ -16,10 +16,28 @@ Conventions: bearings are relative to the heading, 0 straight ahead, positive co
 wrapped to (−π, π] (``bearing_offset`` β0 = 0 of SPEC §5.2). ``Q`` is the covariance of one
 odometry input sample, ``R`` of one (range, bearing) observation.
 
+Public API
+----------
+``EKFSLAM(*, motion, x0, P0, Q, R, association="known" | "nearest", bearing_offset=0.0,
+sensor=SensorLimits(), gates=AssociationConfig(), model_noise=None, invalid="drop")``
+    ``.predict(u, dt)``, ``.predict_many(u (n, 2), dt) -> (poses, covs)``,
+    ``.predict_increment(OdometryIncrement)``, ``.update(z (k, 2), ids=None) -> UpdateInfo``;
+    ``.pose``, ``.pose_cov``, ``.landmarks``, ``.landmark_ids``, ``.landmark_covs``, ``.last_update``.
+``UnicycleModel()``, ``CarLikeModel(*, wheelbase, laser_forward=0, laser_left=0, encoder_offset=0)``
+    Motion models, input ``(v, ω)`` and ``(v_e, α)``; ``SMALL_CAR`` is the SPEC §5.6 leader.
+``run_simulated_slam(true_poses (T+1, 3), true_inputs (T, 2), dt, world (N, 2), laser, noise, rng,
+*, association, motion=SMALL_CAR, scan_every=4, initial_cov=None, gates=None) -> SlamRun``
+    A whole simulated episode; ``slam_metrics(runs, true_poses, worlds)`` gives SPEC §7.3 item 9.
+``LaserConfig``, ``simulate_scans``, ``WorldConfig``, ``random_world``, ``OdometryNoise``
+    Simulation of the sensor, the landmark world and the odometry noise.
+``fleet_env.slam.victoria_park``
+    ``load_victoria_park()``, ``run_victoria_park(data, config)``, ``score_against_gps(run, data)``,
+    ``estimated_trajectory() -> (times, poses)`` (a real path to reuse, scaled, as a leader path).
+
 Modules: :mod:`.models` (process/observation models and Jacobians), :mod:`.prediction`
 (closed-form many-step prediction), :mod:`.ekf` (the filter), :mod:`.association`,
-:mod:`.consistency` (NEES/NIS bands), :mod:`.laser` and :mod:`.world` (simulation),
-:mod:`.simulate` (a whole simulated episode), :mod:`.victoria_park` (real data).
+:mod:`.consistency` (NEES/NIS bands, metrics), :mod:`.laser` and :mod:`.world` (simulation),
+:mod:`.simulate` (a whole simulated episode), :mod:`.victoria_park` (real data; imported on demand).
 """
 
 from fleet_env.slam.association import AssociationConfig, ObsStatus
