@@ -1,0 +1,383 @@
+"""Throughput of fleet_env against its peers, measured side by side in one process.
+
+Usage::
+
+    python benchmarks/throughput.py                 # full grid, prints the tables
+    python benchmarks/throughput.py --quick         # CI smoke: a few small cases, two rounds
+    python benchmarks/throughput.py --output benchmarks/results/throughput.md
+
+Cases (each a ``step()`` closure over an env built once): fleet_env's PettingZoo ParallelEnv
+(one env; dict actions, per-agent python-float infos), its Gymnasium vector env at B envs x N
+followers, its SB3 VecEnv, mpe2 ``simple_spread_v3`` (one ParallelEnv) and VMAS ``navigation``
+and a VMAS differential-drive formation scenario (``vmas_formation.py``) when those packages are
+installed (``pip install -e .[bench]``). Every case is run for a short slice in each of
+``--rounds`` rounds, the cases interleaved, and the median slice is reported, so that load from
+other processes on a shared machine hits all cases alike; compare ratios from the same run.
+
+Reported per case: agent-steps/s (envs x agents stepped per second), microseconds per step call,
+peak RSS of a fresh process that builds the case and steps it (``--no-rss`` skips), and the
+ratios to mpe2 (one env), to VMAS navigation at the same B and to the best VMAS figure.
+The fleet_env grid drops cells beyond ``--max-agents`` agents per step (B x N) and says so.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import statistics
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+FLEET_B = (1, 64, 1024, 4096, 16384)
+FLEET_N = (3, 5, 10, 20, 50)
+PEER_B = (1, 64, 1024, 4096, 16384)
+PEER_N = 5
+PARALLEL_N = (3, 5, 10)
+
+
+@dataclass
+class Case:
+    """One measured configuration; ``build()`` returns a ``step()`` callable."""
+
+    library: str
+    api: str
+    n: int
+    b: int
+    build: Callable[[], Callable[[], None]] = field(repr=False)
+    spec: dict = field(default_factory=dict)     # for the RSS child process
+    per_step_s: list[float] = field(default_factory=list)
+    rss_mib: float | None = None
+
+    @property
+    def agents_per_step(self) -> int:
+        return self.b * self.n
+
+    @property
+    def seconds(self) -> float:
+        return statistics.median(self.per_step_s)
+
+    @property
+    def agent_steps_per_s(self) -> float:
+        return self.agents_per_step / self.seconds
+
+    @property
+    def label(self) -> str:
+        return f"{self.library} {self.api} N={self.n} B={self.b}"
+
+
+# ---------------------------------------------------------------- case builders
+def fleet_config(n: int) -> dict:
+    """Default task; the start ring is widened for large fleets (the config requires it)."""
+    return {"n_followers": n, "start_radius": max(0.5, 0.05 * n)}
+
+
+def build_fleet_parallel(n: int) -> Callable[[], None]:
+    import fleet_env
+    env = fleet_env.parallel_env(**fleet_config(n))
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    actions = {a: rng.uniform(-1, 1, 2).astype(np.float32) for a in env.possible_agents}
+
+    def step() -> None:
+        if not env.agents:
+            env.reset()
+        env.step(actions)
+    return step
+
+
+def build_fleet_vector(n: int, b: int) -> Callable[[], None]:
+    import fleet_env
+    env = fleet_env.vector_env(num_envs=b, **fleet_config(n))
+    env.reset(seed=0)
+    actions = np.random.default_rng(0).uniform(-1, 1, (b, 2 * n)).astype(np.float32)
+    return lambda: env.step(actions)
+
+
+def build_fleet_sb3(n: int, b: int) -> Callable[[], None]:
+    import fleet_env
+    env = fleet_env.sb3_vec_env(num_envs=b, **fleet_config(n))
+    env.seed(0)
+    env.reset()
+    actions = np.random.default_rng(0).uniform(-1, 1, (b * n, 2)).astype(np.float32)
+    return lambda: env.step(actions)
+
+
+def build_mpe2(n: int) -> Callable[[], None]:
+    from mpe2 import simple_spread_v3
+    env = simple_spread_v3.parallel_env(N=n, max_cycles=10**9)
+    env.reset(seed=0)
+    actions = {a: env.action_space(a).sample() for a in env.agents}
+
+    def step() -> None:
+        if not env.agents:
+            env.reset()
+        env.step(actions)
+    return step
+
+
+def build_vmas(scenario: str, n: int, b: int) -> Callable[[], None]:
+    import torch
+    import vmas
+    if scenario == "formation":
+        sys.path.insert(0, str(HERE))
+        from vmas_formation import FormationScenario
+        scenario_obj = FormationScenario()
+    else:
+        scenario_obj = scenario
+    env = vmas.make_env(scenario_obj, num_envs=b, device="cpu", continuous_actions=True,
+                        n_agents=n, seed=0)
+    env.reset()
+    generator = torch.Generator().manual_seed(0)
+    actions = [torch.rand(b, 2, generator=generator) - 0.5 for _ in range(n)]
+    return lambda: env.step(actions)
+
+
+def installed(module: str) -> bool:
+    import importlib.util
+    return importlib.util.find_spec(module) is not None
+
+
+def make_cases(quick: bool, max_agents: int, peers: bool) -> tuple[list[list[Case]], list[str]]:
+    """Groups of cases measured together (interleaved), and notes on what was left out."""
+    notes: list[str] = []
+    one_env = parallel_env_cases((PEER_N,) if quick else PARALLEL_N)
+    batch_b = (1, 64, 1024) if quick else FLEET_B
+    fleet_n = (PEER_N,) if quick else FLEET_N
+    grid = []
+    for n in fleet_n:
+        for b in batch_b:
+            if b * n > max_agents:
+                notes.append(f"fleet_env vector N={n} B={b} left out: {b * n:,} agents per "
+                             f"step > --max-agents {max_agents:,}")
+                continue
+            grid.append(Case("fleet_env", "vector_env", n, b,
+                             lambda n=n, b=b: build_fleet_vector(n, b),
+                             {"kind": "fleet_vector", "n": n, "b": b}))
+    sb3_b = () if quick else (64, 4096)
+    if installed("stable_baselines3"):
+        grid += [Case("fleet_env", "sb3_vec_env", PEER_N, b, lambda b=b: build_fleet_sb3(PEER_N, b),
+                      {"kind": "fleet_sb3", "n": PEER_N, "b": b}) for b in sb3_b]
+    peer_cases: list[Case] = []
+    if peers and installed("mpe2"):
+        one_env.append(Case("mpe2", "simple_spread_v3", PEER_N, 1, lambda: build_mpe2(PEER_N),
+                            {"kind": "mpe2", "n": PEER_N}))
+    elif peers:
+        notes.append("mpe2 not installed: no mpe2 case (pip install -e .[bench])")
+    if peers and installed("vmas"):
+        for scenario in ("navigation", "formation"):
+            for b in ((1, 1024) if quick else PEER_B):
+                peer_cases.append(Case("vmas", scenario, PEER_N, b,
+                                       lambda s=scenario, b=b: build_vmas(s, PEER_N, b),
+                                       {"kind": "vmas", "scenario": scenario, "n": PEER_N, "b": b}))
+    elif peers:
+        notes.append("vmas not installed: no VMAS cases (pip install -e .[bench])")
+    one_env += [c for c in peer_cases if c.b == 1]
+    batched_peers = [c for c in peer_cases if c.b > 1]
+    # group 1: one env; group 2: N = 5 batched, fleet_env against VMAS; group 3: the N grid
+    n5 = [c for c in grid if c.n == PEER_N and c.b > 1]
+    rest = [c for c in grid if c not in n5]
+    groups = [one_env, n5 + batched_peers, rest]
+    return [g for g in groups if g], notes
+
+
+# ---------------------------------------------------------------- measuring
+def measure(groups: list[list[Case]], rounds: int, slice_s: float, min_steps: int,
+            log: Callable[[str], None]) -> None:
+    for group in groups:
+        steppers = []
+        for case in group:
+            log(f"  building {case.label}")
+            step = case.build()
+            step()                                   # compile / warm caches
+            steppers.append(step)
+        for r in range(rounds):
+            for case, step in zip(group, steppers):
+                count, start = 0, time.perf_counter()
+                while True:
+                    step()
+                    count += 1
+                    elapsed = time.perf_counter() - start
+                    if count >= min_steps and elapsed >= slice_s:
+                        break
+                case.per_step_s.append(elapsed / count)
+            log(f"  round {r + 1}/{rounds} of a group of {len(group)} done")
+        del steppers
+
+
+def child_rss(spec: dict) -> None:
+    """Build one case in this fresh process, step it, print the peak RSS [MiB]."""
+    kind = spec["kind"]
+    builders = {"fleet_parallel": lambda: build_fleet_parallel(spec["n"]),
+                "fleet_vector": lambda: build_fleet_vector(spec["n"], spec["b"]),
+                "fleet_sb3": lambda: build_fleet_sb3(spec["n"], spec["b"]),
+                "mpe2": lambda: build_mpe2(spec["n"]),
+                "vmas": lambda: build_vmas(spec["scenario"], spec["n"], spec["b"])}
+    step = builders[kind]()
+    for _ in range(3):
+        step()
+    print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)
+
+
+def measure_rss(cases: list[Case], log: Callable[[str], None]) -> None:
+    for case in cases:
+        out = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--rss-child",
+                              json.dumps(case.spec)], capture_output=True, text=True)
+        if out.returncode == 0:
+            case.rss_mib = float(out.stdout.strip().splitlines()[-1])
+        else:
+            log(f"  RSS of {case.label} failed: {out.stderr.strip().splitlines()[-1:]}")
+
+
+# ---------------------------------------------------------------- reporting
+def _fmt_rate(x: float) -> str:
+    return f"{x:,.0f}"
+
+
+def _ratio(x: float | None) -> str:
+    return "" if x is None else f"{x:,.1f}x"
+
+
+def report(cases: list[Case], notes: list[str], header: list[str]) -> str:
+    mpe = next((c for c in cases if c.library == "mpe2"), None)
+    vmas = [c for c in cases if c.library == "vmas"]
+    best_vmas = max(vmas, key=lambda c: c.agent_steps_per_s, default=None)
+    nav = {c.b: c for c in vmas if c.api == "navigation"}
+    lines = header + ["", "| library | API | N | B | agent-steps/s | us/step | peak RSS [MiB] | "
+                          "x mpe2 | x VMAS nav (same B) | x best VMAS |",
+                      "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    order = {"fleet_env": 0, "mpe2": 1, "vmas": 2}
+    for c in sorted(cases, key=lambda c: (order[c.library], c.api, c.n, c.b)):
+        rate = c.agent_steps_per_s
+        x_mpe = rate / mpe.agent_steps_per_s if mpe and c is not mpe else None
+        x_nav = (rate / nav[c.b].agent_steps_per_s
+                 if c.b in nav and c.library != "vmas" and c.n == PEER_N else None)
+        x_best = (rate / best_vmas.agent_steps_per_s
+                  if best_vmas and c.library != "vmas" else None)
+        rss = "" if c.rss_mib is None else f"{c.rss_mib:,.0f}"
+        lines.append(f"| {c.library} | {c.api} | {c.n} | {c.b:,} | {_fmt_rate(rate)} | "
+                     f"{c.seconds * 1e6:,.1f} | {rss} | {_ratio(x_mpe)} | {_ratio(x_nav)} | "
+                     f"{_ratio(x_best)} |")
+    if best_vmas:
+        lines.append(f"\nBest VMAS figure: {best_vmas.label}, "
+                     f"{_fmt_rate(best_vmas.agent_steps_per_s)} agent-steps/s.")
+    grid = {(c.n, c.b): c for c in cases if c.api == "vector_env"}
+    if grid:
+        bs = sorted({b for _, b in grid})
+        lines += ["", "fleet_env vector env: nanoseconds per agent-step (rows N, columns B); "
+                      "a constant row means cost linear in B, a constant column linear in N.",
+                  "", "| N | " + " | ".join(f"B={b:,}" for b in bs) + " |",
+                  "|---:|" + "---:|" * len(bs)]
+        for n in sorted({n for n, _ in grid}):
+            cells = [f"{grid[n, b].seconds / (n * b) * 1e9:,.0f}" if (n, b) in grid else "-"
+                     for b in bs]
+            lines.append(f"| {n} | " + " | ".join(cells) + " |")
+    parallel = [c for c in cases if c.api == "ParallelEnv"]
+    if parallel:
+        lines += ["", "Single ParallelEnv (dict API):", "", parallel_table(parallel)]
+    if notes:
+        lines += [""] + [f"- {note}" for note in notes]
+    return "\n".join(lines)
+
+
+def parallel_table(cases: list[Case]) -> str:
+    """Env steps/s and agent-steps/s of single-env cases, one row per N."""
+    rows = ["| n | env steps/s | agent-steps/s | us/step |", "|---:|---:|---:|---:|"]
+    for c in sorted(cases, key=lambda c: c.n):
+        rows.append(f"| {c.n} | {1 / c.seconds:,.0f} | {_fmt_rate(c.agent_steps_per_s)} | "
+                    f"{c.seconds * 1e6:,.1f} |")
+    return "\n".join(rows)
+
+
+def parallel_env_cases(ns: tuple[int, ...] = PARALLEL_N) -> list[Case]:
+    """fleet_env's single ParallelEnv for each N."""
+    return [Case("fleet_env", "ParallelEnv", n, 1, lambda n=n: build_fleet_parallel(n),
+                 {"kind": "fleet_parallel", "n": n}) for n in ns]
+
+
+def machine_header(args: argparse.Namespace, load_start: tuple, load_end: tuple) -> list[str]:
+    def version(name: str) -> str:
+        try:
+            return metadata.version(name)
+        except metadata.PackageNotFoundError:
+            return "not installed"
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as handle:
+            cpu = next(line.split(":", 1)[1].strip() for line in handle
+                       if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    import numba
+    packages = ", ".join(f"{p} {version(p)}" for p in
+                         ("numpy", "numba", "gymnasium", "pettingzoo", "stable-baselines3",
+                          "torch", "vmas", "mpe2"))
+    return [f"# fleet_env throughput ({'quick' if args.quick else 'full'} run)", "",
+            f"- machine: {cpu}, {os.cpu_count()} logical CPUs, {platform.system()} "
+            f"{platform.release()}; Python {platform.python_version()}",
+            f"- packages: {packages}",
+            f"- threads: numba {numba.get_num_threads()}, torch "
+            f"{_torch_threads()}; load average at start {load_start[0]:.2f}, "
+            f"at end {load_end[0]:.2f} (other jobs share this machine)",
+            f"- method: {args.rounds} interleaved rounds, slices of >= {args.slice} s and "
+            f">= {args.min_steps} steps, median slice; wall-clock time",
+            "- fleet_env: default task (thesis_s2, known dynamics, 5 RK4 substeps of 0.01 s "
+            "per 0.05 s step, 4 neighbours), random constant actions"]
+
+
+def _torch_threads() -> str:
+    try:
+        import torch
+        return str(torch.get_num_threads())
+    except ImportError:
+        return "n/a"
+
+
+def main(argv: list[str] | None = None) -> str:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="a few small cases (CI smoke)")
+    parser.add_argument("--rounds", type=int, default=None, help="interleaved rounds")
+    parser.add_argument("--slice", type=float, default=None, help="seconds per case per round")
+    parser.add_argument("--min-steps", type=int, default=3, help="steps per case per round")
+    parser.add_argument("--max-agents", type=int, default=1_000_000,
+                        help="leave out fleet_env grid cells with more agents per step")
+    parser.add_argument("--no-peers", action="store_true", help="fleet_env cases only")
+    parser.add_argument("--no-rss", action="store_true", help="skip the peak-RSS processes")
+    parser.add_argument("--output", type=Path, help="also write the report (markdown) here")
+    parser.add_argument("--rss-child", help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.rss_child:
+        child_rss(json.loads(args.rss_child))
+        return ""
+    args.rounds = args.rounds or (2 if args.quick else 5)
+    args.slice = args.slice or (0.05 if args.quick else 0.3)
+
+    def log(message: str) -> None:
+        print(message, file=sys.stderr, flush=True)
+
+    load_start = os.getloadavg()
+    groups, notes = make_cases(args.quick, args.max_agents, not args.no_peers)
+    measure(groups, args.rounds, args.slice, args.min_steps, log)
+    cases = [c for g in groups for c in g]
+    if not args.no_rss:
+        measure_rss(cases, log)
+    text = report(cases, notes, machine_header(args, load_start, os.getloadavg()))
+    print(text)
+    if args.output:
+        args.output.write_text(text + "\n")
+    return text
+
+
+if __name__ == "__main__":
+    main()
