@@ -68,7 +68,7 @@ class Cell:
         return (self.scenario, self.n, self.dynamics, self.controller, self.overrides)
 
 
-# (key, header, scale, decimals): the columns of the markdown tables
+# (key, header, scale, decimals or format spec): the columns of the markdown tables
 ACCURACY = [("radius_rms_hold", "e_c hold [mm]", 1e3, 1),
             ("radius_rms_moving", "e_c mov [mm]", 1e3, 2),
             ("radius_rms_tail", "e_c tail [mm]", 1e3, 2),
@@ -80,9 +80,9 @@ ACCURACY = [("radius_rms_hold", "e_c hold [mm]", 1e3, 1),
 EFFORT = [("min_distance_ff", "d_min FF [m]", 1.0, 2), ("min_distance_fl", "d_min FL [m]", 1.0, 2),
           ("effort", "J_τ", 1.0, 2), ("peak_torque", "peak ‖τ‖ [N m]", 1.0, 2),
           ("torque_variation", "TV(τ) [N m/s]", 1.0, 2), ("saturation", "sat. [%]", 100.0, 1),
-          ("lyapunov_rise_hold", "max ΔṼ hold [J]", 1.0, 4),
-          ("lyapunov_rise_hold_after_start", "max ΔṼ hold, k ≥ 1 [J]", 1.0, 6),
-          ("w_rise", "max ΔW [J]", 1.0, 4),
+          ("lyapunov_rise_hold", "max ΔṼ hold [J]", 1.0, ".1e"),
+          ("lyapunov_rise_hold_after_start", "max ΔṼ hold, k ≥ 1 [J]", 1.0, ".1e"),
+          ("w_rise", "max ΔW, t < T_end [J]", 1.0, ".1e"),
           ("nn_tracking_rms_moving", "NN trk [mm]", 1e3, 2),
           ("max_output_weight_norm", "max ‖W‖_F", 1.0, 2),
           ("max_hidden_weight_norm", "max ‖V‖_F", 1.0, 2)]
@@ -155,12 +155,14 @@ def run_cell(cell: Cell, seeds: Sequence[int], config_overrides: dict[str, Any])
 
 
 # ---------------------------------------------------------------------- tables
-def _format(interval: Interval | None, scale: float, decimals: int) -> str:
+def _format(interval: Interval | None, scale: float, decimals: int | str) -> str:
+    """``mean ± half-width``; ``decimals`` is a digit count or a format spec such as ".1e"."""
     if interval is None or interval.count == 0:
         return "–"
-    text = f"{interval.mean * scale:.{decimals}f}"
+    spec = decimals if isinstance(decimals, str) else f".{decimals}f"
+    text = f"{interval.mean * scale:{spec}}"
     if np.isfinite(interval.half_width):
-        text += f" ± {interval.half_width * scale:.{decimals}f}"
+        text += f" ± {interval.half_width * scale:{spec}}"
     if interval.count < interval.total:
         text += f" ({interval.count}/{interval.total})"
     return text
