@@ -97,8 +97,11 @@ def test_predict_update_augment_match_dense_reference() -> None:
             x, P = dense_update(x, P, z, [0, 2, 3])
     np.testing.assert_allclose(slam.state, x, atol=1e-10)
     np.testing.assert_allclose(slam.covariance, P, atol=1e-10)
-    C = slam.covariance
-    assert np.max(np.abs(C - C.T)) <= 1e-15 * np.max(np.abs(C))
+    assert_symmetric_pd(slam.covariance, 1e-15)
+
+
+def assert_symmetric_pd(C: np.ndarray, rtol: float) -> None:
+    assert np.max(np.abs(C - C.T)) <= rtol * np.max(np.abs(C))
     assert np.linalg.eigvalsh(C).min() > 0
 
 
@@ -115,10 +118,7 @@ def test_covariance_stays_symmetric_over_many_updates() -> None:
         C = slam.covariance
         if k > 0 and k % 16 == 0:  # the 1st scan only creates; P is re-symmetrised every 16 updates
             np.testing.assert_array_equal(C, C.T)
-        assert np.max(np.abs(C - C.T)) <= 1e-15 * np.max(np.abs(C))
-    C = slam.covariance
-    assert np.max(np.abs(C - C.T)) <= 1e-14 * np.max(np.abs(C))
-    assert np.linalg.eigvalsh(C).min() > 0
+        assert_symmetric_pd(C, 1e-15)
 
 
 def test_predict_many_equals_repeated_predict_and_preintegration() -> None:
