@@ -13,6 +13,9 @@ and a VMAS differential-drive formation scenario (``vmas_formation.py``) when th
 installed (``pip install -e .[bench]``). Every case is run for a short slice in each of
 ``--rounds`` rounds, the cases interleaved, and the median slice is reported, so that load from
 other processes on a shared machine hits all cases alike; compare ratios from the same run.
+Batched cases run at each of ``--threads`` (numba's and torch's thread counts alike): on a
+loaded machine two spinning OpenMP threads can be many times slower than one, so each library
+is credited with its best setting; one-env cases run on one thread.
 
 Reported per case: agent-steps/s (envs x agents stepped per second), microseconds per step call,
 peak RSS of a fresh process that builds the case and steps it (``--no-rss`` skips), and the
@@ -55,6 +58,7 @@ class Case:
     n: int
     b: int
     build: Callable[[], Callable[[], None]] = field(repr=False)
+    threads: int = 1
     spec: dict = field(default_factory=dict)     # for the RSS child process
     per_step_s: list[float] = field(default_factory=list)
     rss_mib: float | None = None
@@ -73,7 +77,7 @@ class Case:
 
     @property
     def label(self) -> str:
-        return f"{self.library} {self.api} N={self.n} B={self.b}"
+        return f"{self.library} {self.api} N={self.n} B={self.b} threads={self.threads}"
 
 
 # ---------------------------------------------------------------- case builders
@@ -82,17 +86,30 @@ def fleet_config(n: int) -> dict:
     return {"n_followers": n, "start_radius": max(0.5, 0.05 * n)}
 
 
+def alternating(actions: list) -> Callable[[], object]:
+    """Cycle through ``actions`` (prepared outside the timing). Torques alternate in sign:
+    a constant torque would spin the frictionless robots up without bound until RK4 diverges
+    (and the simulator raises), which is not a step worth timing."""
+    state = {"k": -1}
+
+    def next_action():
+        state["k"] = (state["k"] + 1) % len(actions)
+        return actions[state["k"]]
+    return next_action
+
+
 def build_fleet_parallel(n: int) -> Callable[[], None]:
     import fleet_env
     env = fleet_env.parallel_env(**fleet_config(n))
     env.reset(seed=0)
-    rng = np.random.default_rng(0)
-    actions = {a: rng.uniform(-1, 1, 2).astype(np.float32) for a in env.possible_agents}
+    torques = np.random.default_rng(0).uniform(-1, 1, (n, 2)).astype(np.float32)
+    actions = alternating([{a: sign * torques[i] for i, a in enumerate(env.possible_agents)}
+                           for sign in (1, -1)])
 
     def step() -> None:
         if not env.agents:
             env.reset()
-        env.step(actions)
+        env.step(actions())
     return step
 
 
@@ -100,8 +117,9 @@ def build_fleet_vector(n: int, b: int) -> Callable[[], None]:
     import fleet_env
     env = fleet_env.vector_env(num_envs=b, **fleet_config(n))
     env.reset(seed=0)
-    actions = np.random.default_rng(0).uniform(-1, 1, (b, 2 * n)).astype(np.float32)
-    return lambda: env.step(actions)
+    torques = np.random.default_rng(0).uniform(-1, 1, (b, 2 * n)).astype(np.float32)
+    actions = alternating([torques, -torques])
+    return lambda: env.step(actions())
 
 
 def build_fleet_sb3(n: int, b: int) -> Callable[[], None]:
@@ -109,8 +127,9 @@ def build_fleet_sb3(n: int, b: int) -> Callable[[], None]:
     env = fleet_env.sb3_vec_env(num_envs=b, **fleet_config(n))
     env.seed(0)
     env.reset()
-    actions = np.random.default_rng(0).uniform(-1, 1, (b * n, 2)).astype(np.float32)
-    return lambda: env.step(actions)
+    torques = np.random.default_rng(0).uniform(-1, 1, (b * n, 2)).astype(np.float32)
+    actions = alternating([torques, -torques])
+    return lambda: env.step(actions())
 
 
 def build_mpe2(n: int) -> Callable[[], None]:
@@ -139,8 +158,9 @@ def build_vmas(scenario: str, n: int, b: int) -> Callable[[], None]:
                         n_agents=n, seed=0)
     env.reset()
     generator = torch.Generator().manual_seed(0)
-    actions = [torch.rand(b, 2, generator=generator) - 0.5 for _ in range(n)]
-    return lambda: env.step(actions)
+    commands = [torch.rand(b, 2, generator=generator) - 0.5 for _ in range(n)]
+    actions = alternating([commands, [-c for c in commands]])
+    return lambda: env.step(actions())
 
 
 def installed(module: str) -> bool:
@@ -148,7 +168,25 @@ def installed(module: str) -> bool:
     return importlib.util.find_spec(module) is not None
 
 
-def make_cases(quick: bool, max_agents: int, peers: bool) -> tuple[list[list[Case]], list[str]]:
+def with_threads(cases: list[Case], threads: tuple[int, ...]) -> list[Case]:
+    """Each batched case once per thread count (one-env cases stay on one thread)."""
+    out = []
+    for case in cases:
+        for t in (threads if case.b > 1 else (1,)):
+            out.append(Case(case.library, case.api, case.n, case.b, case.build, threads=t,
+                            spec=case.spec))
+    return out
+
+
+def set_threads(count: int) -> None:
+    import numba
+    numba.set_num_threads(min(count, numba.config.NUMBA_NUM_THREADS))
+    if "torch" in sys.modules:
+        sys.modules["torch"].set_num_threads(count)
+
+
+def make_cases(quick: bool, max_agents: int, peers: bool, threads: tuple[int, ...] = (1,)
+               ) -> tuple[list[list[Case]], list[str]]:
     """Groups of cases measured together (interleaved), and notes on what was left out."""
     notes: list[str] = []
     one_env = parallel_env_cases((PEER_N,) if quick else PARALLEL_N)
@@ -188,7 +226,7 @@ def make_cases(quick: bool, max_agents: int, peers: bool) -> tuple[list[list[Cas
     n5 = [c for c in grid if c.n == PEER_N and c.b > 1]
     rest = [c for c in grid if c not in n5]
     groups = [one_env, n5 + batched_peers, rest]
-    return [g for g in groups if g], notes
+    return [with_threads(g, threads) for g in groups if g], notes
 
 
 # ---------------------------------------------------------------- measuring
@@ -196,13 +234,18 @@ def measure(groups: list[list[Case]], rounds: int, slice_s: float, min_steps: in
             log: Callable[[str], None]) -> None:
     for group in groups:
         steppers = []
-        for case in group:
-            log(f"  building {case.label}")
-            step = case.build()
-            step()                                   # compile / warm caches
-            steppers.append(step)
+        built: dict[tuple, Callable[[], None]] = {}
+        for case in group:                           # one env per configuration
+            key = (case.library, case.api, case.n, case.b)
+            if key not in built:
+                log(f"  building {case.library} {case.api} N={case.n} B={case.b}")
+                built[key] = case.build()
+                built[key]()                         # compile / warm caches
+            steppers.append(built[key])
         for r in range(rounds):
             for case, step in zip(group, steppers):
+                set_threads(case.threads)
+                time.sleep(0.02)                     # let the other pool's threads go idle
                 count, start = 0, time.perf_counter()
                 while True:
                     step()
@@ -212,7 +255,7 @@ def measure(groups: list[list[Case]], rounds: int, slice_s: float, min_steps: in
                         break
                 case.per_step_s.append(elapsed / count)
             log(f"  round {r + 1}/{rounds} of a group of {len(group)} done")
-        del steppers
+        del steppers, built
 
 
 def child_rss(spec: dict) -> None:
@@ -252,12 +295,16 @@ def report(cases: list[Case], notes: list[str], header: list[str]) -> str:
     mpe = next((c for c in cases if c.library == "mpe2"), None)
     vmas = [c for c in cases if c.library == "vmas"]
     best_vmas = max(vmas, key=lambda c: c.agent_steps_per_s, default=None)
-    nav = {c.b: c for c in vmas if c.api == "navigation"}
-    lines = header + ["", "| library | API | N | B | agent-steps/s | us/step | peak RSS [MiB] | "
-                          "x mpe2 | x VMAS nav (same B) | x best VMAS |",
-                      "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    nav: dict[int, Case] = {}                       # best thread setting per B
+    for c in vmas:
+        if c.api == "navigation" and (c.b not in nav or
+                                      c.agent_steps_per_s > nav[c.b].agent_steps_per_s):
+            nav[c.b] = c
+    lines = header + ["", "| library | API | N | B | threads | agent-steps/s | us/step | "
+                          "peak RSS [MiB] | x mpe2 | x VMAS nav (same B) | x best VMAS |",
+                      "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     order = {"fleet_env": 0, "mpe2": 1, "vmas": 2}
-    for c in sorted(cases, key=lambda c: (order[c.library], c.api, c.n, c.b)):
+    for c in sorted(cases, key=lambda c: (order[c.library], c.api, c.n, c.b, c.threads)):
         rate = c.agent_steps_per_s
         x_mpe = rate / mpe.agent_steps_per_s if mpe and c is not mpe else None
         x_nav = (rate / nav[c.b].agent_steps_per_s
@@ -265,17 +312,22 @@ def report(cases: list[Case], notes: list[str], header: list[str]) -> str:
         x_best = (rate / best_vmas.agent_steps_per_s
                   if best_vmas and c.library != "vmas" else None)
         rss = "" if c.rss_mib is None else f"{c.rss_mib:,.0f}"
-        lines.append(f"| {c.library} | {c.api} | {c.n} | {c.b:,} | {_fmt_rate(rate)} | "
+        lines.append(f"| {c.library} | {c.api} | {c.n} | {c.b:,} | {c.threads} | {_fmt_rate(rate)} | "
                      f"{c.seconds * 1e6:,.1f} | {rss} | {_ratio(x_mpe)} | {_ratio(x_nav)} | "
                      f"{_ratio(x_best)} |")
     if best_vmas:
         lines.append(f"\nBest VMAS figure: {best_vmas.label}, "
                      f"{_fmt_rate(best_vmas.agent_steps_per_s)} agent-steps/s.")
-    grid = {(c.n, c.b): c for c in cases if c.api == "vector_env"}
+    grid: dict[tuple[int, int], Case] = {}          # best thread setting per cell
+    for c in cases:
+        if c.api == "vector_env" and ((c.n, c.b) not in grid or
+                                      c.seconds < grid[c.n, c.b].seconds):
+            grid[c.n, c.b] = c
     if grid:
         bs = sorted({b for _, b in grid})
-        lines += ["", "fleet_env vector env: nanoseconds per agent-step (rows N, columns B); "
-                      "a constant row means cost linear in B, a constant column linear in N.",
+        lines += ["", "fleet_env vector env: nanoseconds per agent-step (rows N, columns B; "
+                      "best thread setting); a constant row means cost linear in B, a constant "
+                      "column linear in N.",
                   "", "| N | " + " | ".join(f"B={b:,}" for b in bs) + " |",
                   "|---:|" + "---:|" * len(bs)]
         for n in sorted({n for n, _ in grid}):
@@ -327,21 +379,15 @@ def machine_header(args: argparse.Namespace, load_start: tuple, load_end: tuple)
             f"- machine: {cpu}, {os.cpu_count()} logical CPUs, {platform.system()} "
             f"{platform.release()}; Python {platform.python_version()}",
             f"- packages: {packages}",
-            f"- threads: numba {numba.get_num_threads()}, torch "
-            f"{_torch_threads()}; load average at start {load_start[0]:.2f}, "
-            f"at end {load_end[0]:.2f} (other jobs share this machine)",
+            f"- threads: batched cases at {args.threads} numba/torch threads (numba's maximum "
+            f"{numba.config.NUMBA_NUM_THREADS}, threading layer {numba.threading_layer()}); "
+            f"load average at start {load_start[0]:.2f}, at end {load_end[0]:.2f} "
+            f"(other jobs share this machine)",
             f"- method: {args.rounds} interleaved rounds, slices of >= {args.slice} s and "
             f">= {args.min_steps} steps, median slice; wall-clock time",
             "- fleet_env: default task (thesis_s2, known dynamics, 5 RK4 substeps of 0.01 s "
-            "per 0.05 s step, 4 neighbours), random constant actions"]
-
-
-def _torch_threads() -> str:
-    try:
-        import torch
-        return str(torch.get_num_threads())
-    except ImportError:
-        return "n/a"
+            "per 0.05 s step, 4 neighbours); actions: one random array and its negative, "
+            "alternating (mpe2: one random discrete action per agent)"]
 
 
 def main(argv: list[str] | None = None) -> str:
@@ -354,6 +400,9 @@ def main(argv: list[str] | None = None) -> str:
                         help="leave out fleet_env grid cells with more agents per step")
     parser.add_argument("--no-peers", action="store_true", help="fleet_env cases only")
     parser.add_argument("--no-rss", action="store_true", help="skip the peak-RSS processes")
+    parser.add_argument("--threads", default=None,
+                        help="comma-separated thread counts for batched cases (default 1,2; "
+                             "quick: 1)")
     parser.add_argument("--output", type=Path, help="also write the report (markdown) here")
     parser.add_argument("--rss-child", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -361,17 +410,22 @@ def main(argv: list[str] | None = None) -> str:
         child_rss(json.loads(args.rss_child))
         return ""
     args.rounds = args.rounds or (2 if args.quick else 5)
+    args.threads = tuple(int(t) for t in (args.threads or ("1" if args.quick else "1,2"))
+                         .split(","))
     args.slice = args.slice or (0.05 if args.quick else 0.3)
 
     def log(message: str) -> None:
         print(message, file=sys.stderr, flush=True)
 
     load_start = os.getloadavg()
-    groups, notes = make_cases(args.quick, args.max_agents, not args.no_peers)
+    groups, notes = make_cases(args.quick, args.max_agents, not args.no_peers, args.threads)
     measure(groups, args.rounds, args.slice, args.min_steps, log)
     cases = [c for g in groups for c in g]
     if not args.no_rss:
-        measure_rss(cases, log)
+        measure_rss([c for c in cases if c.threads == args.threads[0]], log)
+        rss = {(c.library, c.api, c.n, c.b): c.rss_mib for c in cases if c.rss_mib}
+        for c in cases:
+            c.rss_mib = rss.get((c.library, c.api, c.n, c.b))
     text = report(cases, notes, machine_header(args, load_start, os.getloadavg()))
     print(text)
     if args.output:

@@ -129,6 +129,7 @@ class FleetSimulator:
         self._advance_all = np.full(b, kernel.ADVANCE, dtype=np.int8)
         self._evaluate_all = np.full(b, kernel.EVALUATE, dtype=np.int8)
         parallel = b > 1 and b * n >= PARALLEL_MIN_AGENTS
+        self._parallel = parallel and backend == "numba"
         if backend == "numpy":
             self._run_kernel = run_reference
         else:
@@ -236,7 +237,7 @@ class FleetSimulator:
             plant.viscous, plant.coulomb, plant.disturbance_amplitude, self.noise_keys,
             self.estimate_index, bank["position"], bank["velocity"], bank["acceleration"],
             bank["position_error"], self.track.position, self._params, result.observations,
-            result.table, result.ends, numba.get_num_threads())
+            result.table, result.ends, numba.get_num_threads() if self._parallel else 1)
         if code != kernel.OK:
             self._raise(code, first, second, third, torques)
         return result

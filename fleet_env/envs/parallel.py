@@ -131,11 +131,9 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
         if terminated or truncated:
             self.agents = []
         self._render_human()
-        return ({a: obs[i] for i, a in enumerate(agents)},
-                {a: rewards[i] for i, a in enumerate(agents)},
-                {a: terminated for a in agents},
-                {a: truncated for a in agents},
-                {a: infos[i] for i, a in enumerate(agents)})
+        return (dict(zip(agents, obs)), dict(zip(agents, rewards)),
+                dict.fromkeys(agents, terminated), dict.fromkeys(agents, truncated),
+                dict(zip(agents, infos)))
 
     def state(self) -> np.ndarray:
         """Global state: per follower [x - x_c_hat, y - y_c_hat, cos, sin, v, omega], then the
