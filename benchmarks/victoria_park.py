@@ -120,6 +120,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--data", type=Path, default=None, help="data folder (default: fleet_env.data.dataset_dir)")
     parser.add_argument("--out", type=Path, default=None, help="write the estimated trajectory as CSV t,x,y")
+    parser.add_argument("--leader-path", type=Path, default=None,
+                        help="write the trajectory at 1 Hz as CSV t,x,y (t from the run's start): the "
+                             "package data fleet_env/paths/victoria_park_path.csv of the victoria_park scenario")
     parser.add_argument("--figure", type=Path, default=RESULTS / "victoria_park_map.png")
     parser.add_argument("--report", type=Path, default=RESULTS / "victoria_park.md")
     parser.add_argument("--no-figure", action="store_true")
@@ -168,6 +171,14 @@ def main(argv: list[str] | None = None) -> int:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         np.savetxt(args.out, np.column_stack([run.times, run.poses[:, :2]]), delimiter=",", header="t,x,y", comments="", fmt="%.3f")
         print(f"  trajectory written to {args.out}")
+    if args.leader_path is not None:
+        args.leader_path.parent.mkdir(parents=True, exist_ok=True)
+        t_run = run.times - run.times[0]
+        t_path = np.arange(0.0, t_run[-1], 1.0)
+        xy = np.column_stack([np.interp(t_path, t_run, run.poses[:, k]) for k in (0, 1)])
+        np.savetxt(args.leader_path, np.column_stack([t_path, xy]), delimiter=",", header="t,x,y",
+                   comments="", fmt="%.3f")
+        print(f"  leader path written to {args.leader_path}")
     if not args.no_figure:
         _figure(args.figure, run, dr, data, score)
         print(f"  map figure written to {args.figure}")

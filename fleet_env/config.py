@@ -13,9 +13,10 @@ import math
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
-SCENARIOS = ("thesis_s1", "thesis_s2", "static")
+SCENARIOS = ("thesis_s1", "thesis_s2", "static", "victoria_park")
 DYNAMICS = ("known", "unknown")
-LOCALIZATIONS = ("truth",)  # "ekf_slam" joins with the SLAM unit
+LOCALIZATIONS = ("ekf_slam", "truth")
+ASSOCIATIONS = ("nearest", "known")
 
 
 def _require(condition: bool, name: str, message: str) -> None:
@@ -103,16 +104,78 @@ class UnknownPlant:
 
 
 @dataclass(frozen=True, kw_only=True)
+class SlamSettings:
+    """The leader's EKF-SLAM navigation unit in the env, SPEC §5.6 (small-scale leader).
+
+    Attributes
+    ----------
+    association : ``"nearest"`` (nearest neighbour with chi^2 gates, SPEC §5.4) or ``"known"``.
+    pool_size : number of distinct SLAM realisations per track; an episode uses realisation
+        ``k`` drawn from its generator, each computed once (seeded by ``(seed, k)``) and
+        shared by every env with the same track. ``None``: a fresh SLAM run per episode from
+        the episode's generator (exact Monte Carlo, ~0.2-0.4 s per reset).
+    seed : seed of the pooled realisations (landmark world, odometry and laser noise).
+    landmark_density : landmarks per m^2 over the path's bounding box grown by
+        ``landmark_margin`` (SPEC §5.6: 40 landmarks in 14 m x 8 m) [1/m^2].
+    landmark_margin : [m]; landmark_spacing : minimum distance between landmarks [m].
+    laser_range [m], laser_half_fov [rad], sigma_range [m], sigma_bearing [rad],
+    detection_probability, clutter_rate (false detections per scan), laser_period [s].
+    sigma_speed [m/s], sigma_steer [rad] : odometry noise (20 Hz = every env step).
+    velocity_filter_time : first-order low-pass time constant of the leader velocity and
+        acceleration estimates taken from odometry (SPEC §5.6) [s].
+    """
+
+    association: str = "nearest"
+    pool_size: int | None = 16
+    seed: int = 0
+    landmark_density: float = 40.0 / 112.0
+    landmark_margin: float = 3.0
+    landmark_spacing: float = 1.0
+    laser_range: float = 4.0
+    laser_half_fov: float = math.pi / 2
+    sigma_range: float = 0.05
+    sigma_bearing: float = math.radians(1.0)
+    detection_probability: float = 1.0
+    clutter_rate: float = 0.0
+    laser_period: float = 0.2
+    sigma_speed: float = 0.02
+    sigma_steer: float = math.radians(2.0)
+    velocity_filter_time: float = 0.5
+
+    def __post_init__(self) -> None:
+        _require(self.association in ASSOCIATIONS, "slam.association",
+                 f"must be one of {ASSOCIATIONS}, got {self.association!r}")
+        _require(self.pool_size is None or (isinstance(self.pool_size, int)
+                                            and not isinstance(self.pool_size, bool)
+                                            and self.pool_size >= 1),
+                 "slam.pool_size", f"must be None or an int >= 1, got {self.pool_size!r}")
+        _require(isinstance(self.seed, int) and not isinstance(self.seed, bool)
+                 and self.seed >= 0, "slam.seed", f"must be an int >= 0, got {self.seed!r}")
+        for name in ("landmark_density", "laser_range", "laser_half_fov", "sigma_range",
+                     "sigma_bearing", "laser_period", "velocity_filter_time"):
+            _finite_positive(getattr(self, name), f"slam.{name}")
+        for name in ("landmark_margin", "landmark_spacing", "clutter_rate", "sigma_speed",
+                     "sigma_steer"):
+            _finite_nonnegative(getattr(self, name), f"slam.{name}")
+        _require(0.0 < self.detection_probability <= 1.0, "slam.detection_probability",
+                 f"must be in (0, 1], got {self.detection_probability!r}")
+        _require(self.laser_half_fov <= math.pi, "slam.laser_half_fov",
+                 f"must be <= pi, got {self.laser_half_fov!r}")
+
+
+@dataclass(frozen=True, kw_only=True)
 class FleetConfig:
     """Configuration of the leader-follower fleet task.
 
     Attributes
     ----------
     n_followers : number of follower agents ``follower_0 ... follower_{n-1}`` (n >= 2).
-    scenario : leader path: ``"thesis_s1"`` (Fig. 4.5), ``"thesis_s2"`` (Figs. 4.6-4.8), or
-        ``"static"`` (leader parked at the origin for ``static_duration`` seconds).
+    scenario : leader path: ``"thesis_s1"`` (Fig. 4.5), ``"thesis_s2"`` (Figs. 4.6-4.8),
+        ``"static"`` (leader parked at the origin for ``static_duration`` seconds), or
+        ``"victoria_park"`` (a window of the real Victoria Park EKF-SLAM trajectory, scaled).
     dynamics : ``"known"`` (Table 3.1, no friction/disturbance) or ``"unknown"`` (SPEC §1.4).
-    localization : how followers see the leader: ``"truth"`` or ``"ekf_slam"``.
+    localization : how followers see the leader: ``"ekf_slam"`` (the leader's EKF-SLAM
+        estimate, SPEC §5; settings in ``slam``) or ``"truth"``.
     formation_side : polygon side L [m]; circumradius r = L / (2 sin(pi/n)).
     sensing_range : S_r, neighbours farther than this are masked out [m]; must be >= L.
     n_neighbors : k nearest neighbours in each observation (padded and masked).
@@ -122,6 +185,9 @@ class FleetConfig:
         keep their accuracy (the thesis controllers are continuous-time laws).
     leader_speed : cruise speed V_c [m/s]; hold_time, ramp_time, tail_time: SPEC §7.1 timing [s].
     static_duration : episode length of the ``"static"`` scenario [s].
+    victoria_park_window : the part (t0, t1) [s] of the 1,550 s Victoria Park run used as the
+        leader path; victoria_park_scale : its scale factor (0.2: the truck's ~4.5 m minimum
+        turning radius becomes ~0.9 m, about the small leader's 0.86 m).
     start_radius : rho_0, followers start on a ring of this radius (SPEC §7.1) [m].
     start_jitter : uniform position perturbation of each start, radius [m].
     start_heading_jitter : uniform heading perturbation, +/- [rad].
@@ -139,13 +205,14 @@ class FleetConfig:
         they keep observations inside finite Box bounds.
     randomize_dynamics : with ``dynamics="unknown"``, draw each robot's true mass, inertia,
         friction and disturbance scale per episode from the ranges below (seeded).
-    robot : nominal robot parameters (Table 3.1); ``plant`` : the unknown-dynamics plant.
+    robot : nominal robot parameters (Table 3.1); ``plant`` : the unknown-dynamics plant;
+        ``slam`` : the leader's EKF-SLAM settings (:class:`SlamSettings`).
     """
 
     n_followers: int = 3
     scenario: str = "thesis_s2"
     dynamics: str = "known"
-    localization: str = "truth"
+    localization: str = "ekf_slam"
     formation_side: float = 1.5
     sensing_range: float = 3.0
     n_neighbors: int = 4
@@ -156,6 +223,8 @@ class FleetConfig:
     ramp_time: float = 5.0
     tail_time: float = 20.0
     static_duration: float = 60.0
+    victoria_park_window: tuple[float, float] = (0.0, 90.0)
+    victoria_park_scale: float = 0.2
     start_radius: float = 0.5
     start_jitter: float = 0.05
     start_heading_jitter: float = 0.2
@@ -176,6 +245,7 @@ class FleetConfig:
     disturbance_scale_range: tuple[float, float] = (0.5, 1.5)
     robot: RobotParams = field(default_factory=RobotParams)
     plant: UnknownPlant = field(default_factory=UnknownPlant)
+    slam: SlamSettings = field(default_factory=SlamSettings)
 
     def __post_init__(self) -> None:
         _require(isinstance(self.n_followers, int) and not isinstance(self.n_followers, bool)
@@ -188,7 +258,7 @@ class FleetConfig:
         _require(self.localization in LOCALIZATIONS, "localization",
                  f"must be one of {LOCALIZATIONS}, got {self.localization!r}")
         for name in ("formation_side", "sensing_range", "physics_dt", "leader_speed",
-                     "ramp_time", "static_duration", "start_radius", "center_gain",
+                     "ramp_time", "static_duration", "start_radius", "center_gain", "victoria_park_scale",
                      "collision_distance", "observation_position_limit",
                      "observation_rate_limit"):
             _finite_positive(getattr(self, name), name)
@@ -218,6 +288,9 @@ class FleetConfig:
             _check_range(getattr(self, name), name, positive=False)
         _require(isinstance(self.robot, RobotParams), "robot",
                  f"must be a RobotParams, got {type(self.robot).__name__}")
+        _check_range(self.victoria_park_window, "victoria_park_window", positive=False)
+        _require(isinstance(self.slam, SlamSettings), "slam",
+                 f"must be a SlamSettings, got {type(self.slam).__name__}")
         _require(isinstance(self.plant, UnknownPlant), "plant",
                  f"must be an UnknownPlant, got {type(self.plant).__name__}")
         spacing = 2.0 * self.start_radius * math.sin(math.pi / self.n_followers)

@@ -8,13 +8,17 @@ is turned into a :class:`LeaderTrack`: the leader's true motion sampled at every
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
+from importlib import resources
 
 import numpy as np
 from scipy.interpolate import splev, splprep
+from scipy.ndimage import gaussian_filter1d
 
 from fleet_env.config import FleetConfig
+from fleet_env.geometry import wrap_angle
 
 S1_WAYPOINTS = np.array([(1.6, 1.7), (4.2, 2.7), (6.1, 4.4), (9.1, 4.8)])
 S2_WAYPOINTS = np.array([
@@ -39,9 +43,10 @@ class Scenario:
     """A leader path (or a parked leader) and where the followers start."""
 
     name: str
-    waypoints: np.ndarray | None      # (K, 2) [m]; None for a parked leader
+    waypoints: np.ndarray | None      # (K, 2) [m]; None for a parked leader or a data path
     smoothing: float                  # splprep smoothing factor s (0: interpolating)
-    follower_center: tuple[float, float]   # c0 of the start ring (SPEC §7.1) [m]
+    follower_center: tuple[float, float] | None   # c0 of the start ring (SPEC §7.1) [m];
+    # None: 1 m behind the path's start, as S2's c0 = (0, 1) is behind its start (1, 1)
     parked_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
@@ -51,7 +56,46 @@ SCENARIO_SPECS = {
     # S2: a smoothing spline (s = 0.1); the interpolating one reaches 4.8 1/m (SPEC §7.1).
     "thesis_s2": Scenario("thesis_s2", S2_WAYPOINTS, 0.1, (0.0, 1.0)),
     "static": Scenario("static", None, 0.0, (-1.0, 0.0)),
+    # The leader drives a scaled window of the Victoria Park EKF-SLAM trajectory.
+    "victoria_park": Scenario("victoria_park", None, 0.0, None),
 }
+
+#: Smoothing of the Victoria Park path before scaling, as a Gaussian in arc length [m of the
+#: real run]: it removes the filter's jitter and rounds the truck's tightest turns.
+VICTORIA_PARK_SMOOTHING = 2.5
+_VICTORIA_PARK_PATH = "victoria_park_path.csv"
+
+
+def victoria_park_samples() -> np.ndarray:
+    """The Victoria Park EKF-SLAM laser-point trajectory at 1 Hz, (n, 3) = [t [s], x, y [m]]
+    in the GPS frame (package data written by ``benchmarks/victoria_park.py --leader-path``)."""
+    with resources.files("fleet_env").joinpath("paths", _VICTORIA_PARK_PATH).open() as f:
+        return np.loadtxt(f, delimiter=",", skiprows=1)
+
+
+def victoria_park_waypoints(window: tuple[float, float], scale: float,
+                            spacing: float = 0.5) -> np.ndarray:
+    """Leader waypoints from the real run: the ``window`` [s] of the trajectory, smoothed by
+    :data:`VICTORIA_PARK_SMOOTHING`, shifted to start at the origin, scaled by ``scale`` and
+    resampled every ``spacing`` metres of the scaled path."""
+    samples = victoria_park_samples()
+    t = samples[:, 0]
+    inside = (t >= window[0]) & (t <= window[1])
+    if inside.sum() < 4:
+        raise ValueError(f"victoria_park_window {window} holds fewer than 4 samples of the "
+                         f"{t[-1]:.0f} s run")
+    xy = samples[inside, 1:3]
+    arc = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))))
+    step = 0.1   # [m] resampling of the real path before smoothing
+    s = np.arange(0.0, arc[-1], step)
+    dense = np.stack((np.interp(s, arc, xy[:, 0]), np.interp(s, arc, xy[:, 1])), axis=-1)
+    dense = gaussian_filter1d(dense, VICTORIA_PARK_SMOOTHING / step, axis=0, mode="nearest")
+    scaled = (dense - dense[0]) * scale
+    every = max(1, int(round(spacing / (scale * step))))
+    waypoints = scaled[::every]
+    if np.linalg.norm(scaled[-1] - waypoints[-1]) > 0.25 * spacing:
+        waypoints = np.concatenate((waypoints, scaled[-1:]))
+    return waypoints
 
 
 class PathSpline:
@@ -110,7 +154,9 @@ class LeaderTrack:
 
     ``position`` is the rear-axle centre x_c (the formation centre), ``heading`` phi,
     ``speed`` V and ``steering`` alpha are the car's inputs, ``velocity``/``acceleration`` are
-    x_c_dot and x_c_ddot (SPEC §5.6). ``moving_start``/``moving_end`` bound SPEC §7.3's windows.
+    x_c_dot and x_c_ddot (SPEC §5.6). ``odometry`` (T, 2) holds the true inputs [V, alpha]
+    averaged over each env step (what a perfect odometer reports for that interval).
+    ``moving_start``/``moving_end`` bound SPEC §7.3's windows.
     """
 
     time: np.ndarray          # (T+1,) [s]
@@ -120,6 +166,7 @@ class LeaderTrack:
     steering: np.ndarray      # (T+1,) [rad]
     velocity: np.ndarray      # (T+1, 2) [m/s]
     acceleration: np.ndarray  # (T+1, 2) [m/s^2]
+    odometry: np.ndarray      # (T, 2) [m/s, rad]
     moving_start: float       # t_hold [s]
     moving_end: float         # T_end [s]
     params: LeaderParams
@@ -135,69 +182,159 @@ def _car_rate(pose: np.ndarray, speed: float, steering: float, wheelbase: float)
                      speed * math.tan(steering) / wheelbase])
 
 
+#: Path-tracking feedback of the leader's steering [1/m, 1]: with the car on the path it steers
+#: exactly the curvature feedforward; where the path is tighter than the car can turn, the
+#: steering saturates and these gains bring it back (a critically damped lateral loop).
+LATERAL_GAIN = 6.0
+HEADING_GAIN = 3.0
+
+
+def _steering(pose: np.ndarray, ref: np.ndarray, params: LeaderParams) -> float:
+    """``alpha = atan(L_w kappa) - k_psi (phi - psi) - k_e e`` about the path reference
+    ``ref = [x, y, psi, kappa]`` at the same time, saturated at ``max_steering``."""
+    dx, dy = pose[0] - ref[0], pose[1] - ref[1]
+    lateral = -math.sin(ref[2]) * dx + math.cos(ref[2]) * dy
+    heading_error = math.remainder(pose[2] - ref[2], 2.0 * math.pi)
+    alpha = (math.atan(params.wheelbase * ref[3]) - HEADING_GAIN * heading_error
+             - LATERAL_GAIN * lateral)
+    return min(max(alpha, -params.max_steering), params.max_steering)
+
+
+@dataclass(frozen=True)
+class TrackSpec:
+    """The configuration fields the leader's track depends on (the cache key of tracks)."""
+
+    scenario: str
+    physics_dt: float
+    control_substeps: int
+    leader_speed: float
+    hold_time: float
+    ramp_time: float
+    tail_time: float
+    static_duration: float
+    victoria_park_window: tuple[float, float]
+    victoria_park_scale: float
+
+    @classmethod
+    def of(cls, config: FleetConfig) -> "TrackSpec":
+        return cls(config.scenario, config.physics_dt, config.control_substeps,
+                   config.leader_speed, config.hold_time, config.ramp_time, config.tail_time,
+                   config.static_duration, config.victoria_park_window,
+                   config.victoria_park_scale)
+
+    @property
+    def control_dt(self) -> float:
+        return self.physics_dt * self.control_substeps
+
+
+def scenario_path(spec: TrackSpec) -> PathSpline | None:
+    """The leader's path of a scenario (None for a parked leader)."""
+    scenario = SCENARIO_SPECS[spec.scenario]
+    if spec.scenario == "victoria_park":
+        return PathSpline(victoria_park_waypoints(spec.victoria_park_window,
+                                                  spec.victoria_park_scale), 0.0)
+    if scenario.waypoints is None:
+        return None
+    return PathSpline(scenario.waypoints, scenario.smoothing)
+
+
 def build_leader_track(config: FleetConfig, params: LeaderParams | None = None) -> LeaderTrack:
     """Drive the configured scenario with the kinematic car and sample it at every env step.
 
-    Steering follows the path curvature, ``alpha = atan(L_w kappa(s))`` saturated at
-    ``max_steering`` (SPEC §5.6); the car is integrated with RK4 at ``config.physics_dt``.
+    Steering is the path-curvature feedforward ``alpha = atan(L_w kappa(s))`` (SPEC §5.6) plus
+    a lateral/heading feedback about the reference point ``s(t)``, saturated at
+    ``max_steering``; the car is integrated with RK4 at ``physics_dt``. Tracks are cached per
+    :class:`TrackSpec` and their arrays are read-only.
     """
-    params = params or LeaderParams()
-    spec = SCENARIO_SPECS[config.scenario]
-    dt, substeps = config.physics_dt, config.control_substeps
-    if spec.waypoints is None:
-        total = config.static_duration
-        n_steps = int(round(total / config.control_dt))
-        time = np.arange(n_steps + 1) * config.control_dt
+    return track_for(TrackSpec.of(config), params)
+
+
+def track_for(spec: TrackSpec, params: LeaderParams | None = None) -> LeaderTrack:
+    """The (cached, read-only) leader track of a :class:`TrackSpec`."""
+    return _cached_track(spec, params or LeaderParams())
+
+
+@functools.lru_cache(maxsize=32)
+def _cached_track(spec: TrackSpec, params: LeaderParams) -> LeaderTrack:
+    track = _drive(spec, params)
+    for value in vars(track).values():
+        if isinstance(value, np.ndarray):
+            value.flags.writeable = False
+    return track
+
+
+def _drive(spec: TrackSpec, params: LeaderParams) -> LeaderTrack:
+    dt, substeps, control_dt = spec.physics_dt, spec.control_substeps, spec.control_dt
+    path = scenario_path(spec)
+    if path is None:
+        total = spec.static_duration
+        n_steps = int(round(total / control_dt))
+        time = np.arange(n_steps + 1) * control_dt
         zeros = np.zeros(n_steps + 1)
-        pose = np.asarray(spec.parked_pose, dtype=float)
+        pose = np.asarray(SCENARIO_SPECS[spec.scenario].parked_pose, dtype=float)
         return LeaderTrack(time, np.tile(pose[:2], (n_steps + 1, 1)), zeros + pose[2], zeros,
                            zeros.copy(), np.zeros((n_steps + 1, 2)), np.zeros((n_steps + 1, 2)),
-                           moving_start=total, moving_end=total, params=params)
+                           np.zeros((n_steps, 2)), moving_start=total, moving_end=total,
+                           params=params)
 
-    path = PathSpline(spec.waypoints, spec.smoothing)
-    hold, ramp, cruise = config.hold_time, config.ramp_time, config.leader_speed
+    hold, ramp, cruise = spec.hold_time, spec.ramp_time, spec.leader_speed
     moving_end = hold + 0.5 * ramp + path.length / cruise
-    n_steps = int(math.ceil((moving_end + config.tail_time) / config.control_dt - 1e-9))
+    n_steps = int(math.ceil((moving_end + spec.tail_time) / control_dt - 1e-9))
     n_fine = n_steps * substeps
 
-    def inputs(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        s, v, v_rate = speed_profile(t, path.length, hold, ramp, cruise)
-        steer = np.arctan(params.wheelbase * path.curvature(s))
-        return v, np.clip(steer, -params.max_steering, params.max_steering), v_rate
-
-    # Inputs at every RK4 stage time (k, k + 1/2, k + 1 of each physics step).
+    # Speed and path reference [x, y, psi, kappa] at every RK4 stage time (k, k + 1/2, k + 1).
     t_half = np.arange(2 * n_fine + 1) * (0.5 * dt)
-    v_half, steer_half, _ = inputs(t_half)
-    pose = np.array([*path.position(np.array(0.0)), float(path.tangent_angle(np.array(0.0)))])
+    s_half, v_half, rate_half = speed_profile(t_half, path.length, hold, ramp, cruise)
+    ref = np.column_stack((path.position(s_half), path.tangent_angle(s_half),
+                           path.curvature(s_half)))
+    pose = ref[0, :3].copy()
     poses = np.empty((n_steps + 1, 3))
+    steering = np.zeros(n_steps + 1)
+    odometry = np.zeros((n_steps, 2))     # sums of the midpoint inputs of each substep
     poses[0] = pose
-    for i in range(n_fine):  # done once per environment construction, not per step
+    lw = params.wheelbase
+    for i in range(n_fine):  # done once per track (cached), not per env step
         a, b, c = 2 * i, 2 * i + 1, 2 * i + 2
-        k1 = _car_rate(pose, v_half[a], steer_half[a], params.wheelbase)
-        k2 = _car_rate(pose + 0.5 * dt * k1, v_half[b], steer_half[b], params.wheelbase)
-        k3 = _car_rate(pose + 0.5 * dt * k2, v_half[b], steer_half[b], params.wheelbase)
-        k4 = _car_rate(pose + dt * k3, v_half[c], steer_half[c], params.wheelbase)
+        alpha = _steering(pose, ref[a], params)
+        if i % substeps == 0:
+            steering[i // substeps] = alpha
+        k1 = _car_rate(pose, v_half[a], alpha, lw)
+        p2 = pose + 0.5 * dt * k1
+        alpha_mid = _steering(p2, ref[b], params)
+        odometry[i // substeps] += (v_half[b], alpha_mid)
+        k2 = _car_rate(p2, v_half[b], alpha_mid, lw)
+        p3 = pose + 0.5 * dt * k2
+        k3 = _car_rate(p3, v_half[b], _steering(p3, ref[b], params), lw)
+        p4 = pose + dt * k3
+        k4 = _car_rate(p4, v_half[c], _steering(p4, ref[c], params), lw)
         pose = pose + (dt / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
         if (i + 1) % substeps == 0:
             poses[(i + 1) // substeps] = pose
+    steering[-1] = _steering(pose, ref[-1], params)
 
-    time = np.arange(n_steps + 1) * config.control_dt
-    speed, steering, speed_rate = inputs(time)
-    heading = poses[:, 2]
-    yaw_rate = speed * np.tan(steering) / params.wheelbase
+    time = np.arange(n_steps + 1) * control_dt
+    speed, speed_rate = v_half[::2 * substeps], rate_half[::2 * substeps]
+    heading = wrap_angle(poses[:, 2])
+    yaw_rate = speed * np.tan(steering) / lw
     direction = np.stack((np.cos(heading), np.sin(heading)), axis=-1)
     normal = np.stack((-np.sin(heading), np.cos(heading)), axis=-1)
     velocity = speed[:, None] * direction
     acceleration = speed_rate[:, None] * direction + (speed * yaw_rate)[:, None] * normal
     return LeaderTrack(time, poses[:, :2].copy(), heading, speed, steering, velocity,
-                       acceleration, moving_start=hold, moving_end=moving_end, params=params)
+                       acceleration, odometry / substeps, moving_start=hold,
+                       moving_end=moving_end, params=params)
 
 
 def start_poses(config: FleetConfig, rng: np.random.Generator | None) -> np.ndarray:
     """Follower starts of SPEC §7.1, (N, 3): a ring of radius rho_0 about c0 with phase 0.3,
     theta = 0, each perturbed by ``start_jitter`` / ``start_heading_jitter`` (uniform)."""
     n = config.n_followers
-    center = np.asarray(SCENARIO_SPECS[config.scenario].follower_center)
+    center = SCENARIO_SPECS[config.scenario].follower_center
+    if center is None:   # 1 m behind the leader's start
+        track = build_leader_track(config)
+        center = track.position[0] - np.array([np.cos(track.heading[0]),
+                                               np.sin(track.heading[0])])
+    center = np.asarray(center)
     angles = 2.0 * np.pi * np.arange(n) / n + 0.3
     poses = np.zeros((n, 3))
     poses[:, :2] = center + config.start_radius * np.stack((np.cos(angles), np.sin(angles)), -1)

@@ -21,10 +21,11 @@ import numpy as np
 from fleet_env import kernel
 from fleet_env.config import FleetConfig
 from fleet_env.dynamics import PlantParams, sample_plant
+from fleet_env.leader_slam import episode_estimate, pooled_estimate
 from fleet_env.localization import LeaderEstimate, truth_estimate
 from fleet_env.noise import draw_key
 from fleet_env.reference import run_reference
-from fleet_env.scenarios import LeaderTrack, build_leader_track, start_poses
+from fleet_env.scenarios import LeaderTrack, TrackSpec, build_leader_track, start_poses
 from fleet_env.tasks import METRIC_KEYS, TABLE_COLUMNS, ObservationLayout, RewardTerms
 
 __all__ = ["BACKENDS", "METRIC_KEYS", "FleetSimulator", "NonFiniteTorqueError", "StepResult"]
@@ -121,8 +122,15 @@ class FleetSimulator:
         self.plant: PlantParams = PlantParams.nominal(config, (b, n))
         self.noise_keys = np.zeros(b, dtype=np.uint64)
         self.estimate_index = np.zeros(b, dtype=np.int64)
-        # With "truth" localization all envs share the single true track.
-        self.set_leader_estimates([truth_estimate(self.track)])
+        # The bank's rows: "truth" localization shares the true track; "ekf_slam" has one row
+        # per pooled realisation (filled when first drawn), or one per env with pool_size=None
+        # (refilled at each reset). Rows not yet filled hold the truth and are never read.
+        truth = truth_estimate(self.track)
+        slam = config.slam
+        rows = 1 if config.localization == "truth" else (
+            b if slam.pool_size is None else slam.pool_size)
+        self.set_leader_estimates([truth] * rows)
+        self._filled_rows: set[int] = set()
 
         self._params = _kernel_params(config, self.radius, self.n_steps, self.layout)
         self._zero_torques = np.zeros((b, n, 2))
@@ -176,6 +184,27 @@ class FleetSimulator:
         if self.config.dynamics == "unknown":
             self.plant.write(index, sample_plant(self.config, (self.n,), rng))
         self.noise_keys[index] = draw_key(rng)
+        self.estimate_index[index] = self._leader_estimate_row(index, rng)
+
+    def _leader_estimate_row(self, index: int, rng: np.random.Generator) -> int:
+        """Bank row of the new episode's leader estimate (SPEC §5.6 EKF-SLAM, or the truth)."""
+        cfg = self.config
+        if cfg.localization == "truth":
+            return 0
+        if cfg.slam.pool_size is None:
+            self._write_estimate(index, episode_estimate(self.track, cfg.slam, cfg.control_dt,
+                                                         rng))
+            return index
+        row = int(rng.integers(cfg.slam.pool_size))
+        if row not in self._filled_rows:
+            self._write_estimate(row, pooled_estimate(TrackSpec.of(cfg), cfg.slam, row))
+            self._filled_rows.add(row)
+        return row
+
+    def _write_estimate(self, row: int, estimate: LeaderEstimate) -> None:
+        self.estimates[row] = estimate
+        for name, stacked in self.estimate_bank.items():
+            stacked[row] = getattr(estimate, name)
 
     # ------------------------------------------------------------------ step
     def leader_view(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

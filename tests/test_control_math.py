@@ -142,7 +142,8 @@ def test_local_gradient_from_env_observations(rng, k):
     """Through the env's own observations: equal to the global gradient when every repelling
     neighbour fits in the k slots; different when more than k neighbours repel."""
     n = 8
-    env = fleet_env.parallel_env(n_followers=n, scenario="static", n_neighbors=k)
+    env = fleet_env.parallel_env(n_followers=n, scenario="static", n_neighbors=k,
+                                 localization="truth")   # x_c_hat = x_c = 0
     p = 0.55 * spread_points(rng, n, scale=1.2, min_distance=0.5)
     obs, _ = env.reset(seed=0, options={"follower_poses": np.column_stack((p, np.zeros(n)))})
     layout = ObservationLayout(k)

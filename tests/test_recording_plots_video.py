@@ -22,7 +22,8 @@ def _flat_policy(obs):
 
 @pytest.fixture(scope="module")
 def record() -> EpisodeRecord:
-    env = fleet_env.parallel_env(n_followers=3, scenario="thesis_s2", max_cycles=STEPS)
+    env = fleet_env.parallel_env(n_followers=3, scenario="thesis_s2", max_cycles=STEPS,
+                                 localization="truth")
     return record_episode(env, _dict_policy, seed=3, label="constant")
 
 
@@ -47,7 +48,7 @@ def test_record_has_arrays_over_time(record):
 
 def test_parallel_and_gymnasium_views_record_the_same_episode(record):
     genv = gym.make("fleet_env/LeaderFollower-v0", n_followers=3, scenario="thesis_s2",
-                    max_cycles=STEPS)
+                    max_cycles=STEPS, localization="truth")
     other = record_episode(genv, _flat_policy, seed=3)
     np.testing.assert_allclose(other.follower_states, record.follower_states)
     np.testing.assert_allclose(other.rewards, record.rewards)

@@ -146,7 +146,9 @@ def test_batched_rollout_equals_single_parallel_envs():
 def test_c1_static_leader_lyapunov_and_convergence(n):
     """SPEC §4.1: V~ = U + sum 1/2 nu^T M nu is non-increasing and the followers converge to
     the regular polygon (rotation-invariant shape error < 1 % of L)."""
-    env = fleet_env.parallel_env(n_followers=n, scenario="static", static_duration=40.0)
+    # truth localization: SPEC §4.1 is about a static x_c (an EKF estimate moves at each scan)
+    env = fleet_env.parallel_env(n_followers=n, scenario="static", static_duration=40.0,
+                                 localization="truth")
     policy = baselines.make_policy("pf_fbl", env)
     starts = random_starts(np.random.default_rng(100 + n), n, env.config.circumradius)
     history, actions = run_episode(env, policy, seed=n, options={"follower_poses": starts})
@@ -164,7 +166,7 @@ def test_c1_static_leader_lyapunov_and_convergence(n):
 
 def test_c1_ff_removes_the_moving_leader_lag_on_s2():
     """SPEC §4.2-§4.3: C1 lags the moving leader (~0.4 m shape error); C1-FF tracks (< 1 cm)."""
-    env = fleet_env.parallel_env(n_followers=3, scenario="thesis_s2")
+    env = fleet_env.parallel_env(n_followers=3, scenario="thesis_s2", localization="truth")
     shape = {}
     for name in ("pf_fbl", "pf_fbl_ff"):
         history, _ = run_episode(env, baselines.make_policy(name, env), seed=0)

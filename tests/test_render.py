@@ -27,7 +27,8 @@ def _near(frame, pixel, color, radius=1, tol=40):
 
 def _static_env(**render):
     return fleet_env.parallel_env(n_followers=3, scenario="static", max_cycles=30,
-                                  render_mode="rgb_array", render_config=RenderConfig(**render))
+                                  localization="truth", render_mode="rgb_array",
+                                  render_config=RenderConfig(**render))
 
 
 def _body_point(state, body_scale=1.0):

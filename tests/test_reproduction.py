@@ -39,7 +39,7 @@ def test_summarize_is_the_student_t_interval():
 @pytest.fixture(scope="module")
 def short_run():
     config = make_config(n_followers=3, scenario="thesis_s2", hold_time=3.0, tail_time=1.0,
-                         leader_speed=1.0, dynamics="unknown")
+                         leader_speed=1.0, dynamics="unknown", localization="truth")
     return rollout(config, baselines.make_policy("nn_adaptive", config), [0, 1, 2])
 
 

@@ -211,19 +211,26 @@ class CarLikeModel(MotionModel):
     def laser_pose(self, axle_pose: np.ndarray) -> np.ndarray:
         """Pose (..., 3) of the tracked point, ``a`` ahead and ``b`` left of a rear-axle-centre pose (..., 3)."""
         axle_pose = np.asarray(axle_pose, dtype=np.float64)
-        offset = body_to_world(axle_pose[..., 2], np.array([self.laser_forward, self.laser_left, 0.0]))
-        return axle_pose + offset
+        return axle_pose + self._laser_offset(axle_pose[..., 2])
 
     def axle_pose(self, laser_pose: np.ndarray) -> np.ndarray:
         """Rear-axle-centre pose (..., 3) of a tracked-point pose (..., 3), SPEC §5.6 (the formation centre)."""
         laser_pose = np.asarray(laser_pose, dtype=np.float64)
-        offset = body_to_world(laser_pose[..., 2], np.array([self.laser_forward, self.laser_left, 0.0]))
-        return laser_pose - offset
+        return laser_pose - self._laser_offset(laser_pose[..., 2])
+
+    def _laser_offset(self, heading: np.ndarray) -> np.ndarray:
+        """World-frame offset (..., 3) from the rear-axle centre to the laser at ``heading``."""
+        body = np.broadcast_to([self.laser_forward, self.laser_left, 0.0], np.shape(heading) + (3,))
+        return body_to_world(heading, body)
 
     def check_input(self, u: np.ndarray) -> None:
         super().check_input(u)
         if np.any(np.abs(u[..., 1]) > self.max_steer):
             raise ValueError(f"steering must satisfy |alpha| <= max_steer = {self.max_steer:.4f} rad")
+
+    def axle_speed(self, u: np.ndarray) -> np.ndarray:
+        """Rear-axle-centre speed ``V = v_e/(1 − (H/L_w) tan α)`` of inputs (..., 2) [m/s], SPEC §5.1."""
+        return self._speed(np.asarray(u, dtype=np.float64))[0]
 
     def _speed(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Rear-axle-centre speed ``V = v_e/(1 − (H/L_w) tan α)`` and its partials, SPEC §5.1."""

@@ -77,6 +77,8 @@ class SlamRun:
         NIS of every associated observation (2 dof).
     n_wrong_associations : int
         Associated observations whose true id differs from their landmark's (clutter included).
+    measured_inputs : ndarray, shape (T, 2)
+        The noisy odometry the filter was given (``true_inputs`` plus noise).
     """
 
     poses: np.ndarray
@@ -89,6 +91,7 @@ class SlamRun:
     scan_steps: np.ndarray
     nis: np.ndarray
     n_wrong_associations: int
+    measured_inputs: np.ndarray
 
     @property
     def n_duplicate_landmarks(self) -> int:
@@ -221,4 +224,5 @@ def run_simulated_slam(
         scan_steps=scan_steps,
         nis=np.concatenate(nis_parts) if nis_parts else np.zeros(0),
         n_wrong_associations=int(n_wrong),
+        measured_inputs=u_meas,
     )
