@@ -56,6 +56,7 @@ class Cell:
     controller: str
     overrides: tuple[tuple[str, Any], ...] = ()
     study: str = "main"
+    localization: str = "truth"   # SPEC §7.4's setting; the "slam" study uses "ekf_slam"
 
     @property
     def label(self) -> str:
@@ -65,7 +66,8 @@ class Cell:
 
     @property
     def key(self) -> tuple:
-        return (self.scenario, self.n, self.dynamics, self.controller, self.overrides)
+        return (self.scenario, self.n, self.dynamics, self.controller, self.overrides,
+                self.localization)
 
 
 # (key, header, scale, decimals or format spec): the columns of the markdown tables
@@ -112,7 +114,15 @@ def study_cells() -> list[Cell]:
              (("error_gain", (10.0, 5.0)), ("error_slope", 1.0))]
     bandwidth = [Cell("thesis_s2", 3, "unknown", "nn_adaptive", (("variant", v),) + case,
                       "bandwidth") for v in ("closed", "hybrid") for case in sweep]
-    return variants + bandwidth
+    slam = [Cell("thesis_s2", 3, dyn, c, study="slam", localization="ekf_slam")
+            for dyn in ("known", "unknown") for c in CONTROLLERS]
+    return variants + bandwidth + slam
+
+
+STUDIES = ("main", "variants", "bandwidth", "slam")
+SLAM_COLUMNS = STUDY[:4] + [("effort", "J_τ", 1.0, 1),
+                            ("torque_variation", "TV(τ) [N m/s]", 1.0, 2),
+                            ("peak_torque", "peak ‖τ‖ [N m]", 1.0, 2)]
 
 
 @dataclass
@@ -140,7 +150,7 @@ def _policy(cell: Cell, config):
 def run_cell(cell: Cell, seeds: Sequence[int], config_overrides: dict[str, Any]) -> CellResult:
     """One batched rollout of all seeds of a cell, reduced to SPEC §7.3 intervals."""
     config = make_config(n_followers=cell.n, scenario=cell.scenario, dynamics=cell.dynamics,
-                         **config_overrides)
+                         localization=cell.localization, **config_overrides)
     policy = _policy(cell, config)
     result = CellResult(cell, bandwidth_ratio=getattr(policy, "bandwidth_ratio", float("nan")))
     try:
@@ -232,13 +242,24 @@ def write_tables(results: Sequence[CellResult], out: Path, seeds: int) -> list[P
         written[-1].write_text(text)
         write_csv(main, out / "metrics.csv")
         written.append(out / "metrics.csv")
-    for study, title in (("variants", "C2 reference-model variants (SPEC §6.4)"),
-                         ("bandwidth", "Inner/outer bandwidth rule (SPEC §6.4), C2")):
+    slam_note = ("S2, n = 3. The followers see the leader's EKF-SLAM estimate "
+                 "(localization=\"ekf_slam\": nearest-neighbour association, pooled "
+                 "realisations, SPEC §5.6) instead of the truth used everywhere else. As in "
+                 "every table, errors are about the *true* leader x_c (SPEC §7.3), so they "
+                 "include the estimate's own error (it drifts to 0.1-0.2 m over the path); "
+                 "compare with the S2, n = 3 rows of metrics.md. ")
+    for study, title, intro, columns, extra in (
+            ("variants", "C2 reference-model variants (SPEC §6.4)",
+             "S2, n = 3, unknown dynamics. ", STUDY, True),
+            ("bandwidth", "Inner/outer bandwidth rule (SPEC §6.4), C2",
+             "S2, n = 3, unknown dynamics. ", STUDY, True),
+            ("slam", "Leader EKF-SLAM in the loop (SPEC §5.6)", slam_note, SLAM_COLUMNS,
+             False)):
         rows = [r for r in results if r.cell.study == study]
         if rows:
             path = out / f"{study}.md"
-            path.write_text(f"# {title}\n\nS2, n = 3, unknown dynamics. " + note
-                            + markdown_table(rows, STUDY, extra=True))
+            path.write_text(f"# {title}\n\n{intro}" + note
+                            + markdown_table(rows, columns, extra=extra))
             write_csv(rows, out / f"{study}.csv")
             written += [path, out / f"{study}.csv"]
     return written
@@ -393,14 +414,19 @@ def write_figures(results: Sequence[CellResult], out: Path) -> list[Path]:
 def run_reproduction(out: str | Path = DEFAULT_OUT, *, quick: bool = False,
                      seeds: int | None = None, figures: bool = True,
                      config_overrides: dict[str, Any] | None = None,
-                     progress: bool = True) -> list[CellResult]:
-    """Run every cell (``quick``: S2, n = 3 only, 2 seeds, no studies), write the tables and
-    figures into ``out`` and return the per-cell results."""
+                     progress: bool = True,
+                     studies: Sequence[str] = STUDIES) -> list[CellResult]:
+    """Run every cell of ``studies`` (``quick``: S2, n = 3 only, 2 seeds, main study only),
+    write the tables and figures into ``out`` and return the per-cell results."""
+    unknown = sorted(set(studies) - set(STUDIES))
+    if unknown:
+        raise ValueError(f"unknown studies {unknown}; choose from {STUDIES}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     n_seeds = seeds if seeds is not None else (2 if quick else 20)
     seed_list = list(range(n_seeds))
     cells = main_cells(quick) + ([] if quick else study_cells())
+    cells = [c for c in cells if c.study in studies]
     overrides = dict(config_overrides or {})
     iterator: Iterable[Cell] = cells
     if progress:
@@ -425,9 +451,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--out", default=str(DEFAULT_OUT), help="output folder")
     parser.add_argument("--seeds", type=int, default=None, help="seeds per cell (20; quick 2)")
     parser.add_argument("--no-figures", action="store_true", help="tables only")
+    parser.add_argument("--studies", nargs="+", default=list(STUDIES), choices=STUDIES,
+                        help="which tables to (re)compute (default: all)")
     args = parser.parse_args(argv)
     results = run_reproduction(args.out, quick=args.quick, seeds=args.seeds,
-                               figures=not args.no_figures)
+                               figures=not args.no_figures, studies=args.studies)
     failed = [r.cell.label for r in results if r.failure and r.cell.study == "main"]
     print(f"wrote {args.out}: {len(results)} cells"
           + (f"; diverged main cells: {failed}" if failed else ""))
