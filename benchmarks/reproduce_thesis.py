@@ -334,7 +334,7 @@ def write_figures(results: Sequence[CellResult], out: Path) -> list[Path]:
     found = {r.cell.key: r.records for r in results if r.records and r.cell.study == "main"}
 
     def record(scenario, n, dynamics, controller) -> EpisodeRecord | None:
-        runs = found.get((scenario, n, dynamics, controller, ()))
+        runs = found.get((scenario, n, dynamics, controller, (), "truth"))
         return runs[0] if runs else None
 
     written: list[Path] = []
@@ -399,7 +399,7 @@ def write_figures(results: Sequence[CellResult], out: Path) -> list[Path]:
         fig.suptitle(title + " (formation at each of the 18 leader waypoints)")
         _save(fig, out / name, written)
     for dynamics in ("known", "unknown"):
-        groups = {CONTROLLERS[c]: found.get(("thesis_s2", 3, dynamics, c, ()), [])
+        groups = {CONTROLLERS[c]: found.get(("thesis_s2", 3, dynamics, c, (), "truth"), [])
                   for c in CONTROLLERS}
         groups = {k: v for k, v in groups.items() if v}
         if groups:
