@@ -58,8 +58,8 @@ class Case:
     n: int
     b: int
     build: Callable[[], Callable[[], None]] = field(repr=False)
-    threads: int = 1
     spec: dict = field(default_factory=dict)     # for the RSS child process
+    threads: int = 1
     per_step_s: list[float] = field(default_factory=list)
     rss_mib: float | None = None
 
@@ -409,10 +409,10 @@ def main(argv: list[str] | None = None) -> str:
     if args.rss_child:
         child_rss(json.loads(args.rss_child))
         return ""
-    args.rounds = args.rounds or (2 if args.quick else 5)
+    args.rounds = args.rounds or (2 if args.quick else 7)
     args.threads = tuple(int(t) for t in (args.threads or ("1" if args.quick else "1,2"))
                          .split(","))
-    args.slice = args.slice or (0.05 if args.quick else 0.3)
+    args.slice = args.slice or (0.05 if args.quick else 0.2)
 
     def log(message: str) -> None:
         print(message, file=sys.stderr, flush=True)

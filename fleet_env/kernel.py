@@ -40,6 +40,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
+# The kernel reproduces noise.counter_normals bit for bit, so it shares that module's constants.
 from fleet_env.noise import _COUNTER_STRIDE, _GOLDEN, _MIX1, _MIX2, _TO_UNIT
 from fleet_env.tasks import TABLE_COLUMNS
 
@@ -683,9 +684,9 @@ def _run_span(start, stop, state, step_index, torques, modes, mass, inertia, vis
 @njit(cache=True, error_model="numpy")
 def run_serial(state, step_index, torques, modes, mass, inertia, viscous, coulomb, amplitude,
                keys, est_index, est_position, est_velocity, est_acceleration, est_error,
-               leader_true, prm, obs, table, ends, threads):
+               leader_true, prm, obs, table, ends, spans):
     """One fused step of every env on the calling thread; see :func:`run_parallel`
-    (``threads`` is accepted for the common signature and not used)."""
+    (``spans`` is accepted for the common signature and not used)."""
     status = _check(state, step_index, torques, modes, est_index, est_position)
     if status[0] != OK:
         return status
@@ -700,10 +701,10 @@ def run_serial(state, step_index, torques, modes, mass, inertia, viscous, coulom
 @njit(cache=True, parallel=True, error_model="numpy")
 def run_parallel(state, step_index, torques, modes, mass, inertia, viscous, coulomb, amplitude,
                  keys, est_index, est_position, est_velocity, est_acceleration, est_error,
-                 leader_true, prm, obs, table, ends, threads):
-    """One fused step of every env; the envs are split into ``threads`` contiguous spans run
-    on numba's threads (``numba.get_num_threads()``, read by the caller: the call inside
-    compiled code would keep the function from being cached).
+                 leader_true, prm, obs, table, ends, spans):
+    """One fused step of every env; the envs are split into ``spans`` contiguous spans run on
+    numba's threads (the caller passes ``numba.get_num_threads()``: reading it inside compiled
+    code would keep the function from being cached).
 
     Env ``b`` is advanced (``modes[b] == ADVANCE``: substeps, then evaluation), only evaluated
     (``EVALUATE``) or left alone (``SKIP``); the rows of skipped envs in the outputs are not
@@ -720,7 +721,7 @@ def run_parallel(state, step_index, torques, modes, mass, inertia, viscous, coul
     if status[0] != OK:
         return status
     b_count = state.shape[0]
-    spans = max(1, min(b_count, threads))
+    spans = max(1, min(b_count, spans))
     span = (b_count + spans - 1) // spans
     bad = 0
     for t in prange(spans):

@@ -23,7 +23,7 @@ from fleet_env.tasks import (TABLE_COLUMNS, ObservationLayout, build_observation
 
 def run_reference(state, step_index, torques, modes, mass, inertia, viscous, coulomb, amplitude,
                   keys, est_index, est_position, est_velocity, est_acceleration, est_error,
-                  leader_true, prm, obs, table, ends, threads):
+                  leader_true, prm, obs, table, ends, spans):
     """Same arguments, effects and return value as :func:`fleet_env.kernel.run_serial`."""
     status = k._check(state, step_index, torques, modes, est_index, est_position)
     if status[0] != k.OK:

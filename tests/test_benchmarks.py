@@ -33,6 +33,10 @@ def test_grid_pruning_is_reported():
     cells = {(c.n, c.b) for g in groups for c in g if c.api == "vector_env"}
     assert (50, 64) in cells and (50, 1024) not in cells
     assert any("N=50 B=1024 left out" in note for note in notes)
+    groups, _ = throughput.make_cases(quick=False, max_agents=5000, peers=True, threads=(1, 2))
+    cases = [c for g in groups for c in g]
+    assert all(c.spec["kind"] and c.threads in (1, 2) for c in cases)
+    assert {c.threads for c in cases if c.b > 1} == {1, 2}
 
 
 def test_rss_child_prints_peak_memory(capsys):

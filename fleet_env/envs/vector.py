@@ -62,14 +62,18 @@ class FleetVectorEnv(VectorEnv):
 
     def __init__(self, num_envs: int = 1, config: FleetConfig | None = None, *,
                  autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
-                 backend: str = "numba", **kwargs: Any) -> None:
+                 backend: str = "numba", render_mode: str | None = None,
+                 **kwargs: Any) -> None:
+        if render_mode is not None:
+            raise ValueError(f"the vector env does not render (render_mode={render_mode!r}); "
+                             f"render a single env, e.g. fleet_env.parallel_env(render_mode=...)")
         self.config = make_config(config, **kwargs)
         self._batch = EpisodeBatch(self.config, num_envs, backend)
         self.num_envs = num_envs
         self.autoreset_mode = AutoresetMode(autoreset_mode)
         self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode,
                          "render_fps": 1.0 / self.config.control_dt}
-        self.render_mode = None
+        self.render_mode = render_mode
         n = self.config.n_followers
         low, high = self._batch.sim.layout.bounds()
         limit = self.config.robot.torque_limit
