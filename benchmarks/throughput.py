@@ -60,7 +60,8 @@ class Case:
     build: Callable[[], Callable[[], None]] = field(repr=False)
     spec: dict = field(default_factory=dict)     # for the RSS child process
     threads: int = 1
-    per_step_s: list[float] = field(default_factory=list)
+    per_step_s: list[float] = field(default_factory=list)       # wall clock, per slice
+    cpu_per_step_s: list[float] = field(default_factory=list)   # process CPU (all threads)
     rss_mib: float | None = None
 
     @property
@@ -70,6 +71,10 @@ class Case:
     @property
     def seconds(self) -> float:
         return statistics.median(self.per_step_s)
+
+    @property
+    def cpu_seconds(self) -> float:
+        return statistics.median(self.cpu_per_step_s)
 
     @property
     def agent_steps_per_s(self) -> float:
@@ -246,7 +251,7 @@ def measure(groups: list[list[Case]], rounds: int, slice_s: float, min_steps: in
             for case, step in zip(group, steppers):
                 set_threads(case.threads)
                 time.sleep(0.02)                     # let the other pool's threads go idle
-                count, start = 0, time.perf_counter()
+                count, start, cpu = 0, time.perf_counter(), time.process_time()
                 while True:
                     step()
                     count += 1
@@ -254,6 +259,7 @@ def measure(groups: list[list[Case]], rounds: int, slice_s: float, min_steps: in
                     if count >= min_steps and elapsed >= slice_s:
                         break
                 case.per_step_s.append(elapsed / count)
+                case.cpu_per_step_s.append((time.process_time() - cpu) / count)
             log(f"  round {r + 1}/{rounds} of a group of {len(group)} done")
         del steppers, built
 
@@ -269,7 +275,20 @@ def child_rss(spec: dict) -> None:
     step = builders[kind]()
     for _ in range(3):
         step()
-    print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)
+    print(peak_rss_mib())
+
+
+def peak_rss_mib() -> float:
+    """This process's peak resident set [MiB]: VmHWM of /proc/self/status (ru_maxrss of an
+    exec'd child would start at its forking parent's peak on Linux)."""
+    try:
+        with open("/proc/self/status") as handle:
+            for line in handle:
+                if line.startswith("VmHWM:"):
+                    return float(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def measure_rss(cases: list[Case], log: Callable[[str], None]) -> None:
@@ -301,8 +320,9 @@ def report(cases: list[Case], notes: list[str], header: list[str]) -> str:
                                       c.agent_steps_per_s > nav[c.b].agent_steps_per_s):
             nav[c.b] = c
     lines = header + ["", "| library | API | N | B | threads | agent-steps/s | us/step | "
-                          "peak RSS [MiB] | x mpe2 | x VMAS nav (same B) | x best VMAS |",
-                      "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+                          "CPU us/step | peak RSS [MiB] | x mpe2 | x VMAS nav (same B) | "
+                          "x best VMAS |",
+                      "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     order = {"fleet_env": 0, "mpe2": 1, "vmas": 2}
     for c in sorted(cases, key=lambda c: (order[c.library], c.api, c.n, c.b, c.threads)):
         rate = c.agent_steps_per_s
@@ -313,7 +333,8 @@ def report(cases: list[Case], notes: list[str], header: list[str]) -> str:
                   if best_vmas and c.library != "vmas" else None)
         rss = "" if c.rss_mib is None else f"{c.rss_mib:,.0f}"
         lines.append(f"| {c.library} | {c.api} | {c.n} | {c.b:,} | {c.threads} | {_fmt_rate(rate)} | "
-                     f"{c.seconds * 1e6:,.1f} | {rss} | {_ratio(x_mpe)} | {_ratio(x_nav)} | "
+                     f"{c.seconds * 1e6:,.1f} | {c.cpu_seconds * 1e6:,.1f} | {rss} | "
+                     f"{_ratio(x_mpe)} | {_ratio(x_nav)} | "
                      f"{_ratio(x_best)} |")
     if best_vmas:
         lines.append(f"\nBest VMAS figure: {best_vmas.label}, "
@@ -384,7 +405,9 @@ def machine_header(args: argparse.Namespace, load_start: tuple, load_end: tuple)
             f"load average at start {load_start[0]:.2f}, at end {load_end[0]:.2f} "
             f"(other jobs share this machine)",
             f"- method: {args.rounds} interleaved rounds, slices of >= {args.slice} s and "
-            f">= {args.min_steps} steps, median slice; wall-clock time",
+            f">= {args.min_steps} steps, median slice; agent-steps/s, us/step and the ratios "
+            f"from wall-clock time; CPU us/step is process CPU time (all threads), which "
+            f"preemption by other jobs does not inflate",
             "- fleet_env: default task (thesis_s2, known dynamics, 5 RK4 substeps of 0.01 s "
             "per 0.05 s step, 4 neighbours); actions: one random array and its negative, "
             "alternating (mpe2: one random discrete action per agent)"]
@@ -409,10 +432,10 @@ def main(argv: list[str] | None = None) -> str:
     if args.rss_child:
         child_rss(json.loads(args.rss_child))
         return ""
-    args.rounds = args.rounds or (2 if args.quick else 7)
+    args.rounds = args.rounds or (2 if args.quick else 15)
     args.threads = tuple(int(t) for t in (args.threads or ("1" if args.quick else "1,2"))
                          .split(","))
-    args.slice = args.slice or (0.05 if args.quick else 0.2)
+    args.slice = args.slice or (0.05 if args.quick else 0.1)
 
     def log(message: str) -> None:
         print(message, file=sys.stderr, flush=True)

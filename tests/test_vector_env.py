@@ -146,6 +146,25 @@ def test_reset_options_per_sub_env():
         vec.reset(options={"follower_poses": np.zeros((2, 3, 3))})
 
 
+def test_rejected_action_during_an_autoreset_step_changes_nothing():
+    """A NaN action of a stepping sub-env must not consume the pending sub-env's reset."""
+    make = lambda: fleet_env.vector_env(num_envs=2, n_followers=3, max_cycles=2)   # noqa: E731
+    a, b = make(), make()
+    for env in (a, b):
+        env.reset(seed=4)
+        env.step(np.zeros((2, 6)))
+        env.reset(options={"reset_mask": np.array([True, False])})
+        _, _, _, trunc, _ = env.step(np.zeros((2, 6)))
+        assert trunc.tolist() == [False, True]       # sub-env 1 resets on the next step
+    bad = np.zeros((2, 6))
+    bad[0, 2] = np.nan
+    with pytest.raises(ValueError, match="follower_1.*env 0.*tau_right"):
+        a.step(bad)
+    out_a, out_b = a.step(np.ones((2, 6))), b.step(np.ones((2, 6)))
+    for x, y in zip(out_a[:4], out_b[:4]):
+        np.testing.assert_array_equal(x, y)
+
+
 def test_disabled_autoreset_requires_an_explicit_reset():
     vec = fleet_env.vector_env(num_envs=2, autoreset_mode="Disabled", n_followers=3,
                                max_cycles=2)

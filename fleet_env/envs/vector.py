@@ -17,7 +17,7 @@ from gymnasium.vector.utils import batch_space
 from fleet_env.config import FleetConfig, make_config
 from fleet_env.envs.episode import EpisodeBatch, info_keys, team_rewards
 from fleet_env.envs.validation import reset_overrides
-from fleet_env.sim import StepResult
+from fleet_env.sim import NonFiniteTorqueError, StepResult
 from fleet_env.tasks import METRIC_KEYS
 
 
@@ -144,6 +144,7 @@ class FleetVectorEnv(VectorEnv):
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             pending = self._ended.copy()
             if pending.any():
+                _reject_non_finite(torques, ~pending)   # before the resets draw random numbers
                 self._batch.reset(np.flatnonzero(pending))
                 result = sim.step(torques, advance=~pending)
             else:
@@ -225,6 +226,14 @@ class FleetVectorEnv(VectorEnv):
 
     def close_extras(self, **kwargs: Any) -> None:
         """Nothing to release: the sub-envs are arrays of one in-process simulator."""
+
+
+def _reject_non_finite(torques: np.ndarray, envs: np.ndarray) -> None:
+    """Raise as the simulator would for a NaN/inf torque of the envs in ``envs``."""
+    bad = ~np.isfinite(torques) & envs[:, None, None]
+    if bad.any():
+        b, i, c = (int(k) for k in np.argwhere(bad)[0])
+        raise NonFiniteTorqueError(b, i, c, float(torques[b, i, c]))
 
 
 def vector_env(num_envs: int = 1, **kwargs: Any) -> FleetVectorEnv:
