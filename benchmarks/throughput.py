@@ -408,9 +408,21 @@ def machine_header(args: argparse.Namespace, load_start: tuple, load_end: tuple)
             f">= {args.min_steps} steps, median slice; agent-steps/s, us/step and the ratios "
             f"from wall-clock time; CPU us/step is process CPU time (all threads), which "
             f"preemption by other jobs does not inflate",
-            "- fleet_env: default task (thesis_s2, known dynamics, 5 RK4 substeps of 0.01 s "
-            "per 0.05 s step, 4 neighbours); actions: one random array and its negative, "
+            f"- fleet_env: {task_description()}; actions: one random array and its negative, "
             "alternating (mpe2: one random discrete action per agent)"]
+
+
+def task_description() -> str:
+    """The default task the fleet_env cases run, from its configuration."""
+    from fleet_env.config import FleetConfig
+    c = FleetConfig()
+    leader = c.localization
+    if c.localization == "ekf_slam":
+        leader += (f" (a pool of {c.slam.pool_size} precomputed EKF-SLAM realisations, one bank "
+                   f"row looked up per step)" if c.slam.pool_size else " (one run per reset)")
+    return (f"default task: scenario {c.scenario}, {c.dynamics} dynamics, leader localization "
+            f"{leader}, {c.control_substeps} RK4 substeps of {c.physics_dt} s per "
+            f"{c.control_dt:.2f} s step, {c.n_neighbors} neighbours observed")
 
 
 def main(argv: list[str] | None = None) -> str:
