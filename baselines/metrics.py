@@ -160,3 +160,19 @@ def summarize(values: np.ndarray, confidence: float = 0.95) -> Interval:
     scale = stats.t.ppf(0.5 + confidence / 2, finite.size - 1)
     half = scale * finite.std(ddof=1) / np.sqrt(finite.size)
     return Interval(float(finite.mean()), float(half), int(finite.size), values.size)
+
+
+def format_interval(interval: Interval | None, scale: float = 1.0, decimals: int | str = 2
+                    ) -> str:
+    """``mean ± half-width`` for a table cell, both times ``scale``; ``decimals`` is a digit
+    count or a format spec such as ``".1e"``; ``(k/B)`` when only k of B values were finite;
+    an en dash for no value."""
+    if interval is None or interval.count == 0:
+        return "–"
+    spec = decimals if isinstance(decimals, str) else f".{decimals}f"
+    text = f"{interval.mean * scale:{spec}}"
+    if np.isfinite(interval.half_width):
+        text += f" ± {interval.half_width * scale:{spec}}"
+    if interval.count < interval.total:
+        text += f" ({interval.count}/{interval.total})"
+    return text

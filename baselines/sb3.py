@@ -10,7 +10,7 @@ is expected (e.g. the batched rollouts of :mod:`baselines.rollout`).
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -50,25 +50,48 @@ class PredictAdapter:
 
 class ModelPolicy:
     """An SB3 model (or any object with ``predict``) as a stateless
-    :class:`~baselines.policy.Policy` over (B, N, D) observations (deterministic actions)."""
+    :class:`~baselines.policy.Policy` over (B, N, D) observations (deterministic actions).
 
-    decentralized = True
+    ``centralized=False`` (parameter sharing): the model sees one follower's observation
+    ``(D,)`` and returns its ``(2,)`` action, so the batch is predicted as ``B * N`` rows;
+    ``centralized=True``: the model sees the concatenated ``(N * D,)`` observation of a fleet
+    and returns ``(2N,)`` (the ``fleet_env/LeaderFollower-v0`` view). ``preprocess`` maps the
+    flattened observations before ``predict`` (e.g. ``VecNormalize.normalize_obs`` of the
+    training run); actions are multiplied by ``action_scale`` (e.g. the torque limit for a
+    model trained on actions rescaled to [-1, 1]) and clipped to the torque limit.
+    """
 
-    def __init__(self, model: Any, spec: EnvSpec, name: str = "sb3_model") -> None:
+    def __init__(self, model: Any, spec: EnvSpec, name: str = "sb3_model", *,
+                 centralized: bool = False,
+                 preprocess: Callable[[np.ndarray], np.ndarray] | None = None,
+                 action_scale: float = 1.0) -> None:
+        if not np.isfinite(action_scale) or action_scale <= 0:
+            raise ValueError(f"action_scale must be a finite number > 0, got {action_scale!r}")
         self.model = model
         self.spec = spec
         self.agents = spec.agents
         self.name = name
+        self.centralized = bool(centralized)
+        self.decentralized = not self.centralized
+        self.preprocess = preprocess
+        self.action_scale = float(action_scale)
 
     def reset(self, seed: int | Sequence[int | None] | None = None) -> None:
         """Nothing to reset: a feed-forward SB3 policy keeps no episode state."""
 
     def act_batch(self, observations: np.ndarray) -> np.ndarray:
         obs = np.asarray(observations, dtype=np.float32)
+        if obs.ndim != 3 or obs.shape[1:] != (len(self.agents), self.spec.layout.size):
+            raise ValueError(f"{self.name}: observations must have shape (B, "
+                             f"{len(self.agents)}, {self.spec.layout.size}), got {obs.shape}")
         b, n, size = obs.shape
-        actions, _ = self.model.predict(obs.reshape(b * n, size), deterministic=True)
+        flat = obs.reshape(b, n * size) if self.centralized else obs.reshape(b * n, size)
+        if self.preprocess is not None:
+            flat = self.preprocess(flat)
+        actions, _ = self.model.predict(flat, deterministic=True)
+        torques = np.asarray(actions, dtype=np.float64).reshape(b, n, 2) * self.action_scale
         limit = self.spec.torque_limit
-        return np.clip(np.asarray(actions, dtype=np.float64).reshape(b, n, 2), -limit, limit)
+        return np.clip(torques, -limit, limit)
 
     def act(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         stacked = np.stack([np.asarray(observations[a]) for a in self.agents])[None]

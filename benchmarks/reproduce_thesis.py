@@ -32,7 +32,7 @@ import numpy as np
 
 from baselines import make_policy
 from baselines.adaptive import NeuralAdaptivePolicy
-from baselines.metrics import Interval, episode_metrics, summarize
+from baselines.metrics import Interval, episode_metrics, format_interval, summarize
 from baselines.policy import EnvSpec
 from baselines.rollout import rollout
 from fleet_env.config import make_config
@@ -165,17 +165,7 @@ def run_cell(cell: Cell, seeds: Sequence[int], config_overrides: dict[str, Any])
 
 
 # ---------------------------------------------------------------------- tables
-def _format(interval: Interval | None, scale: float, decimals: int | str) -> str:
-    """``mean ± half-width``; ``decimals`` is a digit count or a format spec such as ".1e"."""
-    if interval is None or interval.count == 0:
-        return "–"
-    spec = decimals if isinstance(decimals, str) else f".{decimals}f"
-    text = f"{interval.mean * scale:{spec}}"
-    if np.isfinite(interval.half_width):
-        text += f" ± {interval.half_width * scale:{spec}}"
-    if interval.count < interval.total:
-        text += f" ({interval.count}/{interval.total})"
-    return text
+_format = format_interval   # shared with baselines.evaluation
 
 
 def _settling(interval: Interval | None) -> str:

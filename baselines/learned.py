@@ -1,0 +1,138 @@
+"""Trained Stable-Baselines3 policies on disk, and back as :class:`~baselines.policy.Policy`.
+
+A *policy bundle* is a folder holding everything needed to act the way the model acted in
+training:
+
+* ``model.zip``: the SB3 model (``PPO``/``SAC`` ``save``);
+* ``vecnormalize.pkl``: the observation statistics of the training run's ``VecNormalize``
+  (optional: models trained without observation normalisation have none);
+* ``policy.json``: the algorithm, the view (``"shared"``: one follower's observation in, its two
+  torques out, every follower running the same network; ``"centralized"``: the
+  ``fleet_env/LeaderFollower-v0`` view), the action scale (the torque limit for actions
+  rescaled to [-1, 1]), the observation size and frame (:mod:`baselines.features`: ``"body"``
+  if the model was trained on body-frame observations).
+
+:func:`load_policy` turns a bundle into a :class:`~baselines.sb3.ModelPolicy` for any fleet env
+of the same observation size, e.g. for :func:`baselines.evaluate`.
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from baselines.features import FRAMES, FeatureMap
+from baselines.policy import EnvSpec
+from baselines.sb3 import ModelPolicy
+
+MODEL_FILE = "model.zip"
+NORMALIZER_FILE = "vecnormalize.pkl"
+METADATA_FILE = "policy.json"
+VIEWS = ("shared", "centralized")
+ALGORITHMS = ("ppo", "sac")
+
+
+@dataclass(frozen=True)
+class BundleInfo:
+    """What ``policy.json`` records about a trained policy."""
+
+    algorithm: str
+    view: str
+    action_scale: float
+    observation_size: int
+    n_followers: int
+    observation_frame: str = "world"
+
+    def __post_init__(self) -> None:
+        if self.algorithm not in ALGORITHMS:
+            raise ValueError(f"algorithm must be one of {ALGORITHMS}, got {self.algorithm!r}")
+        if self.view not in VIEWS:
+            raise ValueError(f"view must be one of {VIEWS}, got {self.view!r}")
+        if self.observation_frame not in FRAMES:
+            raise ValueError(f"observation_frame must be one of {FRAMES}, got "
+                             f"{self.observation_frame!r}")
+        if not self.action_scale > 0:
+            raise ValueError(f"action_scale must be > 0, got {self.action_scale!r}")
+
+
+def save_bundle(directory: str | Path, model: Any, info: BundleInfo,
+                normalizer: Any | None = None) -> Path:
+    """Write ``model`` (an SB3 model), ``normalizer`` (a ``VecNormalize`` or None) and
+    ``info`` into ``directory``; returns the folder."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    model.save(directory / MODEL_FILE)
+    normalizer_path = directory / NORMALIZER_FILE
+    if normalizer is not None:
+        normalizer.save(normalizer_path)
+    elif normalizer_path.exists():
+        normalizer_path.unlink()   # never pair a model with another run's statistics
+    (directory / METADATA_FILE).write_text(json.dumps(asdict(info), indent=2) + "\n")
+    return directory
+
+
+def read_info(directory: str | Path) -> BundleInfo:
+    """The :class:`BundleInfo` of a bundle folder."""
+    path = Path(directory) / METADATA_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} not found: not a policy bundle (see "
+                                f"baselines.learned.save_bundle)")
+    return BundleInfo(**json.loads(path.read_text()))
+
+
+def _algorithm_class(name: str):
+    import stable_baselines3   # lazy: the 'rl' extra
+
+    return {"ppo": stable_baselines3.PPO, "sac": stable_baselines3.SAC}[name]
+
+
+def load_policy(directory: str | Path, env: Any, name: str | None = None) -> ModelPolicy:
+    """A bundle as a deterministic :class:`~baselines.sb3.ModelPolicy` for ``env`` (a fleet
+    env or a :class:`~fleet_env.config.FleetConfig`); ``ValueError`` if the env's
+    observations or fleet size do not fit the model."""
+    directory = Path(directory)
+    info = read_info(directory)
+    spec = EnvSpec.from_env(env)
+    if spec.layout.size != info.observation_size:
+        raise ValueError(f"{directory}: the model expects follower observations of size "
+                         f"{info.observation_size}, the env gives {spec.layout.size} "
+                         f"(n_neighbors differs)")
+    if info.view == "centralized" and len(spec.agents) != info.n_followers:
+        raise ValueError(f"{directory}: a centralized model for {info.n_followers} followers "
+                         f"cannot drive {len(spec.agents)}")
+    model = _algorithm_class(info.algorithm).load(directory / MODEL_FILE, device="cpu")
+    return ModelPolicy(model, spec, name=name or f"{info.algorithm}_{info.view}",
+                       centralized=info.view == "centralized",
+                       preprocess=Preprocess(FeatureMap(info.observation_frame,
+                                                        spec.layout.n_neighbors),
+                                             _load_normalizer(directory / NORMALIZER_FILE)),
+                       action_scale=info.action_scale)
+
+
+def _load_normalizer(path: Path) -> Any | None:
+    if not path.is_file():
+        return None
+    # what VecNormalize.load does, without a VecEnv to attach: normalize_obs only uses the
+    # statistics (obs_rms, clip_obs, epsilon)
+    with path.open("rb") as handle:
+        normalizer = pickle.load(handle)
+    normalizer.training = False
+    return normalizer
+
+
+class Preprocess:
+    """Observations as the model saw them in training: the feature map, then the
+    ``VecNormalize`` statistics (if any)."""
+
+    def __init__(self, features: FeatureMap, normalizer: Any | None) -> None:
+        self.features = features
+        self.normalizer = normalizer
+
+    def __call__(self, observations: np.ndarray) -> np.ndarray:
+        obs = self.features(observations)
+        return obs if self.normalizer is None else self.normalizer.normalize_obs(obs)
