@@ -1,0 +1,369 @@
+"""Paired evaluation of policies on fixed seeds and scenarios, with tables and figures.
+
+``baselines.evaluate(policies, scenarios=..., dynamics=..., seeds=...)`` runs every policy on
+every case (scenario x plant x fleet size) with the *same* seeds and the same env
+configuration, one batched :func:`baselines.rollout.rollout` per (case, policy), reduces each
+episode to the SPEC §7.3 metrics of :func:`baselines.metrics.episode_metrics` plus the
+episode return and collision count, and summarises them over the seeds (mean and Student-t
+95 % interval, :func:`baselines.metrics.summarize`). Because the seeds are shared, policies
+are also compared *paired*: the per-seed difference to a reference policy, with its own
+interval, removes the seed-to-seed spread that both share.
+
+``Evaluation.write(out)`` writes ``evaluation.md``, ``evaluation.csv`` and one comparison
+figure per case (:func:`fleet_env.render.plots.plot_comparison`). ``python -m
+baselines.evaluation --policy pf_fbl --policy ppo=path/to/bundle ...`` does it all from the
+command line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from baselines.learned import load_policy
+from baselines.metrics import Interval, episode_metrics, format_interval, summarize
+from baselines.policy import Policy
+from baselines.registry import POLICIES, make_policy
+from baselines.rollout import Rollout, rollout
+from fleet_env.config import DYNAMICS, SCENARIOS, FleetConfig, make_config
+
+#: A policy to evaluate: a reference-policy name, a policy-bundle folder, a factory
+#: ``config -> Policy`` or a ready :class:`~baselines.policy.Policy`.
+PolicySource = str | Path | Callable[[FleetConfig], Policy] | Policy
+
+REFERENCE_LABELS = {"pf_fbl": "C1", "pf_fbl_ff": "C1-FF", "nn_adaptive": "C2", "nn_pd": "C2-PD"}
+
+# (metric key, header, scale, decimals): the markdown table's columns; the CSV has all metrics
+COLUMNS = (("return", "return", 1.0, 0),
+           ("radius_rms_moving", "e_c mov [mm]", 1e3, 1),
+           ("spacing_rms_moving", "e_s mov [mm]", 1e3, 1),
+           ("shape_rms_hold", "E_shape hold [mm]", 1e3, 0),
+           ("shape_rms_moving", "E_shape mov [mm]", 1e3, 1),
+           ("shape_rms_tail", "E_shape tail [mm]", 1e3, 1),
+           ("settling_time", "t_s [s]", 1.0, 1),
+           ("min_distance_ff", "d_min FF [m]", 1.0, 2),
+           ("collision_steps", "collisions", 1.0, 1),
+           ("effort", "J_τ", 1.0, 0),
+           ("peak_torque", "peak ‖τ‖ [N m]", 1.0, 2),
+           ("saturation", "sat. [%]", 100.0, 1))
+#: Metrics compared paired against the reference in the markdown table.
+PAIRED = (("return", "Δ return", 1.0, 0), ("shape_rms_moving", "Δ E_shape mov [mm]", 1e3, 1))
+
+
+@dataclass(frozen=True)
+class Case:
+    """One environment configuration every policy runs on."""
+
+    scenario: str
+    dynamics: str
+    n_followers: int
+
+    @property
+    def label(self) -> str:
+        return f"{self.scenario}, n = {self.n_followers}, {self.dynamics}"
+
+    @property
+    def slug(self) -> str:
+        return f"{self.scenario}_n{self.n_followers}_{self.dynamics}"
+
+
+@dataclass
+class Result:
+    """One (case, policy) cell: per-seed metric values (B,) and their summaries."""
+
+    case: Case
+    policy: str
+    values: dict[str, np.ndarray] = field(default_factory=dict)
+    summary: dict[str, Interval] = field(default_factory=dict)
+    wall_time: float = 0.0
+    failure: str = ""
+    run: Rollout | None = None
+
+
+def episode_values(run: Rollout) -> dict[str, np.ndarray]:
+    """Per-episode values (B,): SPEC §7.3's metrics, the return (the sum of all followers'
+    rewards, the centralized id's return) and ``collision_steps`` (the number of follower
+    steps in collision, SPEC §7.3 item 5)."""
+    values = episode_metrics(run)
+    values["return"] = run.rewards.sum(axis=(1, 2))
+    values["collision_steps"] = (run.step_infos["collisions"] > 0).sum(axis=(1, 2)).astype(float)
+    return values
+
+
+def paired_difference(a: np.ndarray, b: np.ndarray, confidence: float = 0.95) -> Interval:
+    """Mean and t-interval of ``a - b`` over the seeds where both are finite (paired)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if a.shape != b.shape:
+        raise ValueError(f"paired values need the same seeds, got shapes {a.shape} and "
+                         f"{b.shape}")
+    both = np.isfinite(a) & np.isfinite(b)
+    return summarize(np.where(both, a, 0.0) - np.where(both, b, np.nan), confidence)
+
+
+@dataclass
+class Evaluation:
+    """All cells of an evaluation; ``reference`` is the policy the paired columns compare to."""
+
+    cases: list[Case]
+    policies: list[str]
+    seeds: list[int]
+    results: dict[tuple[Case, str], Result]
+    reference: str
+
+    def result(self, case: Case, policy: str) -> Result:
+        return self.results[(case, policy)]
+
+    def paired(self, case: Case, policy: str, metric: str) -> Interval | None:
+        """``policy - reference`` of ``metric`` on ``case``, paired over the seeds."""
+        this, ref = self.result(case, policy), self.result(case, self.reference)
+        if this.failure or ref.failure or metric not in this.values or metric not in ref.values:
+            return None
+        return paired_difference(this.values[metric], ref.values[metric])
+
+    # ------------------------------------------------------------------ output
+    def markdown(self) -> str:
+        """The comparison table, one section per case."""
+        lines = [f"Mean ± half-width of the 95 % Student-t interval over {len(self.seeds)} "
+                 f"seeds ({_seed_text(self.seeds)}), the same seeds and env configuration "
+                 f"for every policy; Δ columns: paired difference to {self.reference} "
+                 f"(per-seed difference, its own 95 % interval). A count (k/{len(self.seeds)})"
+                 f" means only k episodes had a finite value (t_s: settled in the hold). "
+                 f"Return: sum of all followers' rewards over the episode.", ""]
+        headers = ["policy"] + [c[1] for c in COLUMNS] + [p[1] for p in PAIRED]
+        for case in self.cases:
+            lines += [f"## {case.label}", "", "| " + " | ".join(headers) + " |",
+                      "|" + "---|" * len(headers)]
+            for policy in self.policies:
+                cell = self.result(case, policy)
+                if cell.failure:
+                    lines.append(f"| {policy} | {cell.failure} |" + " |" * (len(headers) - 2))
+                    continue
+                row = [policy] + [format_interval(cell.summary.get(key), scale, digits)
+                                  for key, _, scale, digits in COLUMNS]
+                for key, _, scale, digits in PAIRED:
+                    row.append("–" if policy == self.reference
+                               else format_interval(self.paired(case, policy, key), scale, digits))
+                lines.append("| " + " | ".join(row) + " |")
+            lines.append("")
+        return "\n".join(lines)
+
+    def write_csv(self, path: str | Path) -> Path:
+        """Every metric of every cell: mean, 95 % half-width, finite count, and the paired
+        difference to the reference (mean, half-width)."""
+        path = Path(path)
+        keys = sorted({k for r in self.results.values() for k in r.values})
+        with path.open("w", newline="") as handle:
+            writer = csv.writer(handle)
+            writer.writerow(["scenario", "dynamics", "n_followers", "policy", "seeds", "failure"]
+                            + [f"{k}_{s}" for k in keys
+                               for s in ("mean", "ci95", "count", "paired_mean", "paired_ci95")])
+            for case in self.cases:
+                for policy in self.policies:
+                    cell = self.result(case, policy)
+                    row: list[Any] = [case.scenario, case.dynamics, case.n_followers, policy,
+                                      len(self.seeds), cell.failure]
+                    for key in keys:
+                        m = cell.summary.get(key)
+                        d = None if policy == self.reference else self.paired(case, policy, key)
+                        row += (["", "", 0] if m is None
+                                else [f"{m.mean:.6g}", f"{m.half_width:.3g}", m.count])
+                        row += ["", ""] if d is None else [f"{d.mean:.6g}", f"{d.half_width:.3g}"]
+                    writer.writerow(row)
+        return path
+
+    def figures(self, out: str | Path, metric: str = "shape_error", episodes: int = 5
+                ) -> list[Path]:
+        """Per case, :func:`~fleet_env.render.plots.plot_comparison` of ``metric`` over time
+        and J_tau, over the first ``episodes`` seeds of every policy that ran."""
+        from fleet_env.render.plots import plot_comparison, save_figure
+
+        written = []
+        for case in self.cases:
+            groups = {}
+            for policy in self.policies:
+                run = self.result(case, policy).run
+                if run is not None:
+                    groups[policy] = [run.episode(i, policy)
+                                      for i in range(min(episodes, run.num_envs))]
+            if not groups:
+                continue
+            fig = plot_comparison(groups, metric=metric)
+            fig.axes[0].set_yscale("log")
+            fig.suptitle(f"{case.label}: {metric.replace('_', ' ')} and control cost")
+            written.append(save_figure(fig, Path(out) / f"comparison_{case.slug}.png", dpi=90))
+        return written
+
+    def write(self, out: str | Path, figures: bool = True) -> list[Path]:
+        """``evaluation.md``, ``evaluation.csv`` and (``figures``) the comparison PNGs."""
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        md = out / "evaluation.md"
+        md.write_text("# Policy evaluation\n\n" + self.markdown())
+        written = [md, self.write_csv(out / "evaluation.csv")]
+        if figures:
+            written += self.figures(out)
+        return written
+
+
+def _seed_text(seeds: Sequence[int]) -> str:
+    if len(seeds) > 2 and list(seeds) == list(range(seeds[0], seeds[0] + len(seeds))):
+        return f"seeds {seeds[0]}-{seeds[-1]}"
+    return "seeds " + ", ".join(str(s) for s in seeds)
+
+
+# ---------------------------------------------------------------------- running
+def _resolve(source: PolicySource, config: FleetConfig, label: str) -> Policy:
+    """A policy for ``config`` from any :data:`PolicySource`."""
+    if isinstance(source, str) and source in POLICIES:
+        return make_policy(source, config)
+    if isinstance(source, (str, Path)):
+        if not Path(source).is_dir():
+            raise ValueError(f"policy {label!r}: {str(source)!r} is neither a reference policy "
+                             f"{list(POLICIES)} nor a policy-bundle folder")
+        return load_policy(source, config, name=label)
+    if isinstance(source, Policy):
+        return source
+    if callable(source):
+        return source(config)
+    raise TypeError(f"policy {label!r}: expected a policy name, a bundle folder, a factory or "
+                    f"a Policy, got {type(source).__name__}")
+
+
+def _labelled(policies: Mapping[str, PolicySource] | Sequence[str]) -> dict[str, PolicySource]:
+    if isinstance(policies, Mapping):
+        named = dict(policies)
+    elif isinstance(policies, (list, tuple)):
+        named = {REFERENCE_LABELS.get(p, str(p)): p for p in policies}
+        if len(named) != len(policies):
+            raise ValueError(f"policies {list(policies)} give duplicate labels; pass a dict")
+    else:
+        raise TypeError(f"policies must be a dict {{label: policy}} or a list of names, got "
+                        f"{type(policies).__name__}")
+    if not named:
+        raise ValueError("evaluate() needs at least one policy")
+    return named
+
+
+def _choices(values: str | Sequence[str], allowed: Sequence[str], name: str) -> list[str]:
+    values = [values] if isinstance(values, str) else list(values)
+    bad = [v for v in values if v not in allowed]
+    if not values or bad:
+        raise ValueError(f"{name} must be a non-empty list from {list(allowed)}, got {values}")
+    return values
+
+
+def evaluate(policies: Mapping[str, PolicySource] | Sequence[str], *,
+             scenarios: str | Sequence[str] = ("thesis_s2",),
+             dynamics: str | Sequence[str] = ("known", "unknown"),
+             n_followers: int | Sequence[int] = 3, seeds: Sequence[int] = tuple(range(10)),
+             reference: str | None = None, config: FleetConfig | None = None,
+             keep_rollouts: bool = True, **overrides: Any) -> Evaluation:
+    """Evaluate ``policies`` on every case, paired over ``seeds``.
+
+    Parameters
+    ----------
+    policies : ``{label: source}`` or a list of reference-policy names (labelled C1, C1-FF,
+        C2, C2-PD). A source is a name of :data:`baselines.POLICIES`, a policy-bundle folder
+        (:mod:`baselines.learned`), a factory ``config -> Policy`` (called once per case), or
+        a ready :class:`~baselines.policy.Policy` (used for every case as it is).
+    scenarios, dynamics, n_followers : the cases (their product).
+    seeds : episode seeds, the same for every policy (env ``b`` of a rollout is the
+        ParallelEnv reset with ``seeds[b]``, the policy reset with it too).
+    reference : the label the paired differences compare to (default: the first).
+    config, overrides : the common env configuration (``FleetConfig`` fields).
+    keep_rollouts : keep each cell's :class:`~baselines.rollout.Rollout` (for figures).
+
+    A policy that produces a non-finite action (e.g. a diverging adaptive law) is recorded
+    as a failed cell instead of aborting the evaluation.
+    """
+    named = _labelled(policies)
+    reference = next(iter(named)) if reference is None else reference
+    if reference not in named:
+        raise ValueError(f"reference {reference!r} is not one of the policies {list(named)}")
+    seeds = [int(s) for s in seeds]
+    if not seeds or len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds must be a non-empty list of distinct ints, got {seeds}")
+    sizes = [n_followers] if isinstance(n_followers, int) else list(n_followers)
+    cases = [Case(s, d, n) for s in _choices(scenarios, SCENARIOS, "scenarios")
+             for d in _choices(dynamics, DYNAMICS, "dynamics") for n in sizes]
+    results: dict[tuple[Case, str], Result] = {}
+    for case in cases:
+        cfg = make_config(config, scenario=case.scenario, dynamics=case.dynamics,
+                          n_followers=case.n_followers, **overrides)
+        for label, source in named.items():
+            results[(case, label)] = _run(case, label, _resolve(source, cfg, label), cfg, seeds,
+                                          keep_rollouts)
+    return Evaluation(cases, list(named), seeds, results, reference)
+
+
+def _run(case: Case, label: str, policy: Policy, config: FleetConfig, seeds: list[int],
+         keep: bool) -> Result:
+    try:
+        run = rollout(config, policy, seeds)
+    except FloatingPointError as error:   # a diverging controller is a result, too
+        return Result(case, label, failure=f"diverged: {error}")
+    values = episode_values(run)
+    return Result(case, label, values=values, summary={k: summarize(v) for k, v in values.items()},
+                  wall_time=run.wall_time, run=run if keep else None)
+
+
+# ---------------------------------------------------------------------- command line
+def _policy_argument(text: str) -> tuple[str, str]:
+    label, sep, source = text.partition("=")
+    if not sep:
+        return REFERENCE_LABELS.get(text, text), text
+    if not label or not source:
+        raise argparse.ArgumentTypeError(f"expected NAME or LABEL=SOURCE, got {text!r}")
+    return label, source
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m baselines.evaluation",
+        description="Evaluate policies paired over fixed seeds; write evaluation.md/.csv and "
+                    "comparison figures.")
+    parser.add_argument("--policy", action="append", type=_policy_argument, default=None,
+                        metavar="NAME|LABEL=SOURCE",
+                        help=f"a reference policy {list(POLICIES)} or LABEL=BUNDLE_FOLDER "
+                             f"(repeatable; default: all reference policies)")
+    parser.add_argument("--scenario", action="append", choices=SCENARIOS, default=None,
+                        help="scenario (repeatable; default thesis_s2)")
+    parser.add_argument("--dynamics", action="append", choices=DYNAMICS, default=None,
+                        help="plant (repeatable; default known and unknown)")
+    parser.add_argument("--n-followers", type=int, action="append", default=None,
+                        help="fleet size (repeatable; default 3)")
+    parser.add_argument("--seeds", type=int, default=10, help="seeds 0..N-1 (default 10)")
+    parser.add_argument("--first-seed", type=int, default=1000,
+                        help="first seed (default 1000, away from training seeds)")
+    parser.add_argument("--reference", default=None, help="label of the paired reference")
+    parser.add_argument("--out", required=True, help="output folder")
+    parser.add_argument("--no-figures", action="store_true", help="tables only")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    pairs = args.policy or [(REFERENCE_LABELS[p], p) for p in POLICIES]
+    labels = [label for label, _ in pairs]
+    if len(set(labels)) != len(labels):
+        raise SystemExit(f"duplicate policy labels {labels}")
+    result = evaluate(dict(pairs), scenarios=args.scenario or ["thesis_s2"],
+                      dynamics=args.dynamics or list(DYNAMICS),
+                      n_followers=args.n_followers or [3],
+                      seeds=range(args.first_seed, args.first_seed + args.seeds),
+                      reference=args.reference, keep_rollouts=not args.no_figures)
+    written = result.write(args.out, figures=not args.no_figures)
+    print(result.markdown())
+    print("wrote " + ", ".join(str(p) for p in written))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

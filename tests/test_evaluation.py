@@ -1,0 +1,138 @@
+"""The evaluation harness: paired over seeds, reproducible, and able to tell policies apart."""
+
+import csv
+
+import numpy as np
+import pytest
+
+import baselines
+from baselines.evaluation import COLUMNS, episode_values, main, paired_difference
+from baselines.policy import BatchedPolicy, EnvSpec
+from baselines.rollout import rollout
+from fleet_env.config import make_config
+
+SHORT = dict(hold_time=15.0, max_cycles=400)     # 20 s of S2: settle, then start moving
+
+
+class ZeroTorque(BatchedPolicy):
+    """A deliberately bad policy: never moves."""
+
+    name = "zero"
+
+    def _torques(self, view):
+        return np.zeros(view["relative_position"].shape[:-1] + (2,))
+
+
+class Diverging(BatchedPolicy):
+    """Produces NaN after a few steps, like an adaptive law whose weights blew up."""
+
+    name = "nan"
+
+    def _allocate(self, num_envs):
+        self.calls = 0
+
+    def _torques(self, view):
+        self.calls += 1
+        value = np.nan if self.calls > 3 else 0.0
+        return np.full(view["relative_position"].shape[:-1] + (2,), value)
+
+
+def zero(config):
+    return ZeroTorque(EnvSpec.from_env(config))
+
+
+def test_same_seeds_give_identical_tables(tmp_path):
+    kwargs = dict(scenarios="thesis_s2", dynamics=["known", "unknown"], seeds=[3, 4, 5],
+                  **SHORT)
+    first = baselines.evaluate(["pf_fbl", "nn_adaptive"], **kwargs)
+    second = baselines.evaluate(["pf_fbl", "nn_adaptive"], **kwargs)
+    assert first.markdown() == second.markdown()
+    first.write_csv(tmp_path / "a.csv")
+    second.write_csv(tmp_path / "b.csv")
+    assert (tmp_path / "a.csv").read_text() == (tmp_path / "b.csv").read_text()
+    other = baselines.evaluate(["pf_fbl", "nn_adaptive"], **{**kwargs, "seeds": [6, 7, 8]})
+    assert other.markdown() != first.markdown()
+
+
+def test_cells_are_paired_rollouts_of_the_same_episodes():
+    seeds, truth = [0, 1, 2, 3], dict(SHORT, localization="truth")
+    result = baselines.evaluate({"C1": "pf_fbl", "C1-FF": "pf_fbl_ff"}, dynamics="known",
+                                seeds=seeds, **truth)
+    case = result.cases[0]
+    config = make_config(scenario="thesis_s2", dynamics="known", **truth)
+    direct = episode_values(rollout(config, baselines.make_policy("pf_fbl_ff", config), seeds))
+    for key in ("return", "shape_rms_hold", "effort"):
+        np.testing.assert_array_equal(result.result(case, "C1-FF").values[key], direct[key])
+    # C1 and C1-FF share the hold (no feedforward while the true leader stands still): paired
+    # differences of the hold metrics are exactly zero, whatever the seed-to-seed spread
+    diff = result.paired(case, "C1-FF", "shape_rms_hold")
+    assert diff.mean == pytest.approx(0.0, abs=1e-12)
+    assert result.result(case, "C1").summary["shape_rms_hold"].half_width > 0
+
+
+def test_a_bad_policy_scores_worse_than_c1_on_the_formation_metrics(tmp_path):
+    result = baselines.evaluate({"C1": "pf_fbl", "zero torque": zero}, dynamics="known",
+                                seeds=range(4), **SHORT)
+    case = result.cases[0]
+    good, bad = result.result(case, "C1").summary, result.result(case, "zero torque").summary
+    for key in ("radius_rms_moving", "spacing_rms_moving", "shape_rms_moving"):
+        assert bad[key].mean > 5 * good[key].mean, key
+    assert bad["shape_rms_hold"].mean > good["shape_rms_hold"].mean   # both start the same
+    assert bad["return"].mean < good["return"].mean
+    assert good["settling_time"].count == 4 and bad["settling_time"].count == 0
+    worse = result.paired(case, "zero torque", "return")
+    assert worse.mean + worse.half_width < 0          # significantly worse, paired
+    written = result.write(tmp_path)
+    names = sorted(p.name for p in written)
+    assert names == ["comparison_thesis_s2_n3_known.png", "evaluation.csv", "evaluation.md"]
+    text = (tmp_path / "evaluation.md").read_text()
+    assert "| zero torque |" in text and "## thesis_s2, n = 3, known" in text
+    for _, header, _, _ in COLUMNS:
+        assert header in text
+    rows = list(csv.DictReader((tmp_path / "evaluation.csv").open()))
+    assert [r["policy"] for r in rows] == ["C1", "zero torque"]
+    assert float(rows[1]["return_paired_mean"]) == pytest.approx(worse.mean, rel=1e-5)
+    assert rows[0]["return_paired_mean"] == ""        # the reference has no difference
+
+
+def test_a_diverging_policy_is_a_failed_cell_not_a_crash():
+    spec_policy = lambda config: Diverging(EnvSpec.from_env(config))  # noqa: E731
+    result = baselines.evaluate({"C1": "pf_fbl", "nan": spec_policy}, dynamics="known",
+                                seeds=[0, 1], max_cycles=20)
+    case = result.cases[0]
+    assert result.result(case, "nan").failure.startswith("diverged")
+    assert result.paired(case, "nan", "return") is None
+    assert "diverged" in result.markdown()
+
+
+def test_paired_difference_uses_the_per_seed_differences():
+    a = np.array([10.0, 20.0, 30.0, np.nan])
+    b = np.array([9.0, 19.5, 28.5, 5.0])
+    d = paired_difference(a, b)
+    assert d.count == 3 and d.mean == pytest.approx(1.0)
+    assert d.half_width < np.std(a[:3], ddof=1)       # pairing removes the shared spread
+    with pytest.raises(ValueError, match="same seeds"):
+        paired_difference(a, b[:2])
+
+
+def test_bad_arguments_name_the_problem(tmp_path):
+    with pytest.raises(ValueError, match="neither a reference policy"):
+        baselines.evaluate({"x": "no_such_policy"}, seeds=[0], max_cycles=5)
+    with pytest.raises(ValueError, match="scenarios"):
+        baselines.evaluate(["pf_fbl"], scenarios="mars", seeds=[0])
+    with pytest.raises(ValueError, match="reference"):
+        baselines.evaluate(["pf_fbl"], reference="C9", seeds=[0])
+    with pytest.raises(ValueError, match="distinct"):
+        baselines.evaluate(["pf_fbl"], seeds=[1, 1])
+    with pytest.raises(TypeError, match="policies"):
+        baselines.evaluate("pf_fbl", seeds=[0])
+    with pytest.raises(TypeError, match="unknown config"):
+        baselines.evaluate(["pf_fbl"], seeds=[0], no_such_field=1)
+
+
+def test_command_line_writes_the_table(tmp_path, capsys):
+    assert main(["--policy", "pf_fbl", "--policy", "ff=pf_fbl_ff", "--dynamics", "known",
+                 "--seeds", "2", "--out", str(tmp_path), "--no-figures"]) == 0
+    assert (tmp_path / "evaluation.md").is_file() and (tmp_path / "evaluation.csv").is_file()
+    out = capsys.readouterr().out
+    assert "| C1 |" in out and "| ff |" in out
