@@ -1,0 +1,566 @@
+"""Train Stable-Baselines3 policies on the fleet task: PPO with one policy shared by every
+follower, SAC on the centralized Gymnasium id.
+
+``train(TrainConfig(...), out)`` (or ``python -m baselines.training --out DIR``) builds the
+environments, trains with a progress bar, TensorBoard logs (``out/tb``), periodic
+checkpoints (``out/checkpoints``, with the ``VecNormalize`` statistics) and an evaluation
+callback on the *real* thesis scenario (``out/eval/evaluations.npz``; the best model so far is
+a policy bundle in ``out/best``), then writes the final policy bundle (``out/final``, see
+:mod:`baselines.learned`), ``out/learning_curve.png`` and ``out/summary.json``.
+
+The task setup (the defaults of :class:`TrainConfig`):
+
+* **PPO, shared policy** (``algorithm="ppo"``): ``fleet_env.sb3_vec_env`` makes every follower
+  of ``n_fleets`` fleets one SB3 sub-env, so one network acts for all followers from their own
+  observations (native parameter sharing, decentralized execution) and learns from all of
+  their per-agent rewards.
+* **SAC, centralized** (``algorithm="sac"``): ``gym.make("fleet_env/LeaderFollower-v0")``, one
+  network for the fleet (concatenated observations, ``2N`` torques, the team reward).
+* Both: actions rescaled to [-1, 1] (the model's action times the torque limit is the torque),
+  observations and rewards normalised by ``VecNormalize`` (rewards only while training: the
+  runaway potential of a robot that drove off is quadratic in distance).
+* Training episodes: thesis S2 with a 10 s hold (instead of 30 s) and a 10 s tail (instead of
+  20 s), so that more of every episode is spent following the moving leader; evaluation
+  (the callback, and :func:`baselines.evaluate`) runs the unchanged thesis scenario.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from baselines._validation import layer_sizes, positive, positive_int, unit_interval
+from baselines.features import FRAMES, FeatureMap
+from baselines.learned import ALGORITHMS, BundleInfo, save_bundle
+from fleet_env.config import DYNAMICS, FleetConfig, make_config
+from fleet_env.tasks import ObservationLayout
+
+#: FleetConfig overrides of the training episodes (see the module docstring).
+TRAINING_TASK: tuple[tuple[str, Any], ...] = (("scenario", "thesis_s2"), ("hold_time", 10.0),
+                                              ("tail_time", 10.0))
+#: Curriculum stages (fraction of the timesteps, max_cycles of the training episodes).
+CURRICULUM: tuple[tuple[float, int | None], ...] = ((0.1, 100), (0.1, 200), (0.15, 400),
+                                                    (0.15, 1000), (0.5, None))
+#: ... and of the evaluation episodes: the thesis scenario S2 as it is.
+THESIS_TASK: tuple[tuple[str, Any], ...] = (("scenario", "thesis_s2"),)
+
+
+@dataclass(frozen=True, kw_only=True)
+class PPOSettings:
+    """PPO hyperparameters (SB3 names). ``n_fleets`` fleets of N followers give
+    ``n_fleets * N`` sub-envs; a rollout is ``n_steps`` steps of all of them. ``log_std_init``
+    is the initial log standard deviation of the Gaussian over actions in [-1, 1]
+    (-2: about 0.7 N m of exploration torque per wheel: the torque limit accelerates a robot
+    at up to 20 m/s^2, and larger white-noise torques spin the frictionless robots up before
+    the policy has learnt to brake)."""
+
+    n_fleets: int = 16
+    n_steps: int = 256
+    batch_size: int = 512
+    n_epochs: int = 10
+    learning_rate: float = 1e-3
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    ent_coef: float = 0.0
+    max_grad_norm: float = 0.5
+    log_std_init: float = -2.0
+    net_arch: tuple[int, ...] = (128, 128)
+
+    def __post_init__(self) -> None:
+        for name in ("n_fleets", "n_steps", "batch_size", "n_epochs"):
+            positive_int(getattr(self, name), f"ppo.{name}")
+        for name in ("learning_rate", "clip_range", "max_grad_norm"):
+            positive(getattr(self, name), f"ppo.{name}")
+        for name in ("gamma", "gae_lambda"):
+            unit_interval(getattr(self, name), f"ppo.{name}")
+        if not isinstance(self.ent_coef, (int, float)) or self.ent_coef < 0:
+            raise ValueError(f"invalid field 'ppo.ent_coef': must be >= 0, got {self.ent_coef!r}")
+        layer_sizes(self.net_arch, "ppo.net_arch")
+
+    def model_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of ``stable_baselines3.PPO``."""
+        return dict(n_steps=self.n_steps, batch_size=self.batch_size, n_epochs=self.n_epochs,
+                    learning_rate=self.learning_rate, gamma=self.gamma,
+                    gae_lambda=self.gae_lambda, clip_range=self.clip_range,
+                    ent_coef=self.ent_coef, max_grad_norm=self.max_grad_norm,
+                    policy_kwargs=dict(log_std_init=self.log_std_init,
+                                       net_arch=list(self.net_arch)))
+
+
+@dataclass(frozen=True, kw_only=True)
+class SACSettings:
+    """SAC hyperparameters (SB3 names) for the centralized view (one env)."""
+
+    learning_rate: float = 3e-4
+    buffer_size: int = 300_000
+    batch_size: int = 256
+    gamma: float = 0.99
+    tau: float = 0.005
+    learning_starts: int = 5_000
+    train_freq: int = 1
+    gradient_steps: int = 1
+    net_arch: tuple[int, ...] = (256, 256)
+
+    def __post_init__(self) -> None:
+        for name in ("buffer_size", "batch_size", "learning_starts", "train_freq",
+                     "gradient_steps"):
+            positive_int(getattr(self, name), f"sac.{name}")
+        positive(self.learning_rate, "sac.learning_rate")
+        for name in ("gamma", "tau"):
+            unit_interval(getattr(self, name), f"sac.{name}")
+        layer_sizes(self.net_arch, "sac.net_arch")
+
+    def model_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of ``stable_baselines3.SAC``."""
+        return dict(learning_rate=self.learning_rate, buffer_size=self.buffer_size,
+                    batch_size=self.batch_size, gamma=self.gamma, tau=self.tau,
+                    learning_starts=self.learning_starts, train_freq=self.train_freq,
+                    gradient_steps=self.gradient_steps,
+                    policy_kwargs=dict(net_arch=list(self.net_arch)))
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrainConfig:
+    """A training run.
+
+    Attributes
+    ----------
+    algorithm : ``"ppo"`` (shared policy over the followers) or ``"sac"`` (centralized).
+    n_followers, dynamics : the fleet (``"known"``/``"unknown"`` plant, SPEC §1.4).
+    total_timesteps : SB3 timesteps: follower steps for PPO (every follower's step counts),
+        fleet steps for SAC.
+    seed : seeds SB3 (``set_random_seed``), the training fleets (``seed + b``) and the
+        evaluation fleets (``seed + 10_000 + b``).
+    train_task, eval_task : ``FleetConfig`` overrides (pairs) of the training and the
+        evaluation episodes (:data:`TRAINING_TASK`, :data:`THESIS_TASK`).
+    curriculum : stages ``(fraction of total_timesteps, max_cycles)`` of the training
+        episodes, run in order (``max_cycles=None``: the whole training episode). The default
+        starts with 5 s episodes, where an untrained policy cannot drive the robots far
+        away, and doubles them until it trains on whole ones: a policy trained only on short
+        episodes has never had to stop the robots and drives them off in longer ones. The
+        normalisation statistics carry over.
+    eval_freq : evaluate every this many timesteps (counted as ``total_timesteps``).
+    eval_fleets : fleet episodes per evaluation (each a full thesis episode).
+    checkpoint_freq : save a checkpoint every this many timesteps.
+    progress_bar, tensorboard : SB3's tqdm/rich progress bar; TensorBoard logs in ``out/tb``.
+    observation_frame : ``"body"`` (default): the policy sees its observation rotated into
+        its body frame (:mod:`baselines.features`), ``"world"``: as the env gives it.
+    threads : torch threads while training (restored afterwards); 1 by default, which is
+        also the fastest for these small networks on a loaded 2-core machine. None: leave
+        torch's setting alone.
+    ppo, sac : the algorithms' hyperparameters.
+    """
+
+    algorithm: str = "ppo"
+    n_followers: int = 3
+    dynamics: str = "known"
+    total_timesteps: int = 6_000_000
+    seed: int = 0
+    train_task: tuple[tuple[str, Any], ...] = TRAINING_TASK
+    eval_task: tuple[tuple[str, Any], ...] = THESIS_TASK
+    curriculum: tuple[tuple[float, int | None], ...] = CURRICULUM
+    eval_freq: int = 250_000
+    eval_fleets: int = 2
+    checkpoint_freq: int = 1_000_000
+    progress_bar: bool = True
+    tensorboard: bool = True
+    observation_frame: str = "body"
+    threads: int | None = 1
+    ppo: PPOSettings = field(default_factory=PPOSettings)
+    sac: SACSettings = field(default_factory=SACSettings)
+
+    def __post_init__(self) -> None:
+        if self.algorithm not in ALGORITHMS:
+            raise ValueError(f"invalid field 'algorithm': must be one of {ALGORITHMS}, got "
+                             f"{self.algorithm!r}")
+        if self.dynamics not in DYNAMICS:
+            raise ValueError(f"invalid field 'dynamics': must be one of {DYNAMICS}, got "
+                             f"{self.dynamics!r}")
+        for name in ("total_timesteps", "eval_freq", "eval_fleets", "checkpoint_freq"):
+            positive_int(getattr(self, name), name)
+        if self.observation_frame not in FRAMES:
+            raise ValueError(f"invalid field 'observation_frame': must be one of {FRAMES}, "
+                             f"got {self.observation_frame!r}")
+        if self.threads is not None:
+            positive_int(self.threads, "threads")
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
+            raise ValueError(f"invalid field 'seed': must be an int >= 0, got {self.seed!r}")
+        for name in ("progress_bar", "tensorboard"):
+            if not isinstance(getattr(self, name), bool):
+                raise TypeError(f"field {name!r} must be a bool, got {getattr(self, name)!r}")
+        if not isinstance(self.ppo, PPOSettings):
+            raise TypeError(f"field 'ppo' must be a PPOSettings, got {type(self.ppo).__name__}")
+        if not isinstance(self.sac, SACSettings):
+            raise TypeError(f"field 'sac' must be a SACSettings, got {type(self.sac).__name__}")
+        self._check_curriculum()
+        for stage in range(len(self.curriculum)):   # validates the task overrides
+            self.train_config(stage)
+        self.eval_config()
+
+    def _check_curriculum(self) -> None:
+        stages = self.curriculum
+        ok = isinstance(stages, tuple) and len(stages) >= 1 and all(
+            isinstance(st, tuple) and len(st) == 2 and isinstance(st[0], (int, float))
+            and st[0] > 0 and (st[1] is None or (isinstance(st[1], int) and st[1] >= 1))
+            for st in stages)
+        if not ok or abs(sum(st[0] for st in stages) - 1.0) > 1e-9:
+            raise ValueError(f"invalid field 'curriculum': must be a non-empty tuple of "
+                             f"(fraction > 0, max_cycles int >= 1 or None) whose fractions sum "
+                             f"to 1, got {stages!r}")
+
+    def stage_timesteps(self) -> list[int]:
+        """Timesteps of each curriculum stage (they add up to ``total_timesteps``)."""
+        edges = np.rint(np.cumsum([0.0] + [st[0] for st in self.curriculum])
+                        * self.total_timesteps).astype(int)
+        return np.diff(edges).tolist()
+
+    def _config(self, task: tuple[tuple[str, Any], ...]) -> FleetConfig:
+        return make_config(n_followers=self.n_followers, dynamics=self.dynamics, **dict(task))
+
+    def train_config(self, stage: int = -1) -> FleetConfig:
+        """The fleet configuration of the training episodes of curriculum stage ``stage``."""
+        task = dict(self.train_task)
+        max_cycles = self.curriculum[stage][1]
+        if max_cycles is not None:
+            task["max_cycles"] = max_cycles
+        return self._config(tuple(task.items()))
+
+    def eval_config(self) -> FleetConfig:
+        """The fleet configuration of the evaluation episodes."""
+        return self._config(self.eval_task)
+
+    @property
+    def view(self) -> str:
+        """``"shared"`` (PPO over the followers) or ``"centralized"`` (SAC)."""
+        return "shared" if self.algorithm == "ppo" else "centralized"
+
+
+# ---------------------------------------------------------------------- environments
+def _vec_wrappers():
+    """The two VecEnv wrappers of the shared view (SB3 has no generic ones for these)."""
+    from gymnasium import spaces
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    class UnitActions(VecEnvWrapper):
+        """Actions in [-1, 1] for a VecEnv whose action space is ``Box(-limit, limit)``
+        with one symmetric bound (the torque limit); the env gets ``action * limit``."""
+
+        def __init__(self, venv) -> None:
+            space = venv.action_space
+            if not (np.all(space.high == space.high.flat[0])
+                    and np.all(space.low == -space.high)):
+                raise ValueError(f"UnitActions needs symmetric equal bounds, got {space}")
+            self.scale = float(space.high.flat[0])
+            super().__init__(venv, action_space=spaces.Box(-1.0, 1.0, space.shape,
+                                                           dtype=np.float32))
+
+        def step_async(self, actions: np.ndarray) -> None:
+            self.venv.step_async(np.asarray(actions, dtype=np.float64) * self.scale)
+
+        def step_wait(self):
+            return self.venv.step_wait()
+
+        def reset(self):
+            return self.venv.reset()
+
+    class MapObservations(VecEnvWrapper):
+        """Observations (and the ``terminal_observation`` of ended sub-envs, which SB3
+        bootstraps truncated episodes from) through a feature map of the same shape."""
+
+        def __init__(self, venv, features: FeatureMap) -> None:
+            self.features = features
+            super().__init__(venv)
+
+        def reset(self):
+            return self.features(self.venv.reset())
+
+        def step_wait(self):
+            obs, rewards, dones, infos = self.venv.step_wait()
+            for index in np.flatnonzero(dones):
+                infos[index] = dict(infos[index])
+                infos[index]["terminal_observation"] = self.features(
+                    infos[index]["terminal_observation"])
+            return self.features(obs), rewards, dones, infos
+
+    return UnitActions, MapObservations
+
+
+def make_shared_env(config: FleetConfig, n_fleets: int, seed: int, *, gamma: float = 0.99,
+                    training: bool = True, observation_frame: str = "body"):
+    """``n_fleets`` fleets as SB3 sub-envs, one per follower (``fleet_env.sb3_vec_env``),
+    with episode statistics (``VecMonitor``, raw rewards), observations in
+    ``observation_frame`` (:mod:`baselines.features`), actions in [-1, 1] and
+    ``VecNormalize`` (rewards normalised only when ``training``)."""
+    import fleet_env
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    unit_actions, map_observations = _vec_wrappers()
+    venv = fleet_env.sb3_vec_env(num_envs=n_fleets, config=config)
+    venv.seed(seed)
+    venv = VecMonitor(venv)
+    if observation_frame != "world":
+        venv = map_observations(venv, FeatureMap(observation_frame, config.n_neighbors))
+    return VecNormalize(unit_actions(venv), training=training, norm_obs=True,
+                        norm_reward=training, gamma=gamma)
+
+
+def make_centralized_env(config: FleetConfig, seed: int, *, gamma: float = 0.99,
+                         training: bool = True, observation_frame: str = "body"):
+    """``gym.make("fleet_env/LeaderFollower-v0")`` with ``RescaleAction`` to [-1, 1],
+    observations in ``observation_frame`` (``TransformObservation``) and a ``Monitor``, in a
+    one-env ``DummyVecEnv`` under ``VecNormalize``."""
+    import gymnasium as gym
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    import fleet_env  # noqa: F401  (registers the id)
+
+    features = FeatureMap(observation_frame, config.n_neighbors)
+
+    def build():
+        env = gym.make("fleet_env/LeaderFollower-v0", config=config)
+        if observation_frame != "world":
+            env = gym.wrappers.TransformObservation(env, features, env.observation_space)
+        unit = np.ones(env.action_space.shape, dtype=np.float32)
+        return Monitor(gym.wrappers.RescaleAction(env, -unit, unit))
+
+    venv = DummyVecEnv([build])
+    venv.seed(seed)
+    return VecNormalize(venv, training=training, norm_obs=True, norm_reward=training,
+                        gamma=gamma)
+
+
+# ---------------------------------------------------------------------- training
+@dataclass(frozen=True)
+class TrainResult:
+    """Where a run wrote its outputs and what it measured."""
+
+    out: Path
+    final: Path                 # the final policy bundle
+    best: Path | None           # the best-evaluated policy bundle (None before any eval)
+    wall_time: float            # [s] of model.learn
+    timesteps: int
+    eval_timesteps: np.ndarray  # (E,)
+    eval_returns: np.ndarray    # (E, episodes): per-episode return on the evaluation task
+    curve: Path | None
+
+
+def _bundle_info(config: TrainConfig, venv) -> BundleInfo:
+    cfg = config.train_config()
+    return BundleInfo(algorithm=config.algorithm, view=config.view,
+                      action_scale=cfg.robot.torque_limit,
+                      observation_size=ObservationLayout(cfg.n_neighbors).size,
+                      n_followers=cfg.n_followers, observation_frame=config.observation_frame)
+
+
+def _callbacks(config: TrainConfig, out: Path, train_env, eval_env, info: BundleInfo):
+    from stable_baselines3.common.callbacks import (BaseCallback, CallbackList,
+                                                    CheckpointCallback, EvalCallback)
+
+    class SaveBestBundle(BaseCallback):
+        """On a new best evaluation: the model *and* its VecNormalize statistics."""
+
+        def _on_step(self) -> bool:
+            save_bundle(out / "best", self.model, info, self.model.get_vec_normalize_env())
+            return True
+
+    # SB3 callbacks count env.step calls, each of which is num_envs timesteps
+    per_call = train_env.num_envs
+    checkpoints = CheckpointCallback(max(1, config.checkpoint_freq // per_call),
+                                     str(out / "checkpoints"), name_prefix=config.algorithm,
+                                     save_vecnormalize=True)
+    episodes = eval_env.num_envs if config.view == "shared" else config.eval_fleets
+    evaluation = EvalCallback(eval_env, callback_on_new_best=SaveBestBundle(),
+                              n_eval_episodes=episodes,
+                              eval_freq=max(1, config.eval_freq // per_call),
+                              log_path=str(out / "eval"), deterministic=True, verbose=0)
+    return CallbackList([checkpoints, evaluation])
+
+
+def _train_env(config: TrainConfig, stage: int, previous=None):
+    """The training VecEnv of a curriculum stage; ``previous`` hands over its
+    ``VecNormalize`` statistics."""
+    cfg, frame = config.train_config(stage), config.observation_frame
+    if config.view == "shared":
+        env = make_shared_env(cfg, config.ppo.n_fleets, config.seed + 1000 * stage,
+                              gamma=config.ppo.gamma, observation_frame=frame)
+    else:
+        env = make_centralized_env(cfg, config.seed + 1000 * stage, gamma=config.sac.gamma,
+                                   observation_frame=frame)
+    if previous is not None:
+        env.obs_rms, env.ret_rms = previous.obs_rms, previous.ret_rms
+        previous.close()
+    return env
+
+
+def _eval_env(config: TrainConfig):
+    cfg, frame, seed = config.eval_config(), config.observation_frame, config.seed + 10_000
+    if config.view == "shared":
+        return make_shared_env(cfg, config.eval_fleets, seed, gamma=config.ppo.gamma,
+                               training=False, observation_frame=frame)
+    return make_centralized_env(cfg, seed, gamma=config.sac.gamma, training=False,
+                                observation_frame=frame)
+
+
+def train(config: TrainConfig, out: str | Path) -> TrainResult:
+    """Train as ``config`` says and write everything into ``out`` (see the module docstring).
+    Deterministic for a given config and seed on one machine and thread count."""
+    import stable_baselines3 as sb3
+    import torch
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    train_env, eval_env = _train_env(config, 0), _eval_env(config)
+    info = _bundle_info(config, train_env)
+    algo, kwargs = ((sb3.PPO, config.ppo.model_kwargs()) if config.algorithm == "ppo"
+                    else (sb3.SAC, config.sac.model_kwargs()))
+    model = algo("MlpPolicy", train_env, seed=config.seed, device="cpu", verbose=0,
+                 tensorboard_log=str(out / "tb") if config.tensorboard else None, **kwargs)
+    callbacks = _callbacks(config, out, train_env, eval_env, info)
+    threads = torch.get_num_threads()
+    start = time.perf_counter()
+    try:
+        if config.threads is not None:
+            torch.set_num_threads(config.threads)
+        for stage, steps in enumerate(config.stage_timesteps()):
+            if stage:
+                train_env = _train_env(config, stage, previous=train_env)
+                model.set_env(train_env)
+            model.learn(total_timesteps=steps, callback=callbacks,
+                        progress_bar=config.progress_bar, tb_log_name=config.algorithm,
+                        reset_num_timesteps=stage == 0)
+    finally:
+        torch.set_num_threads(threads)
+    wall = time.perf_counter() - start
+    final = save_bundle(out / "final", model, info, train_env)
+    steps, returns = read_evaluations(out)
+    curve = None
+    if len(steps):
+        from fleet_env.render.plots import save_figure
+
+        curve = save_figure(plot_learning_curve(steps, returns, label=_label(config)),
+                            out / "learning_curve.png")
+    best = out / "best" if (out / "best").is_dir() else None
+    summary = {"config": _jsonable(asdict(config)), "wall_time_s": wall,
+               "timesteps": int(model.num_timesteps),
+               "eval_timesteps": steps.tolist(), "eval_return_mean": returns.mean(axis=1).tolist()
+               if len(steps) else []}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    train_env.close()
+    eval_env.close()
+    return TrainResult(out=out, final=final, best=best, wall_time=wall,
+                       timesteps=int(model.num_timesteps), eval_timesteps=steps,
+                       eval_returns=returns, curve=curve)
+
+
+def _label(config: TrainConfig) -> str:
+    view = "shared policy" if config.view == "shared" else "centralized"
+    return f"{config.algorithm.upper()} ({view}), n = {config.n_followers}, {config.dynamics}"
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    return value
+
+
+def read_evaluations(out: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """The evaluation callback's log of a run folder: timesteps (E,) and per-episode returns
+    (E, episodes); empty arrays before the first evaluation."""
+    path = Path(out) / "eval" / "evaluations.npz"
+    if not path.is_file():
+        return np.zeros(0, dtype=np.int64), np.zeros((0, 0))
+    with np.load(path) as data:
+        return data["timesteps"], data["results"]
+
+
+def plot_learning_curve(timesteps: np.ndarray, returns: np.ndarray, label: str = "",
+                        baselines: dict[str, float] | None = None):
+    """Evaluation return (mean over episodes, min-max band) against training timesteps, with
+    optional horizontal reference lines ``{label: return}`` (e.g. the thesis controllers)."""
+    from matplotlib.figure import Figure   # lazy: matplotlib only when plotting
+
+    timesteps, returns = np.asarray(timesteps), np.asarray(returns, dtype=float)
+    if timesteps.ndim != 1 or returns.shape[:1] != timesteps.shape or returns.ndim != 2:
+        raise ValueError(f"timesteps must be (E,) and returns (E, episodes), got "
+                         f"{timesteps.shape} and {returns.shape}")
+    fig = Figure(figsize=(6.4, 4.0), layout="constrained")
+    ax = fig.subplots()
+    ax.plot(timesteps, returns.mean(axis=1), marker="o", ms=3, color="C0", label=label or "eval")
+    ax.fill_between(timesteps, returns.min(axis=1), returns.max(axis=1), color="C0", alpha=0.2)
+    for i, (name, value) in enumerate((baselines or {}).items()):
+        ax.axhline(value, color=f"C{i + 1}", ls="--", lw=1.0, label=name)
+    ax.set_yscale("symlog", linthresh=100.0)
+    ax.set_xlabel("training timesteps")
+    ax.set_ylabel("evaluation return per follower")
+    ax.legend(fontsize="small")
+    ax.grid(alpha=0.3)
+    return fig
+
+
+# ---------------------------------------------------------------------- command line
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m baselines.training",
+        description="Train PPO (one policy shared by the followers) or SAC (centralized) "
+                    "on the fleet task; evaluate on the thesis scenario while training.")
+    defaults = TrainConfig()
+    parser.add_argument("--out", required=True, help="output folder")
+    parser.add_argument("--algorithm", choices=ALGORITHMS, default=defaults.algorithm)
+    parser.add_argument("--n-followers", type=int, default=defaults.n_followers)
+    parser.add_argument("--dynamics", choices=DYNAMICS, default=defaults.dynamics)
+    parser.add_argument("--timesteps", type=int, default=None,
+                        help=f"total timesteps (PPO: follower steps, default "
+                             f"{defaults.total_timesteps}; SAC: fleet steps, default 200000)")
+    parser.add_argument("--seed", type=int, default=defaults.seed)
+    parser.add_argument("--eval-freq", type=int, default=None,
+                        help=f"timesteps between evaluations (PPO {defaults.eval_freq}, "
+                             f"SAC 20000)")
+    parser.add_argument("--checkpoint-freq", type=int, default=None,
+                        help=f"timesteps between checkpoints (PPO {defaults.checkpoint_freq}, "
+                             f"SAC 50000)")
+    parser.add_argument("--n-fleets", type=int, default=PPOSettings().n_fleets,
+                        help="PPO: fleets trained in parallel (sub-envs = fleets x followers)")
+    parser.add_argument("--threads", type=int, default=1,
+                        help="torch threads while training (1: fastest for these networks)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--no-tensorboard", action="store_true", help="no TensorBoard logs")
+    return parser
+
+
+def config_from_args(args: argparse.Namespace) -> TrainConfig:
+    """The :class:`TrainConfig` of parsed command-line arguments."""
+    sac = args.algorithm == "sac"
+    return TrainConfig(
+        algorithm=args.algorithm, n_followers=args.n_followers, dynamics=args.dynamics,
+        total_timesteps=args.timesteps or (200_000 if sac else TrainConfig.total_timesteps),
+        seed=args.seed, eval_freq=args.eval_freq or (20_000 if sac else TrainConfig.eval_freq),
+        checkpoint_freq=args.checkpoint_freq or (50_000 if sac
+                                                 else TrainConfig.checkpoint_freq),
+        progress_bar=not args.no_progress, tensorboard=not args.no_tensorboard,
+        threads=args.threads, ppo=PPOSettings(n_fleets=args.n_fleets))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    result = train(config_from_args(args), args.out)
+    last = (f"; last evaluation return {result.eval_returns[-1].mean():.1f}"
+            if len(result.eval_timesteps) else "")
+    print(f"trained {result.timesteps} timesteps in {result.wall_time:.0f} s{last}; "
+          f"policy bundle: {result.final}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
