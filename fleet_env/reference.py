@@ -17,8 +17,8 @@ from fleet_env import kernel as k
 from fleet_env.dynamics import PlantParams, generalized_forces, kinetic_energy, rk4_step
 from fleet_env.formation import formation_errors
 from fleet_env.noise import counter_normals
-from fleet_env.tasks import (TABLE_COLUMNS, ObservationLayout, build_observations,
-                             compute_rewards, pair_geometry)
+from fleet_env.tasks import (LEADER_REPORT_KEYS, TABLE_COLUMNS, ObservationLayout,
+                             build_observations, compute_rewards, pair_geometry)
 
 
 def run_reference(state, step_index, torques, modes, mass, inertia, viscous, coulomb, amplitude,
@@ -81,8 +81,8 @@ def run_reference(state, step_index, torques, modes, mass, inertia, viscous, cou
         "spacing_error": spacing_error,
         "shape_error": shape_error,
         "min_pair_distance": pairs[1].min(axis=-1),
-        "leader_estimate_error": np.broadcast_to(est_error[est, steps][:, None],
-                                                 radius_error.shape),
+        **{key: np.broadcast_to(est_error[est, steps, j][:, None], radius_error.shape)
+           for j, key in enumerate(LEADER_REPORT_KEYS)},
         "kinetic_energy": kinetic_energy(x[..., 3:5], plant),
         "potential_energy": rewards.potential_energy,
         "reward_potential": rewards.potential,

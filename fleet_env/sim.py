@@ -203,8 +203,8 @@ class FleetSimulator:
 
     def _write_estimate(self, row: int, estimate: LeaderEstimate) -> None:
         self.estimates[row] = estimate
-        for name, stacked in self.estimate_bank.items():
-            stacked[row] = getattr(estimate, name)
+        for name, values in _bank_row(estimate).items():
+            self.estimate_bank[name][row] = values
 
     # ------------------------------------------------------------------ step
     def leader_view(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -265,7 +265,7 @@ class FleetSimulator:
             self.follower_states, self.step_index, torques, modes, plant.mass, plant.inertia,
             plant.viscous, plant.coulomb, plant.disturbance_amplitude, self.noise_keys,
             self.estimate_index, bank["position"], bank["velocity"], bank["acceleration"],
-            bank["position_error"], self.track.position, self._params, result.observations,
+            bank["reported"], self.track.position, self._params, result.observations,
             result.table, result.ends, numba.get_num_threads() if self._parallel else 1)
         if code != kernel.OK:
             self._raise(code, first, second, third, torques)
@@ -338,10 +338,25 @@ def _kernel_params(config: FleetConfig, radius: float, n_steps: int,
     return kernel.kernel_params(values, rotations, *layout.bounds())
 
 
+_BANK_FIELDS = ("position", "heading", "velocity", "acceleration", "position_error", "nees",
+                "map_size", "pose_covariance")
+
+
+def _reported(estimate: LeaderEstimate) -> np.ndarray:
+    """(T+1, 3) [position_error, NEES (0 without SLAM), map_size]: the LEADER_REPORT_KEYS
+    columns the kernel copies into every follower's table row."""
+    return np.stack((estimate.position_error, np.nan_to_num(estimate.nees, nan=0.0),
+                     estimate.map_size), axis=-1)
+
+
+def _bank_row(estimate: LeaderEstimate) -> dict[str, np.ndarray]:
+    row = {name: getattr(estimate, name) for name in _BANK_FIELDS}
+    row["reported"] = _reported(estimate)
+    return row
+
+
 def _stack_estimates(estimates: list[LeaderEstimate]) -> dict[str, np.ndarray]:
-    names = ("position", "heading", "velocity", "acceleration", "position_error", "nees",
-             "map_size", "pose_covariance")
-    return {name: np.ascontiguousarray(np.stack([getattr(e, name) for e in estimates]),
-                                       dtype=np.float64)
-            for name in names}
+    rows = [_bank_row(e) for e in estimates]
+    return {name: np.ascontiguousarray(np.stack([r[name] for r in rows]), dtype=np.float64)
+            for name in rows[0]}
 

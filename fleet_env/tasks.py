@@ -38,7 +38,11 @@ from fleet_env.geometry import pairwise_deltas
 
 #: Per-agent metrics of SPEC §7.3 (reported in ``infos`` at reset and after every step).
 METRIC_KEYS = ("radius_error", "spacing_error", "shape_error", "min_pair_distance",
-               "leader_estimate_error", "kinetic_energy", "potential_energy")
+               "leader_estimate_error", "leader_nees", "map_size", "kinetic_energy",
+               "potential_energy")
+#: What the leader estimate reports per step, in the columns of METRIC_KEYS (the simulator's
+#: truth: the estimate's error, its pose NEES (0 with truth localization) and the map size).
+LEADER_REPORT_KEYS = ("leader_estimate_error", "leader_nees", "map_size")
 #: Reward terms and action bookkeeping (reported in ``infos`` after a step).
 REWARD_KEYS = ("reward_potential", "reward_effort", "reward_collision", "collisions",
                "clipped_torques")

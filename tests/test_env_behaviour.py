@@ -112,7 +112,8 @@ def test_bad_reset_options(options, pattern):
 def test_infos_have_documented_keys_as_floats(env):
     _, _, _, _, infos = env.step(zeros(env))
     keys = {"radius_error", "spacing_error", "shape_error", "min_pair_distance",
-            "leader_estimate_error", "kinetic_energy", "potential_energy", "reward_potential",
+            "leader_estimate_error", "leader_nees", "map_size", "kinetic_energy",
+            "potential_energy", "reward_potential",
             "reward_effort", "reward_collision", "collisions", "clipped_torques"}
     for info in infos.values():
         assert keys <= set(info)

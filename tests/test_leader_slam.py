@@ -18,16 +18,22 @@ def test_thesis_scenarios_default_to_ekf_slam_and_report_it():
     env = fleet_env.parallel_env(n_followers=3)
     assert env.config.localization == "ekf_slam"
     env.reset(seed=0)
-    errors = []
+    errors, nees, map_size = [], [], []
     while env.agents:
         _, _, _, _, infos = env.step({a: np.zeros(2) for a in env.agents})
         errors.append(infos["follower_0"]["leader_estimate_error"])
+        nees.append(infos["follower_2"]["leader_nees"])
+        map_size.append(infos["follower_1"]["map_size"])
     errors = np.array(errors)
     assert errors.max() > 1e-3             # the followers see an estimate, not the truth
     assert errors.max() < 0.5              # and a good one (SPEC §5.6 small leader)
     estimate = env.simulator.estimates[env.simulator.estimate_index[0]]
     assert estimate.map_size[-1] > 10 and len(estimate.true_landmarks) > 30
     assert np.isfinite(estimate.nees).all()
+    # infos report the leader's NEES and map size every step, as the estimate has them
+    np.testing.assert_allclose(nees, estimate.nees[1:])
+    assert map_size == estimate.map_size[1:].astype(float).tolist()
+    assert 0 < np.mean(nees) < 10 and map_size[-1] > 10
 
 
 def test_truth_localization_sees_the_true_leader():
@@ -35,6 +41,7 @@ def test_truth_localization_sees_the_true_leader():
     env.reset(seed=0)
     _, _, _, _, infos = env.step({a: np.zeros(2) for a in env.agents})
     assert infos["follower_0"]["leader_estimate_error"] == 0.0
+    assert infos["follower_0"]["leader_nees"] == 0.0 and infos["follower_0"]["map_size"] == 0.0
 
 
 def test_pooled_realisations_are_seeded_and_shared():

@@ -50,9 +50,10 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
 
     ## Infos (python floats, per agent)
     ``radius_error``, ``spacing_error``, ``shape_error`` (rotation invariant, SPEC §7.3),
-    ``min_pair_distance``, ``leader_estimate_error``, ``kinetic_energy`` (1/2 nu^T M_bar nu,
-    true parameters), ``potential_energy`` (its share of U), and after a step the reward terms,
-    ``collisions`` and ``clipped_torques``.
+    ``min_pair_distance``, ``leader_estimate_error`` (||x_c - x_c_hat||), ``leader_nees`` (the
+    leader's pose NEES, 0 with truth localization), ``map_size`` (landmarks mapped),
+    ``kinetic_energy`` (1/2 nu^T M_bar nu, true parameters), ``potential_energy`` (its share
+    of U), and after a step the reward terms, ``collisions`` and ``clipped_torques``.
 
     ## Starting state
     A ring of radius ``start_radius`` about the scenario's start centre (SPEC §7.1), jittered
