@@ -78,4 +78,12 @@ def test_whole_run_against_gps(data) -> None:
     assert score.rms_between(start=1375.0) < 3.0
     assert score.max < 15.0
     assert 300 <= run.landmarks.shape[0] <= 900
+    # the victoria_park scenario's packaged leader path is this run, sampled at 1 Hz
+    # (written by `benchmarks/victoria_park.py --leader-path`)
+    from fleet_env.scenarios import victoria_park_samples
+    path = victoria_park_samples()
+    t = run.times - run.times[0]
+    for k in (1, 2):
+        np.testing.assert_allclose(path[:, k], np.interp(path[:, 0], t, run.poses[:, k - 1]),
+                                   atol=0.05)
     assert run.n_scans > 7000
