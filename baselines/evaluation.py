@@ -53,6 +53,9 @@ COLUMNS = (("return", "return", 1.0, 0),
            ("effort", "J_τ", 1.0, 0),
            ("peak_torque", "peak ‖τ‖ [N m]", 1.0, 2),
            ("saturation", "sat. [%]", 100.0, 1))
+#: First evaluation seed of the command line: training uses seeds below 20_000 (fleets
+#: ``seed + 1000 * stage + b``, evaluation callback ``seed + 10_000 + b``).
+FIRST_SEED = 100_000
 #: Metrics compared paired against the reference in the markdown table.
 PAIRED = (("return", "Δ return", 1.0, 0), ("shape_rms_moving", "Δ E_shape mov [mm]", 1e3, 1))
 
@@ -339,9 +342,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help="plant (repeatable; default known and unknown)")
     parser.add_argument("--n-followers", type=int, action="append", default=None,
                         help="fleet size (repeatable; default 3)")
-    parser.add_argument("--seeds", type=int, default=10, help="seeds 0..N-1 (default 10)")
-    parser.add_argument("--first-seed", type=int, default=1000,
-                        help="first seed (default 1000, away from training seeds)")
+    parser.add_argument("--seeds", type=int, default=10, help="number of seeds (default 10)")
+    parser.add_argument("--first-seed", type=int, default=FIRST_SEED,
+                        help=f"first seed (default {FIRST_SEED}, away from the seeds "
+                             f"baselines.training uses)")
     parser.add_argument("--reference", default=None, help="label of the paired reference")
     parser.add_argument("--out", required=True, help="output folder")
     parser.add_argument("--no-figures", action="store_true", help="tables only")

@@ -19,9 +19,13 @@ The task setup (the defaults of :class:`TrainConfig`):
 * Both: actions rescaled to [-1, 1] (the model's action times the torque limit is the torque),
   observations and rewards normalised by ``VecNormalize`` (rewards only while training: the
   runaway potential of a robot that drove off is quadratic in distance).
-* Training episodes: thesis S2 with a 10 s hold (instead of 30 s) and a 10 s tail (instead of
-  20 s), so that more of every episode is spent following the moving leader; evaluation
-  (the callback, and :func:`baselines.evaluate`) runs the unchanged thesis scenario.
+* Training episodes: thesis S1 and S2 side by side (half of the fleets each, in every
+  rollout: S1 turns left early, S2 runs straight and then turns right; a policy that has only
+  seen the leader go straight loses it in the first turn), with a 3 s hold (instead of 30 s)
+  and a 10 s tail (instead of 20 s), so that even the short episodes of the curriculum's
+  first stages have the leader move (a policy trained on standing-leader episodes holds the
+  formation but lags behind a moving leader); evaluation (the callback, and
+  :func:`baselines.evaluate`) runs the unchanged thesis scenario S2.
 """
 
 from __future__ import annotations
@@ -44,11 +48,13 @@ from fleet_env.config import DYNAMICS, FleetConfig, make_config
 from fleet_env.tasks import ObservationLayout
 
 #: FleetConfig overrides of the training episodes (see the module docstring).
-TRAINING_TASK: tuple[tuple[str, Any], ...] = (("scenario", "thesis_s2"), ("hold_time", 10.0),
-                                              ("tail_time", 10.0))
+TRAINING_TASK: tuple[tuple[str, Any], ...] = (("hold_time", 3.0), ("tail_time", 10.0))
+#: Leader paths of the training episodes, half of the fleets on each: S1 turns left by 45 deg
+#: in its first 40 s, S2 runs straight for 50 s and then turns right.
+TRAINING_SCENARIOS: tuple[str, ...] = ("thesis_s1", "thesis_s2")
 #: Curriculum stages (fraction of the timesteps, max_cycles of the training episodes).
 CURRICULUM: tuple[tuple[float, int | None], ...] = ((0.1, 100), (0.1, 200), (0.15, 400),
-                                                    (0.15, 1000), (0.5, None))
+                                                    (0.25, 800), (0.4, 1600))
 #: ... and of the evaluation episodes: the thesis scenario S2 as it is.
 THESIS_TASK: tuple[tuple[str, Any], ...] = (("scenario", "thesis_s2"),)
 
@@ -60,7 +66,10 @@ class PPOSettings:
     is the initial log standard deviation of the Gaussian over actions in [-1, 1]
     (-2: about 0.7 N m of exploration torque per wheel: the torque limit accelerates a robot
     at up to 20 m/s^2, and larger white-noise torques spin the frictionless robots up before
-    the policy has learnt to brake)."""
+    the policy has learnt to brake). ``target_kl`` stops an update's epochs early when the
+    policy moves too far (SB3: at 1.5 x target_kl); without it, the first whole episodes of the
+    curriculum's last stage, whose late states the policy has never seen, produce one update
+    of KL ~1.6 that undoes what the short episodes taught."""
 
     n_fleets: int = 16
     n_steps: int = 256
@@ -72,6 +81,7 @@ class PPOSettings:
     clip_range: float = 0.2
     ent_coef: float = 0.0
     max_grad_norm: float = 0.5
+    target_kl: float | None = 0.02
     log_std_init: float = -2.0
     net_arch: tuple[int, ...] = (128, 128)
 
@@ -80,6 +90,8 @@ class PPOSettings:
             positive_int(getattr(self, name), f"ppo.{name}")
         for name in ("learning_rate", "clip_range", "max_grad_norm"):
             positive(getattr(self, name), f"ppo.{name}")
+        if self.target_kl is not None:
+            positive(self.target_kl, "ppo.target_kl")
         for name in ("gamma", "gae_lambda"):
             unit_interval(getattr(self, name), f"ppo.{name}")
         if not isinstance(self.ent_coef, (int, float)) or self.ent_coef < 0:
@@ -92,7 +104,7 @@ class PPOSettings:
                     learning_rate=self.learning_rate, gamma=self.gamma,
                     gae_lambda=self.gae_lambda, clip_range=self.clip_range,
                     ent_coef=self.ent_coef, max_grad_norm=self.max_grad_norm,
-                    policy_kwargs=dict(log_std_init=self.log_std_init,
+                    target_kl=self.target_kl, policy_kwargs=dict(log_std_init=self.log_std_init,
                                        net_arch=list(self.net_arch)))
 
 
@@ -140,14 +152,19 @@ class TrainConfig:
         fleet steps for SAC.
     seed : seeds SB3 (``set_random_seed``), the training fleets (``seed + b``) and the
         evaluation fleets (``seed + 10_000 + b``).
+    train_scenarios : the training fleets are split evenly over these scenarios
+        (:data:`TRAINING_SCENARIOS`), all in every rollout.
     train_task, eval_task : ``FleetConfig`` overrides (pairs) of the training and the
         evaluation episodes (:data:`TRAINING_TASK`, :data:`THESIS_TASK`).
     curriculum : stages ``(fraction of total_timesteps, max_cycles)`` of the training
         episodes, run in order (``max_cycles=None``: the whole training episode). The default
         starts with 5 s episodes, where an untrained policy cannot drive the robots far
-        away, and doubles them until it trains on whole ones: a policy trained only on short
-        episodes has never had to stop the robots and drives them off in longer ones. The
-        normalisation statistics carry over.
+        away, and doubles them up to 80 s (the leader's first turns): a policy trained only
+        on short episodes has never had to follow a turning leader and drives the robots off
+        in longer ones. A last stage on whole episodes (the leader's abrupt stop) made PPO
+        collapse in every run we tried, even with ``target_kl``; the evaluation callback on
+        whole thesis episodes keeps the best policy. The normalisation statistics carry
+        over.
     eval_freq : evaluate every this many timesteps (counted as ``total_timesteps``).
     eval_fleets : fleet episodes per evaluation (each a full thesis episode).
     checkpoint_freq : save a checkpoint every this many timesteps.
@@ -165,6 +182,7 @@ class TrainConfig:
     dynamics: str = "known"
     total_timesteps: int = 6_000_000
     seed: int = 0
+    train_scenarios: tuple[str, ...] = TRAINING_SCENARIOS
     train_task: tuple[tuple[str, Any], ...] = TRAINING_TASK
     eval_task: tuple[tuple[str, Any], ...] = THESIS_TASK
     curriculum: tuple[tuple[float, int | None], ...] = CURRICULUM
@@ -202,8 +220,12 @@ class TrainConfig:
         if not isinstance(self.sac, SACSettings):
             raise TypeError(f"field 'sac' must be a SACSettings, got {type(self.sac).__name__}")
         self._check_curriculum()
+        if (not isinstance(self.train_scenarios, tuple) or not self.train_scenarios
+                or len(set(self.train_scenarios)) != len(self.train_scenarios)):
+            raise ValueError(f"invalid field 'train_scenarios': must be a non-empty tuple of "
+                             f"distinct scenario names, got {self.train_scenarios!r}")
         for stage in range(len(self.curriculum)):   # validates the task overrides
-            self.train_config(stage)
+            self.train_configs(stage)
         self.eval_config()
 
     def _check_curriculum(self) -> None:
@@ -226,13 +248,15 @@ class TrainConfig:
     def _config(self, task: tuple[tuple[str, Any], ...]) -> FleetConfig:
         return make_config(n_followers=self.n_followers, dynamics=self.dynamics, **dict(task))
 
-    def train_config(self, stage: int = -1) -> FleetConfig:
-        """The fleet configuration of the training episodes of curriculum stage ``stage``."""
+    def train_configs(self, stage: int = -1) -> list[FleetConfig]:
+        """The fleet configurations (one per training scenario) of curriculum stage
+        ``stage``."""
         task = dict(self.train_task)
         max_cycles = self.curriculum[stage][1]
         if max_cycles is not None:
             task["max_cycles"] = max_cycles
-        return self._config(tuple(task.items()))
+        return [self._config(tuple({**task, "scenario": scenario}.items()))
+                for scenario in self.train_scenarios]
 
     def eval_config(self) -> FleetConfig:
         """The fleet configuration of the evaluation episodes."""
@@ -245,95 +269,63 @@ class TrainConfig:
 
 
 # ---------------------------------------------------------------------- environments
-def _vec_wrappers():
-    """The two VecEnv wrappers of the shared view (SB3 has no generic ones for these)."""
-    from gymnasium import spaces
-    from stable_baselines3.common.vec_env import VecEnvWrapper
-
-    class UnitActions(VecEnvWrapper):
-        """Actions in [-1, 1] for a VecEnv whose action space is ``Box(-limit, limit)``
-        with one symmetric bound (the torque limit); the env gets ``action * limit``."""
-
-        def __init__(self, venv) -> None:
-            space = venv.action_space
-            if not (np.all(space.high == space.high.flat[0])
-                    and np.all(space.low == -space.high)):
-                raise ValueError(f"UnitActions needs symmetric equal bounds, got {space}")
-            self.scale = float(space.high.flat[0])
-            super().__init__(venv, action_space=spaces.Box(-1.0, 1.0, space.shape,
-                                                           dtype=np.float32))
-
-        def step_async(self, actions: np.ndarray) -> None:
-            self.venv.step_async(np.asarray(actions, dtype=np.float64) * self.scale)
-
-        def step_wait(self):
-            return self.venv.step_wait()
-
-        def reset(self):
-            return self.venv.reset()
-
-    class MapObservations(VecEnvWrapper):
-        """Observations (and the ``terminal_observation`` of ended sub-envs, which SB3
-        bootstraps truncated episodes from) through a feature map of the same shape."""
-
-        def __init__(self, venv, features: FeatureMap) -> None:
-            self.features = features
-            super().__init__(venv)
-
-        def reset(self):
-            return self.features(self.venv.reset())
-
-        def step_wait(self):
-            obs, rewards, dones, infos = self.venv.step_wait()
-            for index in np.flatnonzero(dones):
-                infos[index] = dict(infos[index])
-                infos[index]["terminal_observation"] = self.features(
-                    infos[index]["terminal_observation"])
-            return self.features(obs), rewards, dones, infos
-
-    return UnitActions, MapObservations
+def _fleet_counts(n_fleets: int, parts: int) -> list[int]:
+    """``n_fleets`` split as evenly as possible into ``parts`` groups (the first get more)."""
+    if n_fleets < parts:
+        raise ValueError(f"n_fleets ({n_fleets}) must be at least the number of training "
+                         f"scenarios ({parts})")
+    return [n_fleets // parts + (k < n_fleets % parts) for k in range(parts)]
 
 
-def make_shared_env(config: FleetConfig, n_fleets: int, seed: int, *, gamma: float = 0.99,
-                    training: bool = True, observation_frame: str = "body"):
+def make_shared_env(configs: FleetConfig | Sequence[FleetConfig], n_fleets: int, seed: int, *,
+                    gamma: float = 0.99, training: bool = True, observation_frame: str = "body"):
     """``n_fleets`` fleets as SB3 sub-envs, one per follower (``fleet_env.sb3_vec_env``),
-    with episode statistics (``VecMonitor``, raw rewards), observations in
-    ``observation_frame`` (:mod:`baselines.features`), actions in [-1, 1] and
-    ``VecNormalize`` (rewards normalised only when ``training``)."""
+    split evenly over ``configs`` (e.g. one per scenario, in one rollout), with episode
+    statistics (``VecMonitor``, raw rewards), observations in ``observation_frame``
+    (:mod:`baselines.features`), actions in [-1, 1] and ``VecNormalize`` (rewards normalised
+    only when ``training``)."""
     import fleet_env
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    unit_actions, map_observations = _vec_wrappers()
-    venv = fleet_env.sb3_vec_env(num_envs=n_fleets, config=config)
+    from baselines.vec_wrappers import ConcatVecEnv, MapObservations, UnitActions
+
+    configs = [configs] if isinstance(configs, FleetConfig) else list(configs)
+    parts = [fleet_env.sb3_vec_env(num_envs=count, config=cfg)
+             for cfg, count in zip(configs, _fleet_counts(n_fleets, len(configs)))]
+    venv = parts[0] if len(parts) == 1 else ConcatVecEnv(parts)
     venv.seed(seed)
     venv = VecMonitor(venv)
     if observation_frame != "world":
-        venv = map_observations(venv, FeatureMap(observation_frame, config.n_neighbors))
-    return VecNormalize(unit_actions(venv), training=training, norm_obs=True,
+        venv = MapObservations(venv, FeatureMap(observation_frame, configs[0].n_neighbors))
+    return VecNormalize(UnitActions(venv), training=training, norm_obs=True,
                         norm_reward=training, gamma=gamma)
 
 
-def make_centralized_env(config: FleetConfig, seed: int, *, gamma: float = 0.99,
-                         training: bool = True, observation_frame: str = "body"):
-    """``gym.make("fleet_env/LeaderFollower-v0")`` with ``RescaleAction`` to [-1, 1],
-    observations in ``observation_frame`` (``TransformObservation``) and a ``Monitor``, in a
-    one-env ``DummyVecEnv`` under ``VecNormalize``."""
+def make_centralized_env(configs: FleetConfig | Sequence[FleetConfig], seed: int, *,
+                         gamma: float = 0.99, training: bool = True,
+                         observation_frame: str = "body"):
+    """One ``gym.make("fleet_env/LeaderFollower-v0")`` per config with ``RescaleAction`` to
+    [-1, 1], observations in ``observation_frame`` (``TransformObservation``) and a
+    ``Monitor``, in a ``DummyVecEnv`` under ``VecNormalize``."""
     import gymnasium as gym
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     import fleet_env  # noqa: F401  (registers the id)
 
-    features = FeatureMap(observation_frame, config.n_neighbors)
+    configs = [configs] if isinstance(configs, FleetConfig) else list(configs)
+    features = FeatureMap(observation_frame, configs[0].n_neighbors)
 
-    def build():
-        env = gym.make("fleet_env/LeaderFollower-v0", config=config)
-        if observation_frame != "world":
-            env = gym.wrappers.TransformObservation(env, features, env.observation_space)
-        unit = np.ones(env.action_space.shape, dtype=np.float32)
-        return Monitor(gym.wrappers.RescaleAction(env, -unit, unit))
+    def builder(config: FleetConfig):
+        def build():
+            env = gym.make("fleet_env/LeaderFollower-v0", config=config)
+            if observation_frame != "world":
+                env = gym.wrappers.TransformObservation(env, features, env.observation_space)
+            unit = np.ones(env.action_space.shape, dtype=np.float32)
+            return Monitor(gym.wrappers.RescaleAction(env, -unit, unit))
+        return build
 
-    venv = DummyVecEnv([build])
+    venv = DummyVecEnv([builder(cfg) for cfg in configs])
     venv.seed(seed)
     return VecNormalize(venv, training=training, norm_obs=True, norm_reward=training,
                         gamma=gamma)
@@ -354,8 +346,8 @@ class TrainResult:
     curve: Path | None
 
 
-def _bundle_info(config: TrainConfig, venv) -> BundleInfo:
-    cfg = config.train_config()
+def _bundle_info(config: TrainConfig) -> BundleInfo:
+    cfg = config.eval_config()
     return BundleInfo(algorithm=config.algorithm, view=config.view,
                       action_scale=cfg.robot.torque_limit,
                       observation_size=ObservationLayout(cfg.n_neighbors).size,
@@ -389,7 +381,7 @@ def _callbacks(config: TrainConfig, out: Path, train_env, eval_env, info: Bundle
 def _train_env(config: TrainConfig, stage: int, previous=None):
     """The training VecEnv of a curriculum stage; ``previous`` hands over its
     ``VecNormalize`` statistics."""
-    cfg, frame = config.train_config(stage), config.observation_frame
+    cfg, frame = config.train_configs(stage), config.observation_frame
     if config.view == "shared":
         env = make_shared_env(cfg, config.ppo.n_fleets, config.seed + 1000 * stage,
                               gamma=config.ppo.gamma, observation_frame=frame)
@@ -420,7 +412,7 @@ def train(config: TrainConfig, out: str | Path) -> TrainResult:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     train_env, eval_env = _train_env(config, 0), _eval_env(config)
-    info = _bundle_info(config, train_env)
+    info = _bundle_info(config)
     algo, kwargs = ((sb3.PPO, config.ppo.model_kwargs()) if config.algorithm == "ppo"
                     else (sb3.SAC, config.sac.model_kwargs()))
     model = algo("MlpPolicy", train_env, seed=config.seed, device="cpu", verbose=0,

@@ -163,7 +163,7 @@ def test_config_validation_names_the_field():
         TrainConfig(observation_frame="polar")
     with pytest.raises(TypeError, match="unknown config"):
         TrainConfig(train_task=(("no_such_field", 1),))
-    assert TrainConfig(total_timesteps=1000).stage_timesteps() == [100, 100, 150, 150, 500]
+    assert TrainConfig(total_timesteps=1000).stage_timesteps() == [100, 100, 150, 250, 400]
 
 
 def test_learning_curve_plot_checks_shapes():
@@ -175,8 +175,50 @@ def test_learning_curve_plot_checks_shapes():
 
 
 def test_command_line_trains(tmp_path, capsys, one_thread):
-    assert main(["--out", str(tmp_path), "--timesteps", "600", "--n-fleets", "1",
+    assert main(["--out", str(tmp_path), "--timesteps", "600", "--n-fleets", "2",
                  "--eval-freq", "100000", "--checkpoint-freq", "100000", "--no-progress",
                  "--no-tensorboard"]) == 0
     assert "trained" in capsys.readouterr().out
     assert (tmp_path / "final" / "model.zip").is_file()
+
+
+def test_concat_vec_env_is_its_parts_side_by_side():
+    import fleet_env as fe
+    from baselines.vec_wrappers import ConcatVecEnv
+
+    s1 = make_config(scenario="thesis_s1", max_cycles=7, localization="truth")
+    s2 = make_config(scenario="thesis_s2", max_cycles=5, localization="truth")
+    both = ConcatVecEnv([fe.sb3_vec_env(num_envs=1, config=s1),
+                         fe.sb3_vec_env(num_envs=2, config=s2)])
+    alone = [fe.sb3_vec_env(num_envs=1, config=s1), fe.sb3_vec_env(num_envs=2, config=s2)]
+    assert both.num_envs == 9
+    both.seed(3)
+    alone[0].seed(3)
+    alone[1].seed(1003)
+    np.testing.assert_array_equal(both.reset(), np.concatenate([a.reset() for a in alone]))
+    rng = np.random.default_rng(0)
+    for _ in range(8):                       # through both parts' episode ends
+        actions = rng.uniform(-1, 1, (9, 2)).astype(np.float32)
+        obs, rewards, dones, infos = both.step(actions)
+        parts = [alone[0].step(actions[:3]), alone[1].step(actions[3:])]
+        np.testing.assert_array_equal(obs, np.concatenate([p[0] for p in parts]))
+        np.testing.assert_array_equal(rewards, np.concatenate([p[1] for p in parts]))
+        np.testing.assert_array_equal(dones, np.concatenate([p[2] for p in parts]))
+        assert len(infos) == 9
+    assert both.get_attr("num_fleets") == [1] * 3 + [2] * 6
+    with pytest.raises(ValueError, match="same spaces"):
+        ConcatVecEnv([fe.sb3_vec_env(num_envs=1, config=s1),
+                      fe.sb3_vec_env(num_envs=1, n_neighbors=2, max_cycles=5)])
+
+
+def test_training_fleets_are_split_over_the_scenarios():
+    config = TrainConfig()
+    assert [c.scenario for c in config.train_configs(0)] == ["thesis_s1", "thesis_s2"]
+    assert all(c.max_cycles == 100 and c.hold_time == 3.0 for c in config.train_configs(0))
+    assert all(c.max_cycles == 1600 for c in config.train_configs(-1))
+    env = make_shared_env(config.train_configs(0), n_fleets=3, seed=0)
+    assert env.num_envs == 9
+    with pytest.raises(ValueError, match="n_fleets"):
+        make_shared_env(config.train_configs(0), n_fleets=1, seed=0)
+    with pytest.raises(ValueError, match="train_scenarios"):
+        TrainConfig(train_scenarios=())
