@@ -129,8 +129,7 @@ def episode_metrics(rollout: Rollout) -> dict[str, np.ndarray]:
     if "tracking_error" in diagnostics:
         # diagnostics are after each policy step k = 0..T-1: use the step-k windows
         step_moving = moving[:-1]
-        out["nn_tracking_rms_moving"] = np.sqrt(np.mean(
-            diagnostics["tracking_error"][:, step_moving] ** 2, axis=(1, 2)))
+        out["nn_tracking_rms_moving"] = _rms(diagnostics["tracking_error"], step_moving)
         out["filtered_error_rms"] = np.sqrt(np.mean(diagnostics["filtered_error"] ** 2,
                                                     axis=(1, 2)))
         out["max_output_weight_norm"] = diagnostics["output_weight_norm"].max(axis=(1, 2))
