@@ -12,6 +12,9 @@ from fleet_env.control import FormationGains, NeuralGains, ReferenceGains
 
 POLICIES = ("pf_fbl", "pf_fbl_ff", "nn_adaptive", "nn_pd")
 
+#: The thesis's names of the controllers, for tables and figures.
+LABELS = {"pf_fbl": "C1", "pf_fbl_ff": "C1-FF", "nn_adaptive": "C2", "nn_pd": "C2-PD"}
+
 DESCRIPTIONS = {
     "pf_fbl": "C1: potential field (4.79) + feedback linearisation, nominal model",
     "pf_fbl_ff": "C1-FF: C1 with the leader-velocity feedforward of SPEC §4.3",

@@ -4,7 +4,7 @@ Runs S1 and S2 with n = 3, 4, 5 followers, known and unknown dynamics (SPEC §1.
 reference controller (C1 ``pf_fbl``, C1-FF ``pf_fbl_ff``, C2 ``nn_adaptive``, C2-PD
 ``nn_pd``), 20 seeds per cell in one batched rollout; plus two studies on S2, n = 3, unknown
 plant: the reference-model variant of C2 (hybrid/closed/open, SPEC §6.4) and the inner/outer
-bandwidth rule. Writes to ``--out`` (default ``benchmarks/results``):
+bandwidth rule. Writes to ``--out``:
 
 * ``metrics.md`` / ``metrics.csv``: SPEC §7.3 metrics, mean and 95 % interval per cell;
 * ``variants.md``, ``bandwidth.md`` (+ CSV): the two studies;
@@ -12,8 +12,9 @@ bandwidth rule. Writes to ``--out`` (default ``benchmarks/results``):
 
 Usage::
 
-    python benchmarks/reproduce_thesis.py                 # full run (about 10 min on 2 cores)
-    python benchmarks/reproduce_thesis.py --quick --out /tmp/quick
+    fleet-env reproduce --quick --out /tmp/quick      # S2, n = 3, 2 seeds (out/reproduce)
+    python benchmarks/reproduce_thesis.py              # full run into benchmarks/results
+                                                       # (about 10 min on 2 cores)
 
 or, from Python, ``run_reproduction(out_dir, quick=True)``.
 """
@@ -30,19 +31,20 @@ from typing import Any
 
 import numpy as np
 
-from baselines import make_policy
 from baselines.adaptive import NeuralAdaptivePolicy
+from baselines.jobs import (Job, add_config_overrides, int_at_least, print_written,
+                           progress_bar, usage_errors)
 from baselines.metrics import Interval, episode_metrics, format_interval, summarize
 from baselines.policy import EnvSpec
+from baselines.registry import LABELS, make_policy
 from baselines.rollout import rollout
 from fleet_env.config import make_config
 from fleet_env.control import NeuralGains, ReferenceGains
 from fleet_env.recording import EpisodeRecord
 from fleet_env.scenarios import S1_WAYPOINTS, S2_WAYPOINTS
 
-CONTROLLERS = {"pf_fbl": "C1", "pf_fbl_ff": "C1-FF", "nn_adaptive": "C2", "nn_pd": "C2-PD"}
 PATHS = {"thesis_s1": "S1", "thesis_s2": "S2"}
-DEFAULT_OUT = Path(__file__).resolve().parent / "results"
+DEFAULT_OUT = Path("out") / "reproduce"   # relative to the working directory
 RECORDS_PER_CELL = 5   # episodes kept for the figures (the first seeds)
 
 
@@ -61,7 +63,7 @@ class Cell:
     @property
     def label(self) -> str:
         extra = ", ".join(f"{k}={v}" for k, v in self.overrides)
-        name = CONTROLLERS[self.controller]
+        name = LABELS[self.controller]
         return f"{name} ({extra})" if extra else name
 
     @property
@@ -100,7 +102,7 @@ def main_cells(quick: bool) -> list[Cell]:
     scenarios = ["thesis_s2"] if quick else list(PATHS)
     sizes = [3] if quick else [3, 4, 5]
     return [Cell(s, n, dyn, c) for s in scenarios for n in sizes for dyn in ("known", "unknown")
-            for c in CONTROLLERS]
+            for c in LABELS]
 
 
 def study_cells() -> list[Cell]:
@@ -115,11 +117,12 @@ def study_cells() -> list[Cell]:
     bandwidth = [Cell("thesis_s2", 3, "unknown", "nn_adaptive", (("variant", v),) + case,
                       "bandwidth") for v in ("closed", "hybrid") for case in sweep]
     slam = [Cell("thesis_s2", 3, dyn, c, study="slam", localization="ekf_slam")
-            for dyn in ("known", "unknown") for c in CONTROLLERS]
+            for dyn in ("known", "unknown") for c in LABELS]
     return variants + bandwidth + slam
 
 
 STUDIES = ("main", "variants", "bandwidth", "slam")
+CELL_FIELDS = {"n_followers", "scenario", "dynamics", "localization"}   # set by each cell
 SLAM_COLUMNS = STUDY[:4] + [("effort", "J_τ", 1.0, 1),
                             ("torque_variation", "TV(τ) [N m/s]", 1.0, 2),
                             ("peak_torque", "peak ‖τ‖ [N m]", 1.0, 2)]
@@ -168,7 +171,8 @@ def run_cell(cell: Cell, seeds: Sequence[int], config_overrides: dict[str, Any])
 _format = format_interval   # shared with baselines.evaluation
 
 
-def _settling(interval: Interval | None) -> str:
+def format_settling(interval: Interval | None) -> str:
+    """A settling-time cell: the interval, or how many runs settled within the hold."""
     if interval is None:
         return "–"
     if interval.count == 0:
@@ -190,7 +194,7 @@ def markdown_table(results: Iterable[CellResult], columns: list[tuple[str, str, 
             if r.failure:
                 row.append("diverged" if key == columns[0][0] else "")
             elif key == "settling_time":
-                row.append(_settling(r.metrics.get(key)))
+                row.append(format_settling(r.metrics.get(key)))
             else:
                 row.append(_format(r.metrics.get(key), scale, decimals))
         lines.append("| " + " | ".join(row) + " |")
@@ -206,7 +210,7 @@ def write_csv(results: Sequence[CellResult], path: Path) -> None:
                         + [f"{k}_{s}" for k in keys for s in ("mean", "ci95", "count")])
         for r in results:
             c = r.cell
-            row = [c.study, PATHS[c.scenario], c.n, c.dynamics, CONTROLLERS[c.controller],
+            row = [c.study, PATHS[c.scenario], c.n, c.dynamics, LABELS[c.controller],
                    ";".join(f"{k}={v}" for k, v in c.overrides), f"{r.bandwidth_ratio:.4g}",
                    r.failure]
             for k in keys:
@@ -389,8 +393,8 @@ def write_figures(results: Sequence[CellResult], out: Path) -> list[Path]:
         fig.suptitle(title + " (formation at each of the 18 leader waypoints)")
         _save(fig, out / name, written)
     for dynamics in ("known", "unknown"):
-        groups = {CONTROLLERS[c]: found.get(("thesis_s2", 3, dynamics, c, (), "truth"), [])
-                  for c in CONTROLLERS}
+        groups = {LABELS[c]: found.get(("thesis_s2", 3, dynamics, c, (), "truth"), [])
+                  for c in LABELS}
         groups = {k: v for k, v in groups.items() if v}
         if groups:
             fig = plot_comparison(groups, metric="radius_error")
@@ -401,56 +405,93 @@ def write_figures(results: Sequence[CellResult], out: Path) -> list[Path]:
 
 
 # ---------------------------------------------------------------------- driver
+def check_overrides(overrides: dict[str, Any]) -> dict[str, Any]:
+    """Config overrides for every cell, validated before the first cell runs."""
+    fixed = sorted(set(overrides) & CELL_FIELDS)
+    if fixed:
+        raise ValueError(f"config fields {fixed} are set by each cell of the reproduction")
+    make_config(**overrides)
+    return dict(overrides)
+
+
+@dataclass
+class Reproduction:
+    """What :func:`run_reproduction` computed and wrote."""
+
+    results: list[CellResult]
+    written: list[Path]
+
+
 def run_reproduction(out: str | Path = DEFAULT_OUT, *, quick: bool = False,
                      seeds: int | None = None, figures: bool = True,
                      config_overrides: dict[str, Any] | None = None,
                      progress: bool = True,
-                     studies: Sequence[str] = STUDIES) -> list[CellResult]:
+                     studies: Sequence[str] = STUDIES) -> Reproduction:
     """Run every cell of ``studies`` (``quick``: S2, n = 3 only, 2 seeds, main study only),
-    write the tables and figures into ``out`` and return the per-cell results."""
+    write the tables and figures into ``out`` and return the per-cell results and the files.
+    ``config_overrides`` are :class:`~fleet_env.config.FleetConfig` fields for every cell
+    (e.g. a shorter hold for a smoke test)."""
     unknown = sorted(set(studies) - set(STUDIES))
     if unknown:
         raise ValueError(f"unknown studies {unknown}; choose from {STUDIES}")
+    overrides = check_overrides(config_overrides or {})
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     n_seeds = seeds if seeds is not None else (2 if quick else 20)
     seed_list = list(range(n_seeds))
     cells = main_cells(quick) + ([] if quick else study_cells())
     cells = [c for c in cells if c.study in studies]
-    overrides = dict(config_overrides or {})
-    iterator: Iterable[Cell] = cells
-    if progress:
-        from tqdm import tqdm   # lazy: the 'rl' extra
-        iterator = tqdm(cells, desc="cells", unit="cell")
     results = []
-    for cell in iterator:
-        if progress:
-            iterator.set_postfix_str(f"{PATHS[cell.scenario]} n={cell.n} {cell.dynamics} "
-                                     f"{cell.label}")
-        results.append(run_cell(cell, seed_list, overrides))
-    write_tables(results, out, n_seeds)
+    with progress_bar(cells, enabled=progress, desc="cells", unit="cell") as bar:
+        for cell in bar:
+            bar.set_postfix_str(f"{PATHS[cell.scenario]} n={cell.n} {cell.dynamics} "
+                                f"{cell.label}")
+            results.append(run_cell(cell, seed_list, overrides))
+    written = write_tables(results, out, n_seeds)
     if figures:
-        write_figures(results, out)
-    return results
+        written += write_figures(results, out)
+    return Reproduction(results, written)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quick", action="store_true",
                         help="small run: S2, n = 3, 2 seeds, no variant/bandwidth studies")
-    parser.add_argument("--out", default=str(DEFAULT_OUT), help="output folder")
-    parser.add_argument("--seeds", type=int, default=None, help="seeds per cell (20; quick 2)")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR",
+                        help="output folder (default: %(default)s)")
+    parser.add_argument("--seeds", type=int_at_least(1), default=None, metavar="N",
+                        help="seeds per cell (default 20; quick 2)")
     parser.add_argument("--no-figures", action="store_true", help="tables only")
     parser.add_argument("--studies", nargs="+", default=list(STUDIES), choices=STUDIES,
                         help="which tables to (re)compute (default: all)")
-    args = parser.parse_args(argv)
-    results = run_reproduction(args.out, quick=args.quick, seeds=args.seeds,
-                               figures=not args.no_figures, studies=args.studies)
-    failed = [r.cell.label for r in results if r.failure and r.cell.study == "main"]
-    print(f"wrote {args.out}: {len(results)} cells"
-          + (f"; diverged main cells: {failed}" if failed else ""))
+    add_config_overrides(parser)
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    with usage_errors("--set"):
+        check_overrides(dict(args.overrides))
+    done = run_reproduction(args.out, quick=args.quick, seeds=args.seeds,
+                           figures=not args.no_figures, studies=args.studies,
+                           config_overrides=dict(args.overrides),
+                           progress=not args.no_progress)
+    failed = [r.cell.label for r in done.results if r.failure and r.cell.study == "main"]
+    print(f"{len(done.results)} cells" + (f"; diverged main cells: {failed}" if failed else ""))
+    print_written(done.written)
     return 1 if failed else 0
 
 
+JOB = Job(
+    name="reproduce",
+    summary="reproduce the thesis's results (tables, Figs. 4.5-4.10)",
+    description=__doc__.split("\n\n")[0] + "\n\nS1/S2, n = 3-5, known/unknown dynamics, "
+                "every reference controller, 20 seeds per cell, plus the C2 variant, "
+                "bandwidth and SLAM-in-the-loop studies (about 10 min on 2 cores); --quick: "
+                "S2, n = 3, 2 seeds (about 1 min).",
+    examples=["{prog} --quick --out /tmp/quick",
+              "{prog} --quick --set hold_time=3 --set leader_speed=1   # shorter episodes",
+              "{prog} --studies main slam --seeds 10"],
+    add_arguments=add_arguments, run=run)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(JOB.main(prog="python -m baselines.reproduction"))

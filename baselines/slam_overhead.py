@@ -2,7 +2,7 @@
 ``localization="truth"``, ``"ekf_slam"`` (pooled realisations, the default) and
 ``"ekf_slam"`` with a fresh SLAM run per episode (``pool_size=None``), side by side.
 
-    python benchmarks/slam_overhead.py                   # prints the table
+    fleet-env slam-overhead                              # prints the table
     python benchmarks/slam_overhead.py --output benchmarks/results/slam_overhead.md
 
 The episodes are interleaved across the three settings (this machine is shared), the
@@ -24,6 +24,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")   # small matrices: threads o
 import numpy as np  # noqa: E402
 
 import fleet_env  # noqa: E402
+from baselines.jobs import (Job, int_at_least, print_written, progress_bar,  # noqa: E402
+                            usage_errors, write_text)
 from fleet_env.config import SlamSettings  # noqa: E402
 from fleet_env.leader_slam import pooled_estimate  # noqa: E402
 from fleet_env.scenarios import TrackSpec  # noqa: E402
@@ -47,14 +49,22 @@ def episode_seconds(env, seed: int, actions: list[dict]) -> tuple[float, int]:
     return time.perf_counter() - start, steps
 
 
-def main(argv: list[str] | None = None) -> str:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--n", type=int, default=5, help="followers")
-    parser.add_argument("--episodes", type=int, default=7, help="episodes per setting")
-    parser.add_argument("--output", type=Path, help="also write the report (markdown) here")
-    args = parser.parse_args(argv)
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("-n", "--n-followers", dest="n", type=int_at_least(2), default=5,
+                        help="followers (default %(default)s)")
+    parser.add_argument("--episodes", type=int_at_least(1), default=7,
+                        help="episodes per setting (default %(default)s)")
+    parser.add_argument("--max-cycles", type=int_at_least(1), default=None, metavar="STEPS",
+                        help="cut the episodes to this many steps (default: whole episodes)")
+    parser.add_argument("--output", type=Path, metavar="FILE",
+                        help="also write the report (markdown) here")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    envs = {name: fleet_env.parallel_env(n_followers=args.n, **kw) for name, kw in SETTINGS.items()}
+
+def run(args: argparse.Namespace) -> int:
+    with usage_errors():
+        envs = {name: fleet_env.parallel_env(n_followers=args.n, max_cycles=args.max_cycles, **kw)
+                for name, kw in SETTINGS.items()}
     config = envs["ekf_slam, pooled (default)"].config
     rng = np.random.default_rng(0)
     torque = rng.uniform(-1, 1, size=(args.n, 2)).astype(np.float32)
@@ -62,19 +72,25 @@ def main(argv: list[str] | None = None) -> str:
                {a: -torque[i] for i, a in enumerate(config.agents)}]
 
     spec = TrackSpec.of(config)
-    fill_start = time.perf_counter()
-    for k in range(config.slam.pool_size):          # the pooled setting's one-off cost
-        pooled_estimate(spec, config.slam, k)
-    fill = time.perf_counter() - fill_start
-    for env in envs.values():                        # compile and warm every path
-        episode_seconds(env, 0, actions)
-
+    track_steps = envs["truth"].simulator.track.n_steps   # what one SLAM run covers
     times: dict[str, list[float]] = {name: [] for name in envs}
     steps = 0
-    for episode in range(args.episodes):
-        for name, env in envs.items():
-            seconds, steps = episode_seconds(env, 1000 + episode, actions)
-            times[name].append(seconds)
+    with progress_bar(total=config.slam.pool_size + (args.episodes + 1) * len(envs),
+                      enabled=not args.no_progress, desc="SLAM pool, episodes",
+                      unit="run") as bar:
+        fill_start = time.perf_counter()
+        for k in range(config.slam.pool_size):      # the pooled setting's one-off cost
+            pooled_estimate(spec, config.slam, k)
+            bar.update()
+        fill = time.perf_counter() - fill_start
+        for env in envs.values():                    # compile and warm every path
+            episode_seconds(env, 0, actions)
+            bar.update()
+        for episode in range(args.episodes):
+            for name, env in envs.items():
+                seconds, steps = episode_seconds(env, 1000 + episode, actions)
+                times[name].append(seconds)
+                bar.update()
 
     truth = statistics.median(times["truth"])
     lines = [f"# EKF-SLAM overhead of the fleet env (ParallelEnv, N = {args.n}, "
@@ -83,7 +99,7 @@ def main(argv: list[str] | None = None) -> str:
              f"median of {args.episodes} interleaved episodes per setting, reset included",
              f"- pool: {config.slam.pool_size} realisations computed once per track and "
              f"memoised; filling it took {fill:.1f} s ({fill / config.slam.pool_size:.2f} s per "
-             f"SLAM run of {steps} odometry steps and {steps // 4} scans)",
+             f"SLAM run of {track_steps} odometry steps and {track_steps // 4} scans)",
              "", "| leader localization | s per episode | us per step (incl. reset) | "
              "agent-steps/s | vs truth |", "|---|---:|---:|---:|---:|"]
     for name, values in times.items():
@@ -93,9 +109,21 @@ def main(argv: list[str] | None = None) -> str:
     report = "\n".join(lines) + "\n"
     print(report)
     if args.output is not None:
-        args.output.write_text(report)
-    return report
+        print_written([write_text(args.output, report)])
+    return 0
+
+
+JOB = Job(
+    name="slam-overhead",
+    summary="what the leader's EKF-SLAM costs per episode",
+    description="What the leader's EKF-SLAM costs the fleet env: whole episodes (reset + every "
+                "step) with truth localization, with EKF-SLAM from the pool of precomputed "
+                "realisations (the default) and with a fresh SLAM run per episode, "
+                "interleaved; the median episode is reported.",
+    examples=["{prog}",
+              "{prog} --episodes 3 --output slam_overhead.md"],
+    add_arguments=add_arguments, run=run)
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    sys.exit(JOB.main(prog="python -m baselines.slam_overhead"))

@@ -2,15 +2,15 @@
 
 Usage::
 
+    fleet-env bench --quick                         # CI smoke: a few small cases, two rounds
     python benchmarks/throughput.py                 # full grid, prints the tables
-    python benchmarks/throughput.py --quick         # CI smoke: a few small cases, two rounds
     python benchmarks/throughput.py --output benchmarks/results/throughput.md
 
 Cases (each a ``step()`` closure over an env built once): fleet_env's PettingZoo ParallelEnv
 (one env; dict actions, per-agent python-float infos), its Gymnasium vector env at B envs x N
 followers, its SB3 VecEnv, mpe2 ``simple_spread_v3`` (one ParallelEnv) and VMAS ``navigation``
-and a VMAS differential-drive formation scenario (``vmas_formation.py``) when those packages are
-installed (``pip install -e .[bench]``). Every case is run for a short slice in each of
+and a VMAS differential-drive formation scenario (:mod:`baselines.vmas_formation`) when those
+packages are installed (``pip install -e .[bench]``). Every case is run for a short slice in each of
 ``--rounds`` rounds, the cases interleaved, and the median slice is reported, so that load from
 other processes on a shared machine hits all cases alike; compare ratios from the same run.
 Batched cases run at each of ``--threads`` (numba's and torch's thread counts alike): on a
@@ -29,7 +29,6 @@ import argparse
 import json
 import os
 import platform
-import resource
 import statistics
 import subprocess
 import sys
@@ -39,9 +38,12 @@ from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
 
-import numpy as np
+from baselines import throughput_cases
+from baselines.jobs import (Job, int_at_least, positive_float, print_written, progress_bar,
+                            write_text)
+from baselines.throughput_cases import (build_fleet_parallel, build_fleet_sb3,
+                                        build_fleet_vector, build_mpe2, build_vmas)
 
-HERE = Path(__file__).resolve().parent
 FLEET_B = (1, 64, 1024, 4096, 16384)
 FLEET_N = (3, 5, 10, 20, 50)
 PEER_B = (1, 64, 1024, 4096, 16384)
@@ -83,89 +85,6 @@ class Case:
     @property
     def label(self) -> str:
         return f"{self.library} {self.api} N={self.n} B={self.b} threads={self.threads}"
-
-
-# ---------------------------------------------------------------- case builders
-def fleet_config(n: int) -> dict:
-    """Default task; the start ring is widened for large fleets (the config requires it)."""
-    return {"n_followers": n, "start_radius": max(0.5, 0.05 * n)}
-
-
-def alternating(actions: list) -> Callable[[], object]:
-    """Cycle through ``actions`` (prepared outside the timing). Torques alternate in sign:
-    a constant torque would spin the frictionless robots up without bound until RK4 diverges
-    (and the simulator raises), which is not a step worth timing."""
-    state = {"k": -1}
-
-    def next_action():
-        state["k"] = (state["k"] + 1) % len(actions)
-        return actions[state["k"]]
-    return next_action
-
-
-def build_fleet_parallel(n: int) -> Callable[[], None]:
-    import fleet_env
-    env = fleet_env.parallel_env(**fleet_config(n))
-    env.reset(seed=0)
-    torques = np.random.default_rng(0).uniform(-1, 1, (n, 2)).astype(np.float32)
-    actions = alternating([{a: sign * torques[i] for i, a in enumerate(env.possible_agents)}
-                           for sign in (1, -1)])
-
-    def step() -> None:
-        if not env.agents:
-            env.reset()
-        env.step(actions())
-    return step
-
-
-def build_fleet_vector(n: int, b: int) -> Callable[[], None]:
-    import fleet_env
-    env = fleet_env.vector_env(num_envs=b, **fleet_config(n))
-    env.reset(seed=0)
-    torques = np.random.default_rng(0).uniform(-1, 1, (b, 2 * n)).astype(np.float32)
-    actions = alternating([torques, -torques])
-    return lambda: env.step(actions())
-
-
-def build_fleet_sb3(n: int, b: int) -> Callable[[], None]:
-    import fleet_env
-    env = fleet_env.sb3_vec_env(num_envs=b, **fleet_config(n))
-    env.seed(0)
-    env.reset()
-    torques = np.random.default_rng(0).uniform(-1, 1, (b * n, 2)).astype(np.float32)
-    actions = alternating([torques, -torques])
-    return lambda: env.step(actions())
-
-
-def build_mpe2(n: int) -> Callable[[], None]:
-    from mpe2 import simple_spread_v3
-    env = simple_spread_v3.parallel_env(N=n, max_cycles=10**9)
-    env.reset(seed=0)
-    actions = {a: env.action_space(a).sample() for a in env.agents}
-
-    def step() -> None:
-        if not env.agents:
-            env.reset()
-        env.step(actions)
-    return step
-
-
-def build_vmas(scenario: str, n: int, b: int) -> Callable[[], None]:
-    import torch
-    import vmas
-    if scenario == "formation":
-        sys.path.insert(0, str(HERE))
-        from vmas_formation import FormationScenario
-        scenario_obj = FormationScenario()
-    else:
-        scenario_obj = scenario
-    env = vmas.make_env(scenario_obj, num_envs=b, device="cpu", continuous_actions=True,
-                        n_agents=n, seed=0)
-    env.reset()
-    generator = torch.Generator().manual_seed(0)
-    commands = [torch.rand(b, 2, generator=generator) - 0.5 for _ in range(n)]
-    actions = alternating([commands, [-c for c in commands]])
-    return lambda: env.step(actions())
 
 
 def installed(module: str) -> bool:
@@ -236,14 +155,19 @@ def make_cases(quick: bool, max_agents: int, peers: bool, threads: tuple[int, ..
 
 # ---------------------------------------------------------------- measuring
 def measure(groups: list[list[Case]], rounds: int, slice_s: float, min_steps: int,
-            log: Callable[[str], None]) -> None:
+            log: Callable[[str], None], progress: bool = False) -> None:
+    """Time every case: per group, build its envs, then ``rounds`` interleaved slices."""
+    bar = progress_bar(total=len(groups) * rounds, enabled=progress, desc="rounds",
+                       unit="round")
+    if progress:                                     # the bar says what the log lines said
+        log = bar.set_postfix_str
     for group in groups:
         steppers = []
         built: dict[tuple, Callable[[], None]] = {}
         for case in group:                           # one env per configuration
             key = (case.library, case.api, case.n, case.b)
             if key not in built:
-                log(f"  building {case.library} {case.api} N={case.n} B={case.b}")
+                log(f"building {case.library} {case.api} N={case.n} B={case.b}")
                 built[key] = case.build()
                 built[key]()                         # compile / warm caches
             steppers.append(built[key])
@@ -260,45 +184,26 @@ def measure(groups: list[list[Case]], rounds: int, slice_s: float, min_steps: in
                         break
                 case.per_step_s.append(elapsed / count)
                 case.cpu_per_step_s.append((time.process_time() - cpu) / count)
-            log(f"  round {r + 1}/{rounds} of a group of {len(group)} done")
+            if not progress:
+                log(f"  round {r + 1}/{rounds} of a group of {len(group)} done")
+            bar.update()
         del steppers, built
+    bar.close()
 
 
-def child_rss(spec: dict) -> None:
-    """Build one case in this fresh process, step it, print the peak RSS [MiB]."""
-    kind = spec["kind"]
-    builders = {"fleet_parallel": lambda: build_fleet_parallel(spec["n"]),
-                "fleet_vector": lambda: build_fleet_vector(spec["n"], spec["b"]),
-                "fleet_sb3": lambda: build_fleet_sb3(spec["n"], spec["b"]),
-                "mpe2": lambda: build_mpe2(spec["n"]),
-                "vmas": lambda: build_vmas(spec["scenario"], spec["n"], spec["b"])}
-    step = builders[kind]()
-    for _ in range(3):
-        step()
-    print(peak_rss_mib())
-
-
-def peak_rss_mib() -> float:
-    """This process's peak resident set [MiB]: VmHWM of /proc/self/status (ru_maxrss of an
-    exec'd child would start at its forking parent's peak on Linux)."""
-    try:
-        with open("/proc/self/status") as handle:
-            for line in handle:
-                if line.startswith("VmHWM:"):
-                    return float(line.split()[1]) / 1024.0
-    except OSError:
-        pass
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-
-
-def measure_rss(cases: list[Case], log: Callable[[str], None]) -> None:
-    for case in cases:
-        out = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--rss-child",
-                              json.dumps(case.spec)], capture_output=True, text=True)
-        if out.returncode == 0:
-            case.rss_mib = float(out.stdout.strip().splitlines()[-1])
-        else:
-            log(f"  RSS of {case.label} failed: {out.stderr.strip().splitlines()[-1:]}")
+def measure_rss(cases: list[Case], log: Callable[[str], None], progress: bool = False
+                ) -> None:
+    """Peak RSS of each case in a fresh process that imports only what the case needs."""
+    child = [sys.executable, str(Path(throughput_cases.__file__).resolve())]
+    with progress_bar(cases, enabled=progress, desc="peak RSS", unit="case") as bar:
+        for case in bar:
+            out = subprocess.run(child + [json.dumps(case.spec)], capture_output=True,
+                                 text=True)
+            if out.returncode == 0:
+                case.rss_mib = float(out.stdout.strip().splitlines()[-1])
+            else:
+                (bar.write if progress else log)(
+                    f"  RSS of {case.label} failed: {out.stderr.strip().splitlines()[-1:]}")
 
 
 # ---------------------------------------------------------------- reporting
@@ -425,48 +330,72 @@ def task_description() -> str:
             f"{c.control_dt:.2f} s step, {c.n_neighbors} neighbours observed")
 
 
-def main(argv: list[str] | None = None) -> str:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quick", action="store_true", help="a few small cases (CI smoke)")
-    parser.add_argument("--rounds", type=int, default=None, help="interleaved rounds")
-    parser.add_argument("--slice", type=float, default=None, help="seconds per case per round")
-    parser.add_argument("--min-steps", type=int, default=3, help="steps per case per round")
-    parser.add_argument("--max-agents", type=int, default=1_000_000,
+    parser.add_argument("--rounds", type=int_at_least(1), default=None,
+                        help="interleaved rounds (default 15; quick 2)")
+    parser.add_argument("--slice", type=positive_float, default=None, metavar="SECONDS",
+                        help="seconds per case per round (default 0.1; quick 0.05)")
+    parser.add_argument("--min-steps", type=int_at_least(1), default=3,
+                        help="steps per case per round (default %(default)s)")
+    parser.add_argument("--max-agents", type=int_at_least(1), default=1_000_000,
                         help="leave out fleet_env grid cells with more agents per step")
     parser.add_argument("--no-peers", action="store_true", help="fleet_env cases only")
     parser.add_argument("--no-rss", action="store_true", help="skip the peak-RSS processes")
-    parser.add_argument("--threads", default=None,
+    parser.add_argument("--threads", type=thread_counts, default=None, metavar="K[,K...]",
                         help="comma-separated thread counts for batched cases (default 1,2; "
                              "quick: 1)")
-    parser.add_argument("--output", type=Path, help="also write the report (markdown) here")
-    parser.add_argument("--rss-child", help=argparse.SUPPRESS)
-    args = parser.parse_args(argv)
-    if args.rss_child:
-        child_rss(json.loads(args.rss_child))
-        return ""
+    parser.add_argument("--output", type=Path, metavar="FILE",
+                        help="also write the report (markdown) here")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def thread_counts(text: str) -> tuple[int, ...]:
+    """``--threads 1,2`` -> (1, 2)."""
+    parse = int_at_least(1)
+    return tuple(parse(part) for part in text.split(","))
+
+
+def run(args: argparse.Namespace) -> int:
     args.rounds = args.rounds or (2 if args.quick else 15)
-    args.threads = tuple(int(t) for t in (args.threads or ("1" if args.quick else "1,2"))
-                         .split(","))
+    args.threads = args.threads or ((1,) if args.quick else (1, 2))
     args.slice = args.slice or (0.05 if args.quick else 0.1)
+    progress = not args.no_progress
 
     def log(message: str) -> None:
         print(message, file=sys.stderr, flush=True)
 
     load_start = os.getloadavg()
     groups, notes = make_cases(args.quick, args.max_agents, not args.no_peers, args.threads)
-    measure(groups, args.rounds, args.slice, args.min_steps, log)
+    measure(groups, args.rounds, args.slice, args.min_steps, log, progress=progress)
     cases = [c for g in groups for c in g]
     if not args.no_rss:
-        measure_rss([c for c in cases if c.threads == args.threads[0]], log)
+        measure_rss([c for c in cases if c.threads == args.threads[0]], log, progress=progress)
         rss = {(c.library, c.api, c.n, c.b): c.rss_mib for c in cases if c.rss_mib}
         for c in cases:
             c.rss_mib = rss.get((c.library, c.api, c.n, c.b))
     text = report(cases, notes, machine_header(args, load_start, os.getloadavg()))
     print(text)
     if args.output:
-        args.output.write_text(text + "\n")
-    return text
+        print_written([write_text(args.output, text + "\n")])
+    return 0
+
+
+JOB = Job(
+    name="bench",
+    summary="step throughput against mpe2 and VMAS, side by side",
+    description="Throughput of fleet_env against its peers, measured side by side in one "
+                "process.\n\nCases: fleet_env's PettingZoo ParallelEnv, its Gymnasium vector "
+                "env at B envs x N followers and its SB3 VecEnv; mpe2 simple_spread_v3 and VMAS "
+                "navigation and formation when installed (pip install -e .[bench]). The cases "
+                "run in interleaved rounds and the median slice is reported, so that load "
+                "from other processes hits all cases alike; compare ratios from the same run. "
+                "Reported: agent-steps/s, us per step, peak RSS and the ratios to the peers.",
+    examples=["{prog} --quick                        # a few small cases, two rounds",
+              "{prog} --quick --no-peers --no-rss     # fleet_env only, no extra processes",
+              "{prog} --output throughput.md          # the full grid (several minutes)"],
+    add_arguments=add_arguments, run=run)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(JOB.main(prog="python -m baselines.throughput"))

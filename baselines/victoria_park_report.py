@@ -2,13 +2,15 @@
 
 Usage::
 
-    python benchmarks/victoria_park.py                 # print, write the report and the map figure
-    python benchmarks/victoria_park.py --out traj.csv  # also write t,x,y of the laser point (GPS frame)
+    fleet-env slam                                     # report and map figure into out/slam
+    fleet-env slam --duration 120                      # the first two minutes only
+    python benchmarks/victoria_park.py                 # the same into benchmarks/results
+    python benchmarks/victoria_park.py --trajectory traj.csv  # also t,x,y of the laser point
     python benchmarks/victoria_park.py --sensitivity   # also re-run the one-at-a-time sensitivity table
 
 Inputs are odometry, the pre-extracted tree detections (``derived/``) and the vehicle constants;
-GPS is used to score, and once to orient the start (``initial_heading_from_gps``). Outputs go to
-``benchmarks/results/`` unless told otherwise.
+GPS is used to score, and once to orient the start (``initial_heading_from_gps``). The data set
+is found by :func:`fleet_env.data.dataset_dir` (``FLEET_ENV_DATA_DIR``) or ``--data``.
 """
 
 from __future__ import annotations
@@ -27,6 +29,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
+from baselines.jobs import Job, UsageError, positive_float, print_written, progress_bar  # noqa: E402
+from fleet_env.data import DATA_DIR_ENV, shared_data_dir  # noqa: E402
 from fleet_env.slam.association import AssociationConfig  # noqa: E402
 from fleet_env.slam.victoria_park import (  # noqa: E402
     GpsScore,
@@ -39,7 +43,8 @@ from fleet_env.slam.victoria_park import (  # noqa: E402
     score_against_gps,
 )
 
-RESULTS = Path(__file__).resolve().parent / "results"
+DEFAULT_OUT = Path("out") / "slam"   # relative to the working directory
+FIGURE, REPORT = "victoria_park_map.png", "victoria_park.md"
 LOOP_T = 1375.0  # [s] where the reference implementation starts to drift (final loop)
 REFERENCE = "public Octave EKF-SLAM on the same detections, this machine: 409 s, 3.24 m RMS (1.90 m up to 1375 s)"
 
@@ -70,16 +75,28 @@ def _score_line(name: str, run: VictoriaParkRun, score: GpsScore) -> str:
     )
 
 
-def _sensitivity(data: VictoriaParkData, base: VictoriaParkConfig) -> list[str]:
+def _sensitivity(data: VictoriaParkData, base: VictoriaParkConfig, progress: bool) -> list[str]:
     lines = []
-    for name, change in SENSITIVITY.items():
-        if change == "double_model_noise":
-            change = dict(model_noise=tuple(2 * v for v in base.model_noise))
-        cfg = dataclasses.replace(base, **change)
-        run = run_victoria_park(data, cfg)
-        lines.append(_score_line(name, run, score_against_gps(run, data)))
-        print(lines[-1], flush=True)
+    with progress_bar(SENSITIVITY.items(), enabled=progress, desc="sensitivity", unit="run") as bar:
+        for name, change in bar:
+            bar.set_postfix_str(name)
+            if change == "double_model_noise":
+                change = dict(model_noise=tuple(2 * v for v in base.model_noise))
+            cfg = dataclasses.replace(base, **change)
+            run = run_victoria_park(data, cfg)
+            lines.append(_score_line(name, run, score_against_gps(run, data)))
     return lines
+
+
+def first_seconds(data: VictoriaParkData, seconds: float) -> VictoriaParkData:
+    """The first ``seconds`` [s] of the run: odometry and scans up to then (the GPS fixes are
+    kept; scoring uses only those inside the estimate's time span)."""
+    end = data.odo_time[0] + seconds
+    odo = data.odo_time <= end
+    scans = data.scan_time <= end
+    return dataclasses.replace(data, odo_time=data.odo_time[odo], odometry=data.odometry[odo],
+                               scan_time=data.scan_time[scans],
+                               scans=[z for z, keep in zip(data.scans, scans) if keep])
 
 
 def _figure(path: Path, run: VictoriaParkRun, dr: VictoriaParkRun, data: VictoriaParkData, score: GpsScore) -> None:
@@ -116,41 +133,84 @@ def _figure(path: Path, run: VictoriaParkRun, dr: VictoriaParkRun, data: Victori
     plt.close(fig)
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--data", type=Path, default=None, help="data folder (default: fleet_env.data.dataset_dir)")
-    parser.add_argument("--out", type=Path, default=None, help="write the estimated trajectory as CSV t,x,y")
-    parser.add_argument("--leader-path", type=Path, default=None,
-                        help="write the trajectory at 1 Hz as CSV t,x,y (t from the run's start): the "
-                             "package data fleet_env/paths/victoria_park_path.csv of the victoria_park scenario")
-    parser.add_argument("--figure", type=Path, default=RESULTS / "victoria_park_map.png")
-    parser.add_argument("--report", type=Path, default=RESULTS / "victoria_park.md")
-    parser.add_argument("--no-figure", action="store_true")
-    parser.add_argument("--no-report", action="store_true")
-    parser.add_argument("--sensitivity", action="store_true", help="re-run the sensitivity table (~15 runs)")
-    args = parser.parse_args(argv)
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--data", type=Path, default=None, metavar="DIR",
+                        help=f"the victoria_park data folder (default: victoria_park in "
+                             f"${DATA_DIR_ENV}, else ../shared/data next to the repository)")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR",
+                        help="folder of the report and the map figure (default: %(default)s)")
+    parser.add_argument("--duration", type=positive_float, default=None, metavar="SECONDS",
+                        help="use only the first SECONDS of the 1,550 s run (a quick look)")
+    parser.add_argument("--trajectory", type=Path, default=None, metavar="CSV",
+                        help="also write the estimated trajectory as CSV t,x,y (GPS frame)")
+    parser.add_argument("--leader-path", type=Path, default=None, metavar="CSV",
+                        help="write the trajectory at 1 Hz as CSV t,x,y (t from the run's "
+                             "start): the package data fleet_env/paths/victoria_park_path.csv "
+                             "of the victoria_park scenario")
+    parser.add_argument("--figure", type=Path, default=None, metavar="PNG",
+                        help="map figure path (default: DIR/" + FIGURE + ")")
+    parser.add_argument("--report", type=Path, default=None, metavar="MD",
+                        help="report path (default: DIR/" + REPORT + ")")
+    parser.add_argument("--no-figure", action="store_true", help="no map figure")
+    parser.add_argument("--no-report", action="store_true", help="no markdown report")
+    parser.add_argument("--sensitivity", action="store_true",
+                        help="re-run the one-at-a-time sensitivity table (~15 runs)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
 
+
+def load_data(folder: Path | None) -> VictoriaParkData:
+    """The data set, or a :class:`UsageError` that says where it was looked for and how to
+    point at it."""
+    where = folder if folder is not None else shared_data_dir() / "victoria_park"
     try:
-        data = load_victoria_park(args.data)
+        return load_victoria_park(folder)
     except FileNotFoundError as exc:
-        print(f"Victoria Park data not available: {exc}", file=sys.stderr)
-        return 2
-    t0 = time.perf_counter()
-    heading = initial_heading_from_gps(data)
-    heading_time = time.perf_counter() - t0
-    config = VictoriaParkConfig(initial_heading=heading)
-    dr = run_victoria_park(data, config, use_laser=False)
-    dr_score = score_against_gps(dr, data)
-    run = run_victoria_park(data, config)
+        reason = "no such folder" if not where.is_dir() else str(exc)
+        raise UsageError(f"the Victoria Park data set is not available at {where} ({reason}); "
+                         f"set {DATA_DIR_ENV} to the folder that holds victoria_park/, or pass "
+                         f"--data DIR") from None
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.sensitivity and args.duration is not None:
+        raise UsageError("argument --sensitivity: the sensitivity table is about the whole run; "
+                         "drop --duration")
+    data = load_data(args.data)
+    if args.duration is not None:
+        data = first_seconds(data, args.duration)
+    figure = args.figure or args.out / FIGURE
+    report = args.report or args.out / REPORT
+    progress = not args.no_progress
+    with progress_bar(total=3, enabled=progress, desc="Victoria Park", unit="stage") as bar:
+        bar.set_postfix_str("initial heading from GPS")
+        t0 = time.perf_counter()
+        heading = initial_heading_from_gps(data)
+        heading_time = time.perf_counter() - t0
+        config = VictoriaParkConfig(initial_heading=heading)
+        bar.update()
+        bar.set_postfix_str("dead reckoning")
+        dr = run_victoria_park(data, config, use_laser=False)
+        dr_score = score_against_gps(dr, data)
+        bar.update()
+        bar.set_postfix_str("EKF-SLAM")
+        run = run_victoria_park(data, config)
+        bar.update()
     score = score_against_gps(run, data)
     raw = score_against_gps(run, data, reject_spikes=False)
     worst = int(np.argmax(score.errors))
+    minutes = (run.times[-1] - run.times[0]) / 60.0
+    whole = run.times[-1] > LOOP_T                   # the run reaches the final loop
 
     rows = [
         ("initial heading (aligned first 30 m with GPS)", f"{math.degrees(heading):.2f}°"),
         ("RMS error vs GPS (GPS frame, no alignment)", f"{score.rms:.2f} m"),
         ("max error vs GPS", f"{score.max:.2f} m at t = {score.times[worst]:.1f} s"),
-        (f"RMS up to t = {LOOP_T:.0f} s / after (final loop)", f"{score.rms_between(stop=LOOP_T):.2f} m / {score.rms_between(start=LOOP_T):.2f} m"),
+    ]
+    if whole:
+        rows.append((f"RMS up to t = {LOOP_T:.0f} s / after (final loop)",
+                     f"{score.rms_between(stop=LOOP_T):.2f} m / "
+                     f"{score.rms_between(start=LOOP_T):.2f} m"))
+    rows += [
         ("95th percentile of the error", f"{np.percentile(score.errors, 95):.2f} m"),
         ("RMS after best rigid alignment (for reference)", f"{score.aligned_rms:.2f} m"),
         ("RMS with every GPS fix (no spike removal)", f"{raw.rms:.2f} m"),
@@ -159,18 +219,19 @@ def main(argv: list[str] | None = None) -> int:
         ("landmarks (trees) in the final map", f"{run.landmarks.shape[0]}"),
         ("scans used (with ≥ 1 detection) of all", f"{run.n_scans} of {len(data.scans)}"),
         ("detections associated / new / not used", f"{run.n_associated} / {run.n_new} / {run.n_rejected}"),
-        ("wall time of the SLAM run (26 min of data)", f"{run.wall_time:.1f} s (+ {heading_time:.1f} s heading)"),
+        (f"wall time of the SLAM run ({minutes:.0f} min of data)", f"{run.wall_time:.1f} s (+ {heading_time:.1f} s heading)"),
     ]
     width = max(len(k) for k, _ in rows)
-    print("Victoria Park EKF-SLAM")
+    print("Victoria Park EKF-SLAM" + ("" if whole else f" (first {minutes:.1f} min of the run)"))
     for k, v in rows:
         print(f"  {k:<{width}}  {v}")
     print(f"  reference: {REFERENCE}")
 
-    if args.out is not None:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        np.savetxt(args.out, np.column_stack([run.times, run.poses[:, :2]]), delimiter=",", header="t,x,y", comments="", fmt="%.3f")
-        print(f"  trajectory written to {args.out}")
+    written = []
+    if args.trajectory is not None:
+        args.trajectory.parent.mkdir(parents=True, exist_ok=True)
+        np.savetxt(args.trajectory, np.column_stack([run.times, run.poses[:, :2]]), delimiter=",", header="t,x,y", comments="", fmt="%.3f")
+        written.append(args.trajectory)
     if args.leader_path is not None:
         args.leader_path.parent.mkdir(parents=True, exist_ok=True)
         t_run = run.times - run.times[0]
@@ -178,25 +239,34 @@ def main(argv: list[str] | None = None) -> int:
         xy = np.column_stack([np.interp(t_path, t_run, run.poses[:, k]) for k in (0, 1)])
         np.savetxt(args.leader_path, np.column_stack([t_path, xy]), delimiter=",", header="t,x,y",
                    comments="", fmt="%.3f")
-        print(f"  leader path written to {args.leader_path}")
+        written.append(args.leader_path)
     if not args.no_figure:
-        _figure(args.figure, run, dr, data, score)
-        print(f"  map figure written to {args.figure}")
+        _figure(figure, run, dr, data, score)
+        written.append(figure)
     if not args.no_report:
-        sens = _sensitivity(data, config) if args.sensitivity else None
-        _write_report(args.report, rows, config, run, score, sens, args.figure.name)
-        print(f"  report written to {args.report}")
+        sens = _sensitivity(data, config, progress) if args.sensitivity else None
+        command = args._parser.prog + (f" --duration {args.duration:g}" if not whole else "")
+        _write_report(report, rows, config, run, score, sens,
+                      os.path.relpath(figure, report.parent), command, whole)
+        written.append(report)
+    if written:
+        print_written(written)
     return 0
 
 
 def _write_report(
-    path: Path, rows, config: VictoriaParkConfig, run: VictoriaParkRun, score: GpsScore, sens: list[str] | None, figure: str
+    path: Path, rows, config: VictoriaParkConfig, run: VictoriaParkRun, score: GpsScore, sens: list[str] | None, figure: str,
+    command: str, whole: bool,
 ) -> None:
+    """The markdown report; ``whole``: the run reaches the final loop (the comparison with the
+    reference and the remarks on particular GPS fixes are about the whole run)."""
     g = config.gates
     header = "| setting | RMS [m] | max [m] | RMS ≤ 1375 s | RMS > 1375 s | aligned RMS | trees | wall [s] |\n|---|---|---|---|---|---|---|---|"
-    text = f"""# Victoria Park EKF-SLAM benchmark
+    minutes = (run.times[-1] - run.times[0]) / 60.0
+    scope = "" if whole else f" (first {minutes:.1f} min of the run)"
+    text = f"""# Victoria Park EKF-SLAM benchmark{scope}
 
-Generated by `python benchmarks/victoria_park.py{' --sensitivity' if sens else ''}` (2-core CPU machine).
+Generated by `{command}{' --sensitivity' if sens else ''}` (2-core CPU machine).
 Estimate: the laser point of the truck (where the GPS antenna sits), started at the first GPS fix.
 Inputs: encoder speed and steering (40 Hz), the ACFR tree detections of `derived/VictoriaParkSinSincronizar.mat`,
 and the vehicle constants L = 2.83 m, H = 0.76 m, a = 3.78 m, b = 0.50 m. GPS scores the result; it is
@@ -227,11 +297,13 @@ also used once, over the first 30 m of travel, to orient the start (below). Comp
 | initial heading | aligned | the map's orientation is unobservable; a 1° error costs ≈ 2.6 m RMS here. The heading is the rotation that aligns the dead-reckoned first 30 m of travel with the GPS track about the first fix (36.3°–36.7° for 20–40 m; the common literature value is 36°) |
 
 GPS handling: the estimate exists at every odometry sample and is linearly interpolated at each GPS
-time, so GPS gaps (81 longer than 1 s, the longest 58 s) only remove comparisons. A fix is a spike,
+time, so GPS gaps{' (81 longer than 1 s, the longest 58 s)' if whole else ''} only remove comparisons. A fix is a spike,
 and is left out, if it is farther than 7 m/s·Δt + 1 m from both its predecessor and its successor
 (the truck never exceeds 6.63 m/s; 1 m covers the receiver's jitter). This rule removes {score.n_spikes}
 fixes. The error is measured in the GPS frame with no alignment; the aligned RMS is given only to
-separate the map's shape from its orientation. The largest error comes from a lone fix between
+separate the map's shape from its orientation."""
+    if whole:
+        text += f""" The largest error comes from a lone fix between
 two GPS outages that lies 11.6 m behind its predecessor, against the direction of travel; the rule
 keeps it, because its neighbours are far apart in time.
 
@@ -239,6 +311,12 @@ Against the reference: {score.rms:.2f} m vs 3.24 m RMS overall, {score.rms_betwe
 after t = 1375 s (the final loop closes: the error returns to its earlier level instead of
 drifting), and {run.wall_time:.0f} s vs 409 s of wall time. Wall times are for one BLAS thread
 (the script's default) and vary by ±50 % with other load on the 2-core machine.
+"""
+    else:
+        text += """
+
+Only the start of the run was processed (`--duration`); the comparison with the reference is
+about the whole run.
 """
     if sens:
         text += f"""
@@ -251,5 +329,18 @@ drifting), and {run.wall_time:.0f} s vs 409 s of wall time. Wall times are for o
     path.write_text(text)
 
 
+JOB = Job(
+    name="slam",
+    summary="EKF-SLAM on the real Victoria Park data, scored by GPS",
+    description="Victoria Park benchmark: the leader's EKF-SLAM over the whole 26-minute run "
+                "of the ACFR truck (odometry and tree detections), scored against GPS.\n\n"
+                "Writes a markdown report and a map figure. The data set is not shipped: "
+                f"it is read from victoria_park/ in ${DATA_DIR_ENV} (or --data DIR).",
+    examples=["{prog}                       # whole run: ~30 s, report + map figure",
+              "{prog} --duration 120        # the first two minutes",
+              "{prog} --trajectory traj.csv --sensitivity"],
+    add_arguments=add_arguments, run=run)
+
+
 if __name__ == "__main__":
-    raise SystemExit(main())
+    sys.exit(JOB.main(prog="python -m baselines.victoria_park_report"))

@@ -1,6 +1,7 @@
 """Env steps/s and agent-steps/s of the single PettingZoo ParallelEnv for n = 3, 5, 10.
 
-A thin entry to ``throughput.py`` (same measurement: interleaved rounds, median slice)::
+A thin entry to :mod:`baselines.throughput` (same measurement: interleaved rounds, median
+slice)::
 
     python benchmarks/step_throughput.py
 """
@@ -8,11 +9,8 @@ A thin entry to ``throughput.py`` (same measurement: interleaved rounds, median 
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-import throughput  # noqa: E402
+from baselines import throughput
 
 
 def main(argv: list[str] | None = None) -> str:

@@ -1,26 +1,21 @@
 """The throughput benchmark runs (smoke test: what it prints, never how fast)."""
 
-import importlib.util
+import subprocess
 import sys
-from pathlib import Path
 
-BENCHMARKS = Path(__file__).resolve().parent.parent / "benchmarks"
+import pytest
 
-
-def load(name):
-    spec = importlib.util.spec_from_file_location(name, BENCHMARKS / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
+from baselines import throughput, throughput_cases
 
 
 def test_quick_throughput_report_has_every_case(tmp_path, capsys):
-    throughput = load("throughput")
     out = tmp_path / "report.md"
-    text = throughput.main(["--quick", "--no-peers", "--no-rss", "--rounds", "1",
-                            "--slice", "0.01", "--min-steps", "1", "--output", str(out)])
-    assert out.read_text().strip() == text.strip()
+    assert throughput.JOB.main(["--quick", "--no-peers", "--no-rss", "--rounds", "1", "--slice",
+                                "0.01", "--min-steps", "1", "--no-progress", "--output",
+                                str(out)]) == 0
+    printed = capsys.readouterr().out
+    text = out.read_text().strip()
+    assert text in printed and printed.rstrip().endswith(f"wrote:\n  {out}")
     rows = [line for line in text.splitlines() if line.startswith("| fleet_env |")]
     assert {(r.split("|")[2].strip(), r.split("|")[4].strip()) for r in rows} == {
         ("ParallelEnv", "1"), ("vector_env", "1"), ("vector_env", "64"), ("vector_env", "1,024")}
@@ -28,7 +23,6 @@ def test_quick_throughput_report_has_every_case(tmp_path, capsys):
 
 
 def test_grid_pruning_is_reported():
-    throughput = load("throughput")
     groups, notes = throughput.make_cases(quick=False, max_agents=5000, peers=False)
     cells = {(c.n, c.b) for g in groups for c in g if c.api == "vector_env"}
     assert (50, 64) in cells and (50, 1024) not in cells
@@ -40,6 +34,22 @@ def test_grid_pruning_is_reported():
 
 
 def test_rss_child_prints_peak_memory(capsys):
-    throughput = load("throughput")
-    throughput.child_rss({"kind": "fleet_vector", "n": 3, "b": 4})
+    throughput_cases.child_rss({"kind": "fleet_vector", "n": 3, "b": 4})
     assert float(capsys.readouterr().out.strip()) > 10.0
+
+
+def test_rss_child_loads_neither_the_package_nor_fleet_env():
+    """A peer's memory must not include fleet_env and numba (~140 MB)."""
+    code = ("import runpy, sys; runpy.run_path(sys.argv[1]); "
+            "print(sorted(m for m in ('baselines', 'fleet_env', 'numba') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code, throughput_cases.__file__],
+                         capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
+
+
+def test_peak_rss_is_measured_in_a_fresh_process():
+    """The child is ``python -m baselines.throughput --rss-child`` (an installed module)."""
+    case = throughput.Case("fleet_env", "vector_env", 3, 4, build=lambda: None,
+                           spec={"kind": "fleet_vector", "n": 3, "b": 4})
+    throughput.measure_rss([case], log=pytest.fail)
+    assert case.rss_mib > 10.0

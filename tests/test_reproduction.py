@@ -10,11 +10,9 @@ from scipy import stats
 
 import baselines
 from baselines.metrics import episode_metrics, lyapunov_traces, settling_time, summarize
+from baselines.reproduction import run_reproduction
 from baselines.rollout import rollout
 from fleet_env.config import make_config
-
-ROOT = Path(__file__).resolve().parents[1]
-
 
 def test_settling_time():
     t = np.arange(6.0)
@@ -61,11 +59,15 @@ def test_metrics_agree_with_the_env_infos_and_episode_records(short_run):
 
 @pytest.mark.slow
 def test_quick_reproduction_writes_tables_and_figures(tmp_path):
-    """The script end to end on shortened episodes (a fast leader), as a subprocess."""
-    code = ("import sys; sys.path.insert(0, 'benchmarks'); import reproduce_thesis as r; "
-            f"r.run_reproduction({str(tmp_path)!r}, quick=True, seeds=2, progress=False, "
-            "config_overrides=dict(hold_time=3.0, tail_time=1.0, leader_speed=1.0))")
-    subprocess.run([sys.executable, "-c", code], cwd=ROOT, check=True, timeout=600)
+    """The reproduction job (``fleet-env reproduce``) end to end on shortened episodes (a fast
+    leader), as a subprocess; every file it announces exists."""
+    out = subprocess.run([sys.executable, "-m", "baselines.reproduction", "--quick",
+                          "--seeds", "2", "--no-progress", "--out", str(tmp_path),
+                          "--set", "hold_time=3.0", "--set", "tail_time=1.0",
+                          "--set", "leader_speed=1.0"],
+                         capture_output=True, text=True, timeout=600, check=True).stdout
+    announced = [Path(line.strip()) for line in out.split("wrote:\n")[1].splitlines()]
+    assert all(path.is_file() for path in announced) and len(announced) >= 8
     table = (tmp_path / "metrics.md").read_text()
     assert table.count("| S2 | 3 |") == 2 * 8            # 8 cells in each of the two tables
     for name in ("C1", "C1-FF", "C2", "C2-PD"):
@@ -74,4 +76,13 @@ def test_quick_reproduction_writes_tables_and_figures(tmp_path):
     assert "radius_rms_moving_mean" in header and "radius_rms_moving_ci95" in header
     for figure in ("fig4_6_fbl_known.png", "fig4_7_nn_unknown.png", "fig4_8_comparison.png",
                    "fig4_9_map_fbl.png", "fig4_10_map_nn.png", "fig_errors_unknown.png"):
+        assert tmp_path / figure in announced
         assert (tmp_path / figure).stat().st_size > 10_000
+
+
+def test_reproduction_rejects_overrides_of_the_cells_fields(tmp_path):
+    with pytest.raises(ValueError, match="set by each cell"):
+        run_reproduction(tmp_path, quick=True, config_overrides={"n_followers": 4})
+    with pytest.raises(TypeError, match="unknown config field"):
+        run_reproduction(tmp_path, quick=True, config_overrides={"no_such_field": 1})
+    assert not any(tmp_path.iterdir())                     # nothing ran, nothing written

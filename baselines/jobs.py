@@ -1,0 +1,167 @@
+"""Command-line jobs of the application layer: one parser definition, two ways to run it.
+
+A :class:`Job` is a named command: a one-line summary, the ``--help`` text and examples, a
+function that adds its arguments to a parser and a ``run(args) -> exit code`` function. The
+``fleet-env`` command (:mod:`baselines.cli`) adds every job as a subcommand; the scripts under
+``benchmarks/`` run one job on its own with :meth:`Job.main`, with their own default paths.
+
+Bad arguments found after parsing (the configuration's own validation, a missing data set)
+are raised as :class:`UsageError` and reported like argparse's errors: a usage line, a
+one-line message naming the argument, exit code 2, no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import contextlib
+import os
+import sys
+import textwrap
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+
+class UsageError(Exception):
+    """A bad argument: reported as ``PROG: error: MESSAGE`` with exit code 2."""
+
+
+@dataclass(frozen=True)
+class Job:
+    """A command-line job.
+
+    ``examples`` are lines of the ``--help`` epilog; ``{prog}`` in them is replaced by the
+    program name the job runs under (``fleet-env demo``, ``benchmarks/...``).
+    """
+
+    name: str
+    summary: str
+    description: str
+    examples: Sequence[str]
+    add_arguments: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]
+
+    def epilog(self, prog: str) -> str:
+        lines = [f"  {line.format(prog=prog)}" for line in self.examples]
+        return "examples:\n" + "\n".join(lines) if lines else ""
+
+    def configure(self, parser: argparse.ArgumentParser, **defaults: Any
+                  ) -> argparse.ArgumentParser:
+        """Add the job's arguments to ``parser``; ``defaults`` override argument defaults
+        (e.g. the output folder of a ``benchmarks/`` script)."""
+        # RawDescriptionHelpFormatter keeps the examples' lines; the prose is filled here
+        parser.description = "\n\n".join(textwrap.fill(" ".join(part.split()), width=79)
+                                          for part in self.description.split("\n\n"))
+        parser.epilog = self.epilog(parser.prog)
+        parser.formatter_class = argparse.RawDescriptionHelpFormatter
+        self.add_arguments(parser)
+        parser.set_defaults(**defaults, _job=self, _parser=parser)
+        return parser
+
+    def main(self, argv: Sequence[str] | None = None, *, prog: str | None = None,
+             **defaults: Any) -> int:
+        """Parse ``argv`` (default: ``sys.argv[1:]``) and run the job stand-alone."""
+        parser = self.configure(argparse.ArgumentParser(prog=prog), **defaults)
+        return execute(parser.parse_args(argv))
+
+
+def execute(args: argparse.Namespace) -> int:
+    """Run the job that parsed ``args``; a :class:`UsageError` exits 2 with its message."""
+    try:
+        with closed_pipe_is_quiet():
+            return args._job.run(args)
+    except UsageError as error:
+        args._parser.error(str(error))   # raises SystemExit(2)
+        raise                            # unreachable; keeps type checkers content
+
+
+@contextlib.contextmanager
+def closed_pipe_is_quiet() -> Iterator[None]:
+    """``fleet-env demo | head``: when the reader of stdout goes away, stop without a
+    traceback (the recipe of the Python docs: point stdout at devnull, exit 1)."""
+    try:
+        yield
+    except BrokenPipeError:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        raise SystemExit(1) from None
+
+
+@contextlib.contextmanager
+def usage_errors(argument: str | None = None) -> Iterator[None]:
+    """Turn the library's validation errors (``ValueError``/``TypeError`` raised while
+    building a configuration or a policy from the arguments) into :class:`UsageError`."""
+    try:
+        yield
+    except (ValueError, TypeError) as error:
+        prefix = f"argument {argument}: " if argument else ""
+        raise UsageError(f"{prefix}{error}") from error
+
+
+# ---------------------------------------------------------------------- argument types
+def int_at_least(low: int) -> Callable[[str], int]:
+    """An argparse type: an int >= ``low`` (the message names the bound)."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be >= {low}, got {value}")
+        return value
+    return parse
+
+
+def positive_float(text: str) -> float:
+    """An argparse type: a finite float > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (value > 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return value
+
+
+def assignment(text: str) -> tuple[str, Any]:
+    """An argparse type for ``--set FIELD=VALUE``: VALUE as a Python literal (``3``, ``1.5``,
+    ``True``, ``(0, 90)``), else as a string (``--set scenario=static``)."""
+    key, sep, value = text.partition("=")
+    if not sep or not key.strip():
+        raise argparse.ArgumentTypeError(f"expected FIELD=VALUE, got {text!r}")
+    try:
+        parsed = ast.literal_eval(value.strip())
+    except (ValueError, SyntaxError):
+        parsed = value.strip()
+    return key.strip(), parsed
+
+
+def add_config_overrides(parser: argparse.ArgumentParser) -> None:
+    """The ``--set FIELD=VALUE`` option (repeatable): any :class:`~fleet_env.config.FleetConfig`
+    field, validated by the configuration itself."""
+    parser.add_argument("--set", dest="overrides", action="append", type=assignment,
+                        default=[], metavar="FIELD=VALUE",
+                        help="override a FleetConfig field, e.g. --set hold_time=3 "
+                             "(repeatable; see fleet_env/config.py)")
+
+
+def progress_bar(iterable: Any = None, *, enabled: bool = True, **kwargs: Any):
+    """A tqdm progress bar on stderr (a no-op pass-through when ``enabled`` is false)."""
+    from tqdm.auto import tqdm   # lazy: the 'rl' extra
+    return tqdm(iterable, disable=not enabled, dynamic_ncols=True, **kwargs)
+
+
+def write_text(path: Path, text: str) -> Path:
+    """Write a report to ``path``, creating its folder."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text)
+    return path
+
+
+def print_written(paths: Sequence[Any], title: str = "wrote") -> None:
+    """The closing lines of a job: every file it wrote, one per line."""
+    print(f"{title}:")
+    for path in paths:
+        print(f"  {path}")

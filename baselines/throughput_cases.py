@@ -1,0 +1,141 @@
+"""The cases of :mod:`baselines.throughput`: ``build_*`` functions that make one env and return
+its ``step()`` closure, and the peak-RSS child process.
+
+Nothing at the top of this module imports the package: the child runs as
+``python path/to/throughput_cases.py SPEC_JSON`` (not ``-m baselines...``, which would load
+``baselines`` and with it fleet_env and numba, ~140 MB, into the memory of every peer's case),
+and each builder imports only its own library.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import resource
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from types import ModuleType
+
+import numpy as np
+
+
+# ---------------------------------------------------------------- case builders
+def fleet_config(n: int) -> dict:
+    """Default task; the start ring is widened for large fleets (the config requires it)."""
+    return {"n_followers": n, "start_radius": max(0.5, 0.05 * n)}
+
+
+def alternating(actions: list) -> Callable[[], object]:
+    """Cycle through ``actions`` (prepared outside the timing). Torques alternate in sign:
+    a constant torque would spin the frictionless robots up without bound until RK4 diverges
+    (and the simulator raises), which is not a step worth timing."""
+    state = {"k": -1}
+
+    def next_action():
+        state["k"] = (state["k"] + 1) % len(actions)
+        return actions[state["k"]]
+    return next_action
+
+
+def build_fleet_parallel(n: int) -> Callable[[], None]:
+    import fleet_env
+    env = fleet_env.parallel_env(**fleet_config(n))
+    env.reset(seed=0)
+    torques = np.random.default_rng(0).uniform(-1, 1, (n, 2)).astype(np.float32)
+    actions = alternating([{a: sign * torques[i] for i, a in enumerate(env.possible_agents)}
+                           for sign in (1, -1)])
+
+    def step() -> None:
+        if not env.agents:
+            env.reset()
+        env.step(actions())
+    return step
+
+
+def build_fleet_vector(n: int, b: int) -> Callable[[], None]:
+    import fleet_env
+    env = fleet_env.vector_env(num_envs=b, **fleet_config(n))
+    env.reset(seed=0)
+    torques = np.random.default_rng(0).uniform(-1, 1, (b, 2 * n)).astype(np.float32)
+    actions = alternating([torques, -torques])
+    return lambda: env.step(actions())
+
+
+def build_fleet_sb3(n: int, b: int) -> Callable[[], None]:
+    import fleet_env
+    env = fleet_env.sb3_vec_env(num_envs=b, **fleet_config(n))
+    env.seed(0)
+    env.reset()
+    torques = np.random.default_rng(0).uniform(-1, 1, (b * n, 2)).astype(np.float32)
+    actions = alternating([torques, -torques])
+    return lambda: env.step(actions())
+
+
+def build_mpe2(n: int) -> Callable[[], None]:
+    from mpe2 import simple_spread_v3
+    env = simple_spread_v3.parallel_env(N=n, max_cycles=10**9)
+    env.reset(seed=0)
+    actions = {a: env.action_space(a).sample() for a in env.agents}
+
+    def step() -> None:
+        if not env.agents:
+            env.reset()
+        env.step(actions)
+    return step
+
+
+def build_vmas(scenario: str, n: int, b: int) -> Callable[[], None]:
+    import torch
+    import vmas
+    if scenario == "formation":
+        scenario_obj = _vmas_formation().FormationScenario()
+    else:
+        scenario_obj = scenario
+    env = vmas.make_env(scenario_obj, num_envs=b, device="cpu", continuous_actions=True,
+                        n_agents=n, seed=0)
+    env.reset()
+    generator = torch.Generator().manual_seed(0)
+    commands = [torch.rand(b, 2, generator=generator) - 0.5 for _ in range(n)]
+    actions = alternating([commands, [-c for c in commands]])
+    return lambda: env.step(actions())
+
+
+def child_rss(spec: dict) -> None:
+    """Build one case in this fresh process, step it, print the peak RSS [MiB]."""
+    kind = spec["kind"]
+    builders = {"fleet_parallel": lambda: build_fleet_parallel(spec["n"]),
+                "fleet_vector": lambda: build_fleet_vector(spec["n"], spec["b"]),
+                "fleet_sb3": lambda: build_fleet_sb3(spec["n"], spec["b"]),
+                "mpe2": lambda: build_mpe2(spec["n"]),
+                "vmas": lambda: build_vmas(spec["scenario"], spec["n"], spec["b"])}
+    step = builders[kind]()
+    for _ in range(3):
+        step()
+    print(peak_rss_mib())
+
+
+def peak_rss_mib() -> float:
+    """This process's peak resident set [MiB]: VmHWM of /proc/self/status (ru_maxrss of an
+    exec'd child would start at its forking parent's peak on Linux)."""
+    try:
+        with open("/proc/self/status") as handle:
+            for line in handle:
+                if line.startswith("VmHWM:"):
+                    return float(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _vmas_formation() -> ModuleType:
+    """:mod:`baselines.vmas_formation` loaded by its file path (torch and vmas only)."""
+    path = Path(__file__).with_name("vmas_formation.py")
+    spec = importlib.util.spec_from_file_location("fleet_env_vmas_formation", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+if __name__ == "__main__":
+    child_rss(json.loads(sys.argv[1]))
