@@ -486,7 +486,7 @@ JOB = Job(
     description=__doc__.split("\n\n")[0] + "\n\nS1/S2, n = 3-5, known/unknown dynamics, "
                 "every reference controller, 20 seeds per cell, plus the C2 variant, "
                 "bandwidth and SLAM-in-the-loop studies (about 10 min on 2 cores); --quick: "
-                "S2, n = 3, 2 seeds (about 1 min).",
+                "S2, n = 3, 2 seeds (about 10 s).",
     examples=["{prog} --quick --out /tmp/quick",
               "{prog} --quick --set hold_time=3 --set leader_speed=1   # shorter episodes",
               "{prog} --studies main slam --seeds 10"],

@@ -332,13 +332,13 @@ def task_description() -> str:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quick", action="store_true", help="a few small cases (CI smoke)")
-    parser.add_argument("--rounds", type=int_at_least(1), default=None,
+    parser.add_argument("--rounds", type=int_at_least(1), default=None, metavar="N",
                         help="interleaved rounds (default 15; quick 2)")
     parser.add_argument("--slice", type=positive_float, default=None, metavar="SECONDS",
                         help="seconds per case per round (default 0.1; quick 0.05)")
-    parser.add_argument("--min-steps", type=int_at_least(1), default=3,
+    parser.add_argument("--min-steps", type=int_at_least(1), default=3, metavar="N",
                         help="steps per case per round (default %(default)s)")
-    parser.add_argument("--max-agents", type=int_at_least(1), default=1_000_000,
+    parser.add_argument("--max-agents", type=int_at_least(1), default=1_000_000, metavar="N",
                         help="leave out fleet_env grid cells with more agents per step")
     parser.add_argument("--no-peers", action="store_true", help="fleet_env cases only")
     parser.add_argument("--no-rss", action="store_true", help="skip the peak-RSS processes")
