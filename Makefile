@@ -22,7 +22,7 @@ $(VENV)/.installed: pyproject.toml Makefile
 setup: $(VENV)/.installed
 
 demo: setup
-	$(BIN)/python benchmarks/reproduce_thesis.py --quick --out $(DEMO_OUT)
+	$(BIN)/fleet-env demo --out $(DEMO_OUT)
 
 test: setup
 	$(BIN)/python -m pytest -q

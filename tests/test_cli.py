@@ -1,0 +1,265 @@
+"""The ``fleet-env`` command as users run it: help, tiny runs of every subcommand (the files
+each announces exist and read back), bad arguments (exit 2, one line naming the argument)."""
+
+import csv
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from baselines.cli import FORWARDED, JOBS, ORDER, main
+from baselines.registry import LABELS, POLICIES
+from fleet_env.data import DATA_DIR_ENV, dataset_dir
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPT = Path(sys.executable).with_name("fleet-env")   # the venv's console script
+
+
+def announced(stdout: str, cwd: Path | None = None) -> list[Path]:
+    """The paths a job lists after its closing ``wrote:`` line (each must exist, relative
+    ones in the job's working folder ``cwd``)."""
+    assert "wrote:\n" in stdout, stdout
+    paths = [Path(line.strip()) for line in stdout.split("wrote:\n")[-1].splitlines()]
+    assert paths and all(((cwd or Path()) / path).is_file() for path in paths), paths
+    return paths
+
+
+def run_cli(*args: str, script: bool = False, **kwargs) -> subprocess.CompletedProcess:
+    command = [str(SCRIPT)] if script else [sys.executable, "-m", "baselines.cli"]
+    return subprocess.run(command + list(args), capture_output=True, text=True, timeout=600,
+                          **kwargs)
+
+
+def error_line(stderr: str) -> str:
+    lines = stderr.strip().splitlines()
+    assert lines, "no error message"
+    return lines[-1]
+
+
+# ---------------------------------------------------------------------- help
+def test_installed_script_is_on_the_venv_path_and_lists_every_command():
+    assert SCRIPT.is_file(), "fleet-env is not installed: pip install -e . --no-deps"
+    result = run_cli("--help", script=True)
+    assert result.returncode == 0 and result.stderr == ""
+    assert result.stdout.startswith("usage: fleet-env")
+    for name in ORDER:
+        assert f"    {name}" in result.stdout
+    assert "examples:" in result.stdout
+
+
+def test_every_command_is_in_the_parser():
+    assert set(ORDER) == {job.name for job in JOBS} | set(FORWARDED)
+
+
+@pytest.mark.parametrize("name", [job.name for job in JOBS])
+def test_job_help_has_description_options_and_examples(name, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main([name, "--help"])
+    assert exit_.value.code == 0
+    text = capsys.readouterr().out
+    assert text.startswith(f"usage: fleet-env {name}")
+    assert "options:" in text and f"examples:\n  fleet-env {name}" in text
+
+
+@pytest.mark.parametrize("name", sorted(FORWARDED))
+def test_forwarded_help_is_the_modules_own(name, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main([name, "--help"])
+    assert exit_.value.code == 0
+    text = capsys.readouterr().out
+    module = FORWARDED[name][0]
+    assert text.startswith(f"fleet-env {name} runs {module}")
+    assert f"usage: python -m {module}" in text and "--out" in text
+
+
+# ---------------------------------------------------------------------- bad arguments
+@pytest.mark.parametrize("argv, argument", [
+    (["demo", "--scenario", "mars"], "--scenario"),
+    (["demo", "-n", "1"], "--n-followers"),
+    (["demo", "--controller", "pid"], "--controller"),
+    (["demo", "--seed", "-1"], "--seed"),
+    (["demo", "--max-cycles", "0"], "--max-cycles"),
+    (["demo", "--fps", "nan"], "--fps"),
+    (["demo", "--set", "no_such_field=1"], "--set"),
+    (["demo", "--set", "hold_time=-1"], "--set"),
+    (["demo", "--set", "scenario=static"], "--set"),
+    (["demo", "--controller", "pf_fbl", "--video-controller", "nn_pd"], "--video-controller"),
+    (["demo", "--no-such-option"], "--no-such-option"),
+    (["reproduce", "--set", "n_followers=4"], "--set"),
+    (["reproduce", "--seeds", "0"], "--seeds"),
+    (["bench", "--threads", "1,x"], "--threads"),
+    (["slam", "--sensitivity", "--duration", "10"], "--sensitivity"),
+    (["slam-overhead", "-n", "1"], "--n-followers"),
+    (["no-such-command"], "COMMAND"),
+])
+def test_bad_arguments_exit_2_with_one_line_naming_the_argument(argv, argument, capsys,
+                                                                tmp_path):
+    with pytest.raises(SystemExit) as exit_:
+        main(argv + (["--out", str(tmp_path)] if argv[0] in ("demo", "reproduce") else []))
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    line = error_line(err)
+    assert line.startswith("fleet-env") and ": error: " in line and argument in line
+    assert not any(tmp_path.iterdir())                   # nothing ran
+
+
+def test_forwarded_config_errors_are_one_line_usage_errors(tmp_path, capsys):
+    assert main(["evaluate", "--n-followers", "1", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    assert err.startswith("fleet-env evaluate: error: ") and "n_followers" in err
+    with pytest.raises(ValueError, match="n_followers"):    # --debug: the real traceback
+        main(["--debug", "evaluate", "--n-followers", "1", "--out", str(tmp_path)])
+
+
+def test_missing_data_set_says_how_to_point_at_it(tmp_path):
+    result = run_cli("slam", "--out", str(tmp_path / "out"),
+                     env={**os.environ, DATA_DIR_ENV: str(tmp_path)})
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    line = error_line(result.stderr)
+    assert line.startswith("fleet-env slam: error: the Victoria Park data set is not available")
+    assert DATA_DIR_ENV in line and "--data" in line
+    assert not (tmp_path / "out").exists()
+
+
+# ---------------------------------------------------------------------- tiny runs
+def test_demo_writes_metrics_plots_and_a_gif(tmp_path):
+    """Every controller on a shortened S2 (fast leader, short hold): the table it prints is
+    the one it writes, the CSV holds the same numbers, the figures and the GIF read back."""
+    import imageio.v3 as iio
+    from matplotlib.image import imread
+
+    result = run_cli("demo", "--out", str(tmp_path), "--no-progress", "--frame-every", "25",
+                     "--set", "hold_time=2", "--set", "leader_speed=1", "--set", "tail_time=1")
+    assert result.returncode == 0, result.stderr
+    files = announced(result.stdout)
+    names = {p.name for p in files}
+    assert {"metrics.md", "metrics.csv", "comparison.png", "pf_fbl_ff.gif"} <= names
+    assert {f"episode_{c}.png" for c in POLICIES} <= names
+    table = [line for line in result.stdout.splitlines() if line.startswith("| C")]
+    assert len(table) == len(POLICIES)
+    assert "\n".join(table) in (tmp_path / "metrics.md").read_text()
+    with (tmp_path / "metrics.csv").open() as handle:
+        rows = {row["controller"]: row for row in csv.DictReader(handle)}
+    assert list(rows) == list(POLICIES)
+    for line, name in zip(table, POLICIES):
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        assert cells[0] == f"{LABELS[name]} ({name})"
+        # e_c in the moving window, printed in mm, is the CSV's value in m
+        assert float(cells[1]) == pytest.approx(1e3 * float(rows[name]["radius_rms_moving"]),
+                                                abs=0.006)
+        assert np.isfinite(float(rows[name]["effort"])) and float(rows[name]["effort"]) > 0
+    for png in ("comparison.png", "episode_nn_adaptive.png"):
+        image = imread(tmp_path / png)
+        assert image.ndim == 3 and image.shape[0] > 200 and image.std() > 0
+    frames = iio.imread(tmp_path / "pf_fbl_ff.gif", index=None)
+    steps = int(result.stdout.split(" steps of ")[0].rsplit(" ", 1)[-1])
+    assert frames.shape[0] == steps // 25 + 1 and frames.shape[-1] in (3, 4)
+
+
+def test_demo_through_the_installed_script_writes_an_mp4(tmp_path):
+    import imageio.v3 as iio
+
+    result = run_cli("demo", "--controller", "nn_pd", "--localization", "truth",
+                     "--max-cycles", "40", "--frame-every", "4", "--video-format", "mp4",
+                     "--no-progress", "--out", str(tmp_path), script=True)
+    assert result.returncode == 0, result.stderr
+    assert tmp_path / "nn_pd.mp4" in announced(result.stdout)
+    assert "40 steps of 0.05 s" in result.stdout
+    frames = iio.imread(tmp_path / "nn_pd.mp4", index=None)
+    assert frames.shape[0] == 40 // 4 + 1 and frames.ndim == 4 and frames.std() > 0
+
+
+def test_evaluate_forwards_a_tiny_run(tmp_path, capsys):
+    assert main(["evaluate", "--policy", "pf_fbl", "--dynamics", "known", "--seeds", "2",
+                 "--out", str(tmp_path), "--no-figures"]) == 0
+    assert "| C1 |" in capsys.readouterr().out
+    assert (tmp_path / "evaluation.md").is_file() and (tmp_path / "evaluation.csv").is_file()
+
+
+@pytest.mark.slow
+def test_train_forwards_a_tiny_run(tmp_path):
+    result = run_cli("train", "--out", str(tmp_path), "--timesteps", "600", "--n-fleets", "2",
+                     "--eval-freq", "100000", "--checkpoint-freq", "100000", "--no-progress",
+                     "--no-tensorboard", script=True)
+    assert result.returncode == 0, result.stderr
+    assert "trained" in result.stdout and (tmp_path / "final" / "model.zip").is_file()
+
+
+def test_slam_overhead_tiny_run(tmp_path, capsys):
+    out = tmp_path / "overhead.md"
+    assert main(["slam-overhead", "-n", "2", "--episodes", "1", "--max-cycles", "20",
+                 "--no-progress", "--output", str(out)]) == 0
+    text = out.read_text()
+    assert "20 steps per episode" in text
+    rows = [line for line in text.splitlines() if line.startswith("| truth") or
+            line.startswith("| ekf_slam")]
+    assert len(rows) == 3 and rows[0].endswith("| 100 % |")
+    assert announced(capsys.readouterr().out) == [out]
+
+
+@pytest.fixture
+def victoria_park():
+    try:
+        return dataset_dir("victoria_park")
+    except FileNotFoundError as exc:
+        pytest.skip(f"Victoria Park data set not available: {exc}")
+
+
+def test_slam_first_minute_report_map_and_trajectory(victoria_park, tmp_path):
+    from matplotlib.image import imread
+
+    result = run_cli("slam", "--duration", "60", "--no-progress", "--out", str(tmp_path),
+                     "--trajectory", str(tmp_path / "trajectory.csv"))
+    assert result.returncode == 0, result.stderr
+    files = announced(result.stdout)
+    assert {p.name for p in files} == {"trajectory.csv", "victoria_park_map.png",
+                                       "victoria_park.md"}
+    report = (tmp_path / "victoria_park.md").read_text()
+    assert report.startswith("# Victoria Park EKF-SLAM benchmark (first 1.0 min of the run)")
+    assert "fleet-env slam --duration 60" in report and "](victoria_park_map.png)" in report
+    rms = float(report.split("| RMS error vs GPS (GPS frame, no alignment) | ")[1].split(" m")[0])
+    assert 0.1 < rms < 5.0                  # the first minute: ~1.6 m; dead reckoning drifts
+    trajectory = np.loadtxt(tmp_path / "trajectory.csv", delimiter=",", skiprows=1)
+    assert trajectory.shape[1] == 3 and np.all(np.diff(trajectory[:, 0]) > 0)
+    assert 55.0 < trajectory[-1, 0] - trajectory[0, 0] <= 60.0
+    assert imread(tmp_path / "victoria_park_map.png").ndim == 3
+
+
+# ---------------------------------------------------------------------- benchmarks/ scripts
+@pytest.mark.parametrize("script, default", [
+    ("reproduce_thesis.py", "benchmarks/results"), ("victoria_park.py", "benchmarks/results"),
+    ("throughput.py", None), ("slam_overhead.py", None)])
+def test_benchmark_scripts_run_the_same_jobs(script, default):
+    result = subprocess.run([sys.executable, f"benchmarks/{script}", "--help"], cwd=ROOT,
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith(f"usage: python benchmarks/{script}")
+    if default:
+        assert f"(default: {default})" in " ".join(result.stdout.split())
+
+
+def test_victoria_park_script_writes_into_benchmarks_results_of_the_working_folder(
+        victoria_park, tmp_path):
+    result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "victoria_park.py"),
+                             "--duration", "20", "--no-progress", "--no-figure"], cwd=tmp_path,
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert announced(result.stdout, tmp_path) == [Path("benchmarks/results/victoria_park.md")]
+    assert (tmp_path / "benchmarks" / "results" / "victoria_park.md").is_file()
+
+
+def test_set_values_are_python_literals_or_strings():
+    import argparse
+
+    from baselines.jobs import assignment
+    assert assignment("hold_time=3") == ("hold_time", 3)
+    assert assignment("victoria_park_window=(0, 30.5)") == ("victoria_park_window", (0, 30.5))
+    assert assignment("terminate_on_collision=True") == ("terminate_on_collision", True)
+    assert assignment(" scenario = static") == ("scenario", "static")
+    with pytest.raises(argparse.ArgumentTypeError, match="FIELD=VALUE"):
+        assignment("hold_time")
