@@ -7,7 +7,8 @@ BIN := $(VENV)/bin
 # disk; elsewhere set TORCH_INDEX="--index-url https://download.pytorch.org/whl/cpu".
 TORCH_VERSION ?= 2.13.0
 TORCH_INDEX ?=
-EXTRAS ?= viz,render,rl,test
+# every extra, so that CI runs the tests of the optional integrations (RLlib, TorchRL, peers)
+EXTRAS ?= viz,render,rl,rllib,torchrl,bench,test
 DEMO_OUT ?= out/demo
 
 .PHONY: setup demo test clean
