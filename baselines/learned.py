@@ -66,7 +66,8 @@ def save_bundle(directory: str | Path, model: Any, info: BundleInfo,
     ``info`` into ``directory``; returns the folder."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    model.save(directory / MODEL_FILE)
+    # where this machine kept its TensorBoard logs is no part of the policy
+    model.save(directory / MODEL_FILE, exclude=["tensorboard_log"])
     normalizer_path = directory / NORMALIZER_FILE
     if normalizer is not None:
         normalizer.save(normalizer_path)

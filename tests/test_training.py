@@ -105,6 +105,8 @@ def test_a_saved_bundle_reloads_and_acts_identically(tmp_path):
     info = BundleInfo(algorithm="ppo", view="shared", action_scale=5.0, observation_size=24,
                       n_followers=3, observation_frame="body")
     save_bundle(tmp_path, model, info, env)
+    import zipfile
+    assert "tensorboard_log" not in zipfile.ZipFile(tmp_path / "model.zip").read("data").decode()
     policy = load_policy(tmp_path, QUICK)
     fleet = fleet_env.parallel_env(config=QUICK)
     raw = np.stack(list(fleet.reset(seed=0)[0].values()))[None]        # (1, 3, 24), world
