@@ -49,3 +49,18 @@ def test_the_best_known_policy_holds_a_formation_a_do_nothing_policy_does_not():
     zero = result.result(case, "zero").summary
     assert ppo["shape_rms_moving"].mean < 0.2 < zero["shape_rms_moving"].mean     # [m]
     assert result.paired(case, "ppo", "return").mean > 0
+
+
+@pytest.mark.slow
+def test_the_study_job_evaluates_bundles_and_draws_the_curves(tmp_path, capsys):
+    import shutil
+
+    from baselines.learning_study import main
+
+    for bundle in BUNDLES:
+        shutil.copytree(bundle, tmp_path / bundle.name)
+    assert main(["--out", str(tmp_path), "--skip-training", "--seeds", "2"]) == 0
+    assert "| PPO known-trained s0 |" in capsys.readouterr().out
+    for name in ("evaluation.md", "evaluation.csv", "learning_curves.png",
+                 "comparison_thesis_s2_n3_known.png", "comparison_thesis_s2_n3_unknown.png"):
+        assert (tmp_path / name).stat().st_size > 0, name
