@@ -198,6 +198,11 @@ class FleetConfig:
         is in collision [m] (SPEC §7.3 d_safe).
     collision_penalty : reward penalty per collision per step.
     terminate_on_collision : end the episode for all agents at the first collision.
+    runaway_speed : a follower whose |v| [m/s] or |omega| [rad/s] exceeds this has run out of
+        control (the SPEC model has no speed limit: saturated torques accelerate a robot
+        without bound until RK4 at 0.01 s diverges); the episode then terminates for all
+        agents. Full torque needs > 1 s to get there, during which the formation potential
+        grows fast, so ending an episode this way does not pay.
     max_cycles : optional cap on the episode length in env steps (else the scenario's end).
     observation_position_limit : observed positions are clipped to +/- this [m].
     observation_rate_limit : observed velocities, yaw rates and accelerations are clipped to
@@ -235,6 +240,7 @@ class FleetConfig:
     collision_distance: float = 0.5
     collision_penalty: float = 1.0
     terminate_on_collision: bool = False
+    runaway_speed: float = 25.0
     max_cycles: int | None = None
     observation_position_limit: float = 100.0
     observation_rate_limit: float = 20.0
@@ -259,7 +265,7 @@ class FleetConfig:
                  f"must be one of {LOCALIZATIONS}, got {self.localization!r}")
         for name in ("formation_side", "sensing_range", "physics_dt", "leader_speed",
                      "ramp_time", "static_duration", "start_radius", "center_gain", "victoria_park_scale",
-                     "collision_distance", "observation_position_limit",
+                     "collision_distance", "observation_position_limit", "runaway_speed",
                      "observation_rate_limit"):
             _finite_positive(getattr(self, name), name)
         for name in ("hold_time", "tail_time", "start_jitter", "start_heading_jitter",

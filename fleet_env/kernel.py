@@ -68,7 +68,8 @@ P_NOISE_STD_W = 18       # [N m]
 P_N_STEPS = 19           # episode length in env steps (truncation)
 P_TERMINATE = 20         # 1.0: end the episode at the first collision
 P_PLANT_ACTIVE = 21      # 1.0: friction and disturbance terms are present (SPEC §1.4)
-N_SCALARS = 22
+P_RUNAWAY = 22           # |v| [m/s] or |omega| [rad/s] above this ends the episode
+N_SCALARS = 23
 # After the scalars: the shape-fit rotations [cos, sin](2 pi k / N) for k < N (2N values), then
 # the observation Box bounds low (obs_size values) and high (obs_size values), all float32
 # values stored exactly in float64. See :func:`kernel_params`.
@@ -493,7 +494,10 @@ def _evaluate_env(b, state, step_index, torques, mass, inertia, est_index, est_p
             dist[j, i] = dij
 
     any_collision = False
+    runaway = False
     for i in range(n):
+        if (abs(state[b, i, 3]) > prm[P_RUNAWAY]) or (abs(state[b, i, 4]) > prm[P_RUNAWAY]):
+            runaway = True
         xi = state[b, i, 0]
         yi = state[b, i, 1]
         dx = xi - xc
@@ -630,7 +634,7 @@ def _evaluate_env(b, state, step_index, torques, mass, inertia, est_index, est_p
         si = (state[b, nxt, 1] - yc) - zi
         table[b, f, C_SPACING_ERROR] = math.sqrt(sr * sr + si * si) - side
 
-    ended = prm[P_TERMINATE] != 0.0 and any_collision
+    ended = (prm[P_TERMINATE] != 0.0 and any_collision) or runaway
     ends[0, b] = ended
     ends[1, b] = step >= prm[P_N_STEPS] and not ended
 

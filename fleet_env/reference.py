@@ -93,9 +93,9 @@ def run_reference(state, step_index, torques, modes, mass, inertia, viscous, cou
         "reward": rewards.total,
     }
     table[rows] = np.stack([columns[name] for name in TABLE_COLUMNS], axis=-1)
-    ended = np.zeros(len(rows), dtype=bool)
+    ended = (np.abs(x[..., 3:5]) > prm[k.P_RUNAWAY]).any(axis=(-1, -2))
     if prm[k.P_TERMINATE] != 0.0:
-        ended = rewards.collisions.sum(axis=-1) > 0
+        ended |= rewards.collisions.sum(axis=-1) > 0
     ends[0, rows] = ended
     ends[1, rows] = (steps >= prm[k.P_N_STEPS]) & ~ended
     if diverged:

@@ -329,7 +329,7 @@ def _kernel_params(config: FleetConfig, radius: float, n_steps: int,
         kernel.P_SENSING_RANGE: config.sensing_range,
         kernel.P_NOISE_STD_V: noise[0], kernel.P_NOISE_STD_W: noise[1],
         kernel.P_N_STEPS: n_steps, kernel.P_TERMINATE: float(config.terminate_on_collision),
-        kernel.P_PLANT_ACTIVE: float(unknown),
+        kernel.P_PLANT_ACTIVE: float(unknown), kernel.P_RUNAWAY: config.runaway_speed,
     }
     # z_k exp(-i 2 pi k / n) of the shape fit (SPEC §7.3), as numpy evaluates it
     n = config.n_followers

@@ -212,3 +212,26 @@ def test_fuzz_actions_raise_or_stay_finite_and_in_space(action):
     for a, o in obs.items():
         assert np.isfinite(o).all() and env.observation_space(a).contains(o)
         assert np.isfinite(rewards[a])
+
+
+def test_a_runaway_robot_ends_the_episode():
+    """Saturated torques accelerate a frictionless robot without bound (the SPEC model has no
+    speed limit); past runaway_speed the episode terminates for all agents, long before RK4
+    would diverge."""
+    env = fleet_env.parallel_env(n_followers=3, scenario="static", localization="truth")
+    env.reset(seed=0)
+    full = {a: np.array([5.0, 5.0]) for a in env.agents}
+    for step in range(400):
+        _, _, term, trunc, _ = env.step(full)
+        if not env.agents:
+            break
+    assert all(term.values()) and not any(trunc.values())
+    speeds = np.abs(env.simulator.follower_states[0, :, 3:5])
+    assert speeds.max() > 25.0 and np.isfinite(speeds).all()
+    assert 20 <= step < 30          # v_dot = 20 m/s^2 at full torque: 25 m/s after ~1.25 s
+    slow = fleet_env.parallel_env(n_followers=3, scenario="static", localization="truth",
+                                  runaway_speed=1e6, max_cycles=40)
+    slow.reset(seed=0)
+    while slow.agents:
+        _, _, term, trunc, _ = slow.step(full)
+    assert not any(term.values()) and all(trunc.values())   # the bound is the config's

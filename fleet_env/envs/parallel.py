@@ -62,7 +62,9 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
 
     ## Episode end
     Truncation for all agents at the scenario's end (or after ``max_cycles`` steps). No agent
-    terminates early unless ``terminate_on_collision=True``, which ends the episode for all.
+    terminates early unless ``terminate_on_collision=True``, which ends the episode for all at
+    the first collision, or a follower runs out of control (``|v|`` or ``|omega|`` above
+    ``runaway_speed``, 25 by default), which ends it for all too.
 
     ## Arguments
     Every field of :class:`fleet_env.config.FleetConfig` as a keyword argument, or
