@@ -30,7 +30,7 @@ import numpy as np
 from baselines.learned import load_policy
 from baselines.metrics import Interval, episode_metrics, format_interval, summarize
 from baselines.policy import Policy
-from baselines.registry import POLICIES, make_policy
+from baselines.registry import LABELS, POLICIES, make_policy
 from baselines.rollout import Rollout, rollout
 from fleet_env.config import DYNAMICS, SCENARIOS, FleetConfig, make_config
 
@@ -38,7 +38,7 @@ from fleet_env.config import DYNAMICS, SCENARIOS, FleetConfig, make_config
 #: ``config -> Policy`` or a ready :class:`~baselines.policy.Policy`.
 PolicySource = str | Path | Callable[[FleetConfig], Policy] | Policy
 
-REFERENCE_LABELS = {"pf_fbl": "C1", "pf_fbl_ff": "C1-FF", "nn_adaptive": "C2", "nn_pd": "C2-PD"}
+REFERENCE_LABELS = LABELS   # the thesis names of the reference policies (C1, C1-FF, C2, C2-PD)
 
 # (metric key, header, scale, decimals): the markdown table's columns; the CSV has all metrics
 COLUMNS = (("return", "return", 1.0, 0),

@@ -209,7 +209,11 @@ def plot_episode(record: EpisodeRecord) -> object:
     draw_error(axes[1, 0], record, "radius_error", "radius error $e_c$ [m]")
     draw_effort(axes[1, 1], record)
     draw_lyapunov(axes[2, 0], record)
-    draw_slam_error(axes[2, 1], axes[2, 1].twinx(), record)
+    nees_axis = axes[2, 1].twinx()
+    draw_slam_error(axes[2, 1], nees_axis, record)
+    # the twin (NEES band) is drawn above by default and would hide the error line
+    axes[2, 1].set_zorder(nees_axis.get_zorder() + 1)
+    axes[2, 1].patch.set_visible(False)
     for ax in (axes[0, 1], axes[1, 0], axes[1, 1], axes[2, 0], axes[2, 1]):
         ax.set_xlabel("t [s]")
     title = f"{record.scenario}, n = {record.n_followers}"
