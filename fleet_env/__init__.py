@@ -6,7 +6,7 @@
 >>> single = gym.make("fleet_env/LeaderFollower-v0", n_followers=4)      # centralized view
 """
 
-from fleet_env.config import FleetConfig, RobotParams, UnknownPlant, make_config
+from fleet_env.config import FleetConfig, RobotParams, SlamSettings, UnknownPlant, make_config
 from fleet_env.envs import (CentralizedFleetEnv, FleetParallelEnv, FleetVectorEnv, env,
                             parallel_env, sb3_vec_env, vector_env)
 from fleet_env.registration import register_envs
@@ -16,5 +16,5 @@ __version__ = "0.1.0"
 register_envs()
 
 __all__ = ["CentralizedFleetEnv", "FleetConfig", "FleetParallelEnv", "FleetVectorEnv",
-           "RobotParams", "UnknownPlant", "env", "make_config", "parallel_env", "sb3_vec_env",
-           "vector_env", "__version__"]
+           "RobotParams", "SlamSettings", "UnknownPlant", "env", "make_config", "parallel_env",
+           "sb3_vec_env", "vector_env", "__version__"]
