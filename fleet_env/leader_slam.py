@@ -17,6 +17,7 @@ from __future__ import annotations
 import functools
 
 import numpy as np
+from scipy.signal import lfilter, lfilter_zi
 
 from fleet_env.config import SlamSettings
 from fleet_env.localization import LeaderEstimate
@@ -49,13 +50,11 @@ def landmark_world(track: LeaderTrack, settings: SlamSettings, rng: np.random.Ge
 
 
 def low_pass(signal: np.ndarray, dt: float, time_constant: float) -> tuple[np.ndarray, np.ndarray]:
-    """First-order low-pass ``y' = (u - y)/tau`` (exact discretisation, y(0) = u(0)) of a
-    signal (T, ...) sampled every ``dt``; returns y and its rate y'."""
+    """First-order low-pass ``y' = (u - y)/tau`` (exact discretisation for a held input,
+    y(0) = u(0)) of a signal (T,) sampled every ``dt``; returns y and its rate y'."""
     gain = 1.0 - np.exp(-dt / time_constant)
-    out = np.empty_like(signal)
-    out[0] = signal[0]
-    for k in range(1, len(signal)):   # once per episode at reset, not per env step
-        out[k] = out[k - 1] + gain * (signal[k] - out[k - 1])
+    b, a = [gain], [1.0, gain - 1.0]          # y[k] = y[k-1] + gain (u[k] - y[k-1])
+    out, _ = lfilter(b, a, signal, zi=lfilter_zi(b, a) * signal[0])
     return out, (signal - out) / time_constant
 
 
