@@ -1,4 +1,4 @@
-"""Reference policies (the thesis's controllers) behind one small policy protocol.
+"""baselines: the thesis's controllers as policies, and the application around the library.
 
 >>> import fleet_env, baselines
 >>> env = fleet_env.parallel_env(n_followers=3, scenario="thesis_s2")
@@ -6,27 +6,31 @@
 >>> obs, infos = env.reset(seed=0); policy.reset(seed=0)
 >>> obs, rewards, terms, truncs, infos = env.step(policy.act(obs))
 
-``baselines.POLICIES`` lists the names: ``pf_fbl`` (C1), ``pf_fbl_ff`` (C1-FF),
-``nn_adaptive`` (C2) and ``nn_pd`` (C2-PD). ``act_batch`` runs many environments at once;
-:mod:`baselines.rollout` and :mod:`baselines.metrics` evaluate any policy in a batched
-rollout; :mod:`baselines.sb3` adapts to and from Stable-Baselines3's ``predict``.
+``baselines.POLICIES`` lists the reference names: ``pf_fbl`` (C1), ``pf_fbl_ff`` (C1-FF),
+``nn_adaptive`` (C2) and ``nn_pd`` (C2-PD); :func:`load_policy` turns a trained policy bundle
+into a policy; :func:`evaluate` compares any policies paired over fixed seeds.
 
-Learning: :func:`baselines.evaluate` compares any policies paired over fixed seeds
-(:mod:`baselines.evaluation`); :mod:`baselines.training` trains SB3 PPO (one policy shared by
-the followers) and SAC (centralized); :func:`baselines.load_policy` turns a trained policy
-bundle into a policy; ``gym.make("baselines:baselines/MixedTeam-v0")`` is one learning
-follower among reference-controlled ones (:mod:`baselines.mixed_team`, registered on import);
-:mod:`baselines.rllib_ppo` is the Ray RLlib multi-agent example.
+Where things live (one subpackage per role):
+
+* :mod:`baselines.policies`: the policy protocol, the thesis's controllers, learned-policy
+  adapters and bundles;
+* :mod:`baselines.training`: Stable-Baselines3, RLlib and TorchRL training, the mixed-team
+  env ``baselines/MixedTeam-v0`` (registered on import);
+* :mod:`baselines.evaluation`: batched rollouts, metrics, :func:`evaluate` and the report jobs;
+* :mod:`baselines.cli` and :mod:`baselines.jobs`: the ``fleet-env`` command, one thin
+  dispatcher over the jobs.
+
+Imports: :mod:`fleet_env` (never the other way round); never ``benchmarks`` at module level.
 """
 
-from baselines.adaptive import NeuralAdaptivePolicy
-from baselines.evaluation import Evaluation, evaluate
-from baselines.formation import PotentialFieldPolicy
-from baselines.learned import load_policy
-from baselines.mixed_team import MixedTeamEnv, register_envs
-from baselines.policy import BatchedPolicy, EnvSpec, Policy
-from baselines.registry import DESCRIPTIONS, POLICIES, make_policy
-from baselines.sb3 import ModelPolicy, PredictAdapter
+from baselines.evaluation.harness import Evaluation, evaluate
+from baselines.policies.learned import load_policy
+from baselines.policies.neural_adaptive import NeuralAdaptivePolicy
+from baselines.policies.potential_field import PotentialFieldPolicy
+from baselines.policies.predict import ModelPolicy, PredictAdapter
+from baselines.policies.protocol import BatchedPolicy, EnvSpec, Policy
+from baselines.policies.registry import DESCRIPTIONS, POLICIES, make_policy
+from baselines.training.mixed_team import MixedTeamEnv, register_envs
 
 register_envs()
 

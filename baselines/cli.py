@@ -1,9 +1,13 @@
-"""The ``fleet-env`` command: the application's jobs as subcommands.
+"""The ``fleet-env`` command: one thin dispatcher over the application's jobs.
 
-``demo``, ``reproduce``, ``bench``, ``slam`` and ``slam-overhead`` are :class:`~baselines.jobs.Job`
-s (their parsers are built here); ``evaluate`` and ``train`` hand their arguments to
-``baselines.evaluation.main`` and ``baselines.training.main`` unchanged (their ``--help`` is
-theirs). Installed as a console script (``pyproject.toml``); also ``python -m baselines.cli``.
+Every subcommand is a :class:`~baselines.jobs.Job` declared beside the code it runs
+(``demo``, ``reproduce``, ``slam`` and ``slam-overhead`` in :mod:`baselines.evaluation.reports`,
+``evaluate`` in :mod:`baselines.evaluation.harness`, ``train`` in
+:mod:`baselines.training.stable_baselines`); the job modules are imported only when their
+subcommand runs, so ``fleet-env --help`` stays quick and ``fleet-env demo`` never loads
+Stable-Baselines3. ``bench`` measures the source checkout: its code lives in the repository's
+``benchmarks/`` package (peer scenarios, throughput cases) and is not part of the installed
+library. Installed as a console script (``pyproject.toml``); also ``python -m baselines.cli``.
 """
 
 from __future__ import annotations
@@ -13,21 +17,21 @@ import importlib
 import sys
 from collections.abc import Sequence
 from importlib import metadata
+from pathlib import Path
 
-from baselines import demo, reproduction, slam_overhead, throughput, victoria_park_report
-from baselines.jobs import Job, closed_pipe_is_quiet, execute
+from baselines.jobs import Job, execute
 
 PROG = "fleet-env"
-JOBS: tuple[Job, ...] = (demo.JOB, reproduction.JOB, throughput.JOB, victoria_park_report.JOB,
-                         slam_overhead.JOB)
-# subcommand -> (module whose main(argv) runs it, one-line summary)
-FORWARDED = {
-    "evaluate": ("baselines.evaluation",
-                 "compare policies paired over fixed seeds: tables, figures"),
-    "train": ("baselines.training",
-              "train PPO or SAC (Stable-Baselines3) on the fleet task"),
+# subcommand -> the module that declares its JOB (the job's summary is its --help line)
+COMMANDS: dict[str, str] = {
+    "demo": "baselines.evaluation.reports.demo",
+    "evaluate": "baselines.evaluation.harness",
+    "train": "baselines.training.stable_baselines",
+    "reproduce": "baselines.evaluation.reports.reproduction",
+    "bench": "benchmarks.throughput",
+    "slam": "baselines.evaluation.reports.victoria_park_report",
+    "slam-overhead": "baselines.evaluation.reports.slam_overhead",
 }
-ORDER = ("demo", "evaluate", "train", "reproduce", "bench", "slam", "slam-overhead")
 EXAMPLES = """\
 examples:
   fleet-env demo                          # thesis S2, n = 3, every controller -> out/demo
@@ -39,6 +43,7 @@ examples:
   fleet-env slam --duration 120           # EKF-SLAM on the Victoria Park data set
 
 Run 'fleet-env COMMAND --help' for the options of a command."""
+CHECKOUT = Path(__file__).resolve().parents[1]   # the repository, for an editable install
 
 
 def _version() -> str:
@@ -55,6 +60,18 @@ class _Formatter(argparse.RawDescriptionHelpFormatter):
         super().__init__(prog, max_help_position=30)
 
 
+def load_job(name: str) -> Job | None:
+    """The :class:`Job` of subcommand ``name`` (imports its module); ``None`` for ``bench``
+    where no source checkout with its ``benchmarks/`` package is beside this installation."""
+    module = COMMANDS[name]
+    if module.startswith("benchmarks."):
+        if not (CHECKOUT / "benchmarks" / "__init__.py").is_file():
+            return None
+        if str(CHECKOUT) not in sys.path:
+            sys.path.append(str(CHECKOUT))
+    return importlib.import_module(module).JOB
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The top-level parser with one subparser per command."""
     parser = argparse.ArgumentParser(
@@ -64,45 +81,27 @@ def build_parser() -> argparse.ArgumentParser:
                     "policies, reproduce the thesis, benchmark.")
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     parser.add_argument("--debug", action="store_true",
-                        help="evaluate, train: show the traceback of an argument error instead "
-                             "of a one-line message")
+                        help="show the traceback of an argument error instead of a one-line "
+                             "message")
     commands = parser.add_subparsers(title="commands", metavar="COMMAND", dest="command",
                                      required=True)
-    jobs = {job.name: job for job in JOBS}
-    for name in ORDER:
-        if name in jobs:
-            jobs[name].configure(commands.add_parser(name, help=jobs[name].summary))
+    for name in COMMANDS:
+        job = load_job(name)
+        if job is None:
+            commands.add_parser(name, help="(needs a source checkout: its benchmarks/ "
+                                           "package is not installed)")
             continue
-        module, summary = FORWARDED[name]
-        forward = commands.add_parser(name, help=summary, add_help=False,
-                                      description=f"{summary} (the options of {module})")
-        forward.set_defaults(_forward=module, _parser=forward)
+        job.configure(commands.add_parser(name, help=job.summary))
     return parser
 
 
-def _run_forwarded(args: argparse.Namespace, argv: list[str]) -> int:
-    module = args._forward
-    if {"-h", "--help"} & set(argv):
-        print(f"{PROG} {args.command} runs {module}; its options:\n")
-    try:
-        with closed_pipe_is_quiet():
-            return importlib.import_module(module).main(argv)
-    except (ValueError, TypeError) as error:    # the library's validation of an argument
-        if args.debug:
-            raise
-        print(f"{PROG} {args.command}: error: {error}\n"
-              f"({PROG} --debug {args.command} ... shows the traceback)", file=sys.stderr)
-        return 2
-
-
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args, extra = parser.parse_known_args(argv)
-    if getattr(args, "_forward", None):
-        return _run_forwarded(args, extra)
-    if extra:
-        args._parser.error(f"unrecognized arguments: {' '.join(extra)}")
-    return execute(args)
+    args = build_parser().parse_args(argv)
+    if not hasattr(args, "_job"):
+        print(f"{PROG} {args.command}: error: the benchmarks measure a source checkout and "
+              f"none is beside this installation ({CHECKOUT})", file=sys.stderr)
+        return 2
+    return execute(args, debug=args.debug)
 
 
 if __name__ == "__main__":

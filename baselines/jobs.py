@@ -67,12 +67,15 @@ class Job:
         return execute(parser.parse_args(argv))
 
 
-def execute(args: argparse.Namespace) -> int:
-    """Run the job that parsed ``args``; a :class:`UsageError` exits 2 with its message."""
+def execute(args: argparse.Namespace, *, debug: bool = False) -> int:
+    """Run the job that parsed ``args``; a :class:`UsageError` exits 2 with its message
+    (``debug``: raise it, with the traceback of the error behind it)."""
     try:
         with closed_pipe_is_quiet():
             return args._job.run(args)
     except UsageError as error:
+        if debug:
+            raise (error.__cause__ or error)
         args._parser.error(str(error))   # raises SystemExit(2)
         raise                            # unreachable; keeps type checkers content
 
@@ -149,7 +152,7 @@ def add_config_overrides(parser: argparse.ArgumentParser) -> None:
 
 def progress_bar(iterable: Any = None, *, enabled: bool = True, **kwargs: Any):
     """A tqdm progress bar on stderr (a no-op pass-through when ``enabled`` is false)."""
-    from tqdm.auto import tqdm   # lazy: the 'rl' extra
+    from tqdm.auto import tqdm  # lazy: the 'rl' extra
     return tqdm(iterable, disable=not enabled, dynamic_ncols=True, **kwargs)
 
 

@@ -1,4 +1,4 @@
-"""Reproduce ``benchmarks/results/learning``; the job is :mod:`baselines.learning_study`.
+"""Reproduce ``benchmarks/results/learning``; the job is :mod:`baselines.training.learning_study`.
 Writes into ``benchmarks/results/learning`` unless told otherwise::
 
     python benchmarks/learning_results.py                  # train 6 runs (about 6 x 5 min)
@@ -8,7 +8,7 @@ Writes into ``benchmarks/results/learning`` unless told otherwise::
 import sys
 from pathlib import Path
 
-from baselines.learning_study import main
+from baselines.training.learning_study import main
 
 if __name__ == "__main__":
     sys.exit(main(prog="python benchmarks/learning_results.py",

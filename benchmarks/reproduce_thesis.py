@@ -1,4 +1,4 @@
-"""Reproduce the thesis's formation results; the job is :mod:`baselines.reproduction`
+"""Reproduce the thesis's formation results; the job is :mod:`baselines.evaluation.reports.reproduction`
 (also ``fleet-env reproduce``). Writes into ``benchmarks/results`` unless told otherwise::
 
     python benchmarks/reproduce_thesis.py                 # full run (about 10 min on 2 cores)
@@ -8,7 +8,7 @@
 import sys
 from pathlib import Path
 
-from baselines.reproduction import JOB
+from baselines.evaluation.reports.reproduction import JOB
 
 if __name__ == "__main__":
     sys.exit(JOB.main(prog="python benchmarks/reproduce_thesis.py",

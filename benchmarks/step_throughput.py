@@ -1,16 +1,16 @@
 """Env steps/s and agent-steps/s of the single PettingZoo ParallelEnv for n = 3, 5, 10.
 
-A thin entry to :mod:`baselines.throughput` (same measurement: interleaved rounds, median
+A thin entry to :mod:`benchmarks.throughput` (same measurement: interleaved rounds, median
 slice)::
 
-    python benchmarks/step_throughput.py
+    python -m benchmarks.step_throughput
 """
 
 from __future__ import annotations
 
 import sys
 
-from baselines import throughput
+from benchmarks import throughput
 
 
 def main(argv: list[str] | None = None) -> str:

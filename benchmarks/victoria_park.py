@@ -1,5 +1,5 @@
 """Victoria Park benchmark (EKF-SLAM over the real data set, scored against GPS); the job is
-:mod:`baselines.victoria_park_report` (also ``fleet-env slam``). Writes the report and the
+:mod:`baselines.evaluation.reports.victoria_park_report` (also ``fleet-env slam``). Writes the report and the
 map figure into ``benchmarks/results`` unless told otherwise::
 
     python benchmarks/victoria_park.py                 # print, write the report and the map figure
@@ -10,7 +10,7 @@ map figure into ``benchmarks/results`` unless told otherwise::
 import sys
 from pathlib import Path
 
-from baselines.victoria_park_report import JOB
+from baselines.evaluation.reports.victoria_park_report import JOB
 
 if __name__ == "__main__":
     sys.exit(JOB.main(prog="python benchmarks/victoria_park.py",

@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from baselines import throughput, throughput_cases
+from benchmarks import throughput, throughput_cases
 
 
 def test_quick_throughput_report_has_every_case(tmp_path, capsys):
@@ -48,7 +48,7 @@ def test_rss_child_loads_neither_the_package_nor_fleet_env():
 
 
 def test_peak_rss_is_measured_in_a_fresh_process():
-    """The child is ``python -m baselines.throughput --rss-child`` (an installed module)."""
+    """The child is ``python -m benchmarks.throughput --rss-child`` (an installed module)."""
     case = throughput.Case("fleet_env", "vector_env", 3, 4, build=lambda: None,
                            spec={"kind": "fleet_vector", "n": 3, "b": 4})
     throughput.measure_rss([case], log=pytest.fail)

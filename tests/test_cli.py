@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from baselines.cli import FORWARDED, JOBS, ORDER, main
-from baselines.registry import LABELS, POLICIES
+from baselines.cli import COMMANDS, load_job, main
+from baselines.policies.registry import LABELS, POLICIES
 from fleet_env.data import DATA_DIR_ENV, dataset_dir
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -45,16 +45,18 @@ def test_installed_script_is_on_the_venv_path_and_lists_every_command():
     result = run_cli("--help", script=True)
     assert result.returncode == 0 and result.stderr == ""
     assert result.stdout.startswith("usage: fleet-env")
-    for name in ORDER:
+    for name in COMMANDS:
         assert f"    {name}" in result.stdout
     assert "examples:" in result.stdout
 
 
-def test_every_command_is_in_the_parser():
-    assert set(ORDER) == {job.name for job in JOBS} | set(FORWARDED)
+def test_every_command_is_a_job_named_as_its_subcommand():
+    for name in COMMANDS:
+        job = load_job(name)
+        assert job is not None and job.name == name and job.summary
 
 
-@pytest.mark.parametrize("name", [job.name for job in JOBS])
+@pytest.mark.parametrize("name", list(COMMANDS))
 def test_job_help_has_description_options_and_examples(name, capsys):
     with pytest.raises(SystemExit) as exit_:
         main([name, "--help"])
@@ -64,15 +66,13 @@ def test_job_help_has_description_options_and_examples(name, capsys):
     assert "options:" in text and f"examples:\n  fleet-env {name}" in text
 
 
-@pytest.mark.parametrize("name", sorted(FORWARDED))
-def test_forwarded_help_is_the_modules_own(name, capsys):
-    with pytest.raises(SystemExit) as exit_:
-        main([name, "--help"])
-    assert exit_.value.code == 0
-    text = capsys.readouterr().out
-    module = FORWARDED[name][0]
-    assert text.startswith(f"fleet-env {name} runs {module}")
-    assert f"usage: python -m {module}" in text and "--out" in text
+@pytest.mark.parametrize("name, module", [("evaluate", "baselines.evaluation.harness"),
+                                          ("train", "baselines.training.stable_baselines")])
+def test_library_modules_run_the_same_job_on_their_own(name, module):
+    result = subprocess.run([sys.executable, "-m", module, "--help"], capture_output=True,
+                            text=True, cwd=ROOT)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith(f"usage: python -m {module}") and "--out" in result.stdout
 
 
 # ---------------------------------------------------------------------- bad arguments
@@ -107,11 +107,14 @@ def test_bad_arguments_exit_2_with_one_line_naming_the_argument(argv, argument, 
     assert not any(tmp_path.iterdir())                   # nothing ran
 
 
-def test_forwarded_config_errors_are_one_line_usage_errors(tmp_path, capsys):
-    assert main(["evaluate", "--n-followers", "1", "--out", str(tmp_path)]) == 2
+def test_library_config_errors_are_one_line_usage_errors(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["evaluate", "--n-followers", "1", "--out", str(tmp_path)])
+    assert exit_.value.code == 2
     err = capsys.readouterr().err
     assert "Traceback" not in err
-    assert err.startswith("fleet-env evaluate: error: ") and "n_followers" in err
+    line = error_line(err)
+    assert line.startswith("fleet-env evaluate: error: ") and "n_followers" in line
     with pytest.raises(ValueError, match="n_followers"):    # --debug: the real traceback
         main(["--debug", "evaluate", "--n-followers", "1", "--out", str(tmp_path)])
 
@@ -174,7 +177,7 @@ def test_demo_through_the_installed_script_writes_an_mp4(tmp_path):
     assert frames.shape[0] == 40 // 4 + 1 and frames.ndim == 4 and frames.std() > 0
 
 
-def test_evaluate_forwards_a_tiny_run(tmp_path, capsys):
+def test_evaluate_tiny_run(tmp_path, capsys):
     assert main(["evaluate", "--policy", "pf_fbl", "--dynamics", "known", "--seeds", "2",
                  "--out", str(tmp_path), "--no-figures"]) == 0
     assert "| C1 |" in capsys.readouterr().out
@@ -182,7 +185,7 @@ def test_evaluate_forwards_a_tiny_run(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_train_forwards_a_tiny_run(tmp_path):
+def test_train_tiny_run(tmp_path):
     result = run_cli("train", "--out", str(tmp_path), "--timesteps", "600", "--n-fleets", "2",
                      "--eval-freq", "100000", "--checkpoint-freq", "100000", "--no-progress",
                      "--no-tensorboard", script=True)
@@ -233,7 +236,7 @@ def test_slam_first_minute_report_map_and_trajectory(victoria_park, tmp_path):
 # ---------------------------------------------------------------------- benchmarks/ scripts
 @pytest.mark.parametrize("script, default", [
     ("reproduce_thesis.py", "benchmarks/results"), ("victoria_park.py", "benchmarks/results"),
-    ("throughput.py", None), ("slam_overhead.py", None)])
+    ("slam_overhead.py", None)])
 def test_benchmark_scripts_run_the_same_jobs(script, default):
     result = subprocess.run([sys.executable, f"benchmarks/{script}", "--help"], cwd=ROOT,
                             capture_output=True, text=True, timeout=120)
@@ -241,6 +244,13 @@ def test_benchmark_scripts_run_the_same_jobs(script, default):
     assert result.stdout.startswith(f"usage: python benchmarks/{script}")
     if default:
         assert f"(default: {default})" in " ".join(result.stdout.split())
+
+
+def test_throughput_benchmark_runs_as_a_module_of_the_checkout():
+    result = subprocess.run([sys.executable, "-m", "benchmarks.throughput", "--help"], cwd=ROOT,
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith("usage: python -m benchmarks.throughput")
 
 
 def test_victoria_park_script_writes_into_benchmarks_results_of_the_working_folder(

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 import baselines
-from baselines.evaluation import COLUMNS, episode_values, main, paired_difference
-from baselines.policy import BatchedPolicy, EnvSpec
-from baselines.rollout import rollout
+from baselines.evaluation.harness import COLUMNS, episode_values, main, paired_difference
+from baselines.evaluation.rollout import rollout
+from baselines.policies.protocol import BatchedPolicy, EnvSpec
 from fleet_env.config import make_config
 
 SHORT = dict(hold_time=15.0, max_cycles=400)     # 20 s of S2: settle, then start moving
@@ -136,3 +136,31 @@ def test_command_line_writes_the_table(tmp_path, capsys):
     assert (tmp_path / "evaluation.md").is_file() and (tmp_path / "evaluation.csv").is_file()
     out = capsys.readouterr().out
     assert "| C1 |" in out and "| ff |" in out
+
+
+def test_a_policy_lacking_a_protocol_member_is_rejected_naming_it():
+    import baselines
+    from baselines.policies.protocol import POLICY_MEMBERS
+
+    class NoDiagnostics:
+        name = "mine"
+        agents = ("follower_0", "follower_1", "follower_2")
+
+        def reset(self, seed=None):
+            pass
+
+        def act(self, observations):
+            return {a: np.zeros(2, np.float32) for a in self.agents}
+
+        def act_batch(self, observations):
+            return np.zeros(observations.shape[:2] + (2,))
+
+    with pytest.raises(TypeError, match=r"'mine'.*lacks diagnostics"):
+        baselines.evaluate({"mine": NoDiagnostics()}, dynamics="known", seeds=[0])
+    with pytest.raises(TypeError, match=r"made by its factory.*lacks diagnostics"):
+        baselines.evaluate({"mine": lambda config: NoDiagnostics()}, dynamics="known",
+                           seeds=[0])
+    assert POLICY_MEMBERS == ("name", "agents", "reset", "act", "act_batch", "diagnostics")
+    for name in baselines.POLICIES:      # every reference policy has every member
+        env = __import__("fleet_env").parallel_env(n_followers=3)
+        assert isinstance(baselines.make_policy(name, env), baselines.Policy)

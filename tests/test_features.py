@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import fleet_env
-from baselines.features import FeatureMap, to_body_frame
+from baselines.policies.features import FeatureMap, to_body_frame
 from fleet_env.tasks import ObservationLayout
 
 

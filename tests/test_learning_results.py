@@ -8,8 +8,8 @@ import pytest
 pytest.importorskip("stable_baselines3", reason="needs the 'rl' extra (stable-baselines3)")
 
 import baselines  # noqa: E402
-from baselines.learned import read_info  # noqa: E402
-from baselines.policy import BatchedPolicy, EnvSpec  # noqa: E402
+from baselines.policies.learned import read_info  # noqa: E402
+from baselines.policies.protocol import BatchedPolicy, EnvSpec  # noqa: E402
 from fleet_env.config import make_config  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "learning"
@@ -55,7 +55,7 @@ def test_the_best_known_policy_holds_a_formation_a_do_nothing_policy_does_not():
 def test_the_study_job_evaluates_bundles_and_draws_the_curves(tmp_path, capsys):
     import shutil
 
-    from baselines.learning_study import main
+    from baselines.training.learning_study import main
 
     for bundle in BUNDLES:
         shutil.copytree(bundle, tmp_path / bundle.name)

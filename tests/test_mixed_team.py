@@ -7,7 +7,7 @@ from gymnasium.utils.env_checker import check_env
 
 import baselines
 import fleet_env
-from baselines.mixed_team import ENV_ID, MixedTeamEnv
+from baselines.training.mixed_team import ENV_ID, MixedTeamEnv
 
 SHORT = dict(n_followers=3, scenario="thesis_s2", max_cycles=60)
 

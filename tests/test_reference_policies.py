@@ -8,7 +8,7 @@ import pytest
 
 import baselines
 import fleet_env
-from baselines.rollout import rollout
+from baselines.evaluation.rollout import rollout
 
 
 def run_episode(env, policy, seed, options=None, on_step=None):

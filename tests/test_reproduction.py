@@ -9,10 +9,11 @@ import pytest
 from scipy import stats
 
 import baselines
-from baselines.metrics import episode_metrics, lyapunov_traces, settling_time, summarize
-from baselines.reproduction import run_reproduction
-from baselines.rollout import rollout
+from baselines.evaluation.metrics import episode_metrics, lyapunov_traces, settling_time, summarize
+from baselines.evaluation.reports.reproduction import run_reproduction
+from baselines.evaluation.rollout import rollout
 from fleet_env.config import make_config
+
 
 def test_settling_time():
     t = np.arange(6.0)
@@ -61,7 +62,7 @@ def test_metrics_agree_with_the_env_infos_and_episode_records(short_run):
 def test_quick_reproduction_writes_tables_and_figures(tmp_path):
     """The reproduction job (``fleet-env reproduce``) end to end on shortened episodes (a fast
     leader), as a subprocess; every file it announces exists."""
-    out = subprocess.run([sys.executable, "-m", "baselines.reproduction", "--quick",
+    out = subprocess.run([sys.executable, "-m", "baselines.evaluation.reports.reproduction", "--quick",
                           "--seeds", "2", "--no-progress", "--out", str(tmp_path),
                           "--set", "hold_time=3.0", "--set", "tail_time=1.0",
                           "--set", "leader_speed=1.0"],

@@ -6,8 +6,13 @@ import pytest
 ray = pytest.importorskip("ray", reason="needs the 'rllib' extra (ray[rllib])")
 pytest.importorskip("ray.rllib", reason="needs the 'rllib' extra (ray[rllib])")
 
-from baselines.rllib_ppo import (SHARED_MODULE, RLlibSettings, env_creator,  # noqa: E402
-                                 shared_policy, train_rllib)
+from baselines.training.rllib_ppo import (  # noqa: E402
+    SHARED_MODULE,
+    RLlibSettings,
+    env_creator,
+    shared_policy,
+    train_rllib,
+)
 
 
 @pytest.fixture(scope="session")

@@ -7,7 +7,7 @@ pytest.importorskip("torchrl", reason="needs the 'torchrl' extra")
 
 from torchrl.envs.utils import check_env_specs  # noqa: E402
 
-from baselines.torchrl_env import make_torchrl_env  # noqa: E402
+from baselines.training.torchrl_env import make_torchrl_env  # noqa: E402
 
 
 def test_check_env_specs_and_a_rollout():

@@ -9,10 +9,17 @@ sb3 = pytest.importorskip("stable_baselines3", reason="needs the 'rl' extra (sta
 
 import baselines  # noqa: E402
 import fleet_env  # noqa: E402
-from baselines.features import FeatureMap  # noqa: E402
-from baselines.learned import BundleInfo, load_policy, read_info, save_bundle  # noqa: E402
-from baselines.training import (PPOSettings, SACSettings, TrainConfig, main,  # noqa: E402
-                                make_shared_env, plot_learning_curve, train)
+from baselines.policies.features import FeatureMap  # noqa: E402
+from baselines.policies.learned import BundleInfo, load_policy, read_info, save_bundle  # noqa: E402
+from baselines.training.stable_baselines import (  # noqa: E402
+    PPOSettings,
+    SACSettings,
+    TrainConfig,
+    main,
+    make_shared_env,
+    plot_learning_curve,
+    train,
+)
 from fleet_env.config import make_config  # noqa: E402
 
 QUICK = make_config(scenario="thesis_s2", max_cycles=50, localization="truth")
@@ -186,7 +193,7 @@ def test_command_line_trains(tmp_path, capsys, one_thread):
 
 def test_concat_vec_env_is_its_parts_side_by_side():
     import fleet_env as fe
-    from baselines.vec_wrappers import ConcatVecEnv
+    from baselines.training.vec_wrappers import ConcatVecEnv
 
     s1 = make_config(scenario="thesis_s1", max_cycles=7, localization="truth")
     s2 = make_config(scenario="thesis_s2", max_cycles=5, localization="truth")

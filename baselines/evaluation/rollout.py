@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from baselines.policy import Policy
+from baselines.policies.protocol import Policy
 from fleet_env.config import FleetConfig
 from fleet_env.recording import EpisodeRecord
 from fleet_env.scenarios import LeaderTrack

@@ -16,12 +16,23 @@ from __future__ import annotations
 
 import numpy as np
 
-from baselines.policy import BatchedPolicy, EnvSpec
-from fleet_env.control import (INPUT_SIZE, NeuralGains, ReferenceGains, apply_filter,
-                               bandwidth_ratio, check_bandwidth, local_potential_gradient,
-                               network_input, network_output, nominal_inertia,
-                               reference_acceleration, tracking_reference, tuning_rates,
-                               wheel_torques)
+from baselines.policies.protocol import BatchedPolicy, EnvSpec
+from fleet_env.control import (
+    INPUT_SIZE,
+    NeuralGains,
+    ReferenceGains,
+    apply_filter,
+    bandwidth_ratio,
+    check_bandwidth,
+    local_potential_gradient,
+    network_input,
+    network_output,
+    nominal_inertia,
+    reference_acceleration,
+    tracking_reference,
+    tuning_rates,
+    wheel_torques,
+)
 from fleet_env.formation import potential_gradient
 
 

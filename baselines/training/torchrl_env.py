@@ -34,8 +34,9 @@ def make_torchrl_env(seed: int | None = 0, **config: Any):
     """``torchrl.envs.PettingZooWrapper`` over ``fleet_env.parallel_env(**config)``: one group
     ``"follower"`` (observations ``(N, 12 + 3k)``, actions ``(N, 2)``), the global state
     (``return_state``), no agent masks (followers never leave an episode early)."""
-    import fleet_env
     from torchrl.envs.libs.pettingzoo import PettingZooWrapper
+
+    import fleet_env
 
     return PettingZooWrapper(env=SameInfoKeys(fleet_env.parallel_env(**config)),
                              return_state=True, use_mask=False, categorical_actions=False,

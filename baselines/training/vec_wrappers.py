@@ -12,7 +12,7 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-from baselines.features import FeatureMap
+from baselines.policies.features import FeatureMap
 
 
 class UnitActions(VecEnvWrapper):

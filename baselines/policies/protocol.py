@@ -27,15 +27,56 @@ from fleet_env.tasks import ObservationLayout
 
 @runtime_checkable
 class Policy(Protocol):
-    """What :mod:`baselines` policies implement, and what a learned policy can implement."""
+    """Every member the evaluation harness, the rollouts and the env adapters use.
 
+    The reference controllers (:class:`BatchedPolicy`) and learned policies
+    (:class:`~baselines.policies.predict.ModelPolicy`) implement all of it; a policy of your
+    own must too (:func:`check_policy` names what is missing).
+
+    Attributes
+    ----------
+    name : a short name for messages and tables
+    agents : agent names in observation order
+    """
+
+    name: str
     agents: tuple[str, ...]
 
-    def reset(self, seed: int | Sequence[int | None] | None = None) -> None: ...
+    def reset(self, seed: int | Sequence[int | None] | None = None) -> None:
+        """Start ``len(seed)`` episodes (one for an int or ``None``)."""
 
-    def act(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]: ...
+    def act(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """PettingZoo form: ``{agent: obs (D,)}`` -> ``{agent: [tau_right, tau_left]}``."""
 
-    def act_batch(self, observations: np.ndarray) -> np.ndarray: ...
+    def act_batch(self, observations: np.ndarray) -> np.ndarray:
+        """Batched form: observations (B, N, D) -> wheel torques (B, N, 2) [N m]."""
+
+    def diagnostics(self) -> dict[str, np.ndarray]:
+        """Internal per-agent quantities of the last step, name -> (B, N)."""
+
+
+#: The members of :class:`Policy`, in declaration order.
+POLICY_MEMBERS = ("name", "agents", "reset", "act", "act_batch", "diagnostics")
+_METHODS = frozenset(POLICY_MEMBERS[2:])
+
+
+def check_policy(policy: Any, label: str = "policy") -> Any:
+    """Return ``policy`` if it has every member of :class:`Policy`, else raise ``TypeError``
+    naming the missing members (and what is not callable)."""
+    missing = [m for m in POLICY_MEMBERS if not hasattr(policy, m)]
+    not_callable = [m for m in _METHODS - set(missing) if not callable(getattr(policy, m))]
+    if missing or not_callable:
+        parts = [f"lacks {', '.join(missing)}"] if missing else []
+        parts += [f"{', '.join(sorted(not_callable))} not callable"] if not_callable else []
+        raise TypeError(f"{label} ({type(policy).__name__}) is not a Policy: "
+                        f"{'; '.join(parts)} (members: {', '.join(POLICY_MEMBERS)})")
+    return policy
+
+
+def looks_like_policy(value: Any) -> bool:
+    """True for an object that means to be a policy (it has some member beyond
+    ``__call__``), so that a missing member is reported rather than taken for a factory."""
+    return any(hasattr(value, m) for m in ("act", "act_batch", "reset", "agents"))
 
 
 @dataclass(frozen=True)

@@ -24,8 +24,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")   # small matrices: threads o
 import numpy as np  # noqa: E402
 
 import fleet_env  # noqa: E402
-from baselines.jobs import (Job, int_at_least, print_written, progress_bar,  # noqa: E402
-                            usage_errors, write_text)
+from baselines.jobs import Job, int_at_least, print_written, progress_bar, usage_errors, write_text  # noqa: E402
 from fleet_env.config import SlamSettings  # noqa: E402
 from fleet_env.leader_slam import pooled_estimate  # noqa: E402
 from fleet_env.scenarios import TrackSpec  # noqa: E402
@@ -126,4 +125,4 @@ JOB = Job(
 
 
 if __name__ == "__main__":
-    sys.exit(JOB.main(prog="python -m baselines.slam_overhead"))
+    sys.exit(JOB.main(prog="python -m baselines.evaluation.reports.slam_overhead"))

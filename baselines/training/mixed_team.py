@@ -14,8 +14,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from baselines.policy import Policy
-from baselines.registry import POLICIES, make_policy
+from baselines.policies.protocol import Policy
+from baselines.policies.registry import POLICIES, make_policy
 
 ENV_ID = "baselines/MixedTeam-v0"
 REWARDS = ("own", "team")
@@ -44,7 +44,7 @@ class MixedTeamEnv(gym.Env):
 
     ## Arguments
     ``teammates``: a name of :data:`baselines.POLICIES` (default ``"pf_fbl_ff"``, C1-FF) or a
-    :class:`~baselines.policy.Policy` built for this fleet; ``learner``: the index of the
+    :class:`~baselines.policies.protocol.Policy` built for this fleet; ``learner``: the index of the
     learning follower; ``reward``: ``"own"`` or ``"team"``; ``render_mode``/``render_config``
     and every :class:`fleet_env.config.FleetConfig` field as keyword arguments (or
     ``config=``).
@@ -131,4 +131,4 @@ class MixedTeamEnv(gym.Env):
 def register_envs() -> None:
     """Register :data:`ENV_ID` with Gymnasium (idempotent; done on ``import baselines``)."""
     if ENV_ID not in gym.registry:
-        gym.register(id=ENV_ID, entry_point="baselines.mixed_team:MixedTeamEnv")
+        gym.register(id=ENV_ID, entry_point="baselines.training.mixed_team:MixedTeamEnv")

@@ -5,9 +5,9 @@ from __future__ import annotations
 from dataclasses import fields, replace
 from typing import Any
 
-from baselines.adaptive import NeuralAdaptivePolicy
-from baselines.formation import PotentialFieldPolicy
-from baselines.policy import BatchedPolicy, EnvSpec
+from baselines.policies.neural_adaptive import NeuralAdaptivePolicy
+from baselines.policies.potential_field import PotentialFieldPolicy
+from baselines.policies.protocol import BatchedPolicy, EnvSpec
 from fleet_env.control import FormationGains, NeuralGains, ReferenceGains
 
 POLICIES = ("pf_fbl", "pf_fbl_ff", "nn_adaptive", "nn_pd")

@@ -1,7 +1,7 @@
 """Ray RLlib multi-agent PPO on the fleet's PettingZoo ParallelEnv, one policy shared by all
 followers: runs on this machine, and unchanged on a Ray cluster.
 
-``train_rllib(RLlibSettings(...))`` or ``python -m baselines.rllib_ppo --iterations 20``.
+``train_rllib(RLlibSettings(...))`` or ``python -m baselines.training.rllib_ppo --iterations 20``.
 RLlib's own pieces do the work: ``ParallelPettingZooEnv`` wraps ``fleet_env.parallel_env``,
 ``multi_agent(policy_mapping_fn=...)`` maps every follower to the module ``"shared"``
 (parameter sharing), ``normalize_actions`` lets the Gaussian act in [-1, 1] and rescales to
@@ -35,8 +35,9 @@ SHARED_MODULE = "shared"
 
 def env_creator(env_config: dict[str, Any]):
     """The RLlib ``MultiAgentEnv`` of a fleet: ``FleetConfig`` fields in ``env_config``."""
-    import fleet_env
     from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
+
+    import fleet_env
 
     return ParallelPettingZooEnv(fleet_env.parallel_env(**dict(env_config)))
 
@@ -175,7 +176,7 @@ def train_rllib(settings: RLlibSettings, *, address: str | None = None, num_cpus
 
 def main(argv: Sequence[str] | None = None) -> int:
     defaults = RLlibSettings()
-    parser = argparse.ArgumentParser(prog="python -m baselines.rllib_ppo",
+    parser = argparse.ArgumentParser(prog="python -m baselines.training.rllib_ppo",
                                      description=__doc__.split("\n\n")[0])
     parser.add_argument("--address", default=None,
                         help="Ray cluster address: auto, HOST:6379 or ray://HOST:10001 "

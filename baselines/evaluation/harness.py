@@ -2,16 +2,16 @@
 
 ``baselines.evaluate(policies, scenarios=..., dynamics=..., seeds=...)`` runs every policy on
 every case (scenario x plant x fleet size) with the *same* seeds and the same env
-configuration, one batched :func:`baselines.rollout.rollout` per (case, policy), reduces each
-episode to the SPEC §7.3 metrics of :func:`baselines.metrics.episode_metrics` plus the
+configuration, one batched :func:`baselines.evaluation.rollout.rollout` per (case, policy), reduces each
+episode to the SPEC §7.3 metrics of :func:`baselines.evaluation.metrics.episode_metrics` plus the
 episode return and collision count, and summarises them over the seeds (mean and Student-t
-95 % interval, :func:`baselines.metrics.summarize`). Because the seeds are shared, policies
+95 % interval, :func:`baselines.evaluation.metrics.summarize`). Because the seeds are shared, policies
 are also compared *paired*: the per-seed difference to a reference policy, with its own
 interval, removes the seed-to-seed spread that both share.
 
 ``Evaluation.write(out)`` writes ``evaluation.md``, ``evaluation.csv`` and one comparison
 figure per case (:func:`fleet_env.render.plots.plot_comparison`). ``python -m
-baselines.evaluation --policy pf_fbl --policy ppo=path/to/bundle ...`` does it all from the
+baselines.evaluation.harness --policy pf_fbl --policy ppo=path/to/bundle ...`` does it all from the
 command line.
 """
 
@@ -27,15 +27,16 @@ from typing import Any
 
 import numpy as np
 
-from baselines.learned import load_policy
-from baselines.metrics import Interval, episode_metrics, format_interval, summarize
-from baselines.policy import Policy
-from baselines.registry import LABELS, POLICIES, make_policy
-from baselines.rollout import Rollout, rollout
+from baselines.evaluation.metrics import Interval, episode_metrics, format_interval, summarize
+from baselines.evaluation.rollout import Rollout, rollout
+from baselines.jobs import Job, UsageError, print_written, usage_errors
+from baselines.policies.learned import load_policy
+from baselines.policies.protocol import Policy, check_policy, looks_like_policy
+from baselines.policies.registry import LABELS, POLICIES, make_policy
 from fleet_env.config import DYNAMICS, SCENARIOS, FleetConfig, make_config
 
 #: A policy to evaluate: a reference-policy name, a policy-bundle folder, a factory
-#: ``config -> Policy`` or a ready :class:`~baselines.policy.Policy`.
+#: ``config -> Policy`` or a ready :class:`~baselines.policies.protocol.Policy`.
 PolicySource = str | Path | Callable[[FleetConfig], Policy] | Policy
 
 REFERENCE_LABELS = LABELS   # the thesis names of the reference policies (C1, C1-FF, C2, C2-PD)
@@ -231,10 +232,10 @@ def _resolve(source: PolicySource, config: FleetConfig, label: str) -> Policy:
             raise ValueError(f"policy {label!r}: {str(source)!r} is neither a reference policy "
                              f"{list(POLICIES)} nor a policy-bundle folder")
         return load_policy(source, config, name=label)
-    if isinstance(source, Policy):
-        return source
+    if looks_like_policy(source):
+        return check_policy(source, f"policy {label!r}")
     if callable(source):
-        return source(config)
+        return check_policy(source(config), f"policy {label!r} (made by its factory)")
     raise TypeError(f"policy {label!r}: expected a policy name, a bundle folder, a factory or "
                     f"a Policy, got {type(source).__name__}")
 
@@ -274,14 +275,14 @@ def evaluate(policies: Mapping[str, PolicySource] | Sequence[str], *,
     ----------
     policies : ``{label: source}`` or a list of reference-policy names (labelled C1, C1-FF,
         C2, C2-PD). A source is a name of :data:`baselines.POLICIES`, a policy-bundle folder
-        (:mod:`baselines.learned`), a factory ``config -> Policy`` (called once per case), or
-        a ready :class:`~baselines.policy.Policy` (used for every case as it is).
+        (:mod:`baselines.policies.learned`), a factory ``config -> Policy`` (called once per case), or
+        a ready :class:`~baselines.policies.protocol.Policy` (used for every case as it is).
     scenarios, dynamics, n_followers : the cases (their product).
     seeds : episode seeds, the same for every policy (env ``b`` of a rollout is the
         ParallelEnv reset with ``seeds[b]``, the policy reset with it too).
     reference : the label the paired differences compare to (default: the first).
     config, overrides : the common env configuration (``FleetConfig`` fields).
-    keep_rollouts : keep each cell's :class:`~baselines.rollout.Rollout` (for figures).
+    keep_rollouts : keep each cell's :class:`~baselines.evaluation.rollout.Rollout` (for figures).
 
     A policy that produces a non-finite action (e.g. a diverging adaptive law) is recorded
     as a failed cell instead of aborting the evaluation.
@@ -327,11 +328,8 @@ def _policy_argument(text: str) -> tuple[str, str]:
     return label, source
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="python -m baselines.evaluation",
-        description="Evaluate policies paired over fixed seeds; write evaluation.md/.csv and "
-                    "comparison figures.")
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``fleet-env evaluate``."""
     parser.add_argument("--policy", action="append", type=_policy_argument, default=None,
                         metavar="NAME|LABEL=SOURCE",
                         help=f"a reference policy {list(POLICIES)} or LABEL=BUNDLE_FOLDER "
@@ -349,24 +347,40 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--reference", default=None, help="label of the paired reference")
     parser.add_argument("--out", required=True, help="output folder")
     parser.add_argument("--no-figures", action="store_true", help="tables only")
-    return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+def run(args: argparse.Namespace) -> int:
+    """Evaluate the policies of the parsed arguments and write the tables and figures."""
     pairs = args.policy or [(REFERENCE_LABELS[p], p) for p in POLICIES]
     labels = [label for label, _ in pairs]
     if len(set(labels)) != len(labels):
-        raise SystemExit(f"duplicate policy labels {labels}")
-    result = evaluate(dict(pairs), scenarios=args.scenario or ["thesis_s2"],
-                      dynamics=args.dynamics or list(DYNAMICS),
-                      n_followers=args.n_followers or [3],
-                      seeds=range(args.first_seed, args.first_seed + args.seeds),
-                      reference=args.reference, keep_rollouts=not args.no_figures)
+        raise UsageError(f"argument --policy: duplicate policy labels {labels}")
+    with usage_errors():
+        result = evaluate(dict(pairs), scenarios=args.scenario or ["thesis_s2"],
+                          dynamics=args.dynamics or list(DYNAMICS),
+                          n_followers=args.n_followers or [3],
+                          seeds=range(args.first_seed, args.first_seed + args.seeds),
+                          reference=args.reference, keep_rollouts=not args.no_figures)
     written = result.write(args.out, figures=not args.no_figures)
     print(result.markdown())
-    print("wrote " + ", ".join(str(p) for p in written))
+    print_written(written)
     return 0
+
+
+JOB = Job(
+    name="evaluate",
+    summary="compare policies paired over fixed seeds: tables, figures",
+    description="Evaluate policies paired over fixed seeds and scenarios: every policy runs "
+                "on the same seeds, so the paired differences to the reference policy have "
+                "tight intervals. Writes evaluation.md/.csv and comparison figures.",
+    examples=["{prog} --policy pf_fbl --policy nn_adaptive --seeds 5 --out out/eval",
+              "{prog} --policy ppo=out/ppo/best --policy nn_adaptive --out out/eval"],
+    add_arguments=add_arguments, run=run)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m baselines.evaluation.harness``: the ``evaluate`` job on its own."""
+    return JOB.main(argv, prog="python -m baselines.evaluation.harness")
 
 
 if __name__ == "__main__":

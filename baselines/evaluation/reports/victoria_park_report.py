@@ -343,4 +343,4 @@ JOB = Job(
 
 
 if __name__ == "__main__":
-    sys.exit(JOB.main(prog="python -m baselines.victoria_park_report"))
+    sys.exit(JOB.main(prog="python -m baselines.evaluation.reports.victoria_park_report"))

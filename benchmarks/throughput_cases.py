@@ -1,4 +1,4 @@
-"""The cases of :mod:`baselines.throughput`: ``build_*`` functions that make one env and return
+"""The cases of :mod:`benchmarks.throughput`: ``build_*`` functions that make one env and return
 its ``step()`` closure, and the peak-RSS child process.
 
 Nothing at the top of this module imports the package: the child runs as
@@ -129,7 +129,7 @@ def peak_rss_mib() -> float:
 
 
 def _vmas_formation() -> ModuleType:
-    """:mod:`baselines.vmas_formation` loaded by its file path (torch and vmas only)."""
+    """:mod:`benchmarks.vmas_formation` loaded by its file path (torch and vmas only)."""
     path = Path(__file__).with_name("vmas_formation.py")
     spec = importlib.util.spec_from_file_location("fleet_env_vmas_formation", path)
     module = importlib.util.module_from_spec(spec)

@@ -1,4 +1,4 @@
-"""Trained Stable-Baselines3 policies on disk, and back as :class:`~baselines.policy.Policy`.
+"""Trained Stable-Baselines3 policies on disk, and back as :class:`~baselines.policies.protocol.Policy`.
 
 A *policy bundle* is a folder holding everything needed to act the way the model acted in
 training:
@@ -9,10 +9,10 @@ training:
 * ``policy.json``: the algorithm, the view (``"shared"``: one follower's observation in, its two
   torques out, every follower running the same network; ``"centralized"``: the
   ``fleet_env/LeaderFollower-v0`` view), the action scale (the torque limit for actions
-  rescaled to [-1, 1]), the observation size and frame (:mod:`baselines.features`: ``"body"``
+  rescaled to [-1, 1]), the observation size and frame (:mod:`baselines.policies.features`: ``"body"``
   if the model was trained on body-frame observations).
 
-:func:`load_policy` turns a bundle into a :class:`~baselines.sb3.ModelPolicy` for any fleet env
+:func:`load_policy` turns a bundle into a :class:`~baselines.policies.predict.ModelPolicy` for any fleet env
 of the same observation size, e.g. for :func:`baselines.evaluate`.
 """
 
@@ -26,9 +26,9 @@ from typing import Any
 
 import numpy as np
 
-from baselines.features import FRAMES, FeatureMap
-from baselines.policy import EnvSpec
-from baselines.sb3 import ModelPolicy
+from baselines.policies.features import FRAMES, FeatureMap
+from baselines.policies.predict import ModelPolicy
+from baselines.policies.protocol import EnvSpec
 
 MODEL_FILE = "model.zip"
 NORMALIZER_FILE = "vecnormalize.pkl"
@@ -82,18 +82,18 @@ def read_info(directory: str | Path) -> BundleInfo:
     path = Path(directory) / METADATA_FILE
     if not path.is_file():
         raise FileNotFoundError(f"{path} not found: not a policy bundle (see "
-                                f"baselines.learned.save_bundle)")
+                                f"baselines.policies.learned.save_bundle)")
     return BundleInfo(**json.loads(path.read_text()))
 
 
 def _algorithm_class(name: str):
-    import stable_baselines3   # lazy: the 'rl' extra
+    import stable_baselines3  # lazy: the 'rl' extra
 
     return {"ppo": stable_baselines3.PPO, "sac": stable_baselines3.SAC}[name]
 
 
 def load_policy(directory: str | Path, env: Any, name: str | None = None) -> ModelPolicy:
-    """A bundle as a deterministic :class:`~baselines.sb3.ModelPolicy` for ``env`` (a fleet
+    """A bundle as a deterministic :class:`~baselines.policies.predict.ModelPolicy` for ``env`` (a fleet
     env or a :class:`~fleet_env.config.FleetConfig`); ``ValueError`` if the env's
     observations or fleet size do not fit the model."""
     directory = Path(directory)

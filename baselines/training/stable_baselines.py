@@ -1,12 +1,12 @@
 """Train Stable-Baselines3 policies on the fleet task: PPO with one policy shared by every
 follower, SAC on the centralized Gymnasium id.
 
-``train(TrainConfig(...), out)`` (or ``python -m baselines.training --out DIR``) builds the
+``train(TrainConfig(...), out)`` (or ``python -m baselines.training.stable_baselines --out DIR``) builds the
 environments, trains with a progress bar, TensorBoard logs (``out/tb``), periodic
 checkpoints (``out/checkpoints``, with the ``VecNormalize`` statistics) and an evaluation
 callback on the *real* thesis scenario (``out/eval/evaluations.npz``; the best model so far is
 a policy bundle in ``out/best``), then writes the final policy bundle (``out/final``, see
-:mod:`baselines.learned`), ``out/learning_curve.png`` and ``out/summary.json``.
+:mod:`baselines.policies.learned`), ``out/learning_curve.png`` and ``out/summary.json``.
 
 The task setup (the defaults of :class:`TrainConfig`):
 
@@ -42,8 +42,9 @@ from typing import Any
 import numpy as np
 
 from baselines._validation import layer_sizes, positive, positive_int, unit_interval
-from baselines.features import FRAMES, FeatureMap
-from baselines.learned import ALGORITHMS, BundleInfo, save_bundle
+from baselines.jobs import Job, usage_errors
+from baselines.policies.features import FRAMES, FeatureMap
+from baselines.policies.learned import ALGORITHMS, BundleInfo, save_bundle
 from fleet_env.config import DYNAMICS, FleetConfig, make_config
 from fleet_env.tasks import ObservationLayout
 
@@ -170,7 +171,7 @@ class TrainConfig:
     checkpoint_freq : save a checkpoint every this many timesteps.
     progress_bar, tensorboard : SB3's tqdm/rich progress bar; TensorBoard logs in ``out/tb``.
     observation_frame : ``"body"`` (default): the policy sees its observation rotated into
-        its body frame (:mod:`baselines.features`), ``"world"``: as the env gives it.
+        its body frame (:mod:`baselines.policies.features`), ``"world"``: as the env gives it.
     threads : torch threads while training (restored afterwards); 1 by default, which is
         also the fastest for these small networks on a loaded 2-core machine. None: leave
         torch's setting alone.
@@ -282,12 +283,12 @@ def make_shared_env(configs: FleetConfig | Sequence[FleetConfig], n_fleets: int,
     """``n_fleets`` fleets as SB3 sub-envs, one per follower (``fleet_env.sb3_vec_env``),
     split evenly over ``configs`` (e.g. one per scenario, in one rollout), with episode
     statistics (``VecMonitor``, raw rewards), observations in ``observation_frame``
-    (:mod:`baselines.features`), actions in [-1, 1] and ``VecNormalize`` (rewards normalised
+    (:mod:`baselines.policies.features`), actions in [-1, 1] and ``VecNormalize`` (rewards normalised
     only when ``training``)."""
-    import fleet_env
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    from baselines.vec_wrappers import ConcatVecEnv, MapObservations, UnitActions
+    import fleet_env
+    from baselines.training.vec_wrappers import ConcatVecEnv, MapObservations, UnitActions
 
     configs = [configs] if isinstance(configs, FleetConfig) else list(configs)
     parts = [fleet_env.sb3_vec_env(num_envs=count, config=cfg)
@@ -355,8 +356,12 @@ def _bundle_info(config: TrainConfig) -> BundleInfo:
 
 
 def _callbacks(config: TrainConfig, out: Path, train_env, eval_env, info: BundleInfo):
-    from stable_baselines3.common.callbacks import (BaseCallback, CallbackList,
-                                                    CheckpointCallback, EvalCallback)
+    from stable_baselines3.common.callbacks import (
+        BaseCallback,
+        CallbackList,
+        CheckpointCallback,
+        EvalCallback,
+    )
 
     class SaveBestBundle(BaseCallback):
         """On a new best evaluation: the model *and* its VecNormalize statistics."""
@@ -481,7 +486,7 @@ def plot_learning_curve(timesteps: np.ndarray, returns: np.ndarray, label: str =
                         baselines: dict[str, float] | None = None):
     """Evaluation return (mean over episodes, min-max band) against training timesteps, with
     optional horizontal reference lines ``{label: return}`` (e.g. the thesis controllers)."""
-    from matplotlib.figure import Figure   # lazy: matplotlib only when plotting
+    from matplotlib.figure import Figure  # lazy: matplotlib only when plotting
 
     timesteps, returns = np.asarray(timesteps), np.asarray(returns, dtype=float)
     if timesteps.ndim != 1 or returns.shape[:1] != timesteps.shape or returns.ndim != 2:
@@ -502,11 +507,8 @@ def plot_learning_curve(timesteps: np.ndarray, returns: np.ndarray, label: str =
 
 
 # ---------------------------------------------------------------------- command line
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="python -m baselines.training",
-        description="Train PPO (one policy shared by the followers) or SAC (centralized) "
-                    "on the fleet task; evaluate on the thesis scenario while training.")
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``fleet-env train``."""
     defaults = TrainConfig()
     parser.add_argument("--out", required=True, help="output folder")
     parser.add_argument("--algorithm", choices=ALGORITHMS, default=defaults.algorithm)
@@ -528,7 +530,6 @@ def build_parser() -> argparse.ArgumentParser:
                         help="torch threads while training (1: fastest for these networks)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-tensorboard", action="store_true", help="no TensorBoard logs")
-    return parser
 
 
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
@@ -544,14 +545,32 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         threads=args.threads, ppo=PPOSettings(n_fleets=args.n_fleets))
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    result = train(config_from_args(args), args.out)
+def run(args: argparse.Namespace) -> int:
+    """Train with the parsed arguments and report where the policy bundle is."""
+    with usage_errors():
+        config = config_from_args(args)
+    result = train(config, args.out)
     last = (f"; last evaluation return {result.eval_returns[-1].mean():.1f}"
             if len(result.eval_timesteps) else "")
     print(f"trained {result.timesteps} timesteps in {result.wall_time:.0f} s{last}; "
           f"policy bundle: {result.final}")
     return 0
+
+
+JOB = Job(
+    name="train",
+    summary="train PPO or SAC (Stable-Baselines3) on the fleet task",
+    description="Train PPO (one policy shared by the followers) or SAC (centralized) on the "
+                "fleet task; evaluate on the thesis scenario while training and keep the "
+                "best policy bundle.",
+    examples=["{prog} --out out/ppo --timesteps 200000",
+              "{prog} --out out/sac --algorithm sac --dynamics unknown"],
+    add_arguments=add_arguments, run=run)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m baselines.training.stable_baselines``: the ``train`` job on its own."""
+    return JOB.main(argv, prog="python -m baselines.training.stable_baselines")
 
 
 if __name__ == "__main__":

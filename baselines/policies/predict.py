@@ -4,8 +4,8 @@ SuperSuit's ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1`` flatten ``
 of ``N`` followers into ``B * N`` vector entries, env-major (entry ``b * N + i`` is follower
 ``i`` of env ``b``). :class:`PredictAdapter` lets a reference policy run where SB3 expects a
 model (e.g. ``stable_baselines3.common.evaluation.evaluate_policy``); :class:`ModelPolicy`
-lets an SB3 model (anything with ``predict``) run where a :class:`~baselines.policy.Policy`
-is expected (e.g. the batched rollouts of :mod:`baselines.rollout`).
+lets an SB3 model (anything with ``predict``) run where a :class:`~baselines.policies.protocol.Policy`
+is expected (e.g. the batched rollouts of :mod:`baselines.evaluation.rollout`).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines.policy import BatchedPolicy, EnvSpec
+from baselines.policies.protocol import BatchedPolicy, EnvSpec
 
 
 class PredictAdapter:
@@ -50,7 +50,7 @@ class PredictAdapter:
 
 class ModelPolicy:
     """An SB3 model (or any object with ``predict``) as a stateless
-    :class:`~baselines.policy.Policy` over (B, N, D) observations (deterministic actions).
+    :class:`~baselines.policies.protocol.Policy` over (B, N, D) observations (deterministic actions).
 
     ``centralized=False`` (parameter sharing): the model sees one follower's observation
     ``(D,)`` and returns its ``(2,)`` action, so the batch is predicted as ``B * N`` rows;

@@ -10,9 +10,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from baselines.policy import BatchedPolicy, EnvSpec
-from fleet_env.control import (FormationGains, formation_acceleration, linearizing_torques,
-                               local_potential_gradient, nominal_inertia)
+from baselines.policies.protocol import BatchedPolicy, EnvSpec
+from fleet_env.control import (
+    FormationGains,
+    formation_acceleration,
+    linearizing_torques,
+    local_potential_gradient,
+    nominal_inertia,
+)
 
 
 class PotentialFieldPolicy(BatchedPolicy):

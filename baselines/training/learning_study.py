@@ -4,7 +4,7 @@ scenario S2 against the thesis controllers C1, C1-FF, C2 and C2-PD on the same 2
 
 Steps (each reuses the installed ``baselines`` jobs):
 
-1. ``baselines.training.train`` with the default :class:`~baselines.training.TrainConfig`
+1. ``baselines.training.stable_baselines.train`` with the default :class:`~baselines.training.stable_baselines.TrainConfig`
    for each plant and training seed, into ``--runs`` (TensorBoard logs, checkpoints: not
    committed);
 2. copy each run's best policy bundle (by the evaluation callback on whole thesis episodes,
@@ -18,8 +18,8 @@ Steps (each reuses the installed ``baselines`` jobs):
 Usage (``benchmarks/learning_results.py`` is the same with ``--out`` defaulting to
 ``benchmarks/results/learning``)::
 
-    python -m baselines.learning_study --out DIR                  # train 6 runs, evaluate
-    python -m baselines.learning_study --out DIR --skip-training  # evaluate DIR's bundles
+    python -m baselines.training.learning_study --out DIR                  # train 6 runs, evaluate
+    python -m baselines.training.learning_study --out DIR --skip-training  # evaluate DIR's bundles
 """
 
 from __future__ import annotations
@@ -30,9 +30,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from baselines import evaluate
-from baselines.evaluation import FIRST_SEED, REFERENCE_LABELS, Evaluation
-from baselines.training import TrainConfig, read_evaluations, train
+from baselines.evaluation.harness import FIRST_SEED, REFERENCE_LABELS, Evaluation, evaluate
+from baselines.training.stable_baselines import TrainConfig, read_evaluations, train
 from fleet_env.render.plots import save_figure
 
 DYNAMICS = ("known", "unknown")
@@ -122,7 +121,7 @@ def run_study(out: str | Path, runs: str | Path = "runs/learning", *, train_firs
 
 def main(argv: Sequence[str] | None = None, *, prog: str | None = None,
          default_out: str | None = None) -> int:
-    parser = argparse.ArgumentParser(prog=prog or "python -m baselines.learning_study",
+    parser = argparse.ArgumentParser(prog=prog or "python -m baselines.training.learning_study",
                                      description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", default=default_out, required=default_out is None,
                         help="results folder" + (f" (default {default_out})"

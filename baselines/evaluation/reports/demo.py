@@ -1,12 +1,12 @@
 """``fleet-env demo``: one scenario, the thesis's reference controllers on the same seed.
 
 For each controller, one episode: its SPEC §7.3 formation metrics from a batched rollout
-(:mod:`baselines.rollout` with one env, bit-for-bit the ParallelEnv's episode) and its episode
+(:mod:`baselines.evaluation.rollout` with one env, bit-for-bit the ParallelEnv's episode) and its episode
 figure from the ParallelEnv's own record (which carries the leader's NEES and map). Then a
 comparison figure, the metrics as markdown and CSV, and a video of one controller. From
 Python::
 
-    from baselines.demo import run_demo
+    from baselines.evaluation.reports.demo import run_demo
     result = run_demo(make_config(scenario="thesis_s1"), ["pf_fbl", "nn_adaptive"], seed=0,
                       out="out/demo")
 """
@@ -23,12 +23,20 @@ from pathlib import Path
 import numpy as np
 
 import fleet_env
-from baselines.jobs import (Job, UsageError, add_config_overrides, int_at_least,
-                            positive_float, print_written, progress_bar, usage_errors)
-from baselines.metrics import episode_metrics, format_interval, summarize
-from baselines.registry import DESCRIPTIONS, LABELS, POLICIES, make_policy
-from baselines.reproduction import ACCURACY, EFFORT, format_settling
-from baselines.rollout import rollout
+from baselines.evaluation.metrics import episode_metrics, format_interval, summarize
+from baselines.evaluation.reports.reproduction import ACCURACY, EFFORT, format_settling
+from baselines.evaluation.rollout import rollout
+from baselines.jobs import (
+    Job,
+    UsageError,
+    add_config_overrides,
+    int_at_least,
+    positive_float,
+    print_written,
+    progress_bar,
+    usage_errors,
+)
+from baselines.policies.registry import DESCRIPTIONS, LABELS, POLICIES, make_policy
 from fleet_env.config import DYNAMICS, LOCALIZATIONS, SCENARIOS, FleetConfig, make_config
 from fleet_env.recording import EpisodeRecord, record_episode
 
@@ -254,4 +262,4 @@ JOB = Job(
 
 
 if __name__ == "__main__":
-    sys.exit(JOB.main(prog="python -m baselines.demo"))
+    sys.exit(JOB.main(prog="python -m baselines.evaluation.reports.demo"))

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
-from baselines.rollout import Rollout
+from baselines.evaluation.rollout import Rollout
 from fleet_env.control import apply_filter_inverse
 from fleet_env.formation import formation_errors, formation_potential
 

@@ -31,13 +31,19 @@ from typing import Any
 
 import numpy as np
 
-from baselines.adaptive import NeuralAdaptivePolicy
-from baselines.jobs import (Job, add_config_overrides, int_at_least, print_written,
-                           progress_bar, usage_errors)
-from baselines.metrics import Interval, episode_metrics, format_interval, summarize
-from baselines.policy import EnvSpec
-from baselines.registry import LABELS, make_policy
-from baselines.rollout import rollout
+from baselines.evaluation.metrics import Interval, episode_metrics, format_interval, summarize
+from baselines.evaluation.rollout import rollout
+from baselines.jobs import (
+    Job,
+    add_config_overrides,
+    int_at_least,
+    print_written,
+    progress_bar,
+    usage_errors,
+)
+from baselines.policies.neural_adaptive import NeuralAdaptivePolicy
+from baselines.policies.protocol import EnvSpec
+from baselines.policies.registry import LABELS, make_policy
 from fleet_env.config import make_config
 from fleet_env.control import NeuralGains, ReferenceGains
 from fleet_env.recording import EpisodeRecord
@@ -168,7 +174,7 @@ def run_cell(cell: Cell, seeds: Sequence[int], config_overrides: dict[str, Any])
 
 
 # ---------------------------------------------------------------------- tables
-_format = format_interval   # shared with baselines.evaluation
+_format = format_interval   # shared with baselines.evaluation.harness
 
 
 def format_settling(interval: Interval | None) -> str:
@@ -261,7 +267,7 @@ def write_tables(results: Sequence[CellResult], out: Path, seeds: int) -> list[P
 
 # ---------------------------------------------------------------------- figures
 def _figure(rows: int, cols: int, size: tuple[float, float]):
-    from matplotlib.figure import Figure   # lazy: matplotlib only when plotting
+    from matplotlib.figure import Figure  # lazy: matplotlib only when plotting
     fig = Figure(figsize=size, layout="constrained")
     return fig, fig.subplots(rows, cols, squeeze=False)
 
@@ -494,4 +500,4 @@ JOB = Job(
 
 
 if __name__ == "__main__":
-    sys.exit(JOB.main(prog="python -m baselines.reproduction"))
+    sys.exit(JOB.main(prog="python -m baselines.evaluation.reports.reproduction"))
