@@ -1,86 +1,145 @@
-"""Episode records: arrays over time from the public env API, for plots, videos and metrics.
+"""Episode records: B episodes of one configuration as arrays over time (SPEC §7.3).
 
-One loop (:func:`record_episode`) or one recorder fed step by step (:class:`EpisodeRecorder`)
-serves the CLI, the reproduction scripts and the evaluation harness alike. Both env views work:
-the PettingZoo ParallelEnv (dict actions/infos) and the centralized Gymnasium env (flat action,
-info arrays), wrapped or not. States come from the env's public ``simulator``; per-agent
-metrics from ``infos``; torques are recorded as applied (clipped to the limit like the env).
+One record type, :class:`EpisodeRecord` (a leading ``B`` axis of environments on every
+per-episode array), filled by one recorder, :class:`EpisodeRecorder`, that samples a
+:class:`~fleet_env.sim.FleetSimulator` after its reset and after every step. Two feeders:
+
+* :func:`record_episode`: one episode (B = 1) through the public env API, the PettingZoo
+  ParallelEnv (dict actions/infos) or the centralized Gymnasium env (flat action, info
+  arrays), wrapped or not;
+* ``baselines.evaluation.rollout.rollout``: B seeds in one batched simulator.
+
+Plots, videos, metrics and reports all read the record; SPEC §7.3's time windows are defined
+here once (:meth:`EpisodeRecord.window`). Torques are recorded as applied (clipped to the
+torque limit like the simulator does).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass, fields
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from fleet_env.control import apply_filter_inverse
 from fleet_env.envs.validation import torques_from_dict, torques_from_flat
+from fleet_env.formation import formation_potential
 from fleet_env.sim import METRIC_KEYS
 
 WINDOWS = ("all", "hold", "moving", "tail")
+REWARD_TERMS = ("reward_potential", "reward_effort", "reward_collision")
+_PER_ENV = {"per_env": True}   # field metadata: the field has the leading B axis
 
 
 @dataclass(frozen=True)
 class EpisodeRecord:
-    """One episode sampled at every env step k = 0..T (T steps, N followers, M landmarks).
+    """B episodes sampled at every env step k = 0..T (N followers, M landmarks).
+
+    Every field marked *(B, ...)* has the environments first; the time axis and the leader's
+    true motion are shared (one scenario track per configuration).
 
     Attributes
     ----------
     time : (T+1,) [s].
     leader_position, leader_heading : true x_c (T+1, 2) [m] and phi (T+1,) [rad].
-    estimate_position, estimate_heading : the followers' leader estimate, same shapes.
-    follower_states : (T+1, N, 5) ``[x, y, theta, v, omega]`` [m, m, rad, m/s, rad/s].
-    torques : (T, N, 2) applied wheel torques ``[tau_right, tau_left]`` [N m].
-    rewards : (T, N) per-follower rewards.
-    metrics : ``METRIC_KEYS`` -> (T+1, N) infos at reset and after every step
-        (``radius_error``, ``spacing_error``, ``shape_error`` [m], ``potential_energy``,
-        ``kinetic_energy`` [J], ...).
-    step_infos : the other info keys (reward terms, ``collisions``, ``clipped_torques``)
-        -> (T, N), after every step.
-    nees : (T+1,) leader pose NEES (NaN without SLAM); ``map_size`` (T+1,) landmarks mapped.
-    mapped_landmarks : (M, 2) final map estimates; ``true_landmarks`` (M_true, 2).
-    agents : agent names; ``radius`` r and ``side`` L [m]; ``control_dt`` [s];
-        ``torque_limit`` [N m]; ``hold_time``/``moving_end`` bound SPEC §7.3's windows [s].
-    scenario, label : the scenario name and a free label (e.g. the controller).
-    terminated, truncated : how the episode ended (both False if stopped early).
+    estimate_position, estimate_velocity : (B, T+1, 2) the followers' leader estimate
+        x_c_hat [m] and its velocity [m/s]; ``estimate_heading`` (B, T+1) [rad].
+    follower_states : (B, T+1, N, 5) ``[x, y, theta, v, omega]`` [m, m, rad, m/s, rad/s].
+    torques : (B, T, N, 2) applied wheel torques ``[tau_right, tau_left]`` [N m].
+    rewards : (B, T, N) per-follower rewards.
+    metrics : ``METRIC_KEYS`` -> (B, T+1, N), at reset and after every step
+        (``radius_error``, ``shape_error`` [m], ``potential_energy`` [J], ...).
+    step_infos : reward terms, ``collisions``, ``clipped_torques`` -> (B, T, N).
+    diagnostics : the policy's internals after each of its steps -> (B, T, N) (may be empty).
+    estimate_error : (B, T+1) ``||x_c - x_c_hat||`` [m]; ``nees`` (B, T+1) leader pose NEES
+        (NaN without SLAM, SPEC §5.5); ``map_size`` (B, T+1) landmarks mapped.
+    mapped_landmarks, true_landmarks : (B, M, 2) the map at the last recorded step and the
+        true landmarks [m], padded with NaN rows to the largest (:meth:`landmarks` strips
+        them).
+    inertia : (B, N, 2) the true ``M_bar`` diagonal of every robot [kg, kg m^2].
+    terminated, truncated : (B,) how each episode ended (False if stopped early).
+    potential_gains : ``(K_c, K_a)`` [N/m] of the controller's formation potential U, the
+        gains of its Lyapunov functions (SPEC §4.1, §4.3).
+    agents : agent names; ``radius`` r, ``side`` L, ``offset`` d, ``collision_distance``
+        [m]; ``control_dt`` [s]; ``torque_limit`` [N m]; ``hold_time`` and ``moving_end``
+        bound SPEC §7.3's windows [s].
+    scenario, label : the scenario name and a free label (e.g. the controller);
+        ``wall_time`` the seconds the stepping took.
     """
 
     time: np.ndarray
     leader_position: np.ndarray
     leader_heading: np.ndarray
-    estimate_position: np.ndarray
-    estimate_heading: np.ndarray
-    follower_states: np.ndarray
-    torques: np.ndarray
-    rewards: np.ndarray
-    metrics: Mapping[str, np.ndarray]
-    step_infos: Mapping[str, np.ndarray]
-    nees: np.ndarray
-    map_size: np.ndarray
-    mapped_landmarks: np.ndarray
-    true_landmarks: np.ndarray
+    estimate_position: np.ndarray = field(metadata=_PER_ENV)
+    estimate_velocity: np.ndarray = field(metadata=_PER_ENV)
+    estimate_heading: np.ndarray = field(metadata=_PER_ENV)
+    follower_states: np.ndarray = field(metadata=_PER_ENV)
+    torques: np.ndarray = field(metadata=_PER_ENV)
+    rewards: np.ndarray = field(metadata=_PER_ENV)
+    metrics: Mapping[str, np.ndarray] = field(metadata=_PER_ENV)
+    step_infos: Mapping[str, np.ndarray] = field(metadata=_PER_ENV)
+    diagnostics: Mapping[str, np.ndarray] = field(metadata=_PER_ENV)
+    estimate_error: np.ndarray = field(metadata=_PER_ENV)
+    nees: np.ndarray = field(metadata=_PER_ENV)
+    map_size: np.ndarray = field(metadata=_PER_ENV)
+    mapped_landmarks: np.ndarray = field(metadata=_PER_ENV)
+    true_landmarks: np.ndarray = field(metadata=_PER_ENV)
+    inertia: np.ndarray = field(metadata=_PER_ENV)
+    terminated: np.ndarray = field(metadata=_PER_ENV)
+    truncated: np.ndarray = field(metadata=_PER_ENV)
+    potential_gains: tuple[float, float]
     agents: tuple[str, ...]
     radius: float
     side: float
+    offset: float
+    collision_distance: float
     control_dt: float
     torque_limit: float
     hold_time: float
     moving_end: float
     scenario: str
     label: str = ""
-    terminated: bool = False
-    truncated: bool = False
+    wall_time: float = 0.0
+
+    # ------------------------------------------------------------------ shape
+    @property
+    def num_envs(self) -> int:
+        return int(self.follower_states.shape[0])
 
     @property
     def n_steps(self) -> int:
-        return int(self.torques.shape[0])
+        return int(self.torques.shape[1])
 
     @property
     def n_followers(self) -> int:
         return len(self.agents)
 
+    def select(self, envs: int | slice | Sequence[int]) -> "EpisodeRecord":
+        """The episodes ``envs`` (an index keeps its axis: B = 1) as a new record."""
+        index = [envs] if isinstance(envs, (int, np.integer)) else envs
+        if isinstance(index, slice):
+            index = range(self.num_envs)[index]
+        index = np.asarray(index, dtype=np.int64)
+        if index.ndim != 1 or not len(index) or index.min() < -self.num_envs \
+                or index.max() >= self.num_envs:
+            raise ValueError(f"envs must pick at least one of the {self.num_envs} episodes, "
+                             f"got {envs!r}")
+        changes = {}
+        for f in fields(self):
+            if f.metadata.get("per_env"):
+                value = getattr(self, f.name)
+                changes[f.name] = ({k: v[index] for k, v in value.items()}
+                                   if isinstance(value, Mapping) else value[index])
+        return EpisodeRecord(**{f.name: getattr(self, f.name) for f in fields(self)
+                                if f.name not in changes}, **changes)
+
+    def episode(self, env: int) -> "EpisodeRecord":
+        """Episode ``env`` alone, a record with B = 1."""
+        return self.select(int(env))
+
+    # ------------------------------------------------------------------ SPEC §7.3
     def window(self, name: str) -> np.ndarray:
         """Boolean mask over ``time`` of a SPEC §7.3 window: ``"hold"`` (t <= t_hold),
         ``"moving"`` (t_hold < t < T_end), ``"tail"`` (t >= T_end) or ``"all"``."""
@@ -92,24 +151,48 @@ class EpisodeRecord:
                 "tail": t >= self.moving_end}[name]
 
     def fleet_rms(self, key: str) -> np.ndarray:
-        """RMS over followers of a per-agent metric at each step, (T+1,)."""
+        """RMS over followers of a per-agent metric at each step, (B, T+1)."""
         if key not in self.metrics:
             raise ValueError(f"unknown metric {key!r}; recorded: {sorted(self.metrics)}")
         return np.sqrt(np.mean(self.metrics[key] ** 2, axis=-1))
 
+    def landmarks(self, env: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """Final mapped (m, 2) and true (M, 2) landmarks of episode ``env`` [m]."""
+        mapped, true = self.mapped_landmarks[env], self.true_landmarks[env]
+        return (mapped[~np.isnan(mapped).any(axis=-1)], true[~np.isnan(true).any(axis=-1)])
+
+    def potential(self) -> np.ndarray:
+        """U (SPEC §3.1) with the controller's gains about the leader estimate (what the
+        followers control), (B, T+1) [J]."""
+        return formation_potential(self.follower_states[..., :2], self.estimate_position,
+                                   self.radius, self.side, *self.potential_gains)
+
+    def kinetic_energy(self, relative: bool = False) -> np.ndarray:
+        """``sum_i 1/2 nu_i^T M_bar nu_i`` with the true ``M_bar`` (B, T+1) [J]; ``relative``:
+        of ``e~ = nu - J^-1 x_c_hat_dot`` instead (SPEC §4.3)."""
+        nu = self.follower_states[..., 3:5]
+        if relative:
+            nu = nu - apply_filter_inverse(self.follower_states[..., 2],
+                                           self.estimate_velocity[:, :, None], self.offset)
+        return 0.5 * np.sum(self.inertia[:, None] * nu**2, axis=(-2, -1))
+
     def lyapunov(self) -> np.ndarray:
-        """Trace of V~ = U + sum_i 1/2 nu_i^T M_bar nu_i (SPEC §4.1), the sum over followers of
-        the infos' ``potential_energy`` + ``kinetic_energy``, (T+1,) [J]."""
-        return (self.metrics["potential_energy"] + self.metrics["kinetic_energy"]).sum(axis=-1)
+        """``V~ = U + sum_i 1/2 nu_i^T M_bar nu_i`` (SPEC §4.1), (B, T+1) [J]."""
+        return self.potential() + self.kinetic_energy()
+
+    def tracking_lyapunov(self) -> np.ndarray:
+        """``W = U + sum_i 1/2 e~_i^T M_bar e~_i`` (SPEC §4.3), (B, T+1) [J]."""
+        return self.potential() + self.kinetic_energy(relative=True)
 
     def effort(self) -> np.ndarray:
-        """Squared torque norm of each follower at each step, (T, N) [N^2 m^2]."""
+        """Squared torque norm of each follower at each step, (B, T, N) [N^2 m^2]."""
         return np.sum(self.torques**2, axis=-1)
 
-    def control_cost(self) -> float:
-        """``J_tau = sum_i int ||tau_i||^2 dt`` (SPEC §7.3) [N^2 m^2 s]."""
-        return float(self.effort().sum() * self.control_dt)
+    def control_cost(self) -> np.ndarray:
+        """``J_tau = sum_i int ||tau_i||^2 dt`` (SPEC §7.3) per episode, (B,) [N^2 m^2 s]."""
+        return self.effort().sum(axis=(1, 2)) * self.control_dt
 
+    # ------------------------------------------------------------------ files
     def save(self, path: str | Path) -> Path:
         """Write the record to a compressed ``.npz`` file; :meth:`load` reads it back."""
         data: dict[str, Any] = {}
@@ -117,6 +200,7 @@ class EpisodeRecord:
             value = getattr(self, f.name)
             if isinstance(value, Mapping):
                 data.update({f"{f.name}/{k}": v for k, v in value.items()})
+                data[f"{f.name}/"] = np.zeros(0)   # keeps an empty mapping's name
             else:
                 data[f.name] = np.asarray(value)
         path = Path(path)
@@ -125,22 +209,33 @@ class EpisodeRecord:
 
     @classmethod
     def load(cls, path: str | Path) -> "EpisodeRecord":
+        values: dict[str, Any] = {}
         with np.load(path, allow_pickle=False) as data:
-            values: dict[str, Any] = {"metrics": {}, "step_infos": {}}
             for name in data.files:
-                group, _, key = name.partition("/")
-                if key:
-                    values[group][key] = data[name]
+                group, slash, key = name.partition("/")
+                if slash:
+                    values.setdefault(group, {})
+                    if key:
+                        values[group][key] = data[name]
                 else:
                     values[name] = data[name]
-        for name in ("radius", "side", "control_dt", "torque_limit", "hold_time", "moving_end"):
-            values[name] = float(values[name])
-        for name in ("scenario", "label"):
-            values[name] = str(values[name])
-        for name in ("terminated", "truncated"):
-            values[name] = bool(values[name])
+        for f in fields(cls):
+            if f.type in ("float", "str"):
+                values[f.name] = (float if f.type == "float" else str)(values[f.name])
         values["agents"] = tuple(str(a) for a in values["agents"])
+        values["potential_gains"] = tuple(float(g) for g in values["potential_gains"])
         return cls(**values)
+
+
+# ---------------------------------------------------------------------- the recorder
+def potential_gains_of(policy: Any, config: Any) -> tuple[float, float]:
+    """``(K_c, K_a)`` of the controller's potential: ``policy.potential_gains`` when the
+    policy exposes them (the reference policies do), else the task's reward gains."""
+    gains = getattr(policy, "potential_gains", None)
+    if gains is None:
+        return float(config.center_gain), float(config.agent_gain)
+    center, agent = gains
+    return float(center), float(agent)
 
 
 def _simulator(env: Any):
@@ -151,91 +246,131 @@ def _simulator(env: Any):
                         f"{type(env).__name__}") from None
 
 
-class EpisodeRecorder:
-    """Collects one episode; call :meth:`start` after ``reset``, :meth:`add` after each
-    ``step`` and :meth:`finish` for the :class:`EpisodeRecord`.
+def _padded(points: Sequence[np.ndarray]) -> np.ndarray:
+    """Stack (M_b, 2) arrays into (B, max M_b, 2), NaN-padded."""
+    out = np.full((len(points), max(len(p) for p in points), 2), np.nan)
+    for b, p in enumerate(points):
+        out[b, : len(p)] = p
+    return out
 
-    ``infos`` may be PettingZoo's ``{agent: {key: float}}`` or the centralized env's
-    ``{key: (N,) array}``; ``actions`` a ``{agent: (2,)}`` dict or a flat ``(2N,)`` array.
+
+class EpisodeRecorder:
+    """Samples a :class:`~fleet_env.sim.FleetSimulator`'s B episodes step by step.
+
+    Call :meth:`start` after the reset with the per-agent metric columns, :meth:`add` after
+    each step and :meth:`finish` for the :class:`EpisodeRecord`. Columns are
+    ``{info key: (B, N)}``: ``METRIC_KEYS`` at the start; after a step also the reward
+    terms, ``collisions`` and ``clipped_torques``. ``potential_gains`` are the controller's
+    (default: the task's, see :func:`potential_gains_of`).
     """
 
-    def __init__(self, env: Any, label: str = "") -> None:
-        self._sim = _simulator(env)
+    def __init__(self, simulator: Any, label: str = "",
+                 potential_gains: tuple[float, float] | None = None) -> None:
+        if not hasattr(simulator, "follower_states"):
+            raise TypeError(f"expected a FleetSimulator, got {type(simulator).__name__}")
+        self._sim = simulator
         self.label = str(label)
-        self.agents = tuple(self._sim.config.agents)
-        self._limit = self._sim.config.robot.torque_limit
+        self.potential_gains = (potential_gains_of(None, simulator.config)
+                                if potential_gains is None else potential_gains)
+        self._limit = simulator.config.robot.torque_limit
         self._started = False
 
-    def start(self, infos: Mapping[str, Any]) -> None:
-        self._steps, self._states = [], []
+    def start(self, columns: Mapping[str, np.ndarray]) -> None:
+        """Begin a recording at the just-reset state with its metric ``columns``."""
+        self._steps, self._states, self._torques = [], [], []
         self._metrics: dict[str, list] = {k: [] for k in METRIC_KEYS}
         self._step_infos: dict[str, list] = {}
-        self._torques, self._ended = [], (False, False)
+        self._diagnostics: dict[str, list] = {}
+        b = self._sim.num_envs
+        self._ended = (np.zeros(b, dtype=bool), np.zeros(b, dtype=bool))
         self._started = True
-        self._sample(infos)
+        self._sample(columns)
 
-    def add(self, actions: Any, infos: Mapping[str, Any], terminated: Any = False,
-            truncated: Any = False) -> None:
+    def add(self, torques: np.ndarray, columns: Mapping[str, np.ndarray],
+            terminated: Any = False, truncated: Any = False,
+            diagnostics: Mapping[str, np.ndarray] | None = None) -> None:
+        """Record one step: the commanded ``torques`` (B, N, 2) [N m], the step's
+        ``columns``, the episode ends (B,) and the policy's ``diagnostics`` (B, N)."""
         if not self._started:
-            raise RuntimeError("EpisodeRecorder.add() before start(); call start(infos) after "
-                               "env.reset()")
-        torques = (torques_from_dict(actions, self.agents) if isinstance(actions, Mapping)
-                   else torques_from_flat(actions, self.agents))
-        self._torques.append(np.clip(torques, -self._limit, self._limit))
-        columns = self._sample(infos)
-        for key, values in columns.items():
+            raise RuntimeError("EpisodeRecorder.add() before start(); call start(columns) "
+                               "after the reset")
+        b, n = self._sim.num_envs, self._sim.config.n_followers
+        tau = np.asarray(torques, dtype=np.float64).reshape(b, n, 2)
+        self._torques.append(np.clip(tau, -self._limit, self._limit))
+        for key, values in self._sample(columns).items():
             if key not in METRIC_KEYS:
                 self._step_infos.setdefault(key, []).append(values)
-        self._ended = (_any(terminated), _any(truncated))
+        for key, values in (diagnostics or {}).items():
+            self._diagnostics.setdefault(key, []).append(
+                np.array(values, dtype=float).reshape(b, n))
+        self._ended = (np.broadcast_to(terminated, (b,)).copy(),
+                       np.broadcast_to(truncated, (b,)).copy())
 
-    def _sample(self, infos: Mapping[str, Any]) -> dict[str, np.ndarray]:
-        columns = self._columns(infos)
+    def _sample(self, columns: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        b, n = self._sim.num_envs, self._sim.config.n_followers
         missing = [k for k in METRIC_KEYS if k not in columns]
         if missing:
-            raise ValueError(f"infos lack the metric(s) {missing}")
+            raise ValueError(f"the columns lack the metric(s) {missing}")
+        arrays = {k: np.array(v, dtype=float).reshape(b, n) for k, v in columns.items()}
         for key in METRIC_KEYS:
-            self._metrics[key].append(columns[key])
+            self._metrics[key].append(arrays[key])
         self._steps.append(int(self._sim.step_index[0]))
-        self._states.append(np.array(self._sim.follower_states[0], dtype=float))
-        return columns
+        self._states.append(np.array(self._sim.follower_states, dtype=float))
+        return arrays
 
-    def _columns(self, infos: Mapping[str, Any]) -> dict[str, np.ndarray]:
-        if not isinstance(infos, Mapping):
-            raise TypeError(f"infos must be a dict, got {type(infos).__name__}")
-        if set(infos) == set(self.agents):                 # PettingZoo: {agent: {key: value}}
-            keys = infos[self.agents[0]].keys()
-            return {k: np.array([infos[a][k] for a in self.agents], dtype=float) for k in keys}
-        return {k: np.asarray(v, dtype=float) for k, v in infos.items()
-                if np.shape(v) == (len(self.agents),)}
-
-    def finish(self) -> EpisodeRecord:
+    def finish(self, wall_time: float = 0.0) -> EpisodeRecord:
         """The record of everything added since :meth:`start`."""
         if not self._started:
             raise RuntimeError("EpisodeRecorder.finish() before start()")
         sim, cfg = self._sim, self._sim.config
-        k = np.asarray(self._steps)
-        row = int(sim.estimate_index[0])
-        bank, estimate, track = sim.estimate_bank, sim.estimates[row], sim.track
-        n = len(self.agents)
-        torques = np.array(self._torques).reshape(-1, n, 2)
-        step_infos = {key: np.array(v) for key, v in self._step_infos.items()}
-        rewards = sum((step_infos[key] for key in ("reward_potential", "reward_effort",
-                                                   "reward_collision") if key in step_infos),
-                      np.zeros((len(torques), n)))
+        k, rows = np.asarray(self._steps), np.array(sim.estimate_index)
+        bank, track = sim.estimate_bank, sim.track
+        estimates = [sim.estimates[row] for row in rows]
+        mapped = bank["map_size"][rows, k[-1]]          # the map as of the last step
+
+        def stack(lists: dict[str, list]) -> dict[str, np.ndarray]:
+            return {key: np.stack(v, axis=1) for key, v in lists.items()}
+
+        step_infos = stack(self._step_infos)
+        b, n = sim.num_envs, cfg.n_followers
+        torques = (np.stack(self._torques, axis=1) if self._torques
+                   else np.zeros((b, 0, n, 2)))
+        rewards = sum((step_infos[key] for key in REWARD_TERMS if key in step_infos),
+                      np.zeros(torques.shape[:3]))
         return EpisodeRecord(
             time=k * cfg.control_dt, leader_position=track.position[k],
-            leader_heading=track.heading[k], estimate_position=bank["position"][row, k],
-            estimate_heading=bank["heading"][row, k], follower_states=np.array(self._states),
-            torques=torques, rewards=rewards,
-            metrics={key: np.array(v) for key, v in self._metrics.items()},
-            step_infos=step_infos, nees=bank["nees"][row, k], map_size=bank["map_size"][row, k],
-            mapped_landmarks=np.array(estimate.map_landmarks, dtype=float).reshape(-1, 2),
-            true_landmarks=np.array(estimate.true_landmarks, dtype=float).reshape(-1, 2),
-            agents=self.agents, radius=float(sim.radius), side=float(cfg.formation_side),
+            leader_heading=track.heading[k], estimate_position=bank["position"][rows][:, k],
+            estimate_velocity=bank["velocity"][rows][:, k],
+            estimate_heading=bank["heading"][rows][:, k],
+            follower_states=np.stack(self._states, axis=1), torques=torques, rewards=rewards,
+            metrics=stack(self._metrics), step_infos=step_infos,
+            diagnostics=stack(self._diagnostics),
+            estimate_error=bank["position_error"][rows][:, k], nees=bank["nees"][rows][:, k],
+            map_size=bank["map_size"][rows][:, k],
+            mapped_landmarks=_padded([np.reshape(e.map_landmarks, (-1, 2))[: int(m)]
+                                      for e, m in zip(estimates, mapped)]),
+            true_landmarks=_padded([np.reshape(e.true_landmarks, (-1, 2)) for e in estimates]),
+            inertia=np.array(sim.plant.mass_matrix_diagonal(), dtype=float),
+            terminated=self._ended[0], truncated=self._ended[1],
+            potential_gains=self.potential_gains, agents=tuple(cfg.agents),
+            radius=float(sim.radius), side=float(cfg.formation_side),
+            offset=float(cfg.robot.offset), collision_distance=float(cfg.collision_distance),
             control_dt=float(cfg.control_dt), torque_limit=float(self._limit),
             hold_time=float(track.moving_start), moving_end=float(track.moving_end),
-            scenario=cfg.scenario, label=self.label, terminated=self._ended[0],
-            truncated=self._ended[1])
+            scenario=cfg.scenario, label=self.label, wall_time=float(wall_time))
+
+
+# ---------------------------------------------------------------------- env API feeder
+def _info_columns(infos: Mapping[str, Any], agents: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """``{key: (N,)}`` from PettingZoo's ``{agent: {key: float}}`` or the centralized env's
+    ``{key: (N,) array}`` infos."""
+    if not isinstance(infos, Mapping):
+        raise TypeError(f"infos must be a dict, got {type(infos).__name__}")
+    if set(infos) == set(agents):                      # PettingZoo: {agent: {key: value}}
+        keys = infos[agents[0]].keys()
+        return {k: np.array([infos[a][k] for a in agents], dtype=float) for k in keys}
+    return {k: np.asarray(v, dtype=float) for k, v in infos.items()
+            if np.shape(v) == (len(agents),)}
 
 
 def _any(flag: Any) -> bool:
@@ -245,13 +380,14 @@ def _any(flag: Any) -> bool:
 def record_episode(env: Any, policy: Any, seed: int | None = None, *,
                    options: Mapping[str, Any] | None = None, max_steps: int | None = None,
                    label: str = "", on_step: Callable[[], None] | None = None) -> EpisodeRecord:
-    """Run one episode of ``env`` with ``policy`` and record it.
+    """Run one episode of ``env`` with ``policy`` and record it (a record with B = 1).
 
     ``policy`` is a callable ``observations -> actions`` or an object with ``act`` (and
-    optionally ``reset(seed)``, called with ``seed`` before the episode), like the
-    ``baselines`` policies. Works with the ParallelEnv (dict observations and actions) and the
-    centralized Gymnasium env (arrays). ``max_steps`` stops early; ``on_step()`` is called
-    after the reset and after every step (e.g. to grab ``env.render()`` frames).
+    optionally ``reset(seed)``, called with ``seed`` before the episode, ``diagnostics()``
+    and ``potential_gains``), like the ``baselines`` policies. Works with the ParallelEnv
+    (dict observations and actions) and the centralized Gymnasium env (arrays).
+    ``max_steps`` stops early; ``on_step()`` is called after the reset and after every step
+    (e.g. to grab ``env.render()`` frames).
     """
     act = getattr(policy, "act", policy)
     if not callable(act):
@@ -259,18 +395,24 @@ def record_episode(env: Any, policy: Any, seed: int | None = None, *,
                         f"method, got {type(policy).__name__}")
     if max_steps is not None and (not isinstance(max_steps, int) or max_steps < 0):
         raise ValueError(f"max_steps must be None or an int >= 0, got {max_steps!r}")
-    recorder = EpisodeRecorder(env, label)
+    sim = _simulator(env)
+    agents = tuple(sim.config.agents)
+    recorder = EpisodeRecorder(sim, label, potential_gains_of(policy, sim.config))
+    diagnostics = getattr(policy, "diagnostics", None) if act is not policy else None
     observations, infos = env.reset(seed=seed, options=None if options is None else dict(options))
     if act is not policy and callable(getattr(policy, "reset", None)):
         policy.reset(seed)
-    recorder.start(infos)
+    recorder.start(_info_columns(infos, agents))
     if on_step is not None:
         on_step()
     steps = 0
     while max_steps is None or steps < max_steps:
         actions = act(observations)
+        torques = (torques_from_dict(actions, agents) if isinstance(actions, Mapping)
+                   else torques_from_flat(actions, agents))
         observations, _, terminated, truncated, infos = env.step(actions)
-        recorder.add(actions, infos, terminated, truncated)
+        recorder.add(torques, _info_columns(infos, agents), _any(terminated), _any(truncated),
+                     diagnostics() if callable(diagnostics) else None)
         steps += 1
         if on_step is not None:
             on_step()

@@ -153,15 +153,39 @@ def test_demo_writes_metrics_plots_and_a_gif(tmp_path):
         cells = [c.strip() for c in line.strip("|").split("|")]
         assert cells[0] == f"{LABELS[name]} ({name})"
         # e_c in the moving window, printed in mm, is the CSV's value in m
-        assert float(cells[1]) == pytest.approx(1e3 * float(rows[name]["radius_rms_moving"]),
-                                                abs=0.006)
-        assert np.isfinite(float(rows[name]["effort"])) and float(rows[name]["effort"]) > 0
+        assert float(cells[1]) == pytest.approx(
+            1e3 * float(rows[name]["radius_rms_moving_mean"]), abs=0.006)
+        effort = float(rows[name]["effort_mean"])
+        assert np.isfinite(effort) and effort > 0 and rows[name]["effort_count"] == "1"
     for png in ("comparison.png", "episode_nn_adaptive.png"):
         image = imread(tmp_path / png)
         assert image.ndim == 3 and image.shape[0] > 200 and image.std() > 0
     frames = iio.imread(tmp_path / "pf_fbl_ff.gif", index=None)
     steps = int(result.stdout.split(" steps of ")[0].rsplit(" ", 1)[-1])
     assert frames.shape[0] == steps // 25 + 1 and frames.shape[-1] in (3, 4)
+
+
+def test_demo_simulates_each_controller_once(tmp_path, monkeypatch):
+    """Metrics, figures and the video of a controller come from one recorded episode: the
+    simulator steps exactly n_steps times per controller (not twice, as a separate rollout
+    for the metrics would)."""
+    from baselines.evaluation.reports.demo import run_demo
+    from fleet_env.config import make_config
+    from fleet_env.sim import FleetSimulator
+
+    calls = []
+    step = FleetSimulator.step
+    monkeypatch.setattr(FleetSimulator, "step",
+                        lambda self, *a, **k: calls.append(self.num_envs) or step(self, *a, **k))
+    config = make_config(max_cycles=12, localization="truth")
+    result = run_demo(config, ["pf_fbl", "nn_pd"], seed=0, out=tmp_path, video="gif",
+                      video_controller="nn_pd", frame_every=4, progress=False)
+    assert calls == [1] * (2 * 12)
+    assert (tmp_path / "nn_pd.gif").is_file()
+    record = result.records["nn_pd"]
+    assert record.n_steps == 12 and "max_output_weight_norm" in result.metrics["nn_pd"]
+    assert result.metrics["pf_fbl"]["effort"] == pytest.approx(
+        result.records["pf_fbl"].control_cost()[0])
 
 
 def test_demo_through_the_installed_script_writes_an_mp4(tmp_path):

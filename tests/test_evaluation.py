@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 
 import baselines
-from baselines.evaluation.harness import COLUMNS, episode_values, main, paired_difference
+from baselines.evaluation.catalog import headers
+from baselines.evaluation.harness import COLUMNS, main, paired_difference
+from baselines.evaluation.metrics import episode_values
 from baselines.evaluation.rollout import rollout
 from baselines.policies.protocol import BatchedPolicy, EnvSpec
 from fleet_env.config import make_config
@@ -87,7 +89,7 @@ def test_a_bad_policy_scores_worse_than_c1_on_the_formation_metrics(tmp_path):
     assert names == ["comparison_thesis_s2_n3_known.png", "evaluation.csv", "evaluation.md"]
     text = (tmp_path / "evaluation.md").read_text()
     assert "| zero torque |" in text and "## thesis_s2, n = 3, known" in text
-    for _, header, _, _ in COLUMNS:
+    for header in headers(COLUMNS):
         assert header in text
     rows = list(csv.DictReader((tmp_path / "evaluation.csv").open()))
     assert [r["policy"] for r in rows] == ["C1", "zero torque"]

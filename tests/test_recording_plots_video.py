@@ -28,29 +28,47 @@ def record() -> EpisodeRecord:
 
 
 def test_record_has_arrays_over_time(record):
-    assert record.n_steps == STEPS and record.n_followers == 3
+    assert record.num_envs == 1 and record.n_steps == STEPS and record.n_followers == 3
     assert record.time.shape == (STEPS + 1,)
     np.testing.assert_allclose(np.diff(record.time), 0.05)
-    assert record.follower_states.shape == (STEPS + 1, 3, 5)
-    assert record.torques.shape == (STEPS, 3, 2) and record.rewards.shape == (STEPS, 3)
-    np.testing.assert_allclose(record.torques[:, 2], np.tile([5.0, -5.0], (STEPS, 1)))
-    assert record.step_infos["clipped_torques"][:, 2].tolist() == [2.0] * STEPS
+    assert record.follower_states.shape == (1, STEPS + 1, 3, 5)
+    assert record.torques.shape == (1, STEPS, 3, 2) and record.rewards.shape == (1, STEPS, 3)
+    np.testing.assert_allclose(record.torques[0, :, 2], np.tile([5.0, -5.0], (STEPS, 1)))
+    assert record.step_infos["clipped_torques"][0, :, 2].tolist() == [2.0] * STEPS
     for key in ("radius_error", "shape_error", "potential_energy", "kinetic_energy"):
-        assert record.metrics[key].shape == (STEPS + 1, 3)
-    assert record.truncated and not record.terminated
+        assert record.metrics[key].shape == (1, STEPS + 1, 3)
+    assert record.truncated.tolist() == [True] and not record.terminated.any()
     # the states are the simulated ones: follower 0 (equal-ish torques) moved forward
-    assert np.linalg.norm(record.follower_states[-1, 0, :2]
-                          - record.follower_states[0, 0, :2]) > 0.1
+    assert np.linalg.norm(record.follower_states[0, -1, 0, :2]
+                          - record.follower_states[0, 0, 0, :2]) > 0.1
     assert record.window("hold").all() and not record.window("moving").any()
     assert record.control_cost() == pytest.approx(
-        np.sum(record.torques**2) * record.control_dt)
+        [np.sum(record.torques**2) * record.control_dt])
+    # truth localization: no NEES, no map; the estimate is the truth
+    assert np.isnan(record.nees).all() and not record.map_size.any()
+    assert record.landmarks(0)[0].shape == (0, 2)
+    np.testing.assert_array_equal(record.estimate_error, 0.0)
+    # the task's gains stand in for a plain callable's (it has no potential_gains)
+    config = fleet_env.make_config()
+    assert record.potential_gains == (config.center_gain, config.agent_gain)
+
+
+def test_a_slam_episode_records_nees_map_and_landmarks():
+    env = fleet_env.parallel_env(n_followers=3, max_cycles=STEPS, localization="ekf_slam")
+    rec = record_episode(env, _dict_policy, seed=1)
+    assert np.isfinite(rec.nees).any() and rec.map_size[0, -1] > 0
+    mapped, true = rec.landmarks(0)
+    assert mapped.shape == (int(rec.map_size[0, -1]), 2) and len(true) >= len(mapped)
+    np.testing.assert_allclose(rec.estimate_error, rec.metrics["leader_estimate_error"][..., 0])
+    assert rec.estimate_error[0, -1] > 0
 
 
 def test_parallel_and_gymnasium_views_record_the_same_episode(record):
     genv = gym.make("fleet_env/LeaderFollower-v0", n_followers=3, scenario="thesis_s2",
                     max_cycles=STEPS, localization="truth")
     other = record_episode(genv, _flat_policy, seed=3)
-    np.testing.assert_allclose(other.follower_states, record.follower_states)
+    np.testing.assert_array_equal(other.follower_states, record.follower_states)
+    np.testing.assert_array_equal(other.torques, record.torques)
     np.testing.assert_allclose(other.rewards, record.rewards)
     for key in record.metrics:
         np.testing.assert_allclose(other.metrics[key], record.metrics[key])
@@ -59,25 +77,31 @@ def test_parallel_and_gymnasium_views_record_the_same_episode(record):
 def test_record_round_trips_through_npz(record, tmp_path):
     loaded = EpisodeRecord.load(record.save(tmp_path / "episode.npz"))
     assert loaded.label == "constant" and loaded.agents == record.agents
-    assert loaded.scenario == "thesis_s2" and loaded.truncated
+    assert loaded.scenario == "thesis_s2" and loaded.truncated.all()
+    assert loaded.potential_gains == record.potential_gains and loaded.diagnostics == {}
+    np.testing.assert_array_equal(loaded.lyapunov(), record.lyapunov())
     np.testing.assert_array_equal(loaded.follower_states, record.follower_states)
     np.testing.assert_array_equal(loaded.step_infos["collisions"], record.step_infos["collisions"])
 
 
 def test_recorder_checks_its_input():
     env = fleet_env.parallel_env(max_cycles=5)
-    with pytest.raises(TypeError, match="simulator"):
+    with pytest.raises(TypeError, match="FleetSimulator"):
         EpisodeRecorder(object())
-    recorder = EpisodeRecorder(env)
+    recorder = EpisodeRecorder(env.simulator)
     with pytest.raises(RuntimeError, match="start"):
-        recorder.add({}, {})
-    _, infos = env.reset(seed=0)
+        recorder.add(np.zeros((1, 3, 2)), {})
+    env.reset(seed=0)
     with pytest.raises(ValueError, match="metric"):
-        recorder.start({"follower_0": {}, "follower_1": {}, "follower_2": {}})
+        recorder.start({})
+    with pytest.raises(TypeError, match="simulator"):
+        record_episode(object(), _dict_policy)
     with pytest.raises(TypeError, match="callable"):
         record_episode(env, "zero")
     short = record_episode(env, lambda o: {a: np.zeros(2) for a in o}, seed=0, max_steps=2)
-    assert short.n_steps == 2 and not short.truncated
+    assert short.n_steps == 2 and not short.truncated.any()
+    with pytest.raises(ValueError, match="episodes"):
+        short.select([1])
 
 
 # ---------------------------------------------------------------------- plots
@@ -91,7 +115,7 @@ def test_trajectory_plot(record, tmp_path):
     (ax,) = fig.axes
     assert _labels(ax) == ["leader (true)", "leader (estimate)", *record.agents]
     follower_line = next(line for line in ax.get_lines() if line.get_label() == "follower_0")
-    np.testing.assert_allclose(follower_line.get_xydata(), record.follower_states[:, 0, :2])
+    np.testing.assert_allclose(follower_line.get_xydata(), record.follower_states[0, :, 0, :2])
     assert len(ax.patches) == 1            # the final desired polygon
     path = plots.save_figure(fig, tmp_path / "figs" / "trajectories.png")
     assert path.stat().st_size > 1000 and path.read_bytes()[:4] == b"\x89PNG"
@@ -104,7 +128,7 @@ def test_formation_error_plot(record):
     for ax, (key, _) in zip(fig.axes, plots.ERROR_KEYS):
         assert _labels(ax) == [*record.agents, "RMS"]
         rms = ax.get_lines()[3].get_ydata()
-        np.testing.assert_allclose(rms, record.fleet_rms(key))
+        np.testing.assert_allclose(rms, record.fleet_rms(key)[0])
 
 
 def test_effort_lyapunov_and_slam_plots(record):
@@ -113,12 +137,13 @@ def test_effort_lyapunov_and_slam_plots(record):
     assert len(effort.axes) == 2
     np.testing.assert_allclose(effort.axes[0].get_lines()[2].get_ydata(), 5.0)  # clipped
     cost = effort.axes[1].get_lines()[0].get_ydata()
-    assert cost[-1] == pytest.approx(record.control_cost())
+    assert cost[-1] == pytest.approx(record.control_cost()[0])
     lyapunov = plots.plot_lyapunov(record)
     v = lyapunov.axes[0].get_lines()[0].get_ydata()
-    np.testing.assert_allclose(v, record.lyapunov())
+    np.testing.assert_allclose(v, record.lyapunov()[0])
+    # with the task's gains (a plain callable policy), V~ is the infos' energies
     np.testing.assert_allclose(v, (record.metrics["potential_energy"]
-                                   + record.metrics["kinetic_energy"]).sum(axis=1))
+                                   + record.metrics["kinetic_energy"]).sum(axis=-1)[0])
     slam = plots.plot_slam_error(record)
     assert len(slam.axes) == 2
     assert "truth" in slam.axes[1].texts[0].get_text()     # no NEES without SLAM
@@ -129,7 +154,8 @@ def test_effort_lyapunov_and_slam_plots(record):
 def test_nees_is_plotted_with_its_band_when_present(record):
     import dataclasses
     from fleet_env.render import plots
-    with_nees = dataclasses.replace(record, nees=np.linspace(1.0, 4.0, record.n_steps + 1))
+    with_nees = dataclasses.replace(record,
+                                    nees=np.linspace(1.0, 4.0, record.n_steps + 1)[None])
     ax = plots.plot_slam_error(with_nees).axes[1]
     assert _labels(ax) == ["NEES"] and len(ax.patches) == 1 and not ax.texts
 
@@ -140,11 +166,11 @@ def test_summary_and_comparison_figures(record, tmp_path):
     assert len(fig.axes) == 7 and "constant" in fig.get_suptitle()
     other = record_episode(fleet_env.parallel_env(n_followers=3, max_cycles=STEPS),
                            lambda o: {a: np.zeros(2) for a in o}, seed=4)
-    comparison = plots.plot_comparison({"constant": [record], "zero": [other, other]})
+    comparison = plots.plot_comparison({"constant": record, "zero": other.select([0, 0])})
     ax, ax_cost = comparison.axes
     assert _labels(ax) == ["constant (1)", "zero (2)"]
     assert [p.get_height() for p in ax_cost.patches] == pytest.approx(
-        [record.control_cost(), 0.0])
+        [record.control_cost()[0], 0.0])
     assert plots.save_figure(comparison, tmp_path / "cmp.png").stat().st_size > 1000
     with pytest.raises(ValueError, match="non-empty"):
         plots.plot_comparison({})

@@ -137,7 +137,7 @@ def test_batched_rollout_equals_single_parallel_envs():
         env = fleet_env.parallel_env(config=config)
         history, actions = run_episode(env, baselines.make_policy("nn_adaptive", env), seed)
         np.testing.assert_allclose(actions, batched.torques[b], rtol=1e-6, atol=1e-7)
-        np.testing.assert_allclose(env.simulator.follower_states[0], batched.states[b, -1],
+        np.testing.assert_allclose(env.simulator.follower_states[0], batched.follower_states[b, -1],
                                    rtol=1e-6, atol=1e-8)
 
 

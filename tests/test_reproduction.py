@@ -9,10 +9,17 @@ import pytest
 from scipy import stats
 
 import baselines
-from baselines.evaluation.metrics import episode_metrics, lyapunov_traces, settling_time, summarize
+from baselines.evaluation.metrics import (
+    episode_metrics,
+    lyapunov_traces,
+    settling_time,
+    summarize,
+)
 from baselines.evaluation.reports.reproduction import run_reproduction
 from baselines.evaluation.rollout import rollout
 from fleet_env.config import make_config
+from fleet_env.control import apply_filter_inverse
+from fleet_env.formation import formation_potential
 
 
 def test_settling_time():
@@ -45,17 +52,50 @@ def short_run():
 def test_metrics_agree_with_the_env_infos_and_episode_records(short_run):
     m = episode_metrics(short_run)
     assert all(v.shape == (3,) for v in m.values())
-    hold = short_run.time <= short_run.track.moving_start
+    hold = short_run.time <= short_run.hold_time
+    np.testing.assert_array_equal(short_run.window("hold"), hold)
     # truth localization: errors about the true leader == the simulator's infos
     infos = short_run.metrics["radius_error"][:, hold]
     np.testing.assert_allclose(m["radius_rms_hold"], np.sqrt(np.mean(infos**2, axis=(1, 2))))
+    v_tilde, _ = lyapunov_traces(short_run)
+    # C2's reference gains are the task's here: V~ is the infos' U + kinetic energy
+    energies = (short_run.metrics["potential_energy"]
+                + short_run.metrics["kinetic_energy"]).sum(axis=-1)
+    np.testing.assert_allclose(v_tilde, energies, rtol=1e-9, atol=1e-12)
     for b in range(3):
         record = short_run.episode(b)
-        assert m["effort"][b] == pytest.approx(record.control_cost())
-        v_tilde, _ = lyapunov_traces(short_run)
-        np.testing.assert_allclose(v_tilde[b], record.lyapunov(), rtol=1e-9, atol=1e-12)
+        assert m["effort"][b] == pytest.approx(record.control_cost()[0])
+        np.testing.assert_array_equal(v_tilde[b], record.lyapunov()[0])
     assert np.all(m["max_output_weight_norm"] > 0)        # C2 learned something
     assert np.all(np.isfinite(m["nn_tracking_rms_moving"]))
+
+
+@pytest.mark.parametrize("name, gains", [
+    ("pf_fbl", {"center_gain": 20.0, "agent_gain": 30.0}),
+    ("nn_adaptive", {"center_gain": 13.0, "agent_gain": 45.0})])
+def test_lyapunov_traces_use_the_controllers_own_gains(name, gains):
+    """SPEC §4.1/§4.3: V~ and W are the *controller's* Lyapunov functions, so U carries the
+    gains the policy was built with, not the reward's (config.center_gain/agent_gain)."""
+    config = make_config(n_followers=3, scenario="thesis_s2", hold_time=2.0, max_cycles=80,
+                         localization="truth")
+    policy = baselines.make_policy(name, config, **gains)
+    record = rollout(config, policy, [0, 1])
+    v_tilde, w = lyapunov_traces(record)
+    p, nu = record.follower_states[..., :2], record.follower_states[..., 3:5]
+    k_c, k_a = gains["center_gain"], gains["agent_gain"]
+    assert (k_c, k_a) != (config.center_gain, config.agent_gain)      # premise: overridden
+    u = formation_potential(p, record.estimate_position, config.circumradius,
+                            config.formation_side, k_c, k_a)
+    kinetic = 0.5 * np.sum(record.inertia[:, None] * nu**2, axis=(-2, -1))
+    np.testing.assert_allclose(v_tilde, u + kinetic, rtol=1e-12)
+    nu_ff = apply_filter_inverse(record.follower_states[..., 2],
+                                 record.estimate_velocity[:, :, None], config.robot.offset)
+    np.testing.assert_allclose(w, u + 0.5 * np.sum(record.inertia[:, None] * (nu - nu_ff)**2,
+                                                   axis=(-2, -1)), rtol=1e-12)
+    # and the reward's U differs: the trace would be wrong with the task's gains
+    u_task = formation_potential(p, record.estimate_position, config.circumradius,
+                                 config.formation_side, config.center_gain, config.agent_gain)
+    assert np.abs(u - u_task).max() > 1e-3 * np.abs(u).max()
 
 
 @pytest.mark.slow

@@ -1,24 +1,25 @@
 """Paired evaluation of policies on fixed seeds and scenarios, with tables and figures.
 
 ``baselines.evaluate(policies, scenarios=..., dynamics=..., seeds=...)`` runs every policy on
-every case (scenario x plant x fleet size) with the *same* seeds and the same env
-configuration, one batched :func:`baselines.evaluation.rollout.rollout` per (case, policy), reduces each
-episode to the SPEC §7.3 metrics of :func:`baselines.evaluation.metrics.episode_metrics` plus the
-episode return and collision count, and summarises them over the seeds (mean and Student-t
-95 % interval, :func:`baselines.evaluation.metrics.summarize`). Because the seeds are shared, policies
-are also compared *paired*: the per-seed difference to a reference policy, with its own
-interval, removes the seed-to-seed spread that both share.
+every case (scenario x plant x fleet size, or declared :class:`Case` s with their own config
+overrides) with the *same* seeds, one batched :func:`~baselines.evaluation.rollout.rollout`
+per cell (:func:`run_cell`, which also turns a diverging controller into a failed cell),
+reduces each episode to :func:`~baselines.evaluation.metrics.episode_values` (SPEC §7.3 plus
+the return and collision count) and summarises them over the seeds (mean and Student-t
+95 % interval). Because the seeds are shared, policies are also compared *paired*: the
+per-seed difference to a reference policy, with its own interval, removes the seed-to-seed
+spread that both share. Tables and CSV go through :mod:`baselines.evaluation.catalog`; the
+thesis reproduction is ``evaluate`` over its declared studies.
 
 ``Evaluation.write(out)`` writes ``evaluation.md``, ``evaluation.csv`` and one comparison
 figure per case (:func:`fleet_env.render.plots.plot_comparison`). ``python -m
-baselines.evaluation.harness --policy pf_fbl --policy ppo=path/to/bundle ...`` does it all from the
-command line.
+baselines.evaluation.harness --policy pf_fbl --policy ppo=path/to/bundle ...`` does it all
+from the command line.
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -27,13 +28,21 @@ from typing import Any
 
 import numpy as np
 
-from baselines.evaluation.metrics import Interval, episode_metrics, format_interval, summarize
-from baselines.evaluation.rollout import Rollout, rollout
+from baselines.evaluation.catalog import (
+    format_cell,
+    headers,
+    markdown_table,
+    metric_cells,
+    write_metrics_csv,
+)
+from baselines.evaluation.metrics import Interval, episode_values, summarize
+from baselines.evaluation.rollout import rollout
 from baselines.jobs import Job, UsageError, print_written, usage_errors
 from baselines.policies.learned import load_policy
 from baselines.policies.protocol import Policy, check_policy, looks_like_policy
 from baselines.policies.registry import LABELS, POLICIES, make_policy
 from fleet_env.config import DYNAMICS, SCENARIOS, FleetConfig, make_config
+from fleet_env.recording import EpisodeRecord
 
 #: A policy to evaluate: a reference-policy name, a policy-bundle folder, a factory
 #: ``config -> Policy`` or a ready :class:`~baselines.policies.protocol.Policy`.
@@ -41,46 +50,44 @@ PolicySource = str | Path | Callable[[FleetConfig], Policy] | Policy
 
 REFERENCE_LABELS = LABELS   # the thesis names of the reference policies (C1, C1-FF, C2, C2-PD)
 
-# (metric key, header, scale, decimals): the markdown table's columns; the CSV has all metrics
-COLUMNS = (("return", "return", 1.0, 0),
-           ("radius_rms_moving", "e_c mov [mm]", 1e3, 1),
-           ("spacing_rms_moving", "e_s mov [mm]", 1e3, 1),
-           ("shape_rms_hold", "E_shape hold [mm]", 1e3, 0),
-           ("shape_rms_moving", "E_shape mov [mm]", 1e3, 1),
-           ("shape_rms_tail", "E_shape tail [mm]", 1e3, 1),
-           ("settling_time", "t_s [s]", 1.0, 1),
-           ("min_distance_ff", "d_min FF [m]", 1.0, 2),
-           ("collision_steps", "collisions", 1.0, 1),
-           ("effort", "J_τ", 1.0, 0),
-           ("peak_torque", "peak ‖τ‖ [N m]", 1.0, 2),
-           ("saturation", "sat. [%]", 100.0, 1))
+#: The markdown table's metrics (:data:`~baselines.evaluation.catalog.CATALOG` keys); the CSV
+#: has all metrics.
+COLUMNS = ("return", "radius_rms_moving", "spacing_rms_moving", "shape_rms_hold",
+           "shape_rms_moving", "shape_rms_tail", "settling_time", "min_distance_ff",
+           "collision_steps", "effort", "peak_torque", "saturation")
+#: Metrics compared paired against the reference in the markdown table.
+PAIRED = ("return", "shape_rms_moving")
 #: First evaluation seed of the command line: training uses seeds below 20_000 (fleets
 #: ``seed + 1000 * stage + b``, evaluation callback ``seed + 10_000 + b``).
 FIRST_SEED = 100_000
-#: Metrics compared paired against the reference in the markdown table.
-PAIRED = (("return", "Δ return", 1.0, 0), ("shape_rms_moving", "Δ E_shape mov [mm]", 1e3, 1))
 
 
 @dataclass(frozen=True)
 class Case:
-    """One environment configuration every policy runs on."""
+    """One environment configuration every policy runs on; ``overrides`` are further
+    :class:`~fleet_env.config.FleetConfig` fields of this case (e.g. the localization)."""
 
     scenario: str
     dynamics: str
     n_followers: int
+    overrides: tuple[tuple[str, Any], ...] = ()
 
     @property
     def label(self) -> str:
-        return f"{self.scenario}, n = {self.n_followers}, {self.dynamics}"
+        extra = "".join(f", {k}={v}" for k, v in self.overrides)
+        return f"{self.scenario}, n = {self.n_followers}, {self.dynamics}{extra}"
 
     @property
     def slug(self) -> str:
-        return f"{self.scenario}_n{self.n_followers}_{self.dynamics}"
+        extra = "".join(f"_{v}" for _, v in self.overrides)
+        return f"{self.scenario}_n{self.n_followers}_{self.dynamics}{extra}"
 
 
 @dataclass
 class Result:
-    """One (case, policy) cell: per-seed metric values (B,) and their summaries."""
+    """One (case, policy) cell: per-seed metric values (B,), their summaries, the record
+    (its first episodes, or None) and the policy's bandwidth ratio lambda_in/omega_o when it
+    has one (C2, SPEC §6.4)."""
 
     case: Case
     policy: str
@@ -88,17 +95,8 @@ class Result:
     summary: dict[str, Interval] = field(default_factory=dict)
     wall_time: float = 0.0
     failure: str = ""
-    run: Rollout | None = None
-
-
-def episode_values(run: Rollout) -> dict[str, np.ndarray]:
-    """Per-episode values (B,): SPEC §7.3's metrics, the return (the sum of all followers'
-    rewards, the centralized id's return) and ``collision_steps`` (the number of follower
-    steps in collision, SPEC §7.3 item 5)."""
-    values = episode_metrics(run)
-    values["return"] = run.rewards.sum(axis=(1, 2))
-    values["collision_steps"] = (run.step_infos["collisions"] > 0).sum(axis=(1, 2)).astype(float)
-    return values
+    record: EpisodeRecord | None = None
+    bandwidth_ratio: float = float("nan")
 
 
 def paired_difference(a: np.ndarray, b: np.ndarray, confidence: float = 0.95) -> Interval:
@@ -109,6 +107,23 @@ def paired_difference(a: np.ndarray, b: np.ndarray, confidence: float = 0.95) ->
                          f"{b.shape}")
     both = np.isfinite(a) & np.isfinite(b)
     return summarize(np.where(both, a, 0.0) - np.where(both, b, np.nan), confidence)
+
+
+def run_cell(case: Case, label: str, policy: Policy, config: FleetConfig, seeds: list[int],
+             keep: int | None = None) -> Result:
+    """One batched rollout of ``policy`` over ``seeds``, reduced to per-seed values and
+    intervals; ``keep`` episodes of the record are kept (None: all). A controller that
+    diverges (a non-finite action) is a failed cell, not an error."""
+    ratio = float(getattr(policy, "bandwidth_ratio", float("nan")))
+    try:
+        record = rollout(config, policy, seeds)
+    except FloatingPointError as error:   # a diverging controller is a result, too
+        return Result(case, label, failure=f"diverged ({error})", bandwidth_ratio=ratio)
+    values = episode_values(record)
+    kept = None if keep == 0 else record if keep is None else record.select(
+        slice(0, min(keep, record.num_envs)))
+    return Result(case, label, values=values, summary={k: summarize(v) for k, v in values.items()},
+                  wall_time=record.wall_time, record=kept, bandwidth_ratio=ratio)
 
 
 @dataclass
@@ -132,6 +147,18 @@ class Evaluation:
         return paired_difference(this.values[metric], ref.values[metric])
 
     # ------------------------------------------------------------------ output
+    def table(self, case: Case, keys: Sequence[str] = COLUMNS,
+              paired: Sequence[str] = PAIRED) -> str:
+        """The markdown table of one case: a row per policy, ``keys`` and Δ ``paired``."""
+        rows = []
+        for policy in self.policies:
+            cell = self.result(case, policy)
+            deltas = [("–" if policy == self.reference or cell.failure
+                       else format_cell(key, self.paired(case, policy, key))) for key in paired]
+            rows.append([policy] + metric_cells(cell.summary, keys, cell.failure) + deltas)
+        return markdown_table(["policy"] + headers(keys) + ["Δ " + h for h in headers(paired)],
+                              rows)
+
     def markdown(self) -> str:
         """The comparison table, one section per case."""
         lines = [f"Mean ± half-width of the 95 % Student-t interval over {len(self.seeds)} "
@@ -140,47 +167,24 @@ class Evaluation:
                  f"(per-seed difference, its own 95 % interval). A count (k/{len(self.seeds)})"
                  f" means only k episodes had a finite value (t_s: settled in the hold). "
                  f"Return: sum of all followers' rewards over the episode.", ""]
-        headers = ["policy"] + [c[1] for c in COLUMNS] + [p[1] for p in PAIRED]
         for case in self.cases:
-            lines += [f"## {case.label}", "", "| " + " | ".join(headers) + " |",
-                      "|" + "---|" * len(headers)]
-            for policy in self.policies:
-                cell = self.result(case, policy)
-                if cell.failure:
-                    lines.append(f"| {policy} | {cell.failure} |" + " |" * (len(headers) - 2))
-                    continue
-                row = [policy] + [format_interval(cell.summary.get(key), scale, digits)
-                                  for key, _, scale, digits in COLUMNS]
-                for key, _, scale, digits in PAIRED:
-                    row.append("–" if policy == self.reference
-                               else format_interval(self.paired(case, policy, key), scale, digits))
-                lines.append("| " + " | ".join(row) + " |")
-            lines.append("")
+            lines += [f"## {case.label}", "", self.table(case)]
         return "\n".join(lines)
 
     def write_csv(self, path: str | Path) -> Path:
         """Every metric of every cell: mean, 95 % half-width, finite count, and the paired
         difference to the reference (mean, half-width)."""
-        path = Path(path)
-        keys = sorted({k for r in self.results.values() for k in r.values})
-        with path.open("w", newline="") as handle:
-            writer = csv.writer(handle)
-            writer.writerow(["scenario", "dynamics", "n_followers", "policy", "seeds", "failure"]
-                            + [f"{k}_{s}" for k in keys
-                               for s in ("mean", "ci95", "count", "paired_mean", "paired_ci95")])
-            for case in self.cases:
-                for policy in self.policies:
-                    cell = self.result(case, policy)
-                    row: list[Any] = [case.scenario, case.dynamics, case.n_followers, policy,
-                                      len(self.seeds), cell.failure]
-                    for key in keys:
-                        m = cell.summary.get(key)
-                        d = None if policy == self.reference else self.paired(case, policy, key)
-                        row += (["", "", 0] if m is None
-                                else [f"{m.mean:.6g}", f"{m.half_width:.3g}", m.count])
-                        row += ["", ""] if d is None else [f"{d.mean:.6g}", f"{d.half_width:.3g}"]
-                    writer.writerow(row)
-        return path
+        labels, summaries, paired = [], [], []
+        for case in self.cases:
+            for policy in self.policies:
+                cell = self.result(case, policy)
+                labels.append({"scenario": case.scenario, "dynamics": case.dynamics,
+                               "n_followers": case.n_followers, "policy": policy,
+                               "seeds": len(self.seeds), "failure": cell.failure})
+                summaries.append(cell.summary)
+                paired.append({} if policy == self.reference else
+                              {k: self.paired(case, policy, k) for k in cell.summary})
+        return write_metrics_csv(path, labels, summaries, paired)
 
     def figures(self, out: str | Path, metric: str = "shape_error", episodes: int = 5
                 ) -> list[Path]:
@@ -192,10 +196,9 @@ class Evaluation:
         for case in self.cases:
             groups = {}
             for policy in self.policies:
-                run = self.result(case, policy).run
-                if run is not None:
-                    groups[policy] = [run.episode(i, policy)
-                                      for i in range(min(episodes, run.num_envs))]
+                record = self.result(case, policy).record
+                if record is not None:
+                    groups[policy] = record.select(slice(0, episodes))
             if not groups:
                 continue
             fig = plot_comparison(groups, metric=metric)
@@ -263,26 +266,38 @@ def _choices(values: str | Sequence[str], allowed: Sequence[str], name: str) -> 
     return values
 
 
+def product_cases(scenarios: str | Sequence[str], dynamics: str | Sequence[str],
+                  n_followers: int | Sequence[int]) -> list[Case]:
+    """Every (scenario, plant, fleet size) combination, validated."""
+    sizes = [n_followers] if isinstance(n_followers, int) else list(n_followers)
+    return [Case(s, d, n) for s in _choices(scenarios, SCENARIOS, "scenarios")
+            for d in _choices(dynamics, DYNAMICS, "dynamics") for n in sizes]
+
+
 def evaluate(policies: Mapping[str, PolicySource] | Sequence[str], *,
              scenarios: str | Sequence[str] = ("thesis_s2",),
              dynamics: str | Sequence[str] = ("known", "unknown"),
              n_followers: int | Sequence[int] = 3, seeds: Sequence[int] = tuple(range(10)),
              reference: str | None = None, config: FleetConfig | None = None,
-             keep_rollouts: bool = True, **overrides: Any) -> Evaluation:
+             keep_records: int | None = 5, cases: Sequence[Case] | None = None,
+             progress: Callable[[Case, str], None] | None = None,
+             **overrides: Any) -> Evaluation:
     """Evaluate ``policies`` on every case, paired over ``seeds``.
 
     Parameters
     ----------
     policies : ``{label: source}`` or a list of reference-policy names (labelled C1, C1-FF,
         C2, C2-PD). A source is a name of :data:`baselines.POLICIES`, a policy-bundle folder
-        (:mod:`baselines.policies.learned`), a factory ``config -> Policy`` (called once per case), or
-        a ready :class:`~baselines.policies.protocol.Policy` (used for every case as it is).
-    scenarios, dynamics, n_followers : the cases (their product).
+        (:mod:`baselines.policies.learned`), a factory ``config -> Policy`` (called once per
+        case), or a ready :class:`~baselines.policies.protocol.Policy` (used as it is).
+    scenarios, dynamics, n_followers : the cases (their product), unless ``cases`` lists
+        them explicitly (each with its own config overrides).
     seeds : episode seeds, the same for every policy (env ``b`` of a rollout is the
         ParallelEnv reset with ``seeds[b]``, the policy reset with it too).
     reference : the label the paired differences compare to (default: the first).
     config, overrides : the common env configuration (``FleetConfig`` fields).
-    keep_rollouts : keep each cell's :class:`~baselines.evaluation.rollout.Rollout` (for figures).
+    keep_records : episodes of each cell's record kept for figures (None: all, 0: none).
+    progress : called with (case, label) before each cell runs.
 
     A policy that produces a non-finite action (e.g. a diverging adaptive law) is recorded
     as a failed cell instead of aborting the evaluation.
@@ -294,28 +309,17 @@ def evaluate(policies: Mapping[str, PolicySource] | Sequence[str], *,
     seeds = [int(s) for s in seeds]
     if not seeds or len(set(seeds)) != len(seeds):
         raise ValueError(f"seeds must be a non-empty list of distinct ints, got {seeds}")
-    sizes = [n_followers] if isinstance(n_followers, int) else list(n_followers)
-    cases = [Case(s, d, n) for s in _choices(scenarios, SCENARIOS, "scenarios")
-             for d in _choices(dynamics, DYNAMICS, "dynamics") for n in sizes]
+    cases = product_cases(scenarios, dynamics, n_followers) if cases is None else list(cases)
     results: dict[tuple[Case, str], Result] = {}
     for case in cases:
         cfg = make_config(config, scenario=case.scenario, dynamics=case.dynamics,
-                          n_followers=case.n_followers, **overrides)
+                          n_followers=case.n_followers, **overrides, **dict(case.overrides))
         for label, source in named.items():
-            results[(case, label)] = _run(case, label, _resolve(source, cfg, label), cfg, seeds,
-                                          keep_rollouts)
+            if progress is not None:
+                progress(case, label)
+            results[(case, label)] = run_cell(case, label, _resolve(source, cfg, label), cfg,
+                                              seeds, keep_records)
     return Evaluation(cases, list(named), seeds, results, reference)
-
-
-def _run(case: Case, label: str, policy: Policy, config: FleetConfig, seeds: list[int],
-         keep: bool) -> Result:
-    try:
-        run = rollout(config, policy, seeds)
-    except FloatingPointError as error:   # a diverging controller is a result, too
-        return Result(case, label, failure=f"diverged: {error}")
-    values = episode_values(run)
-    return Result(case, label, values=values, summary={k: summarize(v) for k, v in values.items()},
-                  wall_time=run.wall_time, run=run if keep else None)
 
 
 # ---------------------------------------------------------------------- command line
@@ -360,7 +364,7 @@ def run(args: argparse.Namespace) -> int:
                           dynamics=args.dynamics or list(DYNAMICS),
                           n_followers=args.n_followers or [3],
                           seeds=range(args.first_seed, args.first_seed + args.seeds),
-                          reference=args.reference, keep_rollouts=not args.no_figures)
+                          reference=args.reference, keep_records=0 if args.no_figures else 5)
     written = result.write(args.out, figures=not args.no_figures)
     print(result.markdown())
     print_written(written)

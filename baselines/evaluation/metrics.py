@@ -1,10 +1,12 @@
-"""SPEC §7.3 metrics of a batched rollout, per sub-environment, and their 95 % intervals.
+"""SPEC §7.3 metrics of recorded episodes, per episode, and their 95 % intervals.
 
 Every metric is computed at every control step (0.05 s by default, finer than SPEC's 0.1 s
-sampling) for each sub-environment and returned as a (B,) array; :func:`summarize` gives the
-mean and the half-width of its Student-t 95 % confidence interval over the B seeds. Windows:
-*hold* (t <= t_hold), *moving* (t_hold < t < T_end) and *tail* (t >= T_end); a metric over an
-empty window (e.g. the moving window of the static scenario) is NaN.
+sampling) for each episode of a :class:`fleet_env.recording.EpisodeRecord` and returned as a
+(B,) array; :func:`summarize` gives the mean and the half-width of its Student-t 95 %
+confidence interval over the B seeds. The windows (*hold*, *moving*, *tail*) are the
+record's (:meth:`~fleet_env.recording.EpisodeRecord.window`); a metric over an empty window
+(e.g. the moving window of the static scenario) is NaN. How each metric is shown (label,
+unit, decimals) is :mod:`baselines.evaluation.catalog`.
 """
 
 from __future__ import annotations
@@ -14,20 +16,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
-from baselines.evaluation.rollout import Rollout
-from fleet_env.control import apply_filter_inverse
-from fleet_env.formation import formation_errors, formation_potential
+from fleet_env.formation import formation_errors
+from fleet_env.recording import EpisodeRecord
 
-WINDOWS = ("hold", "moving", "tail")
+ERROR_WINDOWS = ("hold", "moving", "tail")
 SETTLING_FRACTION = 0.05   # E(t) <= 0.05 L counts as settled (SPEC §7.3 item 4)
-
-
-def window_masks(rollout: Rollout) -> dict[str, np.ndarray]:
-    """Boolean masks over ``rollout.time`` of SPEC §7.3's windows."""
-    t, track = rollout.time, rollout.track
-    return {"hold": t <= track.moving_start,
-            "moving": (t > track.moving_start) & (t < track.moving_end),
-            "tail": t >= track.moving_end}
 
 
 def _rms(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -55,25 +48,86 @@ def settling_time(time: np.ndarray, error: np.ndarray, hold: np.ndarray, side: f
     return np.where(above[:, final], np.inf, last)
 
 
-def lyapunov_traces(rollout: Rollout) -> tuple[np.ndarray, np.ndarray]:
+def lyapunov_traces(record: EpisodeRecord) -> tuple[np.ndarray, np.ndarray]:
     """``V~(t) = U + sum 1/2 nu^T M_bar nu`` (SPEC §4.1) and ``W(t) = U + sum 1/2 e~^T M_bar e~``
-    with ``e~ = nu - J^-1 x_c_dot`` (SPEC §4.3), each (B, T+1) [J], with the robots' true
-    ``M_bar`` and U about the leader estimate (what the followers control)."""
-    cfg = rollout.config
-    nu = rollout.states[..., 3:5]
-    inertia = rollout.inertia[:, None]                                   # (B, 1, N, 2)
-    potential = formation_potential(rollout.states[..., :2], rollout.estimate_position,
-                                    cfg.circumradius, cfg.formation_side, cfg.center_gain,
-                                    cfg.agent_gain)
-    v_tilde = potential + 0.5 * np.sum(inertia * nu**2, axis=(-2, -1))
-    nu_ff = apply_filter_inverse(rollout.states[..., 2], rollout.estimate_velocity[:, :, None],
-                                 cfg.robot.offset)
-    w = potential + 0.5 * np.sum(inertia * (nu - nu_ff) ** 2, axis=(-2, -1))
-    return v_tilde, w
+    with ``e~ = nu - J^-1 x_c_dot`` (SPEC §4.3), each (B, T+1) [J]: the robots' true
+    ``M_bar``, U about the leader estimate (what the followers control) with the
+    *controller's* gains (``record.potential_gains``)."""
+    return record.lyapunov(), record.tracking_lyapunov()
 
 
-def episode_metrics(rollout: Rollout) -> dict[str, np.ndarray]:
-    """SPEC §7.3 items 1-8 for each sub-environment, name -> (B,).
+def _accuracy(record: EpisodeRecord, p: np.ndarray) -> dict[str, np.ndarray]:
+    """Items 1-4 (radius, spacing, shape RMS per window; settling time) and the phase drift."""
+    leader = record.leader_position
+    radius_error, spacing_error, shape_error, phase = formation_errors(
+        p, leader[None], record.radius, record.side)
+    out: dict[str, np.ndarray] = {}
+    for name in ERROR_WINDOWS:
+        mask = record.window(name)
+        out[f"radius_rms_{name}"] = _rms(radius_error, mask)
+        out[f"spacing_rms_{name}"] = _rms(spacing_error, mask)
+        out[f"shape_rms_{name}"] = _rms(shape_error, mask)
+    combined = np.sqrt(np.mean(radius_error**2, axis=-1) + np.mean(spacing_error**2, axis=-1))
+    out["settling_time"] = settling_time(record.time, combined, record.window("hold"),
+                                         record.side)
+    moving = record.window("moving")
+    if moving.sum() >= 2:
+        unwrapped = np.unwrap(phase[:, moving], axis=1)
+        out["phase_drift"] = 60.0 * np.polyfit(record.time[moving], unwrapped.T, 1)[0]
+    else:
+        out["phase_drift"] = np.full(record.num_envs, np.nan)
+    return out
+
+
+def _safety_and_effort(record: EpisodeRecord, p: np.ndarray) -> dict[str, np.ndarray]:
+    """Items 5-6: minimum distances, unsafe fraction; J_tau, peak, variation, saturation."""
+    out: dict[str, np.ndarray] = {}
+    pair = record.metrics["min_pair_distance"]
+    to_leader = np.linalg.norm(p - record.leader_position[None, :, None, :], axis=-1)
+    out["min_distance_ff"] = pair.min(axis=(1, 2))
+    out["min_distance_fl"] = to_leader.min(axis=(1, 2))
+    unsafe = ((pair < record.collision_distance)
+              | (to_leader < record.collision_distance)).any(axis=-1)
+    out["unsafe_fraction"] = unsafe.mean(axis=1)
+    squared = record.effort()                                           # (B, T, N)
+    out["effort"] = squared.sum(axis=(1, 2)) * record.control_dt
+    out["peak_torque"] = np.sqrt(squared.max(axis=(1, 2)))
+    out["torque_variation"] = (np.abs(np.diff(record.torques, axis=1)).sum(axis=(1, 2, 3))
+                               / record.time[-1])
+    limit = record.torque_limit
+    out["saturation"] = (np.abs(record.torques) >= limit * (1 - 1e-12)).mean(axis=(1, 2, 3))
+    return out
+
+
+def _lyapunov(record: EpisodeRecord) -> dict[str, np.ndarray]:
+    """Item 7: the largest one-step rises of V~ in the hold and of W before T_end [J]."""
+    v_tilde, w = lyapunov_traces(record)
+    hold = record.window("hold")
+    # the first control interval from rest carries the zero-order-hold error (it shrinks
+    # ~600x from 20 Hz to 100 Hz); after it, V~ of C1 must not rise at all
+    after_start = hold & (np.arange(len(record.time)) >= 1)
+    # W is a Lyapunov function only while x_c_dot is continuous (SPEC §4.3 needs bounded
+    # x_c_ddot); the leader stops abruptly at T_end, where e~ jumps by J^-1 x_c_dot.
+    return {"lyapunov_rise_hold": _max_rise(v_tilde, hold),
+            "lyapunov_rise_hold_after_start": _max_rise(v_tilde, after_start),
+            "w_rise": _max_rise(w, record.time < record.moving_end)}
+
+
+def _neural(record: EpisodeRecord) -> dict[str, np.ndarray]:
+    """Item 8, for policies reporting NN diagnostics (after each policy step k = 0..T-1)."""
+    diagnostics = record.diagnostics
+    if "tracking_error" not in diagnostics:
+        return {}
+    step_moving = record.window("moving")[:-1]      # the step-k windows
+    return {"nn_tracking_rms_moving": _rms(diagnostics["tracking_error"], step_moving),
+            "filtered_error_rms": np.sqrt(np.mean(diagnostics["filtered_error"] ** 2,
+                                                  axis=(1, 2))),
+            "max_output_weight_norm": diagnostics["output_weight_norm"].max(axis=(1, 2)),
+            "max_hidden_weight_norm": diagnostics["hidden_weight_norm"].max(axis=(1, 2))}
+
+
+def episode_metrics(record: EpisodeRecord) -> dict[str, np.ndarray]:
+    """SPEC §7.3 items 1-8 for each episode of ``record``, name -> (B,).
 
     Errors [m] are about the true leader x_c; effort ``J_tau = sum_i int ||tau_i||^2 dt``
     [N^2 m^2 s]; ``lyapunov_rise_hold`` is max(delta V~) over the hold
@@ -81,60 +135,20 @@ def episode_metrics(rollout: Rollout) -> dict[str, np.ndarray]:
     before the leader's stop at T_end [J]; ``phase_drift`` the rotation rate of the fitted
     polygon in the moving window [rad/min]; NN entries only for policies reporting them.
     """
-    cfg, masks = rollout.config, window_masks(rollout)
-    p = rollout.states[..., :2]
-    leader = rollout.leader_position
-    radius_error, spacing_error, shape_error, phase = formation_errors(
-        p, leader[None], cfg.circumradius, cfg.formation_side)
-    out: dict[str, np.ndarray] = {}
-    for name in WINDOWS:
-        out[f"radius_rms_{name}"] = _rms(radius_error, masks[name])
-        out[f"spacing_rms_{name}"] = _rms(spacing_error, masks[name])
-        out[f"shape_rms_{name}"] = _rms(shape_error, masks[name])
-    combined = np.sqrt(np.mean(radius_error**2, axis=-1) + np.mean(spacing_error**2, axis=-1))
-    out["settling_time"] = settling_time(rollout.time, combined, masks["hold"],
-                                         cfg.formation_side)
-    moving = masks["moving"]
-    if moving.sum() >= 2:
-        unwrapped = np.unwrap(phase[:, moving], axis=1)
-        slope = np.polyfit(rollout.time[moving], unwrapped.T, 1)[0]
-        out["phase_drift"] = 60.0 * slope
-    else:
-        out["phase_drift"] = np.full(rollout.num_envs, np.nan)
-    pair = rollout.metrics["min_pair_distance"].min(axis=(1, 2))
-    to_leader = np.linalg.norm(p - leader[None, :, None, :], axis=-1)
-    out["min_distance_ff"] = pair
-    out["min_distance_fl"] = to_leader.min(axis=(1, 2))
-    unsafe = ((rollout.metrics["min_pair_distance"] < cfg.collision_distance)
-              | (to_leader < cfg.collision_distance)).any(axis=-1)
-    out["unsafe_fraction"] = unsafe.mean(axis=1)
-    squared = np.sum(rollout.torques**2, axis=-1)                      # (B, T, N)
-    duration = rollout.time[-1]
-    out["effort"] = squared.sum(axis=(1, 2)) * cfg.control_dt
-    out["peak_torque"] = np.sqrt(squared.max(axis=(1, 2)))
-    out["torque_variation"] = (np.abs(np.diff(rollout.torques, axis=1)).sum(axis=(1, 2, 3))
-                               / duration)
-    limit = cfg.robot.torque_limit
-    out["saturation"] = (np.abs(rollout.torques) >= limit * (1 - 1e-12)).mean(axis=(1, 2, 3))
-    v_tilde, w = lyapunov_traces(rollout)
-    out["lyapunov_rise_hold"] = _max_rise(v_tilde, masks["hold"])
-    # the first control interval from rest carries the zero-order-hold error (it shrinks
-    # ~600x from 20 Hz to 100 Hz); after it, V~ of C1 must not rise at all
-    after_start = masks["hold"] & (np.arange(len(rollout.time)) >= 1)
-    out["lyapunov_rise_hold_after_start"] = _max_rise(v_tilde, after_start)
-    # W is a Lyapunov function only while x_c_dot is continuous (SPEC §4.3 needs bounded
-    # x_c_ddot); the leader stops abruptly at T_end, where e~ jumps by J^-1 x_c_dot.
-    out["w_rise"] = _max_rise(w, rollout.time < rollout.track.moving_end)
-    diagnostics = rollout.diagnostics
-    if "tracking_error" in diagnostics:
-        # diagnostics are after each policy step k = 0..T-1: use the step-k windows
-        step_moving = moving[:-1]
-        out["nn_tracking_rms_moving"] = _rms(diagnostics["tracking_error"], step_moving)
-        out["filtered_error_rms"] = np.sqrt(np.mean(diagnostics["filtered_error"] ** 2,
-                                                    axis=(1, 2)))
-        out["max_output_weight_norm"] = diagnostics["output_weight_norm"].max(axis=(1, 2))
-        out["max_hidden_weight_norm"] = diagnostics["hidden_weight_norm"].max(axis=(1, 2))
-    return out
+    p = record.follower_states[..., :2]
+    return {**_accuracy(record, p), **_safety_and_effort(record, p), **_lyapunov(record),
+            **_neural(record)}
+
+
+def episode_values(record: EpisodeRecord) -> dict[str, np.ndarray]:
+    """Per-episode values (B,): SPEC §7.3's metrics, the return (the sum of all followers'
+    rewards, the centralized id's return) and ``collision_steps`` (the number of follower
+    steps in collision, SPEC §7.3 item 5)."""
+    values = episode_metrics(record)
+    values["return"] = record.rewards.sum(axis=(1, 2))
+    values["collision_steps"] = ((record.step_infos["collisions"] > 0).sum(axis=(1, 2))
+                                 .astype(float))
+    return values
 
 
 @dataclass(frozen=True)
@@ -159,19 +173,3 @@ def summarize(values: np.ndarray, confidence: float = 0.95) -> Interval:
     scale = stats.t.ppf(0.5 + confidence / 2, finite.size - 1)
     half = scale * finite.std(ddof=1) / np.sqrt(finite.size)
     return Interval(float(finite.mean()), float(half), int(finite.size), values.size)
-
-
-def format_interval(interval: Interval | None, scale: float = 1.0, decimals: int | str = 2
-                    ) -> str:
-    """``mean ± half-width`` for a table cell, both times ``scale``; ``decimals`` is a digit
-    count or a format spec such as ``".1e"``; ``(k/B)`` when only k of B values were finite;
-    an en dash for no value."""
-    if interval is None or interval.count == 0:
-        return "–"
-    spec = decimals if isinstance(decimals, str) else f".{decimals}f"
-    text = f"{interval.mean * scale:{spec}}"
-    if np.isfinite(interval.half_width):
-        text += f" ± {interval.half_width * scale:{spec}}"
-    if interval.count < interval.total:
-        text += f" ({interval.count}/{interval.total})"
-    return text

@@ -60,6 +60,11 @@ class NeuralAdaptivePolicy(BatchedPolicy):
         self._error_gain = np.asarray(self.neural.error_gain)
         self._allocate(0)
 
+    @property
+    def potential_gains(self) -> tuple[float, float]:
+        """``(K_c, K_a)`` of the reference model's potential U (SPEC §6.4)."""
+        return self.reference.center_gain, self.reference.agent_gain
+
     def _allocate(self, num_envs: int) -> None:
         n, h = len(self.agents), self.neural.hidden_units
         self.reference_position = np.zeros((num_envs, n, 2))   # p_d - x_c_hat [m]

@@ -33,6 +33,11 @@ class PotentialFieldPolicy(BatchedPolicy):
         self._inertia = nominal_inertia(spec.robot)
         self._damping = np.asarray(self.gains.damping)
 
+    @property
+    def potential_gains(self) -> tuple[float, float]:
+        """``(K_c, K_a)`` of the law's potential U, the gains of its V~ (SPEC §4.1)."""
+        return self.gains.center_gain, self.gains.agent_gain
+
     def _torques(self, view: dict[str, np.ndarray]) -> np.ndarray:
         gains, robot = self.gains, self.spec.robot
         gradient = local_potential_gradient(

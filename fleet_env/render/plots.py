@@ -1,5 +1,8 @@
 """Figures of an episode or an evaluation from :class:`fleet_env.recording.EpisodeRecord`s.
 
+A record holds B episodes; the single-episode figures draw episode ``env`` (default 0), the
+comparison figure all of them.
+
 matplotlib is imported on first use and only through its object-oriented API
 (``matplotlib.figure.Figure``, no pyplot state), so plotting works headless (Agg) and in
 parallel. Every ``plot_*`` function returns the Figure; :func:`save_figure` writes a PNG.
@@ -8,7 +11,7 @@ The ``draw_*`` functions draw into given axes, for composing figures.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -58,26 +61,26 @@ def save_figure(fig, path: str | Path, dpi: int = 120) -> Path:
 
 
 # ---------------------------------------------------------------------- single episode
-def draw_trajectories(ax, record: EpisodeRecord) -> None:
+def draw_trajectories(ax, record: EpisodeRecord, env: int = 0) -> None:
     """Leader (true, estimated), follower paths, start/end points, final desired polygon."""
+    estimate, states = record.estimate_position[env], record.follower_states[env]
     ax.plot(*record.leader_position.T, color="black", lw=1.5, label="leader (true)")
     ax.plot(*record.leader_position[0], ">", color="black", ms=6, label="_leader start")
-    ax.plot(*record.estimate_position.T, color="tab:red", lw=1.0, ls="--",
-            label="leader (estimate)")
+    ax.plot(*estimate.T, color="tab:red", lw=1.0, ls="--", label="leader (estimate)")
     for i, agent in enumerate(record.agents):
-        path = record.follower_states[:, i, :2]
+        path = states[:, i, :2]
         ax.plot(*path.T, color=_color(i), lw=1.0, label=agent)
         ax.plot(*path[0], "o", color=_color(i), ms=4, mfc="white", label="_start")
         ax.plot(*path[-1], "o", color=_color(i), ms=5, label="_end")
-    center, points = record.estimate_position[-1], record.follower_states[-1, :, :2]
+    center, points = estimate[-1], states[-1, :, :2]
     phase = formation_errors(points, center, record.radius, record.side)[3]
     polygon = center + polygon_offsets(record.n_followers, record.side, float(phase))
     ax.fill(*polygon.T, fill=False, ec="tab:green", lw=1.5, label="desired polygon (final)")
-    if len(record.true_landmarks):
-        ax.plot(*record.true_landmarks.T, "x", color="0.6", ms=4, label="landmarks (true)")
-    if len(record.mapped_landmarks):
-        ax.plot(*record.mapped_landmarks.T, ".", color="tab:purple", ms=5,
-                label="landmarks (mapped)")
+    mapped, true = record.landmarks(env)
+    if len(true):
+        ax.plot(*true.T, "x", color="0.6", ms=4, label="landmarks (true)")
+    if len(mapped):
+        ax.plot(*mapped.T, ".", color="tab:purple", ms=5, label="landmarks (mapped)")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
@@ -85,67 +88,69 @@ def draw_trajectories(ax, record: EpisodeRecord) -> None:
     ax.set_title("trajectories")
 
 
-def plot_trajectories(record: EpisodeRecord) -> object:
+def plot_trajectories(record: EpisodeRecord, env: int = 0) -> object:
     fig, axes = _figure(size=(7.0, 5.0))
-    draw_trajectories(axes[0, 0], _check(record))
+    draw_trajectories(axes[0, 0], _check(record), env)
     return fig
 
 
-def draw_error(ax, record: EpisodeRecord, key: str, label: str) -> None:
+def draw_error(ax, record: EpisodeRecord, key: str, label: str, env: int = 0) -> None:
     """One per-follower formation error over time, and its RMS over the fleet (thick)."""
     _mark_windows(ax, record)
     for i, agent in enumerate(record.agents):
-        ax.plot(record.time, record.metrics[key][:, i], color=_color(i), lw=0.8, label=agent)
-    ax.plot(record.time, record.fleet_rms(key), color="black", lw=1.6, label="RMS")
+        ax.plot(record.time, record.metrics[key][env, :, i], color=_color(i), lw=0.8,
+                label=agent)
+    ax.plot(record.time, record.fleet_rms(key)[env], color="black", lw=1.6, label="RMS")
     ax.axhline(0.0, color="0.5", lw=0.6)
     ax.set_ylabel(label)
 
 
-def plot_formation_errors(record: EpisodeRecord) -> object:
+def plot_formation_errors(record: EpisodeRecord, env: int = 0) -> object:
     """Radius, neighbour-spacing and shape errors over time (SPEC §7.3, items 1-3)."""
     fig, axes = _figure(3, 1, size=(7.0, 6.5), sharex=True)
     for ax, (key, label) in zip(axes[:, 0], ERROR_KEYS):
-        draw_error(ax, _check(record), key, label)
+        draw_error(ax, _check(record), key, label, env)
     axes[0, 0].legend(fontsize="small", ncol=record.n_followers + 1, loc="upper right")
     axes[-1, 0].set_xlabel("t [s]")
     axes[0, 0].set_title("formation errors (shaded: leader moving)")
     return fig
 
 
-def draw_effort(ax, record: EpisodeRecord) -> None:
+def draw_effort(ax, record: EpisodeRecord, env: int = 0) -> None:
     """Largest wheel torque of each follower per step, with the torque limit."""
     _mark_windows(ax, record)
     t = record.time[1:]
     for i, agent in enumerate(record.agents):
-        ax.plot(t, np.abs(record.torques[:, i]).max(axis=-1), color=_color(i), lw=0.8,
+        ax.plot(t, np.abs(record.torques[env, :, i]).max(axis=-1), color=_color(i), lw=0.8,
                 label=agent)
     ax.axhline(record.torque_limit, color="tab:red", ls=":", lw=1.0, label="limit")
     ax.set_ylabel(r"max$_k |\tau_k|$ [N m]")
 
 
-def draw_cumulative_cost(ax, record: EpisodeRecord) -> None:
+def draw_cumulative_cost(ax, record: EpisodeRecord, env: int = 0) -> None:
     """J_tau(t) = sum_i int_0^t ||tau_i||^2 dt (SPEC §7.3, item 6)."""
     _mark_windows(ax, record)
-    cost = np.concatenate(([0.0], np.cumsum(record.effort().sum(axis=-1)) * record.control_dt))
+    squared = record.effort()[env].sum(axis=-1)
+    cost = np.concatenate(([0.0], np.cumsum(squared) * record.control_dt))
     ax.plot(record.time, cost, color="black", lw=1.2, label=r"$J_\tau$")
     ax.set_ylabel(r"$J_\tau$ [N$^2$ m$^2$ s]")
 
 
-def plot_control_effort(record: EpisodeRecord) -> object:
+def plot_control_effort(record: EpisodeRecord, env: int = 0) -> object:
     fig, axes = _figure(2, 1, size=(7.0, 5.0), sharex=True)
-    draw_effort(axes[0, 0], _check(record))
-    draw_cumulative_cost(axes[1, 0], record)
+    draw_effort(axes[0, 0], _check(record), env)
+    draw_cumulative_cost(axes[1, 0], record, env)
     axes[0, 0].legend(fontsize="small", ncol=record.n_followers + 1, loc="upper right")
     axes[0, 0].set_title("control effort")
     axes[1, 0].set_xlabel("t [s]")
     return fig
 
 
-def draw_lyapunov(ax, record: EpisodeRecord) -> None:
-    """V~ = U + sum_i 1/2 nu_i^T M_bar nu_i and its two parts (SPEC §4.1 / §7.3 item 7)."""
+def draw_lyapunov(ax, record: EpisodeRecord, env: int = 0) -> None:
+    """V~ = U + sum_i 1/2 nu_i^T M_bar nu_i and its two parts (SPEC §4.1 / §7.3 item 7), U
+    with the controller's gains (``record.potential_gains``)."""
     _mark_windows(ax, record)
-    potential = record.metrics["potential_energy"].sum(axis=-1)
-    kinetic = record.metrics["kinetic_energy"].sum(axis=-1)
+    potential, kinetic = record.potential()[env], record.kinetic_energy()[env]
     ax.plot(record.time, potential + kinetic, color="black", lw=1.5, label=r"$\tilde V$")
     ax.plot(record.time, potential, color="tab:green", lw=0.9, ls="--", label="U")
     ax.plot(record.time, kinetic, color="tab:purple", lw=0.9, ls=":", label="kinetic")
@@ -155,9 +160,9 @@ def draw_lyapunov(ax, record: EpisodeRecord) -> None:
     ax.legend(fontsize="small", loc="upper right")
 
 
-def plot_lyapunov(record: EpisodeRecord) -> object:
+def plot_lyapunov(record: EpisodeRecord, env: int = 0) -> object:
     fig, axes = _figure(size=(7.0, 4.0))
-    draw_lyapunov(axes[0, 0], _check(record))
+    draw_lyapunov(axes[0, 0], _check(record), env)
     axes[0, 0].set_xlabel("t [s]")
     axes[0, 0].set_title(r"Lyapunov trace $\tilde V(t)$")
     return fig
@@ -170,18 +175,18 @@ def nees_band(dof: int = NEES_DOF, confidence: float = NEES_CONFIDENCE) -> tuple
     return float(chi2.ppf(tail, dof)), float(chi2.ppf(1.0 - tail, dof))
 
 
-def draw_slam_error(ax_error, ax_nees, record: EpisodeRecord) -> None:
+def draw_slam_error(ax_error, ax_nees, record: EpisodeRecord, env: int = 0) -> None:
     """Leader estimate error ||x_c - x_c_hat|| and, when present, the pose NEES with its band."""
     _mark_windows(ax_error, record)
-    error = record.metrics["leader_estimate_error"][:, 0]
-    ax_error.plot(record.time, error, color="tab:red", lw=1.0, label="leader estimate error")
+    ax_error.plot(record.time, record.estimate_error[env], color="tab:red", lw=1.0,
+                  label="leader estimate error")
     ax_error.set_ylabel("estimate error [m]")
-    finite = np.isfinite(record.nees)
+    nees = record.nees[env]
+    finite = np.isfinite(nees)
     if finite.any():
         _mark_windows(ax_nees, record)
         low, high = nees_band()
-        ax_nees.plot(record.time[finite], record.nees[finite], color="black", lw=0.8,
-                     label="NEES")
+        ax_nees.plot(record.time[finite], nees[finite], color="black", lw=0.8, label="NEES")
         ax_nees.axhspan(low, high, color="tab:green", alpha=0.15,
                         label=f"{NEES_CONFIDENCE:.0%} $\\chi^2_{NEES_DOF}$ band")
         ax_nees.set_yscale("log")
@@ -192,25 +197,25 @@ def draw_slam_error(ax_error, ax_nees, record: EpisodeRecord) -> None:
     ax_nees.set_ylabel("pose NEES")
 
 
-def plot_slam_error(record: EpisodeRecord) -> object:
+def plot_slam_error(record: EpisodeRecord, env: int = 0) -> object:
     fig, axes = _figure(2, 1, size=(7.0, 5.0), sharex=True)
-    draw_slam_error(axes[0, 0], axes[1, 0], _check(record))
+    draw_slam_error(axes[0, 0], axes[1, 0], _check(record), env)
     axes[0, 0].set_title("leader localization")
     axes[1, 0].set_xlabel("t [s]")
     return fig
 
 
-def plot_episode(record: EpisodeRecord) -> object:
+def plot_episode(record: EpisodeRecord, env: int = 0) -> object:
     """One-page summary: trajectories, errors, effort, Lyapunov trace and SLAM error."""
     fig, axes = _figure(3, 2, size=(12.0, 11.0))
     record = _check(record)
-    draw_trajectories(axes[0, 0], record)
-    draw_error(axes[0, 1], record, "shape_error", "shape error [m]")
-    draw_error(axes[1, 0], record, "radius_error", "radius error $e_c$ [m]")
-    draw_effort(axes[1, 1], record)
-    draw_lyapunov(axes[2, 0], record)
+    draw_trajectories(axes[0, 0], record, env)
+    draw_error(axes[0, 1], record, "shape_error", "shape error [m]", env)
+    draw_error(axes[1, 0], record, "radius_error", "radius error $e_c$ [m]", env)
+    draw_effort(axes[1, 1], record, env)
+    draw_lyapunov(axes[2, 0], record, env)
     nees_axis = axes[2, 1].twinx()
-    draw_slam_error(axes[2, 1], nees_axis, record)
+    draw_slam_error(axes[2, 1], nees_axis, record, env)
     # the twin (NEES band) is drawn above by default and would hide the error line
     axes[2, 1].set_zorder(nees_axis.get_zorder() + 1)
     axes[2, 1].patch.set_visible(False)
@@ -222,27 +227,24 @@ def plot_episode(record: EpisodeRecord) -> object:
 
 
 # ---------------------------------------------------------------------- evaluation
-def plot_comparison(records: Mapping[str, Sequence[EpisodeRecord]],
-                    metric: str = "shape_error") -> object:
+def plot_comparison(records: Mapping[str, EpisodeRecord], metric: str = "shape_error"
+                    ) -> object:
     """Evaluation figure: for each label (e.g. controller), the fleet RMS of ``metric`` over
-    time (mean over its runs, min-max band) and the control cost J_tau (mean, min-max)."""
+    time (mean over the record's B episodes, min-max band) and the control cost J_tau
+    (mean, min-max)."""
     if not isinstance(records, Mapping) or not records:
-        raise ValueError("records must be a non-empty mapping {label: [EpisodeRecord, ...]}")
+        raise ValueError("records must be a non-empty mapping {label: EpisodeRecord}")
     fig, axes = _figure(1, 2, size=(11.0, 4.2), width_ratios=(3, 1))
     ax, ax_cost = axes[0]
-    for i, (label, runs) in enumerate(records.items()):
-        runs = [_check(r) for r in runs]
-        if not runs:
-            raise ValueError(f"label {label!r} has no records")
-        length = min(len(r.time) for r in runs)
-        curves = np.stack([r.fleet_rms(metric)[:length] for r in runs])
-        t = runs[0].time[:length]
-        ax.plot(t, curves.mean(axis=0), color=f"C{i}", lw=1.4, label=f"{label} ({len(runs)})")
+    for i, (label, record) in enumerate(records.items()):
+        curves, t = _check(record).fleet_rms(metric), record.time
+        ax.plot(t, curves.mean(axis=0), color=f"C{i}", lw=1.4,
+                label=f"{label} ({record.num_envs})")
         ax.fill_between(t, curves.min(axis=0), curves.max(axis=0), color=f"C{i}", alpha=0.2)
-        costs = np.array([r.control_cost() for r in runs])
+        costs = record.control_cost()
         ax_cost.bar(i, costs.mean(), color=f"C{i}",
                     yerr=[[costs.mean() - costs.min()], [costs.max() - costs.mean()]])
-    _mark_windows(ax, next(iter(records.values()))[0])
+    _mark_windows(ax, next(iter(records.values())))
     ax.set_xlabel("t [s]")
     ax.set_ylabel(f"{metric.replace('_', ' ')} RMS [m]")
     ax.legend(fontsize="small")

@@ -1,10 +1,12 @@
 """``fleet-env demo``: one scenario, the thesis's reference controllers on the same seed.
 
-For each controller, one episode: its SPEC §7.3 formation metrics from a batched rollout
-(:mod:`baselines.evaluation.rollout` with one env, bit-for-bit the ParallelEnv's episode) and its episode
-figure from the ParallelEnv's own record (which carries the leader's NEES and map). Then a
-comparison figure, the metrics as markdown and CSV, and a video of one controller. From
-Python::
+Each controller is simulated once, through the ParallelEnv
+(:func:`fleet_env.recording.record_episode`; for the filmed controller
+:func:`fleet_env.render.video.record_video`, which grabs the frames of the same run), and
+everything comes from that one :class:`~fleet_env.recording.EpisodeRecord`: its SPEC §7.3
+metrics, its episode figure (with the leader's NEES and map) and the video. Then a
+comparison figure and the metrics as markdown and CSV (the catalog's columns, one writer
+with ``evaluate`` and ``reproduce``). From Python::
 
     from baselines.evaluation.reports.demo import run_demo
     result = run_demo(make_config(scenario="thesis_s1"), ["pf_fbl", "nn_adaptive"], seed=0,
@@ -14,7 +16,6 @@ Python::
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -23,9 +24,9 @@ from pathlib import Path
 import numpy as np
 
 import fleet_env
-from baselines.evaluation.metrics import episode_metrics, format_interval, summarize
-from baselines.evaluation.reports.reproduction import ACCURACY, EFFORT, format_settling
-from baselines.evaluation.rollout import rollout
+from baselines.evaluation import catalog
+from baselines.evaluation.catalog import headers, markdown_table, metric_cells
+from baselines.evaluation.metrics import episode_metrics, summarize
 from baselines.jobs import (
     Job,
     UsageError,
@@ -37,7 +38,13 @@ from baselines.jobs import (
     usage_errors,
 )
 from baselines.policies.registry import DESCRIPTIONS, LABELS, POLICIES, make_policy
-from fleet_env.config import DYNAMICS, LOCALIZATIONS, SCENARIOS, FleetConfig, make_config
+from fleet_env.config import (
+    DYNAMICS,
+    LOCALIZATIONS,
+    SCENARIOS,
+    FleetConfig,
+    make_config,
+)
 from fleet_env.recording import EpisodeRecord, record_episode
 
 DEFAULT_OUT = Path("out") / "demo"      # relative to the working directory
@@ -46,13 +53,12 @@ VIDEO_DEFAULT = "pf_fbl_ff"             # the README's controller, when all of t
 # the terminal/markdown table: SPEC §7.3 accuracy in the moving window, settling, safety, effort
 TABLE_KEYS = ("radius_rms_moving", "spacing_rms_moving", "shape_rms_moving", "settling_time",
               "min_distance_ff", "min_distance_fl", "effort")
-COLUMNS = [next(c for c in ACCURACY + EFFORT if c[0] == key) for key in TABLE_KEYS]
 
 
 @dataclass
 class DemoResult:
     """What :func:`run_demo` computed and wrote: per controller name, the SPEC §7.3 metrics
-    (name -> value) and the episode record; ``table`` is the markdown metrics table."""
+    (name -> value) and the episode record (B = 1); ``table`` is the markdown metrics table."""
 
     config: FleetConfig
     seed: int
@@ -62,18 +68,16 @@ class DemoResult:
     written: list[Path]
 
 
+def _summaries(metrics: Mapping[str, Mapping[str, float]]) -> dict[str, dict]:
+    return {name: {k: summarize(np.array([v])) for k, v in values.items()}
+            for name, values in metrics.items()}
+
+
 def metrics_table(metrics: Mapping[str, Mapping[str, float]]) -> str:
     """Markdown table, one row per controller, of the :data:`TABLE_KEYS` metrics."""
-    header = ["controller"] + [c[1] for c in COLUMNS]
-    lines = ["| " + " | ".join(header) + " |", "|---|" + "---:|" * len(COLUMNS)]
-    for name, values in metrics.items():
-        cells = [f"{LABELS[name]} ({name})"]
-        for key, _, scale, decimals in COLUMNS:
-            interval = summarize(np.array([values[key]]))
-            cells.append(format_settling(interval) if key == "settling_time"
-                         else format_interval(interval, scale, decimals))
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
+    rows = [[f"{LABELS[name]} ({name})"] + metric_cells(summary, TABLE_KEYS)
+            for name, summary in _summaries(metrics).items()]
+    return markdown_table(["controller"] + headers(TABLE_KEYS), rows)
 
 
 def write_metrics_markdown(metrics: Mapping[str, Mapping[str, float]], about: str,
@@ -92,14 +96,9 @@ def write_metrics_markdown(metrics: Mapping[str, Mapping[str, float]], about: st
 
 def write_metrics_csv(metrics: Mapping[str, Mapping[str, float]], path: Path) -> Path:
     """Every SPEC §7.3 metric of every controller (SI units, one seed), one row each."""
-    keys = sorted({k for values in metrics.values() for k in values})
-    with path.open("w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(["controller", "label"] + keys)
-        for name, values in metrics.items():
-            writer.writerow([name, LABELS[name]]
-                            + [f"{values[k]:.6g}" if k in values else "" for k in keys])
-    return path
+    summaries = _summaries(metrics)
+    return catalog.write_metrics_csv(path, [{"controller": n, "label": LABELS[n]}
+                                            for n in metrics], list(summaries.values()))
 
 
 def describe(config: FleetConfig, seed: int, steps: int) -> str:
@@ -115,17 +114,8 @@ def _video_env(config: FleetConfig, label: str):
                                                              controller_name=label))
 
 
-def run_demo(config: FleetConfig, controllers: Sequence[str], seed: int, out: str | Path, *,
-             video: str | None = "gif", video_controller: str | None = None,
-             frame_every: int = 20, fps: float = 12.0, progress: bool = True) -> DemoResult:
-    """Run ``controllers`` (reference policy names) on ``config`` with ``seed`` and write into
-    ``out``: ``metrics.md``, ``metrics.csv``, ``episode_<name>.png`` per controller,
-    ``comparison.png`` and, unless ``video`` is None, ``<name>.gif``/``.mp4`` of
-    ``video_controller`` (default: ``pf_fbl_ff`` if it runs, else the first controller), one
-    frame every ``frame_every`` steps played at ``fps``."""
-    from fleet_env.render.plots import plot_comparison, plot_episode, save_figure
-    from fleet_env.render.video import record_video
-
+def _check_choice(controllers: Sequence[str], video: str | None,
+                  video_controller: str | None) -> tuple[list[str], str]:
     controllers = list(dict.fromkeys(controllers))
     unknown = [c for c in controllers if c not in POLICIES]
     if unknown or not controllers:
@@ -138,39 +128,48 @@ def run_demo(config: FleetConfig, controllers: Sequence[str], seed: int, out: st
     if video is not None and video_controller not in controllers:
         raise ValueError(f"video_controller {video_controller!r} is not among the controllers "
                          f"{controllers}")
+    return controllers, video_controller
+
+
+def run_demo(config: FleetConfig, controllers: Sequence[str], seed: int, out: str | Path, *,
+             video: str | None = "gif", video_controller: str | None = None,
+             frame_every: int = 20, fps: float = 12.0, progress: bool = True) -> DemoResult:
+    """Run ``controllers`` (reference policy names) on ``config`` with ``seed``, one episode
+    each, and write into ``out``: ``metrics.md``, ``metrics.csv``, ``episode_<name>.png``
+    per controller, ``comparison.png`` and, unless ``video`` is None, ``<name>.gif``/``.mp4``
+    of ``video_controller`` (default: ``pf_fbl_ff`` if it runs, else the first controller),
+    one frame every ``frame_every`` steps played at ``fps``."""
+    from fleet_env.render.plots import plot_comparison, plot_episode, save_figure
+    from fleet_env.render.video import record_video
+
+    controllers, video_controller = _check_choice(controllers, video, video_controller)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     env = fleet_env.parallel_env(config=config)
-    metrics: dict[str, dict[str, float]] = {}
     records: dict[str, EpisodeRecord] = {}
     figures: list[Path] = []
     videos: list[Path] = []
     with progress_bar(controllers, enabled=progress, desc="controllers", unit="run") as bar:
         for name in bar:
-            label = LABELS[name]
-            bar.set_postfix_str(f"{label}: rollout")
-            run = rollout(config, make_policy(name, config), [seed])
-            metrics[name] = {k: float(v[0]) for k, v in episode_metrics(run).items()}
+            label, policy = LABELS[name], make_policy(name, config)
             if video is not None and name == video_controller:
                 bar.set_postfix_str(f"{label}: episode + {video} video")
                 path, records[name] = record_video(
-                    _video_env(config, f"{label} ({name})"),
-                    make_policy(name, config), out / f"{name}.{video}", seed,
-                    fps=fps, frame_every=frame_every, label=label)
+                    _video_env(config, f"{label} ({name})"), policy, out / f"{name}.{video}",
+                    seed, fps=fps, frame_every=frame_every, label=label)
                 videos.append(path)
             else:
                 bar.set_postfix_str(f"{label}: episode")
-                records[name] = record_episode(env, make_policy(name, config), seed,
-                                               label=label)
-            bar.set_postfix_str(f"{label}: figure")
+                records[name] = record_episode(env, policy, seed, label=label)
             figures.append(save_figure(plot_episode(records[name]),
                                        out / f"episode_{name}.png", dpi=80))
-    comparison = plot_comparison({LABELS[n]: [r] for n, r in records.items()},
-                                 metric="shape_error")
-    comparison.suptitle(describe(config, seed, records[controllers[0]].n_steps),
-                        fontsize="small")
-    figures.insert(0, save_figure(comparison, out / "comparison.png", dpi=80))
+    metrics = {name: {k: float(v[0]) for k, v in episode_metrics(r).items()}
+               for name, r in records.items()}
     about = describe(config, seed, records[controllers[0]].n_steps)
+    comparison = plot_comparison({LABELS[n]: r for n, r in records.items()},
+                                 metric="shape_error")
+    comparison.suptitle(about, fontsize="small")
+    figures.insert(0, save_figure(comparison, out / "comparison.png", dpi=80))
     tables = [write_metrics_markdown(metrics, about, out / "metrics.md"),
               write_metrics_csv(metrics, out / "metrics.csv")]
     return DemoResult(config, seed, metrics, records, metrics_table(metrics),
