@@ -17,9 +17,9 @@ torque limit like the simulator does).
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -30,14 +30,13 @@ from fleet_env.sim import METRIC_KEYS
 
 WINDOWS = ("all", "hold", "moving", "tail")
 REWARD_TERMS = ("reward_potential", "reward_effort", "reward_collision")
-_PER_ENV = {"per_env": True}   # field metadata: the field has the leading B axis
 
 
 @dataclass(frozen=True)
 class EpisodeRecord:
     """B episodes sampled at every env step k = 0..T (N followers, M landmarks).
 
-    Every field marked *(B, ...)* has the environments first; the time axis and the leader's
+    The fields of :attr:`PER_ENV` have the environments first; the time axis and the leader's
     true motion are shared (one scenario track per configuration).
 
     Attributes
@@ -69,26 +68,32 @@ class EpisodeRecord:
         ``wall_time`` the seconds the stepping took.
     """
 
+    #: The fields with the leading B axis (the others are shared by the B episodes).
+    PER_ENV: ClassVar[tuple[str, ...]] = (
+        "estimate_position", "estimate_velocity", "estimate_heading", "follower_states",
+        "torques", "rewards", "metrics", "step_infos", "diagnostics", "estimate_error", "nees",
+        "map_size", "mapped_landmarks", "true_landmarks", "inertia", "terminated", "truncated")
+
     time: np.ndarray
     leader_position: np.ndarray
     leader_heading: np.ndarray
-    estimate_position: np.ndarray = field(metadata=_PER_ENV)
-    estimate_velocity: np.ndarray = field(metadata=_PER_ENV)
-    estimate_heading: np.ndarray = field(metadata=_PER_ENV)
-    follower_states: np.ndarray = field(metadata=_PER_ENV)
-    torques: np.ndarray = field(metadata=_PER_ENV)
-    rewards: np.ndarray = field(metadata=_PER_ENV)
-    metrics: Mapping[str, np.ndarray] = field(metadata=_PER_ENV)
-    step_infos: Mapping[str, np.ndarray] = field(metadata=_PER_ENV)
-    diagnostics: Mapping[str, np.ndarray] = field(metadata=_PER_ENV)
-    estimate_error: np.ndarray = field(metadata=_PER_ENV)
-    nees: np.ndarray = field(metadata=_PER_ENV)
-    map_size: np.ndarray = field(metadata=_PER_ENV)
-    mapped_landmarks: np.ndarray = field(metadata=_PER_ENV)
-    true_landmarks: np.ndarray = field(metadata=_PER_ENV)
-    inertia: np.ndarray = field(metadata=_PER_ENV)
-    terminated: np.ndarray = field(metadata=_PER_ENV)
-    truncated: np.ndarray = field(metadata=_PER_ENV)
+    estimate_position: np.ndarray
+    estimate_velocity: np.ndarray
+    estimate_heading: np.ndarray
+    follower_states: np.ndarray
+    torques: np.ndarray
+    rewards: np.ndarray
+    metrics: Mapping[str, np.ndarray]
+    step_infos: Mapping[str, np.ndarray]
+    diagnostics: Mapping[str, np.ndarray]
+    estimate_error: np.ndarray
+    nees: np.ndarray
+    map_size: np.ndarray
+    mapped_landmarks: np.ndarray
+    true_landmarks: np.ndarray
+    inertia: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
     potential_gains: tuple[float, float]
     agents: tuple[str, ...]
     radius: float
@@ -127,13 +132,11 @@ class EpisodeRecord:
             raise ValueError(f"envs must pick at least one of the {self.num_envs} episodes, "
                              f"got {envs!r}")
         changes = {}
-        for f in fields(self):
-            if f.metadata.get("per_env"):
-                value = getattr(self, f.name)
-                changes[f.name] = ({k: v[index] for k, v in value.items()}
-                                   if isinstance(value, Mapping) else value[index])
-        return EpisodeRecord(**{f.name: getattr(self, f.name) for f in fields(self)
-                                if f.name not in changes}, **changes)
+        for name in self.PER_ENV:
+            value = getattr(self, name)
+            changes[name] = ({k: v[index] for k, v in value.items()}
+                             if isinstance(value, Mapping) else value[index])
+        return replace(self, **changes)
 
     def episode(self, env: int) -> "EpisodeRecord":
         """Episode ``env`` alone, a record with B = 1."""
@@ -283,8 +286,8 @@ class EpisodeRecorder:
         self._diagnostics: dict[str, list] = {}
         b = self._sim.num_envs
         self._ended = (np.zeros(b, dtype=bool), np.zeros(b, dtype=bool))
-        self._started = True
         self._sample(columns)
+        self._started = True
 
     def add(self, torques: np.ndarray, columns: Mapping[str, np.ndarray],
             terminated: Any = False, truncated: Any = False,

@@ -107,6 +107,26 @@ def test_a_diverging_policy_is_a_failed_cell_not_a_crash():
     assert "diverged" in result.markdown()
 
 
+def test_every_metric_has_one_catalog_entry_and_one_format():
+    from baselines.evaluation.catalog import CATALOG, Metric, format_cell, metric
+    from baselines.evaluation.metrics import Interval
+
+    config = make_config(scenario="thesis_s2", dynamics="unknown", max_cycles=40)
+    record = rollout(config, baselines.make_policy("nn_adaptive", config), [0, 1])
+    assert set(episode_values(record)) == set(CATALOG)     # NN entries included
+    assert len({m.header for m in CATALOG.values()}) == len(CATALOG)
+    assert all(record.window(m.window).shape == record.time.shape for m in CATALOG.values())
+    interval = Interval(0.01234, 0.0005, 3, 4)
+    assert format_cell("shape_rms_moving", interval) == "12.34 ± 0.50 (3/4)"   # mm
+    assert format_cell("w_rise", interval) == "1.2e-02 ± 5.0e-04 (3/4)"
+    assert format_cell("settling_time", Interval(np.nan, np.nan, 0, 5)) == ">hold (0/5 settled)"
+    assert format_cell("effort", None) == "–"
+    with pytest.raises(ValueError, match="no metric"):
+        metric("speed")
+    with pytest.raises(ValueError, match="window"):
+        Metric(key="x", label="x", window="later")
+
+
 def test_paired_difference_uses_the_per_seed_differences():
     a = np.array([10.0, 20.0, 30.0, np.nan])
     b = np.array([9.0, 19.5, 28.5, 5.0])

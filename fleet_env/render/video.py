@@ -87,7 +87,8 @@ def record_video(env: Any, policy: Any, path: str | Path,
                  max_steps: int | None = None, options: Mapping[str, Any] | None = None,
                  label: str = "") -> tuple[Path, EpisodeRecord]:
     """Run one episode, write every ``frame_every``-th frame to ``path`` and return the path
-    and the :class:`~fleet_env.recording.EpisodeRecord` of the same run.
+    and the :class:`~fleet_env.recording.EpisodeRecord` (B = 1) of the same run, so that its
+    metrics and figures need no second simulation.
 
     ``policy`` as in :func:`~fleet_env.recording.record_episode`; ``env`` must have
     ``render_mode="rgb_array"``. ``fps`` defaults to real time,
