@@ -171,16 +171,8 @@ def load_data(folder: Path | None) -> VictoriaParkData:
                          f"--data DIR") from None
 
 
-def run(args: argparse.Namespace) -> int:
-    if args.sensitivity and args.duration is not None:
-        raise UsageError("argument --sensitivity: the sensitivity table is about the whole run; "
-                         "drop --duration")
-    data = load_data(args.data)
-    if args.duration is not None:
-        data = first_seconds(data, args.duration)
-    figure = args.figure or args.out / FIGURE
-    report = args.report or args.out / REPORT
-    progress = not args.no_progress
+def _run_stages(data, progress: bool):
+    """Initial heading from GPS, dead reckoning and EKF-SLAM over ``data``."""
     with progress_bar(total=3, enabled=progress, desc="Victoria Park", unit="stage") as bar:
         bar.set_postfix_str("initial heading from GPS")
         t0 = time.perf_counter()
@@ -190,23 +182,26 @@ def run(args: argparse.Namespace) -> int:
         bar.update()
         bar.set_postfix_str("dead reckoning")
         dr = run_victoria_park(data, config, use_laser=False)
-        dr_score = score_against_gps(dr, data)
         bar.update()
         bar.set_postfix_str("EKF-SLAM")
-        run = run_victoria_park(data, config)
+        slam = run_victoria_park(data, config)
         bar.update()
-    score = score_against_gps(run, data)
+    return heading, heading_time, config, dr, slam
+
+
+def _summary_rows(data, run, dr, score, heading: float, heading_time: float
+                  ) -> list[tuple[str, str]]:
+    """The report's (quantity, value) rows, printed and written."""
     raw = score_against_gps(run, data, reject_spikes=False)
+    dr_score = score_against_gps(dr, data)
     worst = int(np.argmax(score.errors))
     minutes = (run.times[-1] - run.times[0]) / 60.0
-    whole = run.times[-1] > LOOP_T                   # the run reaches the final loop
-
     rows = [
         ("initial heading (aligned first 30 m with GPS)", f"{math.degrees(heading):.2f}°"),
         ("RMS error vs GPS (GPS frame, no alignment)", f"{score.rms:.2f} m"),
         ("max error vs GPS", f"{score.max:.2f} m at t = {score.times[worst]:.1f} s"),
     ]
-    if whole:
+    if run.times[-1] > LOOP_T:                   # the run reaches the final loop
         rows.append((f"RMS up to t = {LOOP_T:.0f} s / after (final loop)",
                      f"{score.rms_between(stop=LOOP_T):.2f} m / "
                      f"{score.rms_between(start=LOOP_T):.2f} m"))
@@ -218,28 +213,54 @@ def run(args: argparse.Namespace) -> int:
         ("dead-reckoning RMS / max vs GPS", f"{dr_score.rms:.1f} m / {dr_score.max:.1f} m"),
         ("landmarks (trees) in the final map", f"{run.landmarks.shape[0]}"),
         ("scans used (with ≥ 1 detection) of all", f"{run.n_scans} of {len(data.scans)}"),
-        ("detections associated / new / not used", f"{run.n_associated} / {run.n_new} / {run.n_rejected}"),
-        (f"wall time of the SLAM run ({minutes:.0f} min of data)", f"{run.wall_time:.1f} s (+ {heading_time:.1f} s heading)"),
+        ("detections associated / new / not used",
+         f"{run.n_associated} / {run.n_new} / {run.n_rejected}"),
+        (f"wall time of the SLAM run ({minutes:.0f} min of data)",
+         f"{run.wall_time:.1f} s (+ {heading_time:.1f} s heading)"),
     ]
-    width = max(len(k) for k, _ in rows)
-    print("Victoria Park EKF-SLAM" + ("" if whole else f" (first {minutes:.1f} min of the run)"))
-    for k, v in rows:
-        print(f"  {k:<{width}}  {v}")
-    print(f"  reference: {REFERENCE}")
+    return rows
 
+
+def _write_tracks(args: argparse.Namespace, run) -> list[Path]:
+    """``--trajectory`` (every pose) and ``--leader-path`` (1 s samples) CSV files."""
     written = []
     if args.trajectory is not None:
         args.trajectory.parent.mkdir(parents=True, exist_ok=True)
-        np.savetxt(args.trajectory, np.column_stack([run.times, run.poses[:, :2]]), delimiter=",", header="t,x,y", comments="", fmt="%.3f")
+        np.savetxt(args.trajectory, np.column_stack([run.times, run.poses[:, :2]]),
+                   delimiter=",", header="t,x,y", comments="", fmt="%.3f")
         written.append(args.trajectory)
     if args.leader_path is not None:
         args.leader_path.parent.mkdir(parents=True, exist_ok=True)
         t_run = run.times - run.times[0]
         t_path = np.arange(0.0, t_run[-1], 1.0)
         xy = np.column_stack([np.interp(t_path, t_run, run.poses[:, k]) for k in (0, 1)])
-        np.savetxt(args.leader_path, np.column_stack([t_path, xy]), delimiter=",", header="t,x,y",
-                   comments="", fmt="%.3f")
+        np.savetxt(args.leader_path, np.column_stack([t_path, xy]), delimiter=",",
+                   header="t,x,y", comments="", fmt="%.3f")
         written.append(args.leader_path)
+    return written
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.sensitivity and args.duration is not None:
+        raise UsageError("argument --sensitivity: the sensitivity table is about the whole run; "
+                         "drop --duration")
+    data = load_data(args.data)
+    if args.duration is not None:
+        data = first_seconds(data, args.duration)
+    figure = args.figure or args.out / FIGURE
+    report = args.report or args.out / REPORT
+    progress = not args.no_progress
+    heading, heading_time, config, dr, run = _run_stages(data, progress)
+    score = score_against_gps(run, data)
+    minutes = (run.times[-1] - run.times[0]) / 60.0
+    whole = run.times[-1] > LOOP_T                   # the run reaches the final loop
+    rows = _summary_rows(data, run, dr, score, heading, heading_time)
+    width = max(len(k) for k, _ in rows)
+    print("Victoria Park EKF-SLAM" + ("" if whole else f" (first {minutes:.1f} min of the run)"))
+    for k, v in rows:
+        print(f"  {k:<{width}}  {v}")
+    print(f"  reference: {REFERENCE}")
+    written = _write_tracks(args, run)
     if not args.no_figure:
         _figure(figure, run, dr, data, score)
         written.append(figure)
