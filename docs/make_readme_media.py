@@ -35,7 +35,7 @@ def main() -> None:
     png = plots.save_figure(plots.plot_episode(record), args.out / "fleet_s2_episode.png",
                             dpi=80)
     print(f"wrote {gif} ({gif.stat().st_size / 1e6:.2f} MB), {png}; final shape error "
-          f"{record.fleet_rms('shape_error')[-1]:.4f} m")
+          f"{record.fleet_rms('shape_error')[0, -1]:.4f} m")
 
 
 if __name__ == "__main__":
