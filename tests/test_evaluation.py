@@ -107,6 +107,36 @@ def test_a_diverging_policy_is_a_failed_cell_not_a_crash():
     assert "diverged" in result.markdown()
 
 
+def test_rollout_and_the_parallel_env_fill_the_same_record_bit_for_bit():
+    """One record type, one recorder: env b of a batched rollout is the ParallelEnv's record
+    of the same seed in every field, SLAM data and the policy's diagnostics included."""
+    import dataclasses
+
+    import fleet_env
+    from fleet_env.recording import record_episode
+
+    config = make_config(n_followers=3, dynamics="unknown", max_cycles=50,
+                         localization="ekf_slam")
+    batched = rollout(config, baselines.make_policy("nn_adaptive", config), [3, 11])
+    env = fleet_env.parallel_env(config=config)
+    single = record_episode(env, baselines.make_policy("nn_adaptive", env), 11,
+                            label="nn_adaptive")
+    one = batched.episode(1)
+    assert np.isfinite(one.nees).any() and one.map_size[0, -1] > 0 and one.diagnostics
+    for f in dataclasses.fields(one):
+        if f.name in ("wall_time", "mapped_landmarks", "true_landmarks"):
+            continue        # landmarks: padded to the batch's largest map, compared below
+        a, b = getattr(one, f.name), getattr(single, f.name)
+        if isinstance(a, dict):
+            assert a.keys() == b.keys(), f.name
+            for key in a:
+                np.testing.assert_array_equal(a[key], b[key], err_msg=f"{f.name}/{key}")
+        else:
+            np.testing.assert_array_equal(a, b, err_msg=f.name)
+    for mine, theirs in zip(one.landmarks(0), single.landmarks(0)):
+        np.testing.assert_array_equal(mine, theirs)
+
+
 def test_every_metric_has_one_catalog_entry_and_one_format():
     from baselines.evaluation.catalog import CATALOG, Metric, format_cell, metric
     from baselines.evaluation.metrics import Interval
