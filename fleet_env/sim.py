@@ -39,13 +39,27 @@ _TORQUE_FIELDS = ("tau_right", "tau_left")
 
 class NonFiniteTorqueError(ValueError):
     """A torque given to :meth:`FleetSimulator.step` is NaN or infinite (nothing was changed).
-    ``env``, ``agent`` (follower index) and ``component`` (0: tau_right, 1: tau_left) say
-    where."""
+    ``env``, ``agent`` (follower index), ``component`` (0: tau_right, 1: tau_left) and ``value``
+    say where and what.
 
-    def __init__(self, env: int, agent: int, component: int, value: float) -> None:
-        self.env, self.agent, self.component = env, agent, component
+    ``NonFiniteTorqueError(error)`` copies another instance: Gymnasium's ``AsyncVectorEnv``
+    re-raises a worker's exception as ``type(error)(error)``, and pickling rebuilds it from the
+    four fields, so the error reaches the main process with its type and message intact.
+    """
+
+    def __init__(self, env: "int | NonFiniteTorqueError", agent: int | None = None,
+                 component: int | None = None, value: float | None = None) -> None:
+        if isinstance(env, NonFiniteTorqueError) and agent is None:
+            env, agent, component, value = env.env, env.agent, env.component, env.value
+        if agent is None or component is None or value is None:
+            raise TypeError("NonFiniteTorqueError(env, agent, component, value) or "
+                            "NonFiniteTorqueError(other_error)")
+        self.env, self.agent, self.component, self.value = env, agent, component, value
         super().__init__(f"action of 'follower_{agent}' in env {env} has non-finite "
                          f"{_TORQUE_FIELDS[component]}: {value}")
+
+    def __reduce__(self) -> tuple:
+        return type(self), (self.env, self.agent, self.component, self.value)
 
 
 @dataclass(frozen=True)
