@@ -11,7 +11,7 @@ from gymnasium import spaces
 from fleet_env.config import FleetConfig, make_config
 from fleet_env.envs.episode import SingleEpisode, team_rewards
 from fleet_env.envs.rendering import RenderingMixin
-from fleet_env.envs.validation import reshape_flat_action
+from fleet_env.envs.validation import check_seed, reshape_flat_action
 
 
 class CentralizedFleetEnv(RenderingMixin, gym.Env):
@@ -19,7 +19,8 @@ class CentralizedFleetEnv(RenderingMixin, gym.Env):
 
     * Observation: the followers' observations concatenated, ``(n * (12 + 3k),)`` float32.
     * Action: ``(2n,)`` float32 in ``[-tau_max, tau_max]``:
-      ``[tau_right_0, tau_left_0, tau_right_1, ...]`` [N m] (finite values clipped, counted).
+      ``[tau_right_0, tau_left_0, tau_right_1, ...]`` [N m] (finite values clipped, counted;
+      NaN/inf or values that are not real numbers raise naming the follower).
     * Reward: the sum of the followers' rewards.
     * ``terminated``/``truncated``: as the parallel env's (all followers end together).
     * ``info``: every per-agent info key as an ``(n,)`` float64 array.
@@ -48,7 +49,7 @@ class CentralizedFleetEnv(RenderingMixin, gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        super().reset(seed=seed)
+        super().reset(seed=check_seed(seed))
         result = self._episode.reset(seed, options)
         self._render_human()
         return result.observations[0].reshape(-1), self._episode.info_columns(result, False)

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from fleet_env.config import FleetConfig
-from fleet_env.envs.validation import reset_overrides
+from fleet_env.envs.validation import check_seed, reset_overrides
 from fleet_env.sim import FleetSimulator, StepResult
 from fleet_env.tasks import METRIC_KEYS, REWARD_KEYS, TABLE_COLUMNS
 
@@ -58,6 +58,13 @@ class EpisodeBatch:
             self.sim.reset_env(b, self.rngs[b], None if poses is None else poses[k],
                                None if velocities is None else velocities[k])
 
+    def start_overrides(self, options: Any) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """One env's validated ``follower_poses``/``follower_velocities`` reset options
+        (:func:`~fleet_env.envs.validation.reset_overrides`; positions within the observation
+        position limit of the leader's start)."""
+        return reset_overrides(options, self.config.n_followers, self.sim.track.position[0],
+                               self.config.observation_position_limit)
+
 
 class SingleEpisode:
     """Runs episodes of one fleet environment; the views translate its arrays."""
@@ -76,7 +83,8 @@ class SingleEpisode:
 
     def reset(self, seed: int | None, options: dict[str, Any] | None) -> StepResult:
         """Start an episode; a seed re-creates the generator, else its stream continues."""
-        poses, velocities = reset_overrides(options, self.config.n_followers)
+        seed = check_seed(seed)
+        poses, velocities = self._batch.start_overrides(options)
         self._batch.reset((0,), (seed,), (poses,), (velocities,))
         self.running = True
         return self.sim.observe()
@@ -100,7 +108,12 @@ class SingleEpisode:
 
     def rewards_and_infos(self, result: StepResult, stepped: bool
                           ) -> tuple[list[float], list[dict[str, float]]]:
-        """Per-agent rewards and info dicts of python floats (one ``tolist`` for all)."""
+        """Per-agent rewards and info dicts of python floats (one ``tolist`` for all). The
+        keys are the same after a reset, with the reward terms 0.0 (nothing earned yet), so
+        that clients which fix their info spec at a reset (TorchRL) see one set of keys."""
         rows = result.table[0].tolist()
-        keys = info_keys(stepped)
-        return [row[_REWARD] for row in rows], [dict(zip(keys, row)) for row in rows]
+        if stepped:
+            return [row[_REWARD] for row in rows], [dict(zip(INFO_KEYS, row)) for row in rows]
+        unpaid = dict.fromkeys(REWARD_INFO_KEYS, 0.0)
+        return ([0.0] * len(rows),
+                [{**dict(zip(METRIC_KEYS, row)), **unpaid} for row in rows])

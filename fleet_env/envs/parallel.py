@@ -7,12 +7,13 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
-from pettingzoo.utils.conversions import parallel_to_aec
+from pettingzoo.utils.conversions import parallel_to_aec_wrapper
+from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
 from fleet_env.config import FleetConfig, make_config
 from fleet_env.envs.episode import SingleEpisode
 from fleet_env.envs.rendering import RenderingMixin
-from fleet_env.envs.validation import stack_action_dict
+from fleet_env.envs.validation import as_torque, stack_action_dict
 
 
 class FleetParallelEnv(RenderingMixin, ParallelEnv):
@@ -31,8 +32,10 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
     ## Action space
     ``Box(-tau_max, tau_max, (2,), float32)``: ``[tau_right, tau_left]`` wheel torques [N m],
     ``tau_max = 5``. Finite out-of-range torques are clipped to the bounds (counted in
-    ``infos["clipped_torques"]``); NaN/inf, wrong shapes and unknown or missing agents raise
-    ``ValueError``/``TypeError`` naming the agent, and leave the state unchanged.
+    ``infos["clipped_torques"]``); NaN/inf, wrong shapes, values that are not real numbers
+    (bool, complex, strings, objects) and unknown or missing agents raise
+    ``ValueError``/``TypeError`` naming the agent, and leave the state unchanged. The AEC view
+    (:func:`env`) checks each action at its agent's turn and takes ``None`` for done agents.
 
     ## Observation space
     ``Box(float32)`` of size ``12 + 3k`` (k = ``n_neighbors``), decentralized, world frame,
@@ -53,12 +56,16 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
     ``min_pair_distance``, ``leader_estimate_error`` (||x_c - x_c_hat||), ``leader_nees`` (the
     leader's pose NEES, 0 with truth localization), ``map_size`` (landmarks mapped),
     ``kinetic_energy`` (1/2 nu^T M_bar nu, true parameters), ``potential_energy`` (its share
-    of U), and after a step the reward terms, ``collisions`` and ``clipped_torques``.
+    of U), the reward terms, ``collisions`` and ``clipped_torques`` (0.0 after a reset: the
+    keys are the same after a reset and a step).
 
     ## Starting state
     A ring of radius ``start_radius`` about the scenario's start centre (SPEC §7.1), jittered
     by ``start_jitter``/``start_heading_jitter``, at rest. ``reset(options=...)`` accepts
-    ``follower_poses`` (n, 3) [x, y, theta] and ``follower_velocities`` (n, 2) [v, omega].
+    ``follower_poses`` (n, 3) [x, y, theta] (positions within ``observation_position_limit``
+    of the leader's start in x and y) and ``follower_velocities`` (n, 2) [v, omega], finite; a
+    near miss of these keys (``"poses"``, ``"Follower_poses"``) raises ``ValueError``, other
+    keys are ignored. ``seed``: a non-negative int, a numpy integer scalar or None.
 
     ## Episode end
     Truncation for all agents at the scenario's end (or after ``max_cycles`` steps). No agent
@@ -150,6 +157,23 @@ def parallel_env(**kwargs: Any) -> FleetParallelEnv:
     return FleetParallelEnv(**kwargs)
 
 
-def env(**kwargs: Any):
-    """The fleet as a PettingZoo AEC env (``parallel_to_aec`` of :func:`parallel_env`)."""
-    return parallel_to_aec(parallel_env(**kwargs))
+class FleetAECEnv(parallel_to_aec_wrapper):
+    """PettingZoo's AEC conversion of :class:`FleetParallelEnv` that checks each action at its
+    agent's own turn: a bad action raises there, naming the agent, and is not buffered (the
+    env stays usable); a done agent must be stepped with ``None``, as the AEC API requires."""
+
+    def step(self, action: Any) -> None:
+        agent = self.agent_selection
+        if self.terminations[agent] or self.truncations[agent]:
+            if action is not None:
+                raise ValueError(f"{agent!r} is done (terminated or truncated): step it with "
+                                 f"None, as the AEC API requires, got {action!r}")
+        else:
+            action = as_torque(agent, action)
+        super().step(action)
+
+
+def env(**kwargs: Any) -> OrderEnforcingWrapper:
+    """The fleet as a PettingZoo AEC env (:class:`FleetAECEnv` of :func:`parallel_env`, in
+    PettingZoo's order-enforcing wrapper as ``parallel_to_aec`` gives it)."""
+    return OrderEnforcingWrapper(FleetAECEnv(parallel_env(**kwargs)))

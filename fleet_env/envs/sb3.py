@@ -17,7 +17,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from fleet_env.config import FleetConfig, make_config
 from fleet_env.envs.episode import EpisodeBatch
-from fleet_env.envs.validation import reset_overrides
+from fleet_env.envs.validation import check_seed, describe, first_non_real, real_array
 from fleet_env.sim import NonFiniteTorqueError
 from fleet_env.tasks import TABLE_COLUMNS
 
@@ -55,7 +55,8 @@ class FleetSB3VecEnv(VecEnv):
 
     * ``observation_space``: one follower's observation ``Box(12 + 3k,)`` float32;
       ``action_space``: ``Box(-tau_max, tau_max, (2,))`` wheel torques [N m] (finite values
-      clipped and counted; NaN/inf raise ``ValueError`` naming the sub-env).
+      clipped and counted; NaN/inf raise ``ValueError`` and values that are not real numbers
+      ``TypeError``, naming the sub-env; stepping before ``reset()`` raises ``RuntimeError``).
     * ``step_wait`` returns observations ``(B*N, 12 + 3k)``, rewards ``(B*N,)`` float32,
       dones ``(B*N,)`` (all followers of a fleet end together) and one info dict per sub-env:
       an ended sub-env's has ``terminal_observation`` and ``TimeLimit.truncated``, as SB3
@@ -81,6 +82,7 @@ class FleetSB3VecEnv(VecEnv):
         super().__init__(num_envs * self.n, spaces.Box(low, high, dtype=np.float32),
                          spaces.Box(-limit, limit, (2,), dtype=np.float32))
         self._actions: np.ndarray | None = None
+        self._started = False
         self.last_result = None
 
     @property
@@ -89,31 +91,43 @@ class FleetSB3VecEnv(VecEnv):
         return self._batch.sim
 
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
-        """Seed fleet ``b`` with ``seed + b`` at the next reset; return each sub-env's seed."""
+        """Seed fleet ``b`` with ``seed + b`` at the next reset (``seed``: a non-negative int,
+        a numpy integer scalar or None); return each sub-env's seed."""
+        seed = check_seed(seed)
         if seed is None:   # fresh entropy, never the global numpy generator
             seed = int(np.random.SeedSequence().generate_state(1)[0])
-        self._seeds = [int(seed) + b for b in range(self.num_fleets) for _ in range(self.n)]
+        self._seeds = [seed + b for b in range(self.num_fleets) for _ in range(self.n)]
         return self._seeds
 
     def reset(self) -> np.ndarray:
         fleets = range(self.num_fleets)
         seeds = [self._seeds[b * self.n] for b in fleets]
-        starts = [reset_overrides(self._options[b * self.n] or None, self.n) for b in fleets]
+        starts = [self._batch.start_overrides(self._options[b * self.n] or None)
+                  for b in fleets]
         self._batch.reset(fleets, seeds, [s[0] for s in starts], [s[1] for s in starts])
         self._reset_seeds()
         self._reset_options()
         self.reset_infos = [{} for _ in range(self.num_envs)]
+        self._started = True
         self.last_result = self._batch.sim.observe()
         return self.last_result.observations.reshape(self.num_envs, -1)
 
     def step_async(self, actions: np.ndarray) -> None:
+        if not self._started:   # as the other views: the state is not initialised yet
+            raise RuntimeError("step() called before reset(); call reset() first")
         self._actions = actions
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
         if self._actions is None:
             raise RuntimeError("step_wait() without step_async(actions)")
-        torques = np.asarray(self._actions, dtype=np.float64)
-        self._actions = None
+        actions, self._actions = self._actions, None
+        torques = real_array(actions)
+        if torques is None:
+            where = first_non_real(actions, self.config.agents)
+            whose = "actions" if where is None else \
+                f"actions of sub-env {where[0] * self.n + self.config.agents.index(where[1])}"
+            raise TypeError(f"{whose} must be real numbers: (num_envs, 2) wheel torques "
+                            f"[N m], got {describe(actions)}")
         if torques.shape != (self.num_envs, 2):
             raise ValueError(f"actions must have shape (num_envs, 2) = ({self.num_envs}, 2), "
                              f"got {torques.shape}")

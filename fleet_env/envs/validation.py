@@ -1,4 +1,4 @@
-"""Input checks at the API boundary: actions and reset options.
+"""Input checks at the API boundary: seeds, actions and reset options.
 
 Errors name the agent and the field. Nothing here mutates simulator state, so a rejected call
 leaves the environment exactly as it was.
@@ -6,6 +6,7 @@ leaves the environment exactly as it was.
 
 from __future__ import annotations
 
+import difflib
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -13,15 +14,82 @@ import numpy as np
 
 TORQUE_FIELDS = ("tau_right", "tau_left")
 RESET_OPTION_KEYS = ("follower_poses", "follower_velocities")
+#: numpy dtype kinds of real numbers: signed and unsigned integers, floating point (no bool,
+#: complex, string or object).
+REAL_KINDS = "iuf"
+# A reset-option key this close to a known key (or to its short form) is taken for a typo.
+_NEAR_MISS = {key.lower(): key for key in RESET_OPTION_KEYS}
+_NEAR_MISS.update({key.removeprefix("follower_"): key for key in RESET_OPTION_KEYS})
+_NEAR_MISS_CUTOFF = 0.75
+
+
+def check_seed(seed: Any, name: str = "seed") -> int | None:
+    """``seed`` as an int for ``np.random.default_rng``, or None; ``TypeError``/``ValueError``
+    naming ``name`` and what is allowed (a non-negative int, a numpy integer scalar or None)."""
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise TypeError(f"{name} must be a non-negative int, a numpy integer scalar or None, "
+                        f"got {type(seed).__name__}: {seed!r}")
+    if seed < 0:
+        raise ValueError(f"{name} must be a non-negative int, a numpy integer scalar or None, "
+                         f"got {seed}")
+    return int(seed)
+
+
+def real_array(value: Any) -> np.ndarray | None:
+    """``value`` as a float64 array if it holds only real numbers (integers or floats), else
+    None: bool, complex, string, object and ragged input are not torques."""
+    try:
+        array = np.asarray(value)
+    except (TypeError, ValueError):     # ragged nesting
+        return None
+    if array.dtype.kind not in REAL_KINDS:
+        return None
+    if isinstance(value, (list, tuple)) and _holds_bool(value):
+        return None
+    return array.astype(np.float64, copy=False)
+
+
+def _holds_bool(values: list | tuple) -> bool:
+    """Whether a (nested) list holds a bool: numpy turns ``[True, 0.5]`` into floats."""
+    return any(isinstance(x, (bool, np.bool_))
+               or isinstance(x, (list, tuple)) and _holds_bool(x)
+               or isinstance(x, np.ndarray) and x.dtype == np.bool_ for x in values)
+
+
+def first_non_real(action: Any, agents: Sequence[str]) -> tuple[int, str] | None:
+    """Where an action (..., 2N) of ``[tau_right, tau_left]`` pairs is not real numbers: the
+    first (row of the leading axes, agent) whose pair is not, judged by the pair's own
+    elements (in a complex array: the first with an imaginary part); (0, first agent) if every
+    pair is (the container's dtype, e.g. object, is the problem); None if ``action`` has no
+    such shape."""
+    try:
+        pairs = np.asarray(action, dtype=object).reshape(-1, len(agents), 2)
+    except ValueError:
+        return None
+    if np.iscomplexobj(action):
+        hits = np.argwhere((pairs.astype(complex).imag != 0).any(axis=-1))
+        return (int(hits[0, 0]), agents[hits[0, 1]]) if len(hits) else (0, agents[0])
+    for row, fleet in enumerate(pairs):
+        for agent, pair in zip(agents, fleet):
+            if real_array(pair.tolist()) is None:
+                return row, agent
+    return 0, agents[0]
+
+
+def describe(value: Any) -> str:
+    """A value's type, and its numpy dtype where it has one, for error messages."""
+    dtype = getattr(value, "dtype", None)
+    return type(value).__name__ + ("" if dtype is None else f" of dtype {dtype}")
 
 
 def as_torque(agent: str, value: Any) -> np.ndarray:
     """One agent's action as a float64 (2,) array; ``TypeError``/``ValueError`` naming it."""
-    try:
-        array = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as error:
-        raise TypeError(f"action of {agent!r} must be numeric [tau_right, tau_left] wheel "
-                        f"torques, got {type(value).__name__}: {error}") from None
+    array = real_array(value)
+    if array is None:
+        raise TypeError(f"action of {agent!r} must be real numbers [tau_right, tau_left] "
+                        f"(wheel torques [N m]), got {describe(value)}: {value!r}")
     if array.shape != (2,):
         raise ValueError(f"action of {agent!r} must have shape (2,) = [tau_right, tau_left], "
                          f"got shape {array.shape}")
@@ -53,20 +121,40 @@ def stack_action_dict(actions: Any, agents: Sequence[str]) -> np.ndarray:
     anything."""
     if type(actions) is dict and len(actions) == len(agents):
         try:
-            array = np.array([actions[a] for a in agents], dtype=np.float64)
-        except (KeyError, TypeError, ValueError):
-            array = None
-        if array is not None and array.shape == (len(agents), 2):
-            return array
+            values = [actions[a] for a in agents]
+        except KeyError:
+            values = None
+        if values is not None and _plain_real(values):
+            try:
+                array = np.array(values, dtype=np.float64)
+            except ValueError:      # ragged: the per-agent checks name the agent
+                array = None
+            if array is not None and array.shape == (len(agents), 2):
+                return array
     return torques_from_dict(actions, agents)
+
+
+def _plain_real(values: list[Any]) -> bool:
+    """Whether every action in ``values`` is obviously real numbers (a real ndarray, or a
+    list/tuple of python floats and ints); else the full per-agent checks run. A plain loop:
+    this is on every step's path."""
+    for value in values:
+        kind = type(value)
+        if kind is np.ndarray:
+            if value.dtype.kind not in REAL_KINDS:
+                return False
+        elif kind is list or kind is tuple:
+            for x in value:
+                if type(x) is not float and type(x) is not int:
+                    return False
+        else:
+            return False
+    return True
 
 
 def reshape_flat_action(action: Any, agents: Sequence[str]) -> np.ndarray:
     """:func:`torques_from_flat` for the step's hot path (finiteness left to the simulator)."""
-    try:
-        array = np.asarray(action, dtype=np.float64)
-    except (TypeError, ValueError):
-        array = None
+    array = real_array(action)
     if array is not None and array.shape == (2 * len(agents),):
         return array.reshape(len(agents), 2)
     return torques_from_flat(action, agents)
@@ -74,33 +162,54 @@ def reshape_flat_action(action: Any, agents: Sequence[str]) -> np.ndarray:
 
 def torques_from_flat(action: Any, agents: Sequence[str]) -> np.ndarray:
     """A centralized action (2N,) = [tau_right_0, tau_left_0, tau_right_1, ...] as (N, 2)."""
-    try:
-        array = np.asarray(action, dtype=np.float64)
-    except (TypeError, ValueError) as error:
-        raise TypeError(f"action must be numeric, got {type(action).__name__}: {error}") from None
+    array = real_array(action)
+    if array is None:
+        where = first_non_real(action, agents)
+        whose = "action" if where is None else f"action of {where[1]!r}"
+        raise TypeError(f"{whose} must be real numbers [tau_right, tau_left] per follower "
+                        f"(wheel torques [N m]), got {describe(action)}: {action!r}")
     if array.shape != (2 * len(agents),):
         raise ValueError(f"action must have shape ({2 * len(agents)},) = [tau_right, tau_left] "
                          f"per follower, got shape {array.shape}")
     return np.stack([as_torque(a, array[2 * i:2 * i + 2]) for i, a in enumerate(agents)])
 
 
-def reset_overrides(options: Any, n: int) -> tuple[np.ndarray | None, np.ndarray | None]:
+def check_option_keys(options: Mapping) -> None:
+    """Reject reset-option keys that look like a misspelling of ours (``"poses"``,
+    ``"Follower_poses"``, ``"follower_pose"``...), suggesting the right key; keys that are
+    plainly not ours are left alone, as Gymnasium and PettingZoo's API tests expect."""
+    for key in options:
+        if not isinstance(key, str) or key in RESET_OPTION_KEYS:
+            continue
+        close = difflib.get_close_matches(key.lower(), list(_NEAR_MISS), n=1,
+                                          cutoff=_NEAR_MISS_CUTOFF)
+        if close or key.lower().startswith("follower"):
+            hint = f"; did you mean {_NEAR_MISS[close[0]]!r}?" if close else ""
+            raise ValueError(f"unknown reset option {key!r}{hint} (valid: "
+                             f"{list(RESET_OPTION_KEYS)})")
+
+
+def reset_overrides(options: Any, n: int, origin: np.ndarray, position_limit: float
+                    ) -> tuple[np.ndarray | None, np.ndarray | None]:
     """Validate ``reset(options=...)``: optional ``follower_poses`` (n, 3) [x, y, theta] and
-    ``follower_velocities`` (n, 2) [v, omega]; other keys not starting with "follower" are
-    ignored."""
+    ``follower_velocities`` (n, 2) [v, omega], finite. Positions must lie within
+    ``position_limit`` [m] (the observation's position limit) of ``origin`` (the leader's start
+    [x, y]) in x and y: farther, the observation would saturate. Keys that are plainly not ours
+    are ignored; near misses of ours raise (:func:`check_option_keys`)."""
     if options is None:
         return None, None
     if not isinstance(options, Mapping):
         raise TypeError(f"options must be a dict, got {type(options).__name__}")
-    # Other keys are ignored, as Gymnasium and PettingZoo's API test expect; keys that look
-    # like ours but are misspelled are rejected so a typo does not pass silently.
-    typos = sorted(k for k in options if isinstance(k, str) and k.startswith("follower")
-                   and k not in RESET_OPTION_KEYS)
-    if typos:
-        raise ValueError(f"unknown reset option(s) {typos}; valid: {list(RESET_OPTION_KEYS)}")
+    check_option_keys(options)
     poses = _option_array(options, "follower_poses", (n, 3))
     velocities = _option_array(options, "follower_velocities", (n, 2))
     if poses is not None:
+        offset = np.abs(poses[:, :2] - origin).max(axis=-1)
+        if offset.max() > position_limit:
+            i = int(np.argmax(offset))
+            raise ValueError(f"follower_poses: follower_{i} starts at {poses[i, :2].tolist()}, "
+                             f"more than observation_position_limit = {position_limit} m from "
+                             f"the leader's start {np.asarray(origin).tolist()} in x or y")
         delta = poses[:, None, :2] - poses[None, :, :2]
         dist = np.hypot(delta[..., 0], delta[..., 1]) + np.eye(n)
         if dist.min() < 1e-6:
@@ -110,13 +219,22 @@ def reset_overrides(options: Any, n: int) -> tuple[np.ndarray | None, np.ndarray
     return poses, velocities
 
 
-def _option_array(options: Mapping, key: str, shape: tuple[int, int]) -> np.ndarray | None:
+def option_values(options: Mapping, key: str) -> np.ndarray | None:
+    """Reset option ``key`` as a float64 array (None if absent); ``TypeError`` naming it if it
+    is not real numbers."""
     if options.get(key) is None:
         return None
-    try:
-        array = np.asarray(options[key], dtype=np.float64)
-    except (TypeError, ValueError) as error:
-        raise TypeError(f"reset option {key!r} must be numeric: {error}") from None
+    array = real_array(options[key])
+    if array is None:
+        raise TypeError(f"reset option {key!r} must be real numbers, got "
+                        f"{describe(options[key])}")
+    return array
+
+
+def _option_array(options: Mapping, key: str, shape: tuple[int, int]) -> np.ndarray | None:
+    array = option_values(options, key)
+    if array is None:
+        return None
     if array.shape != shape:
         raise ValueError(f"reset option {key!r} must have shape {shape}, got {array.shape}")
     if not np.isfinite(array).all():

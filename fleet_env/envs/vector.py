@@ -16,31 +16,37 @@ from gymnasium.vector.utils import batch_space
 
 from fleet_env.config import FleetConfig, make_config
 from fleet_env.envs.episode import EpisodeBatch, info_keys, team_rewards
-from fleet_env.envs.validation import reset_overrides
+from fleet_env.envs.validation import (check_option_keys, check_seed, describe,
+                                       first_non_real, option_values, real_array)
 from fleet_env.sim import NonFiniteTorqueError, StepResult
 from fleet_env.tasks import METRIC_KEYS
 
 
 def vector_seeds(seed: int | list[int | None] | None, num_envs: int) -> list[int | None]:
-    """Gymnasium's convention: an int seeds sub-env ``b`` with ``seed + b``; a list gives one
-    seed per sub-env; ``None`` continues every sub-env's stream (fresh the first time)."""
-    if seed is None:
-        return [None] * num_envs
-    if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-        return [int(seed) + b for b in range(num_envs)]
-    seeds = list(seed)
-    if len(seeds) != num_envs:
-        raise ValueError(f"seed must be an int, None or a list of {num_envs} seeds, got "
-                         f"{len(seeds)} seeds")
-    return seeds
+    """Gymnasium's convention: an int seeds sub-env ``b`` with ``seed + b``; a list (or tuple)
+    gives one seed per sub-env; ``None`` continues every sub-env's stream (fresh the first
+    time). Seeds are non-negative ints or numpy integer scalars; anything else raises naming
+    the seed (``seed[k]`` in a list)."""
+    if isinstance(seed, (list, tuple)):
+        if len(seed) != num_envs:
+            raise ValueError(f"seed must be a non-negative int, a numpy integer scalar, None or "
+                             f"a list of num_envs = {num_envs} of those, got {len(seed)} seeds")
+        return [check_seed(s, f"seed[{k}]") for k, s in enumerate(seed)]
+    if seed is not None and (isinstance(seed, bool)
+                             or not isinstance(seed, (int, np.integer))):
+        raise TypeError(f"seed must be a non-negative int, a numpy integer scalar, None or a "
+                        f"list of num_envs = {num_envs} of those, got {describe(seed)}: "
+                        f"{seed!r}")
+    first = check_seed(seed)
+    return [None if first is None else first + b for b in range(num_envs)]
 
 
 class FleetVectorEnv(VectorEnv):
     """``num_envs`` copies of :class:`fleet_env.envs.CentralizedFleetEnv` in contiguous arrays.
 
     * Observations ``(B, N * (12 + 3k))`` float32; actions ``(B, 2N)`` wheel torques [N m]
-      (finite values clipped to the limit and counted, NaN/inf raise ``ValueError`` naming the
-      sub-env and agent); rewards ``(B,)`` float64, the sum of each fleet's follower rewards.
+      (finite values clipped to the limit and counted, NaN/inf raise ``ValueError`` and values
+      that are not real numbers ``TypeError``, naming the sub-env and agent); rewards ``(B,)`` float64, the sum of each fleet's follower rewards.
     * ``infos``: Gymnasium vector-env dicts, every per-agent key as ``(B, N)`` float64 with its
       ``"_key"`` mask ``(B,)``; the reward terms are present (mask True) for sub-envs that
       stepped, absent for those that were reset instead.
@@ -121,17 +127,18 @@ class FleetVectorEnv(VectorEnv):
                          ) -> tuple[list[np.ndarray | None], list[np.ndarray | None]]:
         """Per reset env, the validated ``follower_poses``/``follower_velocities`` rows."""
         n = self.config.n_followers
+        check_option_keys(options)
         batched = {}
         for key, width in (("follower_poses", 3), ("follower_velocities", 2)):
-            if options.get(key) is not None:
-                value = np.asarray(options[key], dtype=np.float64)
+            value = option_values(options, key)
+            if value is not None:
                 if value.shape != (self.num_envs, n, width):
                     raise ValueError(f"reset option {key!r} must have shape (num_envs, "
                                      f"n_followers, {width}) = ({self.num_envs}, {n}, {width}), "
                                      f"got {value.shape}")
                 batched[key] = value
-        reset_overrides({k: v for k, v in options.items() if k not in batched}, n)  # typos
-        checked = [reset_overrides({k: v[e] for k, v in batched.items()}, n) for e in envs]
+        checked = [self._batch.start_overrides({k: v[e] for k, v in batched.items()})
+                   for e in envs]
         return [c[0] for c in checked], [c[1] for c in checked]
 
     # ------------------------------------------------------------------ step
@@ -182,11 +189,13 @@ class FleetVectorEnv(VectorEnv):
 
     def _torques(self, actions: Any) -> np.ndarray:
         n = self.config.n_followers
-        try:
-            array = np.asarray(actions, dtype=np.float64)
-        except (TypeError, ValueError) as error:
-            raise TypeError(f"actions must be numeric (num_envs, 2 * n_followers) torques, got "
-                            f"{type(actions).__name__}: {error}") from None
+        array = real_array(actions)
+        if array is None:
+            where = first_non_real(actions, self.config.agents)
+            whose = "actions" if where is None else \
+                f"actions of sub-env {where[0]}, {where[1]!r},"
+            raise TypeError(f"{whose} must be real numbers: (num_envs, 2 * n_followers) wheel "
+                            f"torques [N m], got {describe(actions)}")
         if array.shape != (self.num_envs, 2 * n):
             raise ValueError(f"actions must have shape (num_envs, 2 * n_followers) = "
                              f"({self.num_envs}, {2 * n}) = [tau_right, tau_left] per follower, "
