@@ -36,3 +36,17 @@ def test_same_seed_same_rollout():
         return env.rollout(20, policy=policy)["next", "follower", "observation"]
 
     assert torch.equal(run(), run())
+
+
+def test_torchrl_wraps_the_parallel_env_directly():
+    """No adapter: the reset infos already carry the step keys TorchRL's info spec expects."""
+    from torchrl.envs.libs.pettingzoo import PettingZooWrapper
+
+    import fleet_env
+
+    env = PettingZooWrapper(env=fleet_env.parallel_env(n_followers=2, max_cycles=10),
+                            return_state=True, use_mask=False, categorical_actions=False,
+                            seed=0)
+    td = env.rollout(10, break_when_any_done=True)
+    assert td["next", "follower", "info", "reward_effort"].shape == (10, 2)
+    assert (td["next", "follower", "info", "reward_effort"] <= 0).all()

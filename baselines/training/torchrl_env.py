@@ -1,11 +1,8 @@
 """The fleet as a TorchRL environment through TorchRL's own ``PettingZooWrapper``.
 
 TorchRL builds each agent's ``info`` spec from the infos of a reset and then expects every step
-to report exactly those keys. The fleet's ParallelEnv reports its metrics at a reset and adds
-the reward terms (``reward_potential``, ``reward_effort``, ``reward_collision``,
-``collisions``, ``clipped_torques``) after a step, which PettingZoo allows.
-:class:`SameInfoKeys` fills the reward terms of a reset with 0.0 (nothing has been paid yet),
-so that the infos have one set of keys throughout; everything else is passed through.
+to report exactly those keys; the fleet's ParallelEnv reports the same keys after a reset (the
+reward terms as 0.0) as after a step, so it is wrapped directly.
 
 >>> env = make_torchrl_env(n_followers=3, max_cycles=200)      # doctest: +SKIP
 >>> td = env.rollout(10)   # td["follower", "observation"]: (10, 3, 24)
@@ -14,20 +11,6 @@ so that the infos have one set of keys throughout; everything else is passed thr
 from __future__ import annotations
 
 from typing import Any
-
-from pettingzoo.utils.wrappers import BaseParallelWrapper
-
-from fleet_env.tasks import REWARD_KEYS
-
-
-class SameInfoKeys(BaseParallelWrapper):
-    """A ParallelEnv whose reset infos also hold the step-only reward keys (as 0.0)."""
-
-    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
-        observations, infos = self.env.reset(seed=seed, options=options)
-        padded = {agent: {**dict.fromkeys(REWARD_KEYS, 0.0), **info}
-                  for agent, info in infos.items()}
-        return observations, padded
 
 
 def make_torchrl_env(seed: int | None = 0, **config: Any):
@@ -38,6 +21,5 @@ def make_torchrl_env(seed: int | None = 0, **config: Any):
 
     import fleet_env
 
-    return PettingZooWrapper(env=SameInfoKeys(fleet_env.parallel_env(**config)),
-                             return_state=True, use_mask=False, categorical_actions=False,
-                             seed=seed)
+    return PettingZooWrapper(env=fleet_env.parallel_env(**config), return_state=True,
+                             use_mask=False, categorical_actions=False, seed=seed)
