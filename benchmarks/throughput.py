@@ -6,16 +6,16 @@ Usage::
     python -m benchmarks.throughput                 # full grid, prints the tables
     python -m benchmarks.throughput --output benchmarks/results/throughput.md
 
-Cases (each a ``step()`` closure over an env built once): fleet_env's PettingZoo ParallelEnv
-(one env; dict actions, per-agent python-float infos), its Gymnasium vector env at B envs x N
-followers, its SB3 VecEnv, mpe2 ``simple_spread_v3`` (one ParallelEnv) and VMAS ``navigation``
-and a VMAS differential-drive formation scenario (:mod:`benchmarks.vmas_formation`) when those
-packages are installed (``pip install -e .[bench]``). Every case is run for a short slice in each of
-``--rounds`` rounds, the cases interleaved, and the median slice is reported, so that load from
-other processes on a shared machine hits all cases alike; compare ratios from the same run.
-Batched cases run at each of ``--threads`` (numba's and torch's thread counts alike): on a
-loaded machine two spinning OpenMP threads can be many times slower than one, so each library
-is credited with its best setting; one-env cases run on one thread.
+Cases (each a ``step()`` closure over an env built once): fleet_env's PettingZoo ParallelEnv (one
+env; dict actions, per-agent python-float infos), its Gymnasium vector env at B envs x N followers,
+its SB3 VecEnv, mpe2 ``simple_spread`` (the installed version, one ParallelEnv) and VMAS
+``navigation`` and a VMAS differential-drive formation scenario (:mod:`benchmarks.vmas_formation`)
+when those packages are installed (``pip install -e .[bench]``). Every case is run for a short
+slice in each of ``--rounds`` rounds, the cases interleaved, and the median slice is reported, so
+that load from other processes on a shared machine hits all cases alike; compare ratios from the
+same run. Batched cases run at each of ``--threads`` (numba's and torch's thread counts alike): on
+a loaded machine two spinning OpenMP threads can be many times slower than one, so each library is
+credited with its best setting; one-env cases run on one thread.
 
 Reported per case: agent-steps/s (envs x agents stepped per second), microseconds per step call,
 peak RSS of a fresh process that builds the case and steps it (``--no-rss`` skips), and the
@@ -53,6 +53,7 @@ from benchmarks.throughput_cases import (
     build_fleet_vector,
     build_mpe2,
     build_vmas,
+    simple_spread_name,
 )
 
 FLEET_B = (1, 64, 1024, 4096, 16384)
@@ -143,7 +144,7 @@ def make_cases(quick: bool, max_agents: int, peers: bool, threads: tuple[int, ..
                       {"kind": "fleet_sb3", "n": PEER_N, "b": b}) for b in sb3_b]
     peer_cases: list[Case] = []
     if peers and installed("mpe2"):
-        one_env.append(Case("mpe2", "simple_spread_v3", PEER_N, 1, lambda: build_mpe2(PEER_N),
+        one_env.append(Case("mpe2", simple_spread_name(), PEER_N, 1, lambda: build_mpe2(PEER_N),
                             {"kind": "mpe2", "n": PEER_N}))
     elif peers:
         notes.append("mpe2 not installed: no mpe2 case (pip install -e .[bench])")
@@ -397,7 +398,7 @@ JOB = Job(
     summary="step throughput against mpe2 and VMAS, side by side",
     description="Throughput of fleet_env against its peers, measured side by side in one "
                 "process.\n\nCases: fleet_env's PettingZoo ParallelEnv, its Gymnasium vector "
-                "env at B envs x N followers and its SB3 VecEnv; mpe2 simple_spread_v3 and VMAS "
+                "env at B envs x N followers and its SB3 VecEnv; mpe2 simple_spread and VMAS "
                 "navigation and formation when installed (pip install -e .[bench]). The cases "
                 "run in interleaved rounds and the median slice is reported, so that load "
                 "from other processes hits all cases alike; compare ratios from the same run. "

@@ -9,8 +9,11 @@ and each builder imports only its own library.
 
 from __future__ import annotations
 
+import importlib
 import importlib.util
 import json
+import pkgutil
+import re
 import resource
 import sys
 from collections.abc import Callable
@@ -72,9 +75,24 @@ def build_fleet_sb3(n: int, b: int) -> Callable[[], None]:
     return lambda: env.step(actions())
 
 
+def simple_spread_name() -> str:
+    """The newest ``simple_spread_vK`` module the installed mpe2 ships (``v3`` up to mpe2 1.1,
+    ``v4`` from 1.2), found without importing mpe2."""
+    spec = importlib.util.find_spec("mpe2")
+    if spec is None or not spec.submodule_search_locations:
+        raise ImportError("mpe2 is not installed (pip install -e .[bench])")
+    versions = [int(match.group(1)) for module in pkgutil.iter_modules(
+                    spec.submodule_search_locations)
+                if (match := re.fullmatch(r"simple_spread_v(\d+)", module.name))]
+    if not versions:
+        raise ImportError(f"mpe2 at {list(spec.submodule_search_locations)} has no "
+                          f"simple_spread_vK module")
+    return f"simple_spread_v{max(versions)}"
+
+
 def build_mpe2(n: int) -> Callable[[], None]:
-    from mpe2 import simple_spread_v3
-    env = simple_spread_v3.parallel_env(N=n, max_cycles=10**9)
+    simple_spread = importlib.import_module(f"mpe2.{simple_spread_name()}")
+    env = simple_spread.parallel_env(N=n, max_cycles=10**9)
     env.reset(seed=0)
     actions = {a: env.action_space(a).sample() for a in env.agents}
 

@@ -1,5 +1,6 @@
 """The throughput benchmark runs (smoke test: what it prints, never how fast)."""
 
+import importlib.util
 import subprocess
 import sys
 
@@ -53,3 +54,14 @@ def test_peak_rss_is_measured_in_a_fresh_process():
                            spec={"kind": "fleet_vector", "n": 3, "b": 4})
     throughput.measure_rss([case], log=pytest.fail)
     assert case.rss_mib > 10.0
+
+
+def test_mpe2_case_runs_the_installed_simple_spread():
+    pytest.importorskip("mpe2")
+    name = throughput_cases.simple_spread_name()
+    assert importlib.util.find_spec(f"mpe2.{name}") is not None
+    step = throughput_cases.build_mpe2(3)
+    step()
+    step()
+    groups, _ = throughput.make_cases(quick=True, max_agents=5000, peers=True)
+    assert [c.api for g in groups for c in g if c.library == "mpe2"] == [name]
