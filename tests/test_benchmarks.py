@@ -65,3 +65,14 @@ def test_mpe2_case_runs_the_installed_simple_spread():
     step()
     groups, _ = throughput.make_cases(quick=True, max_agents=5000, peers=True)
     assert [c.api for g in groups for c in g if c.library == "mpe2"] == [name]
+
+
+def test_slam_episode_benchmark_reports_both_associations(tmp_path, capsys):
+    from benchmarks import slam_episode
+
+    out = tmp_path / "slam_episode.md"
+    assert slam_episode.main(["--seeds", "1", "--steps", "40", "--output", str(out)]) == 0
+    rows = [line.split("|")[1].strip() for line in out.read_text().splitlines()
+            if line.startswith("| ") and not line.startswith("| association")]
+    assert rows == ["known", "nearest"]
+    assert out.read_text() in capsys.readouterr().out

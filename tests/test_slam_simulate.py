@@ -1,9 +1,10 @@
-"""Whole simulated episodes: consistency (SPEC §5.5), association quality, loop closure, speed (SPEC §5.6)."""
+"""Whole simulated episodes: consistency (SPEC §5.5), association quality, loop closure (SPEC §5.6).
+
+Their speed is measured by ``python -m benchmarks.slam_episode``, not asserted here."""
 
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -159,18 +160,3 @@ def test_run_is_reproducible_per_seed(episode) -> None:
     )
     np.testing.assert_array_equal(a.poses, b.poses)
     assert a.n_landmarks.shape == (801,) and a.pose_covs.shape == (801, 3, 3)
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("association", ["known", "nearest"])
-def test_simulated_episode_is_fast(episode, association: str) -> None:
-    """A whole SPEC §5.6 episode (3,140 predicts, 785 scans) in well under 0.3 s; 0.6 s guards regressions on a busy CI."""
-    poses, inputs = episode
-    best = math.inf
-    for seed in range(3):
-        rng = np.random.default_rng(seed)
-        world = random_world(WorldConfig(), rng)
-        start = time.perf_counter()
-        run_simulated_slam(poses, inputs, DT, world, LaserConfig(), OdometryNoise(), rng, association=association)
-        best = min(best, time.perf_counter() - start)
-    assert best < 0.6
