@@ -76,3 +76,19 @@ def test_slam_episode_benchmark_reports_both_associations(tmp_path, capsys):
             if line.startswith("| ") and not line.startswith("| association")]
     assert rows == ["known", "nearest"]
     assert out.read_text() in capsys.readouterr().out
+
+
+def test_quick_soak_covers_every_view_without_errors(tmp_path, capsys):
+    from benchmarks import soak
+
+    out = tmp_path / "soak.md"
+    assert soak.main(["--quick", "--output", str(out)]) == 0
+    text = out.read_text()
+    assert text in capsys.readouterr().out
+    summary = [line.split("|")[1:-1] for line in text.splitlines()
+               if line.startswith("| ") and "agent-steps |" not in line][:len(soak.VIEWS)]
+    assert [cells[0].strip() for cells in summary] == [v.name for v in soak.VIEWS]
+    for cells in summary:
+        assert int(cells[1].replace(",", "")) >= 2500 // len(soak.VIEWS)
+        assert int(cells[3].replace(",", "")) > 0        # saturating torques end episodes
+        assert cells[4].strip() == "0" and cells[5].strip() == "0"   # no NaN, no exception
