@@ -17,8 +17,9 @@ import fleet_env
 from baselines.jobs import UsageError
 from fleet_env.sim import NonFiniteTorqueError
 
-# One instance of every exception class the project defines, as it is raised.
-EXCEPTIONS = {
+# An instance of each exception class the project defines, as it is raised; a class that is
+# not listed here is built from one message (what a plain ``Exception`` subclass takes).
+SAMPLES = {
     NonFiniteTorqueError: NonFiniteTorqueError(1, 2, 0, float("-inf")),
     UsageError: UsageError("--episodes must be a positive int, got 0"),
 }
@@ -39,18 +40,27 @@ def project_exception_classes() -> set[type]:
     return found
 
 
-def test_every_project_exception_is_covered():
-    assert project_exception_classes() <= set(EXCEPTIONS)
+def assert_survives_a_process_boundary(error: BaseException) -> None:
+    """Pickling (a worker's error queue) and ``type(e)(e)`` (how AsyncVectorEnv re-raises)
+    keep the type, the message and the fields."""
+    cls = type(error)
+    for rebuilt in (pickle.loads(pickle.dumps(error)), cls(error)):
+        assert type(rebuilt) is cls and str(rebuilt) == str(error), cls
+        assert vars(rebuilt) == vars(error), cls
 
 
-@pytest.mark.parametrize("cls", list(EXCEPTIONS), ids=lambda c: c.__name__)
+@pytest.mark.parametrize("cls", list(SAMPLES), ids=lambda c: c.__name__)
 def test_exceptions_survive_pickling_and_async_vector_env_reraise(cls):
-    error = EXCEPTIONS[cls]
-    for rebuilt in (pickle.loads(pickle.dumps(error)), cls(error)):   # cls(error): AsyncVectorEnv
-        assert type(rebuilt) is cls and str(rebuilt) == str(error)
-        assert vars(rebuilt) == vars(error)
+    assert_survives_a_process_boundary(SAMPLES[cls])
     if cls is NonFiniteTorqueError:
-        assert "follower_2" in str(error) and "tau_right" in str(error)
+        assert "follower_2" in str(SAMPLES[cls]) and "tau_right" in str(SAMPLES[cls])
+
+
+def test_every_exception_class_of_the_project_survives_too():
+    found = project_exception_classes()
+    assert set(SAMPLES) <= found
+    for cls in found - set(SAMPLES):
+        assert_survives_a_process_boundary(cls("bad value for 'follower_0'"))
 
 
 def test_async_vector_env_reraises_a_workers_non_finite_torque():

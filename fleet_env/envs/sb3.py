@@ -17,7 +17,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from fleet_env.config import FleetConfig, make_config
 from fleet_env.envs.episode import EpisodeBatch
-from fleet_env.envs.validation import check_seed, describe, first_non_real, real_array
+from fleet_env.envs.validation import check_seed, real_batch
 from fleet_env.sim import NonFiniteTorqueError
 from fleet_env.tasks import TABLE_COLUMNS
 
@@ -121,13 +121,9 @@ class FleetSB3VecEnv(VecEnv):
         if self._actions is None:
             raise RuntimeError("step_wait() without step_async(actions)")
         actions, self._actions = self._actions, None
-        torques = real_array(actions)
-        if torques is None:
-            where = first_non_real(actions, self.config.agents)
-            whose = "actions" if where is None else \
-                f"actions of sub-env {where[0] * self.n + self.config.agents.index(where[1])}"
-            raise TypeError(f"{whose} must be real numbers: (num_envs, 2) wheel torques "
-                            f"[N m], got {describe(actions)}")
+        agents = self.config.agents
+        torques = real_batch(actions, agents, "(num_envs, 2)",
+                             lambda b, agent: f"sub-env {b * self.n + agents.index(agent)}")
         if torques.shape != (self.num_envs, 2):
             raise ValueError(f"actions must have shape (num_envs, 2) = ({self.num_envs}, 2), "
                              f"got {torques.shape}")

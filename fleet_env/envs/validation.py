@@ -7,7 +7,7 @@ leaves the environment exactly as it was.
 from __future__ import annotations
 
 import difflib
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -76,6 +76,20 @@ def first_non_real(action: Any, agents: Sequence[str]) -> tuple[int, str] | None
             if real_array(pair.tolist()) is None:
                 return row, agent
     return 0, agents[0]
+
+
+def real_batch(actions: Any, agents: Sequence[str], layout: str,
+               where: Callable[[int, str], str]) -> np.ndarray:
+    """Actions of [tau_right, tau_left] pairs (..., 2N) as a float64 array; ``TypeError``
+    naming ``where(row, agent)`` (the agent, or the sub-env) of the first pair that is not real
+    numbers. ``layout`` describes the expected shape, for the message."""
+    array = real_array(actions)
+    if array is None:
+        found = first_non_real(actions, agents)
+        whose = "action" if found is None else f"action of {where(*found)}"
+        raise TypeError(f"{whose} must be real numbers: {layout} wheel torques [N m], got "
+                        f"{describe(actions)}: {actions!r}")
+    return array
 
 
 def describe(value: Any) -> str:
@@ -162,12 +176,8 @@ def reshape_flat_action(action: Any, agents: Sequence[str]) -> np.ndarray:
 
 def torques_from_flat(action: Any, agents: Sequence[str]) -> np.ndarray:
     """A centralized action (2N,) = [tau_right_0, tau_left_0, tau_right_1, ...] as (N, 2)."""
-    array = real_array(action)
-    if array is None:
-        where = first_non_real(action, agents)
-        whose = "action" if where is None else f"action of {where[1]!r}"
-        raise TypeError(f"{whose} must be real numbers [tau_right, tau_left] per follower "
-                        f"(wheel torques [N m]), got {describe(action)}: {action!r}")
+    array = real_batch(action, agents, f"({2 * len(agents)},) = [tau_right, tau_left] per "
+                       f"follower", lambda _, agent: repr(agent))
     if array.shape != (2 * len(agents),):
         raise ValueError(f"action must have shape ({2 * len(agents)},) = [tau_right, tau_left] "
                          f"per follower, got shape {array.shape}")

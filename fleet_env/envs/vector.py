@@ -17,7 +17,7 @@ from gymnasium.vector.utils import batch_space
 from fleet_env.config import FleetConfig, make_config
 from fleet_env.envs.episode import EpisodeBatch, info_keys, team_rewards
 from fleet_env.envs.validation import (check_option_keys, check_seed, describe,
-                                       first_non_real, option_values, real_array)
+                                       option_values, real_batch)
 from fleet_env.sim import NonFiniteTorqueError, StepResult
 from fleet_env.tasks import METRIC_KEYS
 
@@ -189,13 +189,8 @@ class FleetVectorEnv(VectorEnv):
 
     def _torques(self, actions: Any) -> np.ndarray:
         n = self.config.n_followers
-        array = real_array(actions)
-        if array is None:
-            where = first_non_real(actions, self.config.agents)
-            whose = "actions" if where is None else \
-                f"actions of sub-env {where[0]}, {where[1]!r},"
-            raise TypeError(f"{whose} must be real numbers: (num_envs, 2 * n_followers) wheel "
-                            f"torques [N m], got {describe(actions)}")
+        array = real_batch(actions, self.config.agents, "(num_envs, 2 * n_followers)",
+                           lambda b, agent: f"sub-env {b}, {agent!r},")
         if array.shape != (self.num_envs, 2 * n):
             raise ValueError(f"actions must have shape (num_envs, 2 * n_followers) = "
                              f"({self.num_envs}, {2 * n}) = [tau_right, tau_left] per follower, "
