@@ -4,9 +4,9 @@ data association: the figure the test suite used to assert and now leaves to thi
     python -m benchmarks.slam_episode                 # prints the table
     python -m benchmarks.slam_episode --output benchmarks/results/slam_episode.md
 
-The episode is the one of ``tests/test_slam_simulate.py``: 157 s like S2 at 20 Hz odometry (a
-30 s hold, a 5 s ramp to 0.1 m/s, then a weaving drive), a scan every 4th step, a fresh random
-world per seed. Each association reports its best and median over ``--seeds`` runs (the best is
+The episode (:func:`wandering_episode`, also the one of ``tests/test_slam_simulate.py``): 157 s
+like S2 at 20 Hz odometry (a 30 s hold, a 5 s ramp to 0.1 m/s, then a weaving drive), a scan
+every 4th step, a fresh random world per seed. Each association reports its best and median over ``--seeds`` runs (the best is
 the least disturbed by other load on the machine).
 """
 
@@ -25,6 +25,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
+from baselines.jobs import int_at_least, print_written, write_text  # noqa: E402
 from fleet_env.slam import (SMALL_CAR, LaserConfig, OdometryNoise, WorldConfig,  # noqa: E402
                             random_world, run_simulated_slam, simulate_trajectory)
 
@@ -82,19 +83,16 @@ def report(seeds: int, steps: int) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.slam_episode",
                                      description=__doc__.split("\n\n")[0])
-    parser.add_argument("--seeds", type=int, default=3, help="episodes per association")
-    parser.add_argument("--steps", type=int, default=3140,
+    parser.add_argument("--seeds", type=int_at_least(1), default=3,
+                        help="episodes per association")
+    parser.add_argument("--steps", type=int_at_least(8), default=3140,
                         help="odometry steps per episode (3140: SPEC §5.6)")
     parser.add_argument("--output", type=Path, help="also write the table to this file")
     args = parser.parse_args(argv)
-    if args.seeds < 1 or args.steps < 8:
-        parser.error("--seeds must be >= 1 and --steps >= 8")
     text = report(args.seeds, args.steps)
     print(text, end="")
     if args.output is not None:
-        args.output.parent.mkdir(parents=True, exist_ok=True)
-        args.output.write_text(text)
-        print(f"wrote:\n  {args.output}")
+        print_written([write_text(args.output, text)])
     return 0
 
 

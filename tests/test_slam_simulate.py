@@ -21,23 +21,17 @@ from fleet_env.slam import (
     simulate_trajectory,
     slam_metrics,
 )
+from benchmarks.slam_episode import wandering_episode
 from fleet_env.slam.models import observe
 
 DT = 0.05  # 20 Hz odometry, SPEC §5.6
 N_RUNS = 20
 
 
-def wandering_episode(T: int = 3140) -> tuple[np.ndarray, np.ndarray]:
-    """A 157 s episode like S2: 30 s hold, 5 s ramp to 0.1 m/s, then a weaving drive across the map."""
-    t = np.arange(T) * DT
-    v = np.clip((t - 30.0) / 5.0, 0.0, 1.0) * 0.1
-    alpha = 0.35 * np.sin(2 * np.pi * (t - 30.0) / 40.0) * (t > 30.0)
-    inputs = np.column_stack([v, alpha])
-    return simulate_trajectory(SMALL_CAR, np.array([1.0, 1.0, 0.0]), inputs, DT), inputs
-
-
 @pytest.fixture(scope="module")
 def episode() -> tuple[np.ndarray, np.ndarray]:
+    """A 157 s episode like S2: 30 s hold, 5 s ramp to 0.1 m/s, then a weaving drive across the
+    map (the one whose speed ``benchmarks.slam_episode`` measures)."""
     return wandering_episode()
 
 
