@@ -23,7 +23,6 @@ import sys
 import time
 import traceback
 from collections import Counter
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,6 +30,8 @@ import gymnasium as gym
 import numpy as np
 
 import fleet_env
+from baselines.jobs import int_at_least, print_written, write_text
+from benchmarks.throughput_cases import proc_status_mib
 
 WINDOWS = 10
 PHASE = 40          # fleet steps (step calls) per action kind
@@ -40,14 +41,7 @@ DEFAULT_OUTPUT = Path("benchmarks/results/soak.md")
 
 def rss_mib() -> float:
     """This process's resident set now [MiB] (VmRSS of /proc/self/status; 0 where absent)."""
-    try:
-        with open("/proc/self/status") as handle:
-            for line in handle:
-                if line.startswith("VmRSS:"):
-                    return float(line.split()[1]) / 1024.0
-    except OSError:
-        pass
-    return 0.0
+    return proc_status_mib("VmRSS") or 0.0
 
 
 class Torques:
@@ -84,15 +78,32 @@ class Outcome:
     ended: int
 
 
-class ParallelView:
-    name = "ParallelEnv"
+class View:
+    """One API view under soak: ``build`` makes its env, ``step`` takes one fleet step."""
 
-    def __init__(self, config: dict, torques: Torques, envs: int) -> None:
-        self.env = fleet_env.parallel_env(**config)
+    name = ""
+
+    def __init__(self, config: dict, envs: int, torques: Torques) -> None:
+        self.env = self.build(config, envs)
         self.torques = torques
+
+    @staticmethod
+    def build(config: dict, envs: int):
+        raise NotImplementedError
 
     def reset(self, seed: int | None) -> None:
         self.env.reset(seed=seed)
+
+    def step(self) -> Outcome:
+        raise NotImplementedError
+
+
+class ParallelView(View):
+    name = "ParallelEnv"
+
+    @staticmethod
+    def build(config: dict, envs: int):
+        return fleet_env.parallel_env(**config)
 
     def step(self) -> Outcome:
         agents = self.env.agents
@@ -105,15 +116,12 @@ class ParallelView:
                                      np.fromiter(rewards.values(), float)], int(ended))
 
 
-class AECView:
+class AECView(View):
     name = "AEC"
 
-    def __init__(self, config: dict, torques: Torques, envs: int) -> None:
-        self.env = fleet_env.env(**config)
-        self.torques = torques
-
-    def reset(self, seed: int | None) -> None:
-        self.env.reset(seed=seed)
+    @staticmethod
+    def build(config: dict, envs: int):
+        return fleet_env.env(**config)
 
     def step(self) -> Outcome:
         """One fleet step: a turn of every agent (at an episode's end, the done agents' None
@@ -132,49 +140,42 @@ class AECView:
         return Outcome(taken, values, 0)
 
 
-class CentralizedView:
+class CentralizedView(View):
     name = "centralized env"
 
-    def __init__(self, config: dict, torques: Torques, envs: int) -> None:
-        self.env = gym.make("fleet_env/LeaderFollower-v0", **config)
-        self.n = config["n_followers"]
-        self.torques = torques
-
-    def reset(self, seed: int | None) -> None:
-        self.env.reset(seed=seed)
+    @staticmethod
+    def build(config: dict, envs: int):
+        return gym.make("fleet_env/LeaderFollower-v0", **config)
 
     def step(self) -> Outcome:
-        obs, reward, terminated, truncated, _ = self.env.step(self.torques((2 * self.n,)))
+        shape = self.env.action_space.shape
+        obs, reward, terminated, truncated, _ = self.env.step(self.torques(shape))
         ended = terminated or truncated
         if ended:
             self.env.reset()
-        return Outcome(self.n, [obs, np.array([reward])], int(ended))
+        return Outcome(shape[0] // 2, [obs, np.array([reward])], int(ended))
 
 
-class VectorView:
+class VectorView(View):
     name = "vector env (autoreset)"
 
-    def __init__(self, config: dict, torques: Torques, envs: int) -> None:
-        self.env = fleet_env.vector_env(num_envs=envs, **config)
-        self.shape = (envs, 2 * config["n_followers"])
-        self.torques = torques
-
-    def reset(self, seed: int | None) -> None:
-        self.env.reset(seed=seed)
+    @staticmethod
+    def build(config: dict, envs: int):
+        return fleet_env.vector_env(num_envs=envs, **config)
 
     def step(self) -> Outcome:
-        obs, rewards, terminated, truncated, _ = self.env.step(self.torques(self.shape))
-        return Outcome(self.shape[0] * self.shape[1] // 2, [obs, rewards],
+        shape = self.env.action_space.shape
+        obs, rewards, terminated, truncated, _ = self.env.step(self.torques(shape))
+        return Outcome(shape[0] * shape[1] // 2, [obs, rewards],
                        int((terminated | truncated).sum()))
 
 
-class SB3View:
+class SB3View(View):
     name = "SB3 VecEnv"
 
-    def __init__(self, config: dict, torques: Torques, envs: int) -> None:
-        self.env = fleet_env.sb3_vec_env(num_envs=envs, **config)
-        self.n = config["n_followers"]
-        self.torques = torques
+    @staticmethod
+    def build(config: dict, envs: int):
+        return fleet_env.sb3_vec_env(num_envs=envs, **config)
 
     def reset(self, seed: int | None) -> None:
         self.env.seed(seed)
@@ -182,7 +183,7 @@ class SB3View:
 
     def step(self) -> Outcome:
         obs, rewards, dones, _ = self.env.step(self.torques((self.env.num_envs, 2)))
-        return Outcome(self.env.num_envs, [obs, rewards], int(dones.sum()) // self.n)
+        return Outcome(self.env.num_envs, [obs, rewards], int(dones.sum()) // self.env.n)
 
 
 VIEWS = (ParallelView, AECView, CentralizedView, VectorView, SB3View)
@@ -204,12 +205,11 @@ class Soak:
     window_rss: list[float] = field(default_factory=list)    # MiB at each window's end
 
 
-def soak_view(make: Callable[..., object], config: dict, envs: int, agent_steps: int,
-              seed: int) -> Soak:
+def soak_view(make: type[View], config: dict, envs: int, agent_steps: int, seed: int) -> Soak:
     """Run one view for ``agent_steps`` agent-steps (at least), in ``WINDOWS`` windows."""
     limit = 5.0
     torques = Torques(limit, seed)
-    view = make(config, torques, envs)
+    view = make(config, envs, torques)
     record = Soak(view.name)
     view.reset(seed)
     per_window = max(1, agent_steps // WINDOWS)
@@ -305,26 +305,22 @@ def run(agent_steps: int, n_followers: int, envs: int, seed: int) -> tuple[list[
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.soak",
                                      description=__doc__.split("\n\n")[0])
-    parser.add_argument("--agent-steps", type=int, default=10**6,
-                        help="agent-steps over all views (default 10^6)")
+    parser.add_argument("--agent-steps", type=int_at_least(len(VIEWS) * WINDOWS),
+                        default=10**6, help="agent-steps over all views (default 10^6)")
     parser.add_argument("--quick", action="store_true",
                         help="a smoke test: 2,500 agent-steps, 3 followers, 2 envs")
-    parser.add_argument("--n-followers", type=int, default=5)
-    parser.add_argument("--envs", type=int, default=16, help="envs of the vector views")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--n-followers", type=int_at_least(2), default=5)
+    parser.add_argument("--envs", type=int_at_least(1), default=16,
+                        help="envs of the vector views")
+    parser.add_argument("--seed", type=int_at_least(0), default=0)
     parser.add_argument("--output", type=Path, default=DEFAULT_OUTPUT)
     args = parser.parse_args(argv)
     if args.quick:
         args.agent_steps, args.n_followers, args.envs = 2500, 3, 2
-    if args.agent_steps < len(VIEWS) * WINDOWS or args.envs < 1 or args.n_followers < 2:
-        parser.error(f"--agent-steps must be >= {len(VIEWS) * WINDOWS}, --envs >= 1 and "
-                     f"--n-followers >= 2")
     records, seconds = run(args.agent_steps, args.n_followers, args.envs, args.seed)
     text = markdown(records, {"n_followers": args.n_followers}, args.envs, seconds)
     print(text, end="")
-    args.output.parent.mkdir(parents=True, exist_ok=True)
-    args.output.write_text(text)
-    print(f"wrote:\n  {args.output}")
+    print_written([write_text(args.output, text)])
     return 0
 
 

@@ -136,14 +136,20 @@ def child_rss(spec: dict) -> None:
 def peak_rss_mib() -> float:
     """This process's peak resident set [MiB]: VmHWM of /proc/self/status (ru_maxrss of an
     exec'd child would start at its forking parent's peak on Linux)."""
+    peak = proc_status_mib("VmHWM")
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0 if peak is None else peak
+
+
+def proc_status_mib(key: str) -> float | None:
+    """A memory figure of /proc/self/status (``VmHWM``, ``VmRSS``...) [MiB]; None without it."""
     try:
         with open("/proc/self/status") as handle:
             for line in handle:
-                if line.startswith("VmHWM:"):
+                if line.startswith(f"{key}:"):
                     return float(line.split()[1]) / 1024.0
     except OSError:
         pass
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return None
 
 
 def _vmas_formation() -> ModuleType:
