@@ -64,8 +64,11 @@ def test_every_exception_class_of_the_project_survives_too():
 
 
 def test_async_vector_env_reraises_a_workers_non_finite_torque():
+    # spawn, not fork: forking a test process whose numba/torch thread pools are running can
+    # kill the worker before it starts; "fleet_env:" makes the worker import (register) it.
     vec = gym.vector.AsyncVectorEnv(
-        [lambda: gym.make("fleet_env/LeaderFollower-v0", n_followers=2, max_cycles=20)] * 2)
+        [lambda: gym.make("fleet_env:fleet_env/LeaderFollower-v0", n_followers=2,
+                          max_cycles=20)] * 2, context="spawn")
     try:
         vec.reset(seed=0)
         actions = np.zeros((2, 4), dtype=np.float32)
