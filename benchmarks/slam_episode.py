@@ -23,11 +23,18 @@ from pathlib import Path
 # from BLAS threads on a shared machine.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from baselines.jobs import int_at_least, print_written, write_text  # noqa: E402
-from fleet_env.slam import (SMALL_CAR, LaserConfig, OdometryNoise, WorldConfig,  # noqa: E402
-                            random_world, run_simulated_slam, simulate_trajectory)
+from baselines.jobs import int_at_least, print_written, write_text
+from fleet_env.slam import (
+    SMALL_CAR,
+    LaserConfig,
+    OdometryNoise,
+    WorldConfig,
+    random_world,
+    run_simulated_slam,
+    simulate_trajectory,
+)
 
 DT = 0.05   # 20 Hz odometry, SPEC §5.6
 ASSOCIATIONS = ("known", "nearest")
@@ -63,10 +70,10 @@ def report(seeds: int, steps: int) -> str:
                        np.random.default_rng(0))          # warm-up, not timed
     lines = [f"# Simulated EKF-SLAM episode (SPEC §5.6): {steps} predicts, {steps // 4} scans",
              "",
-             f"- machine: {os.cpu_count()} CPUs, {platform.processor() or platform.machine()}, "
-             f"python {platform.python_version()}, numpy {np.__version__}; "
-             f"{seeds} seeds per association; OPENBLAS_NUM_THREADS="
-             f"{os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}",
+             (f"- machine: {os.cpu_count()} CPUs, {platform.processor() or platform.machine()}, "
+              f"python {platform.python_version()}, numpy {np.__version__}; "
+              f"{seeds} seeds per association; OPENBLAS_NUM_THREADS="
+              f"{os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}"),
              "",
              "| association | best s per episode | median s | us per odometry step (best) |",
              "|---|---:|---:|---:|"]

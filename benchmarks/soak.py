@@ -222,7 +222,7 @@ def soak_view(make: type[View], config: dict, envs: int, agent_steps: int, seed:
             start = time.perf_counter()
             try:
                 outcome = view.step()
-            except Exception as error:      # counted and reported; the soak goes on
+            except Exception as error:  # noqa: BLE001 -- counted and reported; the soak goes on
                 elapsed += time.perf_counter() - start
                 record.exceptions[type(error).__name__] += 1
                 if len(record.first_errors) < 3:
@@ -257,16 +257,16 @@ def markdown(records: list[Soak], config: dict, envs: int, seconds: float) -> st
     lines = [
         "# Soak: random and saturating torques through every view",
         "",
-        f"- {total:,} agent-steps in {seconds:.0f} s; config {config}; vector views with "
-        f"{envs} envs; actions cycle every {PHASE} fleet steps through: {', '.join(KINDS)}",
-        f"- machine: {os.cpu_count()} CPUs, python {platform.python_version()}, numpy "
-        f"{np.__version__}, gymnasium {gym.__version__}; load average "
-        f"{os.getloadavg()[0]:.2f} at the end",
-        "- RSS growth: resident memory at the end minus at the end of the first window (which "
-        "holds the warm-up: compilation, first allocations)",
+        (f"- {total:,} agent-steps in {seconds:.0f} s; config {config}; vector views with "
+         f"{envs} envs; actions cycle every {PHASE} fleet steps through: {', '.join(KINDS)}"),
+        (f"- machine: {os.cpu_count()} CPUs, python {platform.python_version()}, numpy "
+         f"{np.__version__}, gymnasium {gym.__version__}; load average "
+         f"{os.getloadavg()[0]:.2f} at the end"),
+        ("- RSS growth: resident memory at the end minus at the end of the first window "
+         "(which holds the warm-up: compilation, first allocations)"),
         "",
-        "| view | agent-steps | step calls | episodes ended | non-finite values | exceptions "
-        "| RSS growth [MiB] | us per agent-step, mean | median call, first / last window |",
+        ("| view | agent-steps | step calls | episodes ended | non-finite values | exceptions "
+         "| RSS growth [MiB] | us per agent-step, mean | median call, first / last window |"),
         "|---|---:|---:|---:|---:|---|---:|---:|---:|",
     ]
     for r in records:

@@ -47,7 +47,7 @@ class NonFiniteTorqueError(ValueError):
     four fields, so the error reaches the main process with its type and message intact.
     """
 
-    def __init__(self, env: "int | NonFiniteTorqueError", agent: int | None = None,
+    def __init__(self, env: int | NonFiniteTorqueError, agent: int | None = None,
                  component: int | None = None, value: float | None = None) -> None:
         if isinstance(env, NonFiniteTorqueError) and agent is None:
             env, agent, component, value = env.env, env.agent, env.component, env.value

@@ -85,7 +85,7 @@ def test_async_vector_env_reraises_a_workers_non_finite_torque():
 
 # ---------------------------------------------------------------- the views, one way to call each
 N = 2
-SMALL = dict(n_followers=N, max_cycles=20)
+SMALL = {"n_followers": N, "max_cycles": 20}
 
 
 def parallel_reset(seed):

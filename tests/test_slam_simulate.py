@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+from benchmarks.slam_episode import wandering_episode
 from fleet_env.slam import (
     SMALL_CAR,
     LaserConfig,
@@ -21,7 +22,6 @@ from fleet_env.slam import (
     simulate_trajectory,
     slam_metrics,
 )
-from benchmarks.slam_episode import wandering_episode
 from fleet_env.slam.models import observe
 
 DT = 0.05  # 20 Hz odometry, SPEC §5.6

@@ -16,8 +16,13 @@ from gymnasium.vector.utils import batch_space
 
 from fleet_env.config import FleetConfig, make_config
 from fleet_env.envs.episode import EpisodeBatch, info_keys, team_rewards
-from fleet_env.envs.validation import (check_option_keys, check_seed, describe,
-                                       option_values, real_batch)
+from fleet_env.envs.validation import (
+    check_option_keys,
+    check_seed,
+    describe,
+    option_values,
+    real_batch,
+)
 from fleet_env.sim import NonFiniteTorqueError, StepResult
 from fleet_env.tasks import METRIC_KEYS
 
