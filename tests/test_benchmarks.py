@@ -1,5 +1,6 @@
 """The throughput benchmark runs (smoke test: what it prints, never how fast)."""
 
+import importlib.util
 import subprocess
 import sys
 
@@ -53,3 +54,41 @@ def test_peak_rss_is_measured_in_a_fresh_process():
                            spec={"kind": "fleet_vector", "n": 3, "b": 4})
     throughput.measure_rss([case], log=pytest.fail)
     assert case.rss_mib > 10.0
+
+
+def test_mpe2_case_runs_the_installed_simple_spread():
+    pytest.importorskip("mpe2")
+    name = throughput_cases.simple_spread_name()
+    assert importlib.util.find_spec(f"mpe2.{name}") is not None
+    step = throughput_cases.build_mpe2(3)
+    step()
+    step()
+    groups, _ = throughput.make_cases(quick=True, max_agents=5000, peers=True)
+    assert [c.api for g in groups for c in g if c.library == "mpe2"] == [name]
+
+
+def test_slam_episode_benchmark_reports_both_associations(tmp_path, capsys):
+    from benchmarks import slam_episode
+
+    out = tmp_path / "slam_episode.md"
+    assert slam_episode.main(["--seeds", "1", "--steps", "40", "--output", str(out)]) == 0
+    rows = [line.split("|")[1].strip() for line in out.read_text().splitlines()
+            if line.startswith("| ") and not line.startswith("| association")]
+    assert rows == ["known", "nearest"]
+    assert out.read_text() in capsys.readouterr().out
+
+
+def test_quick_soak_covers_every_view_without_errors(tmp_path, capsys):
+    from benchmarks import soak
+
+    out = tmp_path / "soak.md"
+    assert soak.main(["--quick", "--output", str(out)]) == 0
+    text = out.read_text()
+    assert text in capsys.readouterr().out
+    summary = [line.split("|")[1:-1] for line in text.splitlines()
+               if line.startswith("| ") and "agent-steps |" not in line][:len(soak.VIEWS)]
+    assert [cells[0].strip() for cells in summary] == [v.name for v in soak.VIEWS]
+    for cells in summary:
+        assert int(cells[1].replace(",", "")) >= 2500 // len(soak.VIEWS)
+        assert int(cells[3].replace(",", "")) > 0        # saturating torques end episodes
+        assert cells[4].strip() == "0" and cells[5].strip() == "0"   # no NaN, no exception

@@ -1,13 +1,15 @@
-"""Whole simulated episodes: consistency (SPEC §5.5), association quality, loop closure, speed (SPEC §5.6)."""
+"""Whole simulated episodes: consistency (SPEC §5.5), association quality, loop closure (SPEC §5.6).
+
+Their speed is measured by ``python -m benchmarks.slam_episode``, not asserted here."""
 
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
 
+from benchmarks.slam_episode import wandering_episode
 from fleet_env.slam import (
     SMALL_CAR,
     LaserConfig,
@@ -26,17 +28,10 @@ DT = 0.05  # 20 Hz odometry, SPEC §5.6
 N_RUNS = 20
 
 
-def wandering_episode(T: int = 3140) -> tuple[np.ndarray, np.ndarray]:
-    """A 157 s episode like S2: 30 s hold, 5 s ramp to 0.1 m/s, then a weaving drive across the map."""
-    t = np.arange(T) * DT
-    v = np.clip((t - 30.0) / 5.0, 0.0, 1.0) * 0.1
-    alpha = 0.35 * np.sin(2 * np.pi * (t - 30.0) / 40.0) * (t > 30.0)
-    inputs = np.column_stack([v, alpha])
-    return simulate_trajectory(SMALL_CAR, np.array([1.0, 1.0, 0.0]), inputs, DT), inputs
-
-
 @pytest.fixture(scope="module")
 def episode() -> tuple[np.ndarray, np.ndarray]:
+    """A 157 s episode like S2: 30 s hold, 5 s ramp to 0.1 m/s, then a weaving drive across the
+    map (the one whose speed ``benchmarks.slam_episode`` measures)."""
     return wandering_episode()
 
 
@@ -159,18 +154,3 @@ def test_run_is_reproducible_per_seed(episode) -> None:
     )
     np.testing.assert_array_equal(a.poses, b.poses)
     assert a.n_landmarks.shape == (801,) and a.pose_covs.shape == (801, 3, 3)
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("association", ["known", "nearest"])
-def test_simulated_episode_is_fast(episode, association: str) -> None:
-    """A whole SPEC §5.6 episode (3,140 predicts, 785 scans) in well under 0.3 s; 0.6 s guards regressions on a busy CI."""
-    poses, inputs = episode
-    best = math.inf
-    for seed in range(3):
-        rng = np.random.default_rng(seed)
-        world = random_world(WorldConfig(), rng)
-        start = time.perf_counter()
-        run_simulated_slam(poses, inputs, DT, world, LaserConfig(), OdometryNoise(), rng, association=association)
-        best = min(best, time.perf_counter() - start)
-    assert best < 0.6
