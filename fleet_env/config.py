@@ -2,7 +2,11 @@
 
 Every field of :class:`FleetConfig` is also a keyword argument of ``fleet_env.parallel_env``,
 ``fleet_env.env`` and ``gym.make("fleet_env/LeaderFollower-v0", ...)``. Invalid values raise
-``ValueError`` naming the field; unknown keyword arguments raise ``TypeError``.
+``ValueError`` naming the field (a value of the wrong type, e.g. ``True`` for a number, raises
+:class:`fleet_env.validation.FieldTypeError`, both a ``ValueError`` and a ``TypeError``);
+unknown keyword arguments raise ``TypeError``. Python and numpy scalars are accepted alike
+(``np.int64(3)``, ``np.float32(1.5)``) and stored as Python ``int``/``float``; the checks are
+those of :mod:`fleet_env.validation`.
 
 Defaults follow SPEC §7.2 (robot, formation, timing) and §1.4 (the "unknown dynamics" plant).
 """
@@ -11,7 +15,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields, replace
+from collections.abc import Callable
 from typing import Any
+
+from fleet_env.validation import (check_choice, check_count, check_flag, check_instance,
+                                  check_interval, check_pair, check_positive, check_probability,
+                                  fail)
 
 SCENARIOS = ("thesis_s1", "thesis_s2", "static", "victoria_park")
 DYNAMICS = ("known", "unknown")
@@ -19,37 +28,16 @@ LOCALIZATIONS = ("ekf_slam", "truth")
 ASSOCIATIONS = ("nearest", "known")
 
 
-def _require(condition: bool, name: str, message: str) -> None:
-    if not condition:
-        raise ValueError(f"invalid config field {name!r}: {message}")
+def _set(config: Any, name: str, value: Any) -> None:
+    """Store a field's canonical value (Python scalars, tuples) in a frozen dataclass."""
+    object.__setattr__(config, name, value)
 
 
-def _finite_positive(value: float, name: str) -> None:
-    _require(isinstance(value, (int, float)) and math.isfinite(value) and value > 0, name,
-             f"must be a finite number > 0, got {value!r}")
-
-
-def _finite_nonnegative(value: float, name: str) -> None:
-    _require(isinstance(value, (int, float)) and math.isfinite(value) and value >= 0, name,
-             f"must be a finite number >= 0, got {value!r}")
-
-
-def _check_range(value: Any, name: str, positive: bool = True) -> None:
-    ok = (
-        isinstance(value, tuple)
-        and len(value) == 2
-        and all(isinstance(v, (int, float)) and math.isfinite(v) for v in value)
-        and value[0] <= value[1]
-        and (value[0] > 0 if positive else value[0] >= 0)
-    )
-    _require(ok, name, f"must be a tuple (low, high) of finite numbers with "
-                       f"{'0 <' if positive else '0 <='} low <= high, got {value!r}")
-
-
-def _check_pair(value: Any, name: str) -> None:
-    ok = (isinstance(value, tuple) and len(value) == 2
-          and all(isinstance(v, (int, float)) and math.isfinite(v) and v >= 0 for v in value))
-    _require(ok, name, f"must be a tuple of two finite numbers >= 0, got {value!r}")
+def _check_fields(config: Any, prefix: str, check: Callable[..., Any], names: tuple[str, ...],
+                  **options: Any) -> None:
+    """Apply one :mod:`fleet_env.validation` check to several fields, storing the result."""
+    for name in names:
+        _set(config, name, check(f"{prefix}{name}", getattr(config, name), **options))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -74,8 +62,7 @@ class RobotParams:
     torque_limit: float = 5.0
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            _finite_positive(getattr(self, f.name), f"robot.{f.name}")
+        _check_fields(self, "robot.", check_positive, tuple(f.name for f in fields(self)))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -96,11 +83,9 @@ class UnknownPlant:
     disturbance_noise_std: tuple[float, float] = (0.1, 0.05)  # white noise, ZOH per substep
 
     def __post_init__(self) -> None:
-        _finite_positive(self.mass, "plant.mass")
-        _finite_positive(self.inertia, "plant.inertia")
-        _finite_positive(self.coulomb_smoothing, "plant.coulomb_smoothing")
-        for name in ("viscous", "coulomb", "disturbance_amplitude", "disturbance_noise_std"):
-            _check_pair(getattr(self, name), f"plant.{name}")
+        _check_fields(self, "plant.", check_positive, ("mass", "inertia", "coulomb_smoothing"))
+        _check_fields(self, "plant.", check_pair,
+                      ("viscous", "coulomb", "disturbance_amplitude", "disturbance_noise_std"))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -143,24 +128,20 @@ class SlamSettings:
     velocity_filter_time: float = 0.5
 
     def __post_init__(self) -> None:
-        _require(self.association in ASSOCIATIONS, "slam.association",
-                 f"must be one of {ASSOCIATIONS}, got {self.association!r}")
-        _require(self.pool_size is None or (isinstance(self.pool_size, int)
-                                            and not isinstance(self.pool_size, bool)
-                                            and self.pool_size >= 1),
-                 "slam.pool_size", f"must be None or an int >= 1, got {self.pool_size!r}")
-        _require(isinstance(self.seed, int) and not isinstance(self.seed, bool)
-                 and self.seed >= 0, "slam.seed", f"must be an int >= 0, got {self.seed!r}")
-        for name in ("landmark_density", "laser_range", "laser_half_fov", "sigma_range",
-                     "sigma_bearing", "laser_period", "velocity_filter_time"):
-            _finite_positive(getattr(self, name), f"slam.{name}")
-        for name in ("landmark_margin", "landmark_spacing", "clutter_rate", "sigma_speed",
-                     "sigma_steer"):
-            _finite_nonnegative(getattr(self, name), f"slam.{name}")
-        _require(0.0 < self.detection_probability <= 1.0, "slam.detection_probability",
-                 f"must be in (0, 1], got {self.detection_probability!r}")
-        _require(self.laser_half_fov <= math.pi, "slam.laser_half_fov",
-                 f"must be <= pi, got {self.laser_half_fov!r}")
+        check_choice("slam.association", self.association, ASSOCIATIONS)
+        if self.pool_size is not None:
+            _set(self, "pool_size", check_count("slam.pool_size", self.pool_size, 1))
+        _set(self, "seed", check_count("slam.seed", self.seed))
+        _check_fields(self, "slam.", check_positive,
+                      ("landmark_density", "laser_range", "laser_half_fov", "sigma_range",
+                       "sigma_bearing", "laser_period", "velocity_filter_time"))
+        _check_fields(self, "slam.", check_positive,
+                      ("landmark_margin", "landmark_spacing", "clutter_rate", "sigma_speed",
+                       "sigma_steer"), allow_zero=True)
+        _set(self, "detection_probability", check_probability(
+            "slam.detection_probability", self.detection_probability, allow_zero=False))
+        if self.laser_half_fov > math.pi:
+            fail("slam.laser_half_fov", "must be <= pi", self.laser_half_fov)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -254,56 +235,38 @@ class FleetConfig:
     slam: SlamSettings = field(default_factory=SlamSettings)
 
     def __post_init__(self) -> None:
-        _require(isinstance(self.n_followers, int) and not isinstance(self.n_followers, bool)
-                 and self.n_followers >= 2, "n_followers",
-                 f"must be an int >= 2, got {self.n_followers!r}")
-        _require(self.scenario in SCENARIOS, "scenario",
-                 f"must be one of {SCENARIOS}, got {self.scenario!r}")
-        _require(self.dynamics in DYNAMICS, "dynamics",
-                 f"must be one of {DYNAMICS}, got {self.dynamics!r}")
-        _require(self.localization in LOCALIZATIONS, "localization",
-                 f"must be one of {LOCALIZATIONS}, got {self.localization!r}")
-        for name in ("formation_side", "sensing_range", "physics_dt", "leader_speed",
-                     "ramp_time", "static_duration", "start_radius", "center_gain", "victoria_park_scale",
-                     "collision_distance", "observation_position_limit", "runaway_speed",
-                     "observation_rate_limit"):
-            _finite_positive(getattr(self, name), name)
-        for name in ("hold_time", "tail_time", "start_jitter", "start_heading_jitter",
-                     "agent_gain", "potential_weight", "effort_weight", "collision_penalty"):
-            _finite_nonnegative(getattr(self, name), name)
-        _require(self.sensing_range >= self.formation_side, "sensing_range",
-                 f"must be >= formation_side ({self.formation_side}) so that every repelling "
-                 f"neighbour is sensed (SPEC §3.1), got {self.sensing_range}")
-        _require(isinstance(self.n_neighbors, int) and not isinstance(self.n_neighbors, bool)
-                 and self.n_neighbors >= 1, "n_neighbors",
-                 f"must be an int >= 1, got {self.n_neighbors!r}")
-        _require(isinstance(self.control_substeps, int)
-                 and not isinstance(self.control_substeps, bool)
-                 and self.control_substeps >= 1, "control_substeps",
-                 f"must be an int >= 1, got {self.control_substeps!r}")
-        _require(self.max_cycles is None or (isinstance(self.max_cycles, int)
-                                             and not isinstance(self.max_cycles, bool)
-                                             and self.max_cycles >= 1),
-                 "max_cycles", f"must be None or an int >= 1, got {self.max_cycles!r}")
-        for name in ("terminate_on_collision", "randomize_dynamics"):
-            _require(isinstance(getattr(self, name), bool), name,
-                     f"must be a bool, got {getattr(self, name)!r}")
-        for name in ("mass_range", "inertia_range"):
-            _check_range(getattr(self, name), name, positive=True)
-        for name in ("friction_scale_range", "disturbance_scale_range"):
-            _check_range(getattr(self, name), name, positive=False)
-        _require(isinstance(self.robot, RobotParams), "robot",
-                 f"must be a RobotParams, got {type(self.robot).__name__}")
-        _check_range(self.victoria_park_window, "victoria_park_window", positive=False)
-        _require(isinstance(self.slam, SlamSettings), "slam",
-                 f"must be a SlamSettings, got {type(self.slam).__name__}")
-        _require(isinstance(self.plant, UnknownPlant), "plant",
-                 f"must be an UnknownPlant, got {type(self.plant).__name__}")
+        _set(self, "n_followers", check_count("n_followers", self.n_followers, 2))
+        check_choice("scenario", self.scenario, SCENARIOS)
+        check_choice("dynamics", self.dynamics, DYNAMICS)
+        check_choice("localization", self.localization, LOCALIZATIONS)
+        _check_fields(self, "", check_positive,
+                      ("formation_side", "sensing_range", "physics_dt", "leader_speed",
+                       "ramp_time", "static_duration", "start_radius", "center_gain",
+                       "victoria_park_scale", "collision_distance", "observation_position_limit",
+                       "runaway_speed", "observation_rate_limit"))
+        _check_fields(self, "", check_positive,
+                      ("hold_time", "tail_time", "start_jitter", "start_heading_jitter",
+                       "agent_gain", "potential_weight", "effort_weight", "collision_penalty"),
+                      allow_zero=True)
+        if self.sensing_range < self.formation_side:
+            fail("sensing_range", f"must be >= formation_side ({self.formation_side}) so that "
+                 f"every repelling neighbour is sensed (SPEC §3.1)", self.sensing_range)
+        _check_fields(self, "", check_count, ("n_neighbors", "control_substeps"), minimum=1)
+        if self.max_cycles is not None:
+            _set(self, "max_cycles", check_count("max_cycles", self.max_cycles, 1))
+        _check_fields(self, "", check_flag, ("terminate_on_collision", "randomize_dynamics"))
+        _check_fields(self, "", check_interval, ("mass_range", "inertia_range"),
+                      allow_zero=False)
+        _check_fields(self, "", check_interval,
+                      ("friction_scale_range", "disturbance_scale_range", "victoria_park_window"))
+        check_instance("robot", self.robot, RobotParams)
+        check_instance("slam", self.slam, SlamSettings)
+        check_instance("plant", self.plant, UnknownPlant)
         spacing = 2.0 * self.start_radius * math.sin(math.pi / self.n_followers)
-        _require(2.0 * self.start_jitter < 0.8 * spacing, "start_jitter",
-                 f"{self.start_jitter} m could make starts coincide: the start ring spacing is "
+        if not 2.0 * self.start_jitter < 0.8 * spacing:
+            fail("start_jitter", f"could make starts coincide: the start ring spacing is "
                  f"{spacing:.3f} m; use start_jitter < {0.4 * spacing:.3f} or a larger "
-                 f"start_radius")
+                 f"start_radius", self.start_jitter)
 
     @property
     def circumradius(self) -> float:

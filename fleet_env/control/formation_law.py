@@ -19,9 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fleet_env.control._checks import check_gains
 from fleet_env.control.filter import (apply_filter_inverse, apply_filter_inverse_derivative,
                                       apply_filter_transpose)
+from fleet_env.validation import check_flag, check_pair, check_positive
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -42,12 +42,10 @@ class FormationGains:
     feedforward: bool = False
 
     def __post_init__(self) -> None:
-        check_gains("FormationGains", positive={"center_gain": self.center_gain},
-                    nonnegative={"agent_gain": self.agent_gain},
-                    positive_pairs={"damping": self.damping})
-        if not isinstance(self.feedforward, bool):
-            raise ValueError(f"invalid FormationGains.feedforward: must be a bool, "
-                             f"got {self.feedforward!r}")
+        check_positive("FormationGains.center_gain", self.center_gain)
+        check_positive("FormationGains.agent_gain", self.agent_gain, allow_zero=True)
+        check_pair("FormationGains.damping", self.damping, allow_zero=False)
+        check_flag("FormationGains.feedforward", self.feedforward)
 
 
 def feedforward_velocity(theta: np.ndarray, omega: np.ndarray, leader_velocity: np.ndarray,

@@ -27,9 +27,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import expit
 
-from fleet_env.control._checks import check_gains
 from fleet_env.control.filter import (apply_filter, apply_filter_inverse,
                                       apply_filter_inverse_derivative)
+from fleet_env.validation import check_count, check_flag, check_pair, check_positive
 
 INPUT_SIZE = 7   # x = [1, nu_r (2), nu_r_dot (2), nu (2)], SPEC §6.2
 
@@ -59,19 +59,12 @@ class NeuralGains:
     learning: bool = True
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.hidden_units, int) and not isinstance(self.hidden_units, bool)
-                and self.hidden_units >= 1):
-            raise ValueError(f"invalid NeuralGains.hidden_units: must be an int >= 1, "
-                             f"got {self.hidden_units!r}")
-        check_gains("NeuralGains", positive={"error_slope": self.error_slope},
-                    nonnegative={"output_rate": self.output_rate,
-                                 "hidden_rate": self.hidden_rate,
-                                 "e_modification": self.e_modification,
-                                 "initial_hidden_range": self.initial_hidden_range},
-                    positive_pairs={"error_gain": self.error_gain})
-        if not isinstance(self.learning, bool):
-            raise ValueError(f"invalid NeuralGains.learning: must be a bool, "
-                             f"got {self.learning!r}")
+        check_count("NeuralGains.hidden_units", self.hidden_units, 1)
+        check_positive("NeuralGains.error_slope", self.error_slope)
+        for name in ("output_rate", "hidden_rate", "e_modification", "initial_hidden_range"):
+            check_positive(f"NeuralGains.{name}", getattr(self, name), allow_zero=True)
+        check_pair("NeuralGains.error_gain", self.error_gain, allow_zero=False)
+        check_flag("NeuralGains.learning", self.learning)
 
     def inner_bandwidth(self, inertia: np.ndarray) -> float:
         """Slowest inner rate ``lambda_in = min(Lambda_e, K_r1/M_bar11, K_r2/M_bar22)``

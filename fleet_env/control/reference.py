@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fleet_env.control._checks import check_gains
+from fleet_env.validation import check_choice, check_flag, check_positive
 
 REFERENCE_VARIANTS = ("hybrid", "closed", "open")
 
@@ -58,16 +58,11 @@ class ReferenceGains:
     variant: str = "hybrid"
 
     def __post_init__(self) -> None:
-        check_gains("ReferenceGains",
-                    positive={"center_gain": self.center_gain, "damping": self.damping,
-                              "mass": self.mass},
-                    nonnegative={"agent_gain": self.agent_gain})
-        if not isinstance(self.feedforward, bool):
-            raise ValueError(f"invalid ReferenceGains.feedforward: must be a bool, "
-                             f"got {self.feedforward!r}")
-        if self.variant not in REFERENCE_VARIANTS:
-            raise ValueError(f"invalid ReferenceGains.variant: must be one of "
-                             f"{REFERENCE_VARIANTS}, got {self.variant!r}")
+        for name in ("center_gain", "damping", "mass"):
+            check_positive(f"ReferenceGains.{name}", getattr(self, name))
+        check_positive("ReferenceGains.agent_gain", self.agent_gain, allow_zero=True)
+        check_flag("ReferenceGains.feedforward", self.feedforward)
+        check_choice("ReferenceGains.variant", self.variant, REFERENCE_VARIANTS)
 
     @property
     def outer_bandwidth(self) -> float:

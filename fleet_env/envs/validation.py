@@ -1,6 +1,6 @@
 """Input checks at the API boundary: actions and reset options.
 
-Errors name the agent and the field. Nothing here mutates simulator state, so a rejected call
+Errors name the agent and the field; the array checks are :mod:`fleet_env.validation`'s. Nothing here mutates simulator state, so a rejected call
 leaves the environment exactly as it was.
 """
 
@@ -11,20 +11,15 @@ from typing import Any
 
 import numpy as np
 
+from fleet_env.validation import check_array
+
 TORQUE_FIELDS = ("tau_right", "tau_left")
 RESET_OPTION_KEYS = ("follower_poses", "follower_velocities")
 
 
 def as_torque(agent: str, value: Any) -> np.ndarray:
     """One agent's action as a float64 (2,) array; ``TypeError``/``ValueError`` naming it."""
-    try:
-        array = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as error:
-        raise TypeError(f"action of {agent!r} must be numeric [tau_right, tau_left] wheel "
-                        f"torques, got {type(value).__name__}: {error}") from None
-    if array.shape != (2,):
-        raise ValueError(f"action of {agent!r} must have shape (2,) = [tau_right, tau_left], "
-                         f"got shape {array.shape}")
+    array = check_array(f"action of {agent!r} [tau_right, tau_left]", value, (2,), finite=False)
     bad = ~np.isfinite(array)
     if bad.any():
         fields = [TORQUE_FIELDS[k] for k in np.flatnonzero(bad)]
@@ -74,13 +69,8 @@ def reshape_flat_action(action: Any, agents: Sequence[str]) -> np.ndarray:
 
 def torques_from_flat(action: Any, agents: Sequence[str]) -> np.ndarray:
     """A centralized action (2N,) = [tau_right_0, tau_left_0, tau_right_1, ...] as (N, 2)."""
-    try:
-        array = np.asarray(action, dtype=np.float64)
-    except (TypeError, ValueError) as error:
-        raise TypeError(f"action must be numeric, got {type(action).__name__}: {error}") from None
-    if array.shape != (2 * len(agents),):
-        raise ValueError(f"action must have shape ({2 * len(agents)},) = [tau_right, tau_left] "
-                         f"per follower, got shape {array.shape}")
+    array = check_array("action [tau_right, tau_left] per follower", action,
+                        (2 * len(agents),), finite=False)
     return np.stack([as_torque(a, array[2 * i:2 * i + 2]) for i, a in enumerate(agents)])
 
 
@@ -113,12 +103,7 @@ def reset_overrides(options: Any, n: int) -> tuple[np.ndarray | None, np.ndarray
 def _option_array(options: Mapping, key: str, shape: tuple[int, int]) -> np.ndarray | None:
     if options.get(key) is None:
         return None
-    try:
-        array = np.asarray(options[key], dtype=np.float64)
-    except (TypeError, ValueError) as error:
-        raise TypeError(f"reset option {key!r} must be numeric: {error}") from None
-    if array.shape != shape:
-        raise ValueError(f"reset option {key!r} must have shape {shape}, got {array.shape}")
+    array = check_array(f"reset option {key!r}", options[key], shape, finite=False)
     if not np.isfinite(array).all():
         row = int(np.argwhere(~np.isfinite(array))[0, 0])
         raise ValueError(f"reset option {key!r} has a non-finite entry for follower_{row}")

@@ -13,7 +13,7 @@ from enum import IntEnum
 
 import numpy as np
 
-from fleet_env.slam._validation import check_count, check_positive
+from fleet_env.validation import check_count, check_positive
 
 __all__ = ["AssociationConfig", "ObsStatus", "greedy_assign", "mahalanobis2", "nearest_neighbour"]
 

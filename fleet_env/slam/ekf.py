@@ -24,7 +24,7 @@ from typing import Literal
 
 import numpy as np
 
-from fleet_env.slam._validation import check_array, check_count, check_covariance, check_finite
+from fleet_env.validation import check_array, check_count, check_covariance, check_number
 from fleet_env.slam.association import AssociationConfig, ObsStatus, mahalanobis2, nearest_neighbour
 from fleet_env.slam.models import (
     MotionModel,
@@ -213,7 +213,7 @@ class EKFSLAM:
         check_count("capacity", capacity, 1)
         self.motion = motion
         self.association: Association = association
-        self.bearing_offset = check_finite("bearing_offset", bearing_offset)
+        self.bearing_offset = check_number("bearing_offset", bearing_offset)
         self.sensor = sensor if sensor is not None else SensorLimits()
         self.gates = gates if gates is not None else AssociationConfig()
         self.invalid = invalid

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fleet_env.slam._validation import check_positive, check_probability
+from fleet_env.validation import check_positive, check_probability
 from fleet_env.slam.models import SensorLimits, observe, wrap_angle
 
 __all__ = ["LaserConfig", "simulate_scan", "simulate_scans"]

@@ -23,7 +23,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from fleet_env.slam._validation import check_finite, check_positive
+from fleet_env.validation import check_number, check_positive
 
 __all__ = [
     "CarLikeModel",
@@ -198,9 +198,9 @@ class CarLikeModel(MotionModel):
 
     def __post_init__(self) -> None:
         check_positive("wheelbase", self.wheelbase)
-        check_finite("laser_forward", self.laser_forward)
-        check_finite("laser_left", self.laser_left)
-        check_finite("encoder_offset", self.encoder_offset)
+        check_number("laser_forward", self.laser_forward)
+        check_number("laser_left", self.laser_left)
+        check_number("encoder_offset", self.encoder_offset)
         if abs(self.encoder_offset) >= self.wheelbase:
             raise ValueError(f"encoder_offset must satisfy |H| < wheelbase, got {self.encoder_offset}")
         if not 0.0 < self.max_steer < math.pi / 2:

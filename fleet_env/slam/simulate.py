@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fleet_env.slam._validation import check_count, check_covariance, check_positive
+from fleet_env.validation import check_count, check_covariance, check_positive
 from fleet_env.slam.association import AssociationConfig, ObsStatus
 from fleet_env.slam.consistency import nees
 from fleet_env.slam.ekf import EKFSLAM, Association

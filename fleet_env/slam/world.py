@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fleet_env.slam._validation import check_count, check_finite, check_positive
+from fleet_env.validation import check_count, check_number, check_positive
 
 __all__ = ["WorldConfig", "random_world"]
 
@@ -37,7 +37,7 @@ class WorldConfig:
         check_count("n_landmarks", self.n_landmarks)
         check_count("max_draws", self.max_draws)
         for name in ("x_range", "y_range"):
-            lo, hi = (check_finite(name, v) for v in getattr(self, name))
+            lo, hi = (check_number(name, v) for v in getattr(self, name))
             if not lo < hi:
                 raise ValueError(f"{name} must be (low, high) with low < high, got {getattr(self, name)}")
         check_positive("min_spacing", self.min_spacing, allow_zero=True)
