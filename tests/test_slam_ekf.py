@@ -16,7 +16,8 @@ from fleet_env.slam import (
     SensorLimits,
     UnicycleModel,
 )
-from fleet_env.slam.models import inverse_observation_jacobians, inverse_observe, observation_jacobians, observe, wrap_angle
+from fleet_env.geometry import wrap_angle
+from fleet_env.slam.models import inverse_observation_jacobians, inverse_observe, observation_jacobians, observe
 from fleet_env.slam.prediction import predict_steps, preintegrate
 
 Q = np.diag([0.02**2, math.radians(2.0) ** 2])

@@ -9,7 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fleet_env.slam import CarLikeModel, LaserConfig, SensorLimits, UnicycleModel, WorldConfig, random_world, wrap_angle
+from fleet_env.geometry import wrap_angle
+from fleet_env.slam import CarLikeModel, LaserConfig, SensorLimits, UnicycleModel, WorldConfig, random_world
 from fleet_env.slam.association import AssociationConfig
 from fleet_env.slam.models import (
     inverse_observation_jacobians,
@@ -130,18 +131,6 @@ def test_observe_inverts_initialisation(x: float, y: float, phi: float, rho: flo
     z = observe(pose, inverse_observe(pose, np.array([rho, beta]), beta0), beta0)
     assert z[0] == pytest.approx(rho, rel=1e-9, abs=1e-9)
     assert abs(wrap_angle(z[1] - beta)) < 1e-6
-
-
-@settings(max_examples=300, deadline=None)
-@given(st.floats(-1e4, 1e4))
-def test_wrap_angle_range_and_identity(a: float) -> None:
-    w = float(wrap_angle(a))
-    assert -math.pi < w <= math.pi
-    assert math.isclose(math.cos(w), math.cos(a), abs_tol=1e-9) and math.isclose(math.sin(w), math.sin(a), abs_tol=1e-9)
-
-
-def test_wrap_angle_edges() -> None:
-    np.testing.assert_allclose(wrap_angle(np.array([math.pi, -math.pi, 3 * math.pi, 0.0])), [math.pi] * 3 + [0.0])
 
 
 @pytest.mark.parametrize(

@@ -13,7 +13,7 @@ Quick start::
     slam.pose, slam.pose_cov, slam.landmarks, slam.landmark_ids, info.nis
 
 Conventions: bearings are relative to the heading, 0 straight ahead, positive counter-clockwise,
-wrapped to (−π, π] (``bearing_offset`` β0 = 0 of SPEC §5.2). ``Q`` is the covariance of one
+wrapped to (−π, π] by :func:`fleet_env.geometry.wrap_angle` (``bearing_offset`` β0 = 0 of SPEC §5.2). ``Q`` is the covariance of one
 odometry input sample, ``R`` of one (range, bearing) observation.
 
 Public API
@@ -44,7 +44,7 @@ from fleet_env.slam.association import AssociationConfig, ObsStatus
 from fleet_env.slam.consistency import SlamMetrics, average_nees_band, mean_nis_band, nees, slam_metrics
 from fleet_env.slam.ekf import EKFSLAM, UpdateInfo
 from fleet_env.slam.laser import LaserConfig, simulate_scan, simulate_scans
-from fleet_env.slam.models import CarLikeModel, MotionModel, SensorLimits, UnicycleModel, wrap_angle
+from fleet_env.slam.models import CarLikeModel, MotionModel, SensorLimits, UnicycleModel
 from fleet_env.slam.simulate import SMALL_CAR, OdometryNoise, SlamRun, run_simulated_slam, simulate_trajectory
 from fleet_env.slam.world import WorldConfig, random_world
 
@@ -72,5 +72,4 @@ __all__ = [
     "simulate_scans",
     "simulate_trajectory",
     "slam_metrics",
-    "wrap_angle",
 ]

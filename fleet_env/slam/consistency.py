@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.stats import chi2
 
-from fleet_env.slam.models import wrap_angle
+from fleet_env.geometry import wrap_angle
 
 if TYPE_CHECKING:
     from fleet_env.slam.simulate import SlamRun

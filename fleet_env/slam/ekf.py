@@ -26,6 +26,7 @@ import numpy as np
 
 from fleet_env.validation import check_array, check_count, check_covariance, check_number
 from fleet_env.slam.association import AssociationConfig, ObsStatus, mahalanobis2, nearest_neighbour
+from fleet_env.geometry import wrap_angle
 from fleet_env.slam.models import (
     MotionModel,
     SensorLimits,
@@ -33,7 +34,6 @@ from fleet_env.slam.models import (
     inverse_observe,
     observe,
     observe_with_jacobian,
-    wrap_angle,
 )
 from fleet_env.slam.prediction import OdometryIncrement, apply_increment, predict_steps
 

@@ -12,7 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from fleet_env.validation import check_positive, check_probability
-from fleet_env.slam.models import SensorLimits, observe, wrap_angle
+from fleet_env.geometry import wrap_angle
+from fleet_env.slam.models import SensorLimits, observe
 
 __all__ = ["LaserConfig", "simulate_scan", "simulate_scans"]
 

@@ -23,6 +23,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from fleet_env.geometry import wrap_angle
 from fleet_env.validation import check_number, check_positive
 
 __all__ = [
@@ -35,17 +36,7 @@ __all__ = [
     "observation_jacobians",
     "observe",
     "observe_with_jacobian",
-    "wrap_angle",
 ]
-
-
-_TWO_PI = 2.0 * math.pi
-
-
-def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
-    """Wrap angles to (−π, π] [rad] (the one wrapping function of the SLAM code)."""
-    angle = np.asarray(angle, dtype=np.float64)
-    return angle - _TWO_PI * np.ceil((angle - math.pi) / _TWO_PI)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -24,7 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fleet_env.slam.models import MotionModel, body_to_world, wrap_angle
+from fleet_env.geometry import wrap_angle
+from fleet_env.slam.models import MotionModel, body_to_world
 
 __all__ = ["OdometryIncrement", "apply_increment", "predict_steps", "preintegrate"]
 
