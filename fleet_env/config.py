@@ -18,6 +18,7 @@ from dataclasses import dataclass, field, fields, replace
 from collections.abc import Callable
 from typing import Any
 
+from fleet_env.formation import PotentialGains
 from fleet_env.validation import (check_choice, check_count, check_flag, check_instance,
                                   check_interval, check_pair, check_positive, check_probability,
                                   fail)
@@ -172,7 +173,10 @@ class FleetConfig:
     start_radius : rho_0, followers start on a ring of this radius (SPEC §7.1) [m].
     start_jitter : uniform position perturbation of each start, radius [m].
     start_heading_jitter : uniform heading perturbation, +/- [rad].
-    center_gain, agent_gain : K_c [N/m], K_a [N/m] of the reward's formation potential U.
+    potential : K_c, K_a of the reward's formation potential U
+        (:class:`~fleet_env.formation.PotentialGains`); ``center_gain`` and ``agent_gain``
+        read them, and are accepted as flat keyword arguments by :func:`make_config` and
+        every env constructor.
     potential_weight : weight of the potential term in the reward.
     effort_weight : weight of the ||tau||^2 control-effort term [1/(N m)^2].
     collision_distance : a follower closer than this to another follower or to the leader
@@ -214,8 +218,7 @@ class FleetConfig:
     start_radius: float = 0.5
     start_jitter: float = 0.05
     start_heading_jitter: float = 0.2
-    center_gain: float = 10.0
-    agent_gain: float = 30.0
+    potential: PotentialGains = field(default_factory=PotentialGains)
     potential_weight: float = 1.0
     effort_weight: float = 0.01
     collision_distance: float = 0.5
@@ -241,12 +244,11 @@ class FleetConfig:
         check_choice("localization", self.localization, LOCALIZATIONS)
         _check_fields(self, "", check_positive,
                       ("formation_side", "sensing_range", "physics_dt", "leader_speed",
-                       "ramp_time", "static_duration", "start_radius", "center_gain",
-                       "victoria_park_scale", "collision_distance", "observation_position_limit",
+                       "ramp_time", "static_duration", "start_radius", "victoria_park_scale", "collision_distance", "observation_position_limit",
                        "runaway_speed", "observation_rate_limit"))
         _check_fields(self, "", check_positive,
                       ("hold_time", "tail_time", "start_jitter", "start_heading_jitter",
-                       "agent_gain", "potential_weight", "effort_weight", "collision_penalty"),
+                       "potential_weight", "effort_weight", "collision_penalty"),
                       allow_zero=True)
         if self.sensing_range < self.formation_side:
             fail("sensing_range", f"must be >= formation_side ({self.formation_side}) so that "
@@ -259,6 +261,7 @@ class FleetConfig:
                       allow_zero=False)
         _check_fields(self, "", check_interval,
                       ("friction_scale_range", "disturbance_scale_range", "victoria_park_window"))
+        check_instance("potential", self.potential, PotentialGains)
         check_instance("robot", self.robot, RobotParams)
         check_instance("slam", self.slam, SlamSettings)
         check_instance("plant", self.plant, UnknownPlant)
@@ -274,6 +277,16 @@ class FleetConfig:
         return self.formation_side / (2.0 * math.sin(math.pi / self.n_followers))
 
     @property
+    def center_gain(self) -> float:
+        """K_c of the reward's potential [N/m] (``potential.center_gain``)."""
+        return self.potential.center_gain
+
+    @property
+    def agent_gain(self) -> float:
+        """K_a of the reward's potential [N/m] (``potential.agent_gain``)."""
+        return self.potential.agent_gain
+
+    @property
     def control_dt(self) -> float:
         """Duration of one env step [s]."""
         return self.physics_dt * self.control_substeps
@@ -283,16 +296,36 @@ class FleetConfig:
         return tuple(f"follower_{i}" for i in range(self.n_followers))
 
 
+#: Flat keyword arguments of the nested blocks' fields: ``center_gain=...`` sets
+#: ``potential.center_gain``.
+NESTED_KEYWORDS = {"center_gain": "potential", "agent_gain": "potential"}
+
+
 def make_config(config: FleetConfig | None = None, **overrides: Any) -> FleetConfig:
-    """Build a :class:`FleetConfig` from keyword arguments (``TypeError`` on unknown keys)."""
+    """Build a :class:`FleetConfig` from keyword arguments (``TypeError`` on unknown keys).
+
+    Keywords are the fields of :class:`FleetConfig` and the flat names of
+    :data:`NESTED_KEYWORDS` (``center_gain``, ``agent_gain``), which replace that field of
+    the nested block (of ``config``'s, or of the one passed in the same call).
+    """
     names = {f.name for f in fields(FleetConfig)}
-    unknown = sorted(set(overrides) - names)
+    unknown = sorted(set(overrides) - names - set(NESTED_KEYWORDS))
     if unknown:
-        raise TypeError(f"unknown config field(s) {unknown}; valid fields: {sorted(names)}")
+        raise TypeError(f"unknown config field(s) {unknown}; valid fields: "
+                        f"{sorted(names | set(NESTED_KEYWORDS))}")
+    if config is not None and not isinstance(config, FleetConfig):
+        raise TypeError(f"config must be a FleetConfig, got {type(config).__name__}")
     # Lists (e.g. from JSON or a command line) are accepted where tuples are expected.
     overrides = {k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items()}
+    for key in [k for k in overrides if k in NESTED_KEYWORDS]:
+        block = NESTED_KEYWORDS[key]
+        if block in overrides:
+            nested = overrides[block]
+        elif config is not None:
+            nested = getattr(config, block)
+        else:
+            nested = FleetConfig.__dataclass_fields__[block].default_factory()
+        overrides[block] = replace(nested, **{key: overrides.pop(key)})
     if config is None:
         return FleetConfig(**overrides)
-    if not isinstance(config, FleetConfig):
-        raise TypeError(f"config must be a FleetConfig, got {type(config).__name__}")
     return replace(config, **overrides)

@@ -12,14 +12,43 @@ Arrays: follower points ``p`` shaped (..., N, 2), leader reference point ``x_c``
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from fleet_env.geometry import pairwise_deltas
+from fleet_env.validation import check_positive
 
 _EPS = 1e-9  # guards the undefined direction at d = 0 (SPEC §3.1)
 
 SHAPE_NAMES = {3: "star", 4: "square", 5: "pentagon"}
+
+
+@dataclass(frozen=True, kw_only=True)
+class PotentialGains:
+    """Gains of the formation potential U, SPEC §3.1 / §7.2 (thesis (4.15), (4.28)).
+
+    The one declaration of K_c and K_a: the reward's potential (``FleetConfig.potential``)
+    holds one, and the controllers' gain types (:class:`fleet_env.control.FormationGains`,
+    :class:`fleet_env.control.ReferenceGains`) extend it, so the type, defaults and checks
+    live here even where a controller chooses other values than the reward.
+
+    Attributes
+    ----------
+    center_gain : K_c of the centre spring V_c, > 0 [N/m]
+    agent_gain : K_a of the inter-agent repulsion V_a, >= 0 [N/m]
+    """
+
+    center_gain: float = 10.0
+    agent_gain: float = 30.0
+
+    def __post_init__(self) -> None:
+        owner = type(self).__name__   # errors name the subclass a user constructed
+        # stored as Python floats (np.float32(20) is accepted, and kept as 20.0)
+        object.__setattr__(self, "center_gain",
+                           check_positive(f"{owner}.center_gain", self.center_gain))
+        object.__setattr__(self, "agent_gain", check_positive(
+            f"{owner}.agent_gain", self.agent_gain, allow_zero=True))
 
 
 def circumradius(n: int, side: float) -> float:

@@ -50,3 +50,25 @@ def test_config_is_frozen_and_derived_values():
 
 def test_make_config_accepts_lists_for_ranges():
     assert make_config(mass_range=[9.0, 11.0]).mass_range == (9.0, 11.0)
+
+
+def test_formation_potential_gains_have_one_home():
+    from fleet_env.control import FormationGains, ReferenceGains
+    from fleet_env.formation import PotentialGains
+    cfg = FleetConfig()
+    assert cfg.potential == PotentialGains() and (cfg.center_gain, cfg.agent_gain) == (10.0, 30.0)
+    for gains_type in (FormationGains, ReferenceGains):   # one type, defaults and checks
+        gains = gains_type()
+        assert isinstance(gains, PotentialGains)
+        assert (gains.center_gain, gains.agent_gain) == (cfg.center_gain, cfg.agent_gain)
+        with pytest.raises(ValueError, match=f"{gains_type.__name__}.agent_gain"):
+            gains_type(agent_gain=-1.0)
+    # the flat keywords of every view set the nested block
+    env = fleet_env.parallel_env(center_gain=12.0, agent_gain=20.0)
+    assert env.config.potential == PotentialGains(center_gain=12.0, agent_gain=20.0)
+    single = gym.make("fleet_env/LeaderFollower-v0", center_gain=13.0)
+    assert single.unwrapped.config.center_gain == 13.0
+    both = make_config(make_config(agent_gain=1.0), center_gain=2.0)
+    assert both.potential == PotentialGains(center_gain=2.0, agent_gain=1.0)
+    with pytest.raises(ValueError, match="center_gain"):
+        make_config(center_gain=0.0)

@@ -21,29 +21,27 @@ import numpy as np
 
 from fleet_env.control.filter import (apply_filter_inverse, apply_filter_inverse_derivative,
                                       apply_filter_transpose)
-from fleet_env.validation import check_flag, check_pair, check_positive
+from fleet_env.formation import PotentialGains
+from fleet_env.validation import check_flag, check_pair
 
 
 @dataclass(frozen=True, kw_only=True)
-class FormationGains:
+class FormationGains(PotentialGains):
     """Gains of the potential-field law (4.79), SPEC §7.2 (controller C1 / C1-FF).
 
     Attributes
     ----------
-    center_gain : K_c of the centre spring V_c [N/m]
-    agent_gain : K_a of the inter-agent repulsion V_a [N/m]
+    center_gain, agent_gain : K_c, K_a of the formation potential, as in
+        :class:`~fleet_env.formation.PotentialGains` (defaults and checks there) [N/m]
     damping : diagonal of K_v [N s/m, N m s/rad]
     feedforward : add the leader-velocity feedforward of SPEC §4.3 (C1-FF); off in C1
     """
 
-    center_gain: float = 10.0
-    agent_gain: float = 30.0
     damping: tuple[float, float] = (10.0, 6.0)
     feedforward: bool = False
 
     def __post_init__(self) -> None:
-        check_positive("FormationGains.center_gain", self.center_gain)
-        check_positive("FormationGains.agent_gain", self.agent_gain, allow_zero=True)
+        super().__post_init__()
         check_pair("FormationGains.damping", self.damping, allow_zero=False)
         check_flag("FormationGains.feedforward", self.feedforward)
 

@@ -19,18 +19,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fleet_env.formation import PotentialGains
 from fleet_env.validation import check_choice, check_flag, check_positive
 
 REFERENCE_VARIANTS = ("hybrid", "closed", "open")
 
 
 @dataclass(frozen=True, kw_only=True)
-class ReferenceGains:
+class ReferenceGains(PotentialGains):
     """Gains and variant of the reference model, SPEC §6.4 / §7.2 (controller C2).
 
     Attributes
     ----------
-    center_gain, agent_gain : K_c, K_a of the formation potential [N/m]
+    center_gain, agent_gain : K_c, K_a of the formation potential, as in
+        :class:`~fleet_env.formation.PotentialGains` (defaults and checks there) [N/m]
     damping : K_v1, damping of the virtual agent [N s/m]
     mass : m of the virtual agent [kg] (a design value, not the robot's: C2 knows no
         dynamic parameters); outer bandwidth ``omega_o = sqrt(K_c / m)``
@@ -50,17 +52,15 @@ class ReferenceGains:
           decentralized.
     """
 
-    center_gain: float = 10.0
-    agent_gain: float = 30.0
     damping: float = 10.0
     mass: float = 10.0
     feedforward: bool = True
     variant: str = "hybrid"
 
     def __post_init__(self) -> None:
-        for name in ("center_gain", "damping", "mass"):
+        super().__post_init__()
+        for name in ("damping", "mass"):
             check_positive(f"ReferenceGains.{name}", getattr(self, name))
-        check_positive("ReferenceGains.agent_gain", self.agent_gain, allow_zero=True)
         check_flag("ReferenceGains.feedforward", self.feedforward)
         check_choice("ReferenceGains.variant", self.variant, REFERENCE_VARIANTS)
 

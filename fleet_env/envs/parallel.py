@@ -44,7 +44,8 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
 
     ## Rewards
     Per follower: ``-potential_weight * (V_c(d_ci) + 1/2 sum_j V_a(d_ij))`` (its share of the
-    once-counted formation potential U of SPEC §3.1 with gains ``center_gain``/``agent_gain``)
+    once-counted formation potential U of SPEC §3.1 with gains ``center_gain``/``agent_gain``,
+    i.e. ``config.potential``)
     ``- effort_weight * ||tau||^2 - collision_penalty * collisions``. Each term is also in
     ``infos`` (``reward_potential``, ``reward_effort``, ``reward_collision``).
 
