@@ -19,9 +19,11 @@ from collections.abc import Callable
 from typing import Any
 
 from fleet_env.formation import PotentialGains
+from fleet_env.slam.association import AssociationConfig
+from fleet_env.slam.laser import LaserConfig
+from fleet_env.slam.simulate import OdometryNoise
 from fleet_env.validation import (check_choice, check_count, check_flag, check_instance,
-                                  check_interval, check_pair, check_positive, check_probability,
-                                  fail)
+                                  check_interval, check_pair, check_positive, fail)
 
 SCENARIOS = ("thesis_s1", "thesis_s2", "static", "victoria_park")
 DYNAMICS = ("known", "unknown")
@@ -93,9 +95,21 @@ class UnknownPlant:
 class SlamSettings:
     """The leader's EKF-SLAM navigation unit in the env, SPEC §5.6 (small-scale leader).
 
+    The sensor, odometry and association models are the SLAM package's own configuration
+    types, with their defaults (the SPEC §5.6 small leader); this class adds what the env
+    decides: the landmark world, the scan schedule, pooling and the velocity filter.
+
     Attributes
     ----------
     association : ``"nearest"`` (nearest neighbour with chi^2 gates, SPEC §5.4) or ``"known"``.
+    gates : the nearest-neighbour gates and tentative-landmark rule
+        (:class:`fleet_env.slam.AssociationConfig`).
+    laser : the range-bearing laser (:class:`fleet_env.slam.LaserConfig`: ``max_range`` 4 m,
+        ``half_fov`` pi/2, ``sigma_range`` 0.05 m, ``sigma_bearing`` 1 deg,
+        ``detection_prob`` 1, ``clutter_rate`` 0 per scan).
+    odometry : odometry noise, ``sigma_speed`` 0.02 m/s and ``sigma_steer`` 2 deg per env
+        step (20 Hz) (:class:`fleet_env.slam.OdometryNoise`).
+    laser_period : time between laser scans [s], rounded to a whole number of env steps.
     pool_size : number of distinct SLAM realisations per track; an episode uses realisation
         ``k`` drawn from its generator, each computed once (seeded by ``(seed, k)``) and
         shared by every env with the same track. ``None``: a fresh SLAM run per episode from
@@ -104,45 +118,36 @@ class SlamSettings:
     landmark_density : landmarks per m^2 over the path's bounding box grown by
         ``landmark_margin`` (SPEC §5.6: 40 landmarks in 14 m x 8 m) [1/m^2].
     landmark_margin : [m]; landmark_spacing : minimum distance between landmarks [m].
-    laser_range [m], laser_half_fov [rad], sigma_range [m], sigma_bearing [rad],
-    detection_probability, clutter_rate (false detections per scan), laser_period [s].
-    sigma_speed [m/s], sigma_steer [rad] : odometry noise (20 Hz = every env step).
     velocity_filter_time : first-order low-pass time constant of the leader velocity and
         acceleration estimates taken from odometry (SPEC §5.6) [s].
+
+    Example: ``SlamSettings(laser=LaserConfig(sigma_range=0.1), pool_size=None)``.
     """
 
     association: str = "nearest"
+    gates: AssociationConfig = field(default_factory=AssociationConfig)
+    laser: LaserConfig = field(default_factory=LaserConfig)
+    odometry: OdometryNoise = field(default_factory=OdometryNoise)
+    laser_period: float = 0.2
     pool_size: int | None = 16
     seed: int = 0
     landmark_density: float = 40.0 / 112.0
     landmark_margin: float = 3.0
     landmark_spacing: float = 1.0
-    laser_range: float = 4.0
-    laser_half_fov: float = math.pi / 2
-    sigma_range: float = 0.05
-    sigma_bearing: float = math.radians(1.0)
-    detection_probability: float = 1.0
-    clutter_rate: float = 0.0
-    laser_period: float = 0.2
-    sigma_speed: float = 0.02
-    sigma_steer: float = math.radians(2.0)
     velocity_filter_time: float = 0.5
 
     def __post_init__(self) -> None:
         check_choice("slam.association", self.association, ASSOCIATIONS)
+        check_instance("slam.gates", self.gates, AssociationConfig)
+        check_instance("slam.laser", self.laser, LaserConfig)
+        check_instance("slam.odometry", self.odometry, OdometryNoise)
         if self.pool_size is not None:
             _set(self, "pool_size", check_count("slam.pool_size", self.pool_size, 1))
         _set(self, "seed", check_count("slam.seed", self.seed))
         _check_fields(self, "slam.", check_positive,
-                      ("landmark_density", "laser_range", "laser_half_fov", "sigma_range",
-                       "sigma_bearing", "laser_period", "velocity_filter_time"))
-        _check_fields(self, "slam.", check_positive,
-                      ("landmark_margin", "landmark_spacing", "clutter_rate", "sigma_speed",
-                       "sigma_steer"), allow_zero=True)
-        _set(self, "detection_probability", check_probability(
-            "slam.detection_probability", self.detection_probability, allow_zero=False))
-        if self.laser_half_fov > math.pi:
-            fail("slam.laser_half_fov", "must be <= pi", self.laser_half_fov)
+                      ("laser_period", "landmark_density", "velocity_filter_time"))
+        _check_fields(self, "slam.", check_positive, ("landmark_margin", "landmark_spacing"),
+                      allow_zero=True)
 
 
 @dataclass(frozen=True, kw_only=True)

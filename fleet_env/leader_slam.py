@@ -22,8 +22,7 @@ from scipy.signal import lfilter, lfilter_zi
 from fleet_env.config import SlamSettings
 from fleet_env.localization import LeaderEstimate
 from fleet_env.scenarios import LeaderTrack, TrackSpec, track_for
-from fleet_env.slam import (LaserConfig, OdometryNoise, SlamRun, WorldConfig, random_world,
-                            run_simulated_slam)
+from fleet_env.slam import SlamRun, WorldConfig, random_world, run_simulated_slam
 from fleet_env.slam.models import CarLikeModel
 
 
@@ -69,14 +68,10 @@ def run_leader_slam(track: LeaderTrack, settings: SlamSettings, dt: float,
     true_poses = model.laser_pose(axle)
     inputs = track.odometry
     world = landmark_world(track, settings, rng)
-    laser = LaserConfig(max_range=settings.laser_range, half_fov=settings.laser_half_fov,
-                        sigma_range=settings.sigma_range, sigma_bearing=settings.sigma_bearing,
-                        detection_prob=settings.detection_probability,
-                        clutter_rate=settings.clutter_rate)
-    noise = OdometryNoise(sigma_speed=settings.sigma_speed, sigma_steer=settings.sigma_steer)
-    run = run_simulated_slam(true_poses, inputs, dt, world, laser, noise, rng,
-                             association=settings.association, motion=model,
-                             scan_every=max(1, int(round(settings.laser_period / dt))))
+    run = run_simulated_slam(true_poses, inputs, dt, world, settings.laser, settings.odometry,
+                             rng, association=settings.association, motion=model,
+                             scan_every=max(1, int(round(settings.laser_period / dt))),
+                             gates=settings.gates)
     return run, world
 
 

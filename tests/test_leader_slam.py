@@ -8,7 +8,9 @@ from scipy import stats
 
 import fleet_env
 from fleet_env.config import FleetConfig, SlamSettings
-from fleet_env.leader_slam import episode_estimate, landmark_world, low_pass, pooled_estimate
+from fleet_env.leader_slam import (episode_estimate, landmark_world, leader_model, low_pass,
+                                   pooled_estimate)
+from fleet_env.slam import AssociationConfig, LaserConfig, OdometryNoise, run_simulated_slam
 from fleet_env.scenarios import TrackSpec, build_leader_track, scenario_path, speed_profile
 
 FAST = dict(scenario="thesis_s2", hold_time=5.0, tail_time=2.0, leader_speed=0.3)
@@ -117,6 +119,33 @@ def test_leader_velocity_estimate_from_odometry():
     cos = np.sum(est.velocity[moving] * track.velocity[moving], axis=1) / (
         np.linalg.norm(est.velocity[moving], axis=1) * np.linalg.norm(track.velocity[moving], axis=1))
     assert cos.min() > 0.99
+
+
+def test_slam_settings_hold_the_slam_packages_own_configs():
+    """SlamSettings' sensor, odometry and gates are the SLAM's types with their defaults, and
+    the env passes them through: its run equals run_simulated_slam called by hand."""
+    assert SlamSettings().laser == LaserConfig() and SlamSettings().odometry == OdometryNoise()
+    assert SlamSettings().gates == AssociationConfig()
+    laser = LaserConfig(sigma_range=0.08, clutter_rate=0.5, detection_prob=0.9, half_fov=1.2)
+    settings = SlamSettings(laser=laser, odometry=OdometryNoise(sigma_speed=0.03),
+                            gates=AssociationConfig(accept_gate=8.0), laser_period=0.25)
+    cfg = FleetConfig(**FAST, slam=settings)
+    track = build_leader_track(cfg)
+    dt = cfg.control_dt
+    env_run = episode_estimate(track, settings, dt, np.random.default_rng(4))
+    rng = np.random.default_rng(4)
+    world = landmark_world(track, settings, rng)
+    model = leader_model(track)
+    by_hand = run_simulated_slam(
+        model.laser_pose(np.column_stack((track.position, track.heading))), track.odometry, dt,
+        world, laser, OdometryNoise(sigma_speed=0.03), rng, association="nearest",
+        motion=model, scan_every=5, gates=AssociationConfig(accept_gate=8.0))
+    np.testing.assert_array_equal(env_run.nees, by_hand.nees)
+    np.testing.assert_array_equal(env_run.map_size, by_hand.n_landmarks)
+    with pytest.raises(ValueError, match="slam.laser"):
+        SlamSettings(laser=laser.limits)
+    with pytest.raises(ValueError, match="sigma_range"):
+        SlamSettings(laser=LaserConfig(sigma_range=-1.0))
 
 
 def test_low_pass_is_first_order():
