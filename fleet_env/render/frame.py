@@ -12,6 +12,7 @@ from collections import deque
 
 import numpy as np
 
+from fleet_env.formation import angular_order
 from fleet_env.render.config import RenderConfig
 from fleet_env.render.snapshot import SceneSnapshot
 from fleet_env.render.view import ScreenTransform, view_box
@@ -203,7 +204,7 @@ class FrameRenderer:
         colors = self.config.palette
         center = scene.estimate_pose[:2]
         paint.circle(center, scene.radius, colors.formation)
-        order = np.argsort(np.arctan2(*(scene.slots - center).T[::-1]))
+        order = angular_order(scene.slots, center)   # the polygon's vertices in turn
         paint.polyline(scene.slots[order], colors.formation, closed=True, width=2)
         for i, (p, slot) in enumerate(zip(scene.followers[:, :2], scene.slots)):
             paint.polyline(np.stack((p, slot)), colors.follower(i))
