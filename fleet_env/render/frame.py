@@ -131,9 +131,6 @@ class FrameRenderer:
         """The pygame surface of the last frame (None before the first)."""
         return self._surface
 
-    def reset_trails(self) -> None:
-        self._trails, self._last_step = [], None
-
     def draw(self, scene: SceneSnapshot) -> np.ndarray:
         """Draw ``scene``; returns the frame as a new ``(height, width, 3)`` uint8 array."""
         if not isinstance(scene, SceneSnapshot):
