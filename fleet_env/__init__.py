@@ -9,7 +9,7 @@
 from fleet_env.config import FleetConfig, RobotParams, SlamSettings, UnknownPlant, make_config
 from fleet_env.envs import (CentralizedFleetEnv, FleetParallelEnv, FleetVectorEnv, env,
                             parallel_env, sb3_vec_env, vector_env)
-from fleet_env.registration import register_envs
+from fleet_env.envs.registration import register_envs
 
 __version__ = "0.1.0"
 

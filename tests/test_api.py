@@ -8,7 +8,7 @@ import pytest
 from pettingzoo.test import api_test, max_cycles_test, parallel_api_test, seed_test
 
 import fleet_env
-from fleet_env.registration import ENV_IDS
+from fleet_env.envs.registration import ENV_IDS
 
 SHORT = dict(scenario="thesis_s2", max_cycles=120)
 

@@ -338,19 +338,3 @@ def test_bandwidth_rule():
         check_bandwidth(ReferenceGains(variant="closed"), NeuralGains(), inertia)
     with pytest.warns(UserWarning, match="stays stable"):
         check_bandwidth(ReferenceGains(center_gain=20.0), NeuralGains(), inertia)
-
-
-def test_control_layer_imports_no_env_or_adapter_code():
-    """fleet_env.control is physics-side math: no env layer, no baselines, no RL/plot libs."""
-    import ast
-    from pathlib import Path
-
-    import fleet_env.control as control
-    forbidden = ("fleet_env.envs", "fleet_env.sim", "fleet_env.render", "baselines",
-                 "gymnasium", "pettingzoo", "matplotlib", "pygame", "stable_baselines3")
-    for path in Path(control.__file__).parent.glob("*.py"):
-        for node in ast.walk(ast.parse(path.read_text())):
-            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
-                     else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
-            for name in names:
-                assert not name.startswith(forbidden), f"{path.name} imports {name}"

@@ -1,4 +1,4 @@
-"""Gymnasium ids, registered on ``import fleet_env``."""
+"""Gymnasium ids, registered on ``import fleet_env`` (an adapter: it imports gymnasium)."""
 
 from __future__ import annotations
 
