@@ -147,7 +147,7 @@ def test_the_graph_is_the_real_one():
     edges = {(e.importer, e.imported) for e in import_graph(ROOT)}
     importers = {i for i, _ in edges}
     assert {"fleet_env.sim", "fleet_env.slam.ekf", "fleet_env.control.formation_law",
-            "baselines.registry"} <= importers
+            "baselines.policies.registry"} <= importers
     assert ("fleet_env.slam.ekf", "fleet_env.validation") in edges
     assert ("fleet_env.envs.parallel", "pettingzoo") in edges
     assert ("fleet_env.sim", "fleet_env.kernel") in edges       # `from fleet_env import kernel`

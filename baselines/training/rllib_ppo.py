@@ -26,8 +26,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from baselines._validation import layer_sizes, positive_int, unit_interval
 from fleet_env.config import make_config
+from fleet_env.validation import check_count, check_counts, check_probability
 
 ENV_NAME = "fleet_env_parallel"
 SHARED_MODULE = "shared"
@@ -79,14 +79,14 @@ class RLlibSettings:
     def __post_init__(self) -> None:
         for name in ("iterations", "envs_per_runner", "train_batch_size", "minibatch_size",
                      "num_epochs"):
-            positive_int(getattr(self, name), name)
-        positive_int(self.num_env_runners, "num_env_runners", minimum=0)
+            check_count(name, getattr(self, name), 1)
+        check_count("num_env_runners", self.num_env_runners, 0)
         if self.minibatch_size > self.train_batch_size:
             raise ValueError(f"invalid field 'minibatch_size': {self.minibatch_size} is larger "
                              f"than train_batch_size {self.train_batch_size}")
         for name in ("lr", "gamma", "lambda_"):
-            unit_interval(getattr(self, name), name)
-        layer_sizes(self.hidden, "hidden")
+            check_probability(name, getattr(self, name), allow_zero=False)
+        check_counts("hidden", self.hidden)
         make_config(**dict(self.env))   # validates the env overrides
 
 

@@ -41,12 +41,13 @@ from typing import Any
 
 import numpy as np
 
-from baselines._validation import layer_sizes, positive, positive_int, unit_interval
 from baselines.jobs import Job, usage_errors
 from baselines.policies.features import FRAMES, FeatureMap
 from baselines.policies.learned import ALGORITHMS, BundleInfo, save_bundle
 from fleet_env.config import DYNAMICS, FleetConfig, make_config
 from fleet_env.tasks import ObservationLayout
+from fleet_env.validation import (check_choice, check_count, check_counts, check_flag,
+                                  check_instance, check_positive, check_probability)
 
 #: FleetConfig overrides of the training episodes (see the module docstring).
 TRAINING_TASK: tuple[tuple[str, Any], ...] = (("hold_time", 3.0), ("tail_time", 10.0))
@@ -88,16 +89,15 @@ class PPOSettings:
 
     def __post_init__(self) -> None:
         for name in ("n_fleets", "n_steps", "batch_size", "n_epochs"):
-            positive_int(getattr(self, name), f"ppo.{name}")
+            check_count(f"ppo.{name}", getattr(self, name), 1)
         for name in ("learning_rate", "clip_range", "max_grad_norm"):
-            positive(getattr(self, name), f"ppo.{name}")
+            check_positive(f"ppo.{name}", getattr(self, name))
         if self.target_kl is not None:
-            positive(self.target_kl, "ppo.target_kl")
+            check_positive("ppo.target_kl", self.target_kl)
         for name in ("gamma", "gae_lambda"):
-            unit_interval(getattr(self, name), f"ppo.{name}")
-        if not isinstance(self.ent_coef, (int, float)) or self.ent_coef < 0:
-            raise ValueError(f"invalid field 'ppo.ent_coef': must be >= 0, got {self.ent_coef!r}")
-        layer_sizes(self.net_arch, "ppo.net_arch")
+            check_probability(f"ppo.{name}", getattr(self, name), allow_zero=False)
+        check_positive("ppo.ent_coef", self.ent_coef, allow_zero=True)
+        check_counts("ppo.net_arch", self.net_arch)
 
     def model_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of ``stable_baselines3.PPO``."""
@@ -126,11 +126,11 @@ class SACSettings:
     def __post_init__(self) -> None:
         for name in ("buffer_size", "batch_size", "learning_starts", "train_freq",
                      "gradient_steps"):
-            positive_int(getattr(self, name), f"sac.{name}")
-        positive(self.learning_rate, "sac.learning_rate")
+            check_count(f"sac.{name}", getattr(self, name), 1)
+        check_positive("sac.learning_rate", self.learning_rate)
         for name in ("gamma", "tau"):
-            unit_interval(getattr(self, name), f"sac.{name}")
-        layer_sizes(self.net_arch, "sac.net_arch")
+            check_probability(f"sac.{name}", getattr(self, name), allow_zero=False)
+        check_counts("sac.net_arch", self.net_arch)
 
     def model_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of ``stable_baselines3.SAC``."""
@@ -198,28 +198,18 @@ class TrainConfig:
     sac: SACSettings = field(default_factory=SACSettings)
 
     def __post_init__(self) -> None:
-        if self.algorithm not in ALGORITHMS:
-            raise ValueError(f"invalid field 'algorithm': must be one of {ALGORITHMS}, got "
-                             f"{self.algorithm!r}")
-        if self.dynamics not in DYNAMICS:
-            raise ValueError(f"invalid field 'dynamics': must be one of {DYNAMICS}, got "
-                             f"{self.dynamics!r}")
+        check_choice("algorithm", self.algorithm, ALGORITHMS)
+        check_choice("dynamics", self.dynamics, DYNAMICS)
         for name in ("total_timesteps", "eval_freq", "eval_fleets", "checkpoint_freq"):
-            positive_int(getattr(self, name), name)
-        if self.observation_frame not in FRAMES:
-            raise ValueError(f"invalid field 'observation_frame': must be one of {FRAMES}, "
-                             f"got {self.observation_frame!r}")
+            check_count(name, getattr(self, name), 1)
+        check_choice("observation_frame", self.observation_frame, FRAMES)
         if self.threads is not None:
-            positive_int(self.threads, "threads")
-        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
-            raise ValueError(f"invalid field 'seed': must be an int >= 0, got {self.seed!r}")
+            check_count("threads", self.threads, 1)
+        check_count("seed", self.seed)
         for name in ("progress_bar", "tensorboard"):
-            if not isinstance(getattr(self, name), bool):
-                raise TypeError(f"field {name!r} must be a bool, got {getattr(self, name)!r}")
-        if not isinstance(self.ppo, PPOSettings):
-            raise TypeError(f"field 'ppo' must be a PPOSettings, got {type(self.ppo).__name__}")
-        if not isinstance(self.sac, SACSettings):
-            raise TypeError(f"field 'sac' must be a SACSettings, got {type(self.sac).__name__}")
+            check_flag(name, getattr(self, name))
+        check_instance("ppo", self.ppo, PPOSettings)
+        check_instance("sac", self.sac, SACSettings)
         self._check_curriculum()
         if (not isinstance(self.train_scenarios, tuple) or not self.train_scenarios
                 or len(set(self.train_scenarios)) != len(self.train_scenarios)):

@@ -46,6 +46,7 @@ from baselines.policies.protocol import EnvSpec
 from baselines.policies.registry import LABELS, make_policy
 from fleet_env.config import make_config
 from fleet_env.control import NeuralGains, ReferenceGains
+from fleet_env.formation import angular_order
 from fleet_env.recording import EpisodeRecord
 from fleet_env.scenarios import S1_WAYPOINTS, S2_WAYPOINTS
 
@@ -296,7 +297,7 @@ def _draw_snapshots(ax, record: EpisodeRecord, steps: Sequence[int], trails: boo
     for k in steps:
         points = record.follower_states[k, :, :2]
         center = record.leader_position[k]
-        order = np.argsort(np.arctan2(*(points - center)[:, ::-1].T))
+        order = angular_order(points, center)
         ring = points[np.r_[order, order[0]]]
         ax.plot(*ring.T, color="tab:green", lw=1.0)
         ax.plot(*points.T, "o", color="tab:green", ms=3)
