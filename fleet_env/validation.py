@@ -25,7 +25,7 @@ from typing import Any, TypeVar
 import numpy as np
 
 __all__ = [
-    "FieldTypeError", "check_array", "check_choice", "check_count", "check_counts",
+    "FieldTypeError", "is_integer", "is_number", "check_array", "check_choice", "check_count", "check_counts",
     "check_covariance", "check_flag", "check_instance", "check_interval", "check_number",
     "check_pair", "check_positive", "check_probability", "fail",
 ]
@@ -43,20 +43,22 @@ def fail(name: str, requirement: str, value: Any, *, error: type[Exception] = Va
     raise error(f"invalid {name}: {requirement}, got {value!r}")
 
 
-def _is_number(value: Any) -> bool:
+def is_number(value: Any) -> bool:
+    """Whether ``value`` is a real number in the sense of this module (NaN and inf included)."""
     if isinstance(value, np.ndarray) and value.ndim == 0:
         value = value[()]
     return (isinstance(value, (int, float, np.integer, np.floating))
             and not isinstance(value, (bool, np.bool_)))
 
 
-def _is_integer(value: Any) -> bool:
+def is_integer(value: Any) -> bool:
+    """Whether ``value`` is a Python or numpy integer (not a bool)."""
     return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
 
 
 def check_number(name: str, value: Any, *, allow_inf: bool = False) -> float:
     """A real number (not bool, not NaN; finite unless ``allow_inf``) as a Python float."""
-    if not _is_number(value):
+    if not is_number(value):
         fail(name, "must be a number", value, error=FieldTypeError)
     number = float(value)
     if math.isnan(number) or (math.isinf(number) and not allow_inf):
@@ -84,7 +86,7 @@ def check_probability(name: str, value: Any, *, allow_zero: bool = True) -> floa
 
 def check_count(name: str, value: Any, minimum: int = 0) -> int:
     """An integer (Python or numpy, not bool) >= ``minimum``, as a Python int."""
-    if not _is_integer(value):
+    if not is_integer(value):
         fail(name, f"must be an integer >= {minimum}", value, error=FieldTypeError)
     if value < minimum:
         fail(name, f"must be an integer >= {minimum}", value)
@@ -93,7 +95,7 @@ def check_count(name: str, value: Any, minimum: int = 0) -> int:
 
 def check_counts(name: str, value: Any, minimum: int = 1) -> tuple[int, ...]:
     """A non-empty tuple (or list) of integers >= ``minimum`` (e.g. hidden layer sizes)."""
-    if not isinstance(value, (tuple, list)) or not value or not all(map(_is_integer, value)):
+    if not isinstance(value, (tuple, list)) or not value or not all(map(is_integer, value)):
         fail(name, f"must be a non-empty tuple of integers >= {minimum}", value,
              error=FieldTypeError)
     if min(value) < minimum:
@@ -105,7 +107,7 @@ def check_pair(name: str, value: Any, *, allow_zero: bool = True) -> tuple[float
     """A 2-tuple (or list) of finite numbers >= 0 (> 0 without ``allow_zero``), e.g. a
     diagonal gain ``diag(k1, k2)``."""
     bound = ">= 0" if allow_zero else "> 0"
-    if not isinstance(value, (tuple, list)) or len(value) != 2 or not all(map(_is_number, value)):
+    if not isinstance(value, (tuple, list)) or len(value) != 2 or not all(map(is_number, value)):
         fail(name, f"must be a tuple of two finite numbers {bound}", value, error=FieldTypeError)
     pair = tuple(float(v) for v in value)
     if not all(math.isfinite(v) and (v >= 0.0 if allow_zero else v > 0.0) for v in pair):

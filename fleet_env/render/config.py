@@ -9,25 +9,18 @@ import math
 from dataclasses import dataclass, field, fields
 from typing import Any
 
+from fleet_env.validation import (check_choice, check_count, check_flag, check_instance,
+                                  check_positive, fail, is_integer, is_number)
+
 VIEWS = ("follow", "track", "fixed")
 CORNERS = ("top-left", "top-right", "bottom-left", "bottom-right")
 
 Color = tuple[int, int, int]
 
 
-def _require(condition: bool, name: str, message: str) -> None:
-    if not condition:
-        raise ValueError(f"invalid render config field {name!r}: {message}")
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-
-
 def _is_color(value: Any) -> bool:
     return (isinstance(value, tuple) and len(value) == 3
-            and all(isinstance(c, int) and not isinstance(c, bool) and 0 <= c <= 255
-                    for c in value))
+            and all(is_integer(c) and 0 <= c <= 255 for c in value))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -56,12 +49,11 @@ class Palette:
         for f in fields(self):
             value = getattr(self, f.name)
             if f.name == "followers":
-                _require(isinstance(value, tuple) and len(value) >= 1
-                         and all(_is_color(c) for c in value), "palette.followers",
-                         f"must be a non-empty tuple of (r, g, b) ints in 0..255, got {value!r}")
-            else:
-                _require(_is_color(value), f"palette.{f.name}",
-                         f"must be an (r, g, b) tuple of ints in 0..255, got {value!r}")
+                if not (isinstance(value, tuple) and value and all(map(_is_color, value))):
+                    fail("palette.followers",
+                         "must be a non-empty tuple of (r, g, b) ints in 0..255", value)
+            elif not _is_color(value):
+                fail(f"palette.{f.name}", "must be an (r, g, b) tuple of ints in 0..255", value)
 
     def follower(self, index: int) -> Color:
         return self.followers[index % len(self.followers)]
@@ -114,37 +106,30 @@ class RenderConfig:
     palette: Palette = field(default_factory=Palette)
 
     def __post_init__(self) -> None:
+        for name, low in (("width", 32), ("height", 32), ("trail_length", 0), ("font_size", 6)):
+            # stored as Python ints (np.int64 sizes are accepted)
+            object.__setattr__(self, name, check_count(name, getattr(self, name), low))
         for name in ("width", "height"):
-            value = getattr(self, name)
-            _require(isinstance(value, int) and not isinstance(value, bool)
-                     and 32 <= value <= 4096, name, f"must be an int in 32..4096, got {value!r}")
-        _require(self.view in VIEWS, "view", f"must be one of {VIEWS}, got {self.view!r}")
+            if getattr(self, name) > 4096:
+                fail(name, "must be an int in 32..4096", getattr(self, name))
+        check_choice("view", self.view, VIEWS)
         if self.view == "fixed":
             box = self.world_box
-            _require(isinstance(box, tuple) and len(box) == 4 and all(map(_is_number, box))
-                     and box[0] < box[1] and box[2] < box[3], "world_box",
-                     f"view='fixed' needs (x_min, x_max, y_min, y_max) with x_min < x_max and "
-                     f"y_min < y_max, got {box!r}")
-        else:
-            _require(self.world_box is None, "world_box",
-                     f"is only used with view='fixed' (view is {self.view!r})")
-        _require(_is_number(self.margin) and self.margin >= 0, "margin",
-                 f"must be a finite number >= 0, got {self.margin!r}")
+            if not (isinstance(box, tuple) and len(box) == 4
+                    and all(is_number(v) and math.isfinite(v) for v in box)
+                    and box[0] < box[1] and box[2] < box[3]):
+                fail("world_box", "view='fixed' needs (x_min, x_max, y_min, y_max) with "
+                     "x_min < x_max and y_min < y_max", box)
+        elif self.world_box is not None:
+            fail("world_box", f"is only used with view='fixed' (view is {self.view!r})",
+                 self.world_box)
+        check_positive("margin", self.margin, allow_zero=True)
         for name in ("min_span", "covariance_sigma", "body_scale"):
-            value = getattr(self, name)
-            _require(_is_number(value) and value > 0, name,
-                     f"must be a finite number > 0, got {value!r}")
+            check_positive(name, getattr(self, name))
         for name in ("show_sensing", "show_trails", "show_landmarks", "show_covariance",
                      "show_formation", "show_paths", "show_grid", "show_text"):
-            _require(isinstance(getattr(self, name), bool), name,
-                     f"must be a bool, got {getattr(self, name)!r}")
-        for name, low in (("trail_length", 0), ("font_size", 6)):
-            value = getattr(self, name)
-            _require(isinstance(value, int) and not isinstance(value, bool) and value >= low,
-                     name, f"must be an int >= {low}, got {value!r}")
-        _require(self.text_corner in CORNERS, "text_corner",
-                 f"must be one of {CORNERS}, got {self.text_corner!r}")
-        _require(self.controller_name is None or isinstance(self.controller_name, str),
-                 "controller_name", f"must be a str or None, got {self.controller_name!r}")
-        _require(isinstance(self.palette, Palette), "palette",
-                 f"must be a Palette, got {type(self.palette).__name__}")
+            check_flag(name, getattr(self, name))
+        check_choice("text_corner", self.text_corner, CORNERS)
+        if not (self.controller_name is None or isinstance(self.controller_name, str)):
+            fail("controller_name", "must be a str or None", self.controller_name)
+        check_instance("palette", self.palette, Palette)

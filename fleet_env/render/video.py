@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from fleet_env.recording import EpisodeRecord, record_episode
+from fleet_env.validation import check_positive
 
 VIDEO_SUFFIXES = (".mp4", ".gif")
 
@@ -29,13 +30,6 @@ def _video_path(path: str | Path) -> Path:
     return path
 
 
-def _check_fps(fps: Any) -> float:
-    if not (isinstance(fps, (int, float)) and not isinstance(fps, bool)
-            and np.isfinite(fps) and fps > 0):
-        raise ValueError(f"fps must be a finite number > 0, got {fps!r}")
-    return float(fps)
-
-
 class VideoWriter:
     """Streams ``(H, W, 3)`` uint8 frames into an MP4 or GIF (chosen by the suffix).
 
@@ -46,7 +40,7 @@ class VideoWriter:
         import imageio.v2 as imageio   # lazy: only when writing video
 
         self.path = _video_path(path)
-        self.fps = _check_fps(fps)
+        self.fps = check_positive("fps", fps)
         self.frames = 0
         if self.path.suffix.lower() == ".gif":
             self._writer = imageio.get_writer(self.path, mode="I", duration=1000.0 / self.fps,
