@@ -14,8 +14,8 @@ Defaults follow SPEC §7.2 (robot, formation, timing) and §1.4 (the "unknown dy
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields, replace
 from collections.abc import Callable
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 from fleet_env.formation import PotentialGains

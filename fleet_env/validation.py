@@ -25,9 +25,9 @@ from typing import Any, TypeVar
 import numpy as np
 
 __all__ = [
-    "FieldTypeError", "is_integer", "is_number", "check_array", "check_choice", "check_count", "check_counts",
+    "FieldTypeError", "check_array", "check_choice", "check_count", "check_counts",
     "check_covariance", "check_flag", "check_instance", "check_interval", "check_number",
-    "check_pair", "check_positive", "check_probability", "fail",
+    "check_pair", "check_positive", "check_probability", "fail", "is_integer", "is_number",
 ]
 
 T = TypeVar("T")

@@ -195,6 +195,6 @@ def test_relative_imports_and_planted_files_are_resolved(tmp_path):
     assert {(e.importer, e.imported) for e in edges} >= {
         ("fleet_env.slam.ekf", "fleet_env.envs.parallel"),
         ("fleet_env.slam.models", "fleet_env.slam.ekf")}
+    physics_rule = RULES[1].name
     assert violations(edges) == [
-        "fleet_env.slam.ekf:2 imports fleet_env.envs.parallel (physics, estimation and control "
-        "never import the simulator, adapters, render or RL/plot libraries)"]
+        f"fleet_env.slam.ekf:2 imports fleet_env.envs.parallel ({physics_rule})"]
