@@ -120,3 +120,15 @@ def test_env_takes_numpy_scalars_and_stores_python_numbers():
 def test_bools_never_pass_as_numbers_nor_numbers_as_bools(field, value):
     with pytest.raises((ValueError, TypeError), match=field):
         fleet_env.parallel_env(**{field: value})
+
+
+def test_render_options_share_the_checks():
+    from fleet_env.render import RenderConfig
+    from fleet_env.render.viewer import EnvViewer
+    with pytest.raises(TypeError, match="fps"):
+        EnvViewer("rgb_array", fps=True)           # True is not 1 frame per second
+    assert EnvViewer("rgb_array", fps=np.float32(20.0)).fps == 20.0
+    cfg = RenderConfig(width=np.int64(320), trail_length=np.int32(10))
+    assert type(cfg.width) is int and cfg.trail_length == 10
+    with pytest.raises(ValueError, match="show_grid"):
+        RenderConfig(show_grid=1)

@@ -19,6 +19,7 @@ from fleet_env.envs.episode import EpisodeBatch, info_keys, team_rewards
 from fleet_env.envs.validation import reset_overrides
 from fleet_env.sim import NonFiniteTorqueError, StepResult
 from fleet_env.tasks import METRIC_KEYS
+from fleet_env.validation import is_integer
 
 
 def vector_seeds(seed: int | list[int | None] | None, num_envs: int) -> list[int | None]:
@@ -26,7 +27,7 @@ def vector_seeds(seed: int | list[int | None] | None, num_envs: int) -> list[int
     seed per sub-env; ``None`` continues every sub-env's stream (fresh the first time)."""
     if seed is None:
         return [None] * num_envs
-    if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+    if is_integer(seed):
         return [int(seed) + b for b in range(num_envs)]
     seeds = list(seed)
     if len(seeds) != num_envs:

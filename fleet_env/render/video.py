@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from fleet_env.recording import EpisodeRecord, record_episode
-from fleet_env.validation import check_positive
+from fleet_env.validation import check_count, check_positive
 
 VIDEO_SUFFIXES = (".mp4", ".gif")
 
@@ -90,8 +90,7 @@ def record_video(env: Any, policy: Any, path: str | Path,
     if getattr(env, "render_mode", None) != "rgb_array":
         raise ValueError(f"record_video needs an env made with render_mode='rgb_array', got "
                          f"{getattr(env, 'render_mode', None)!r}")
-    if not isinstance(frame_every, int) or isinstance(frame_every, bool) or frame_every < 1:
-        raise ValueError(f"frame_every must be an int >= 1, got {frame_every!r}")
+    frame_every = check_count("frame_every", frame_every, 1)
     fps = env.metadata["render_fps"] / frame_every if fps is None else fps
     calls = [0]
     with VideoWriter(path, fps) as writer:

@@ -7,6 +7,7 @@ import numpy as np
 from fleet_env.render.config import RenderConfig
 from fleet_env.render.frame import FrameRenderer, import_pygame
 from fleet_env.render.snapshot import snapshot_of
+from fleet_env.validation import check_positive
 
 RENDER_MODES = ("human", "rgb_array")
 
@@ -30,10 +31,8 @@ class EnvViewer:
     def __init__(self, render_mode: str, fps: float, config: RenderConfig | None = None) -> None:
         if check_render_mode(render_mode) is None:
             raise ValueError("EnvViewer needs a render_mode, got None")
-        if not (isinstance(fps, (int, float)) and np.isfinite(fps) and fps > 0):
-            raise ValueError(f"fps must be a finite number > 0, got {fps!r}")
         self.render_mode = render_mode
-        self.fps = float(fps)
+        self.fps = check_positive("fps", fps)
         self.renderer = FrameRenderer(config)
         self._window = None
         self._clock = None

@@ -24,7 +24,8 @@ from typing import Literal
 
 import numpy as np
 
-from fleet_env.validation import check_array, check_count, check_covariance, check_number
+from fleet_env.validation import (check_array, check_choice, check_count, check_covariance,
+                                  check_instance, check_number)
 from fleet_env.slam.association import AssociationConfig, ObsStatus, mahalanobis2, nearest_neighbour
 from fleet_env.geometry import wrap_angle
 from fleet_env.slam.models import (
@@ -200,16 +201,13 @@ class EKFSLAM:
         invalid: Literal["drop", "raise"] = "drop",
         capacity: int = 32,
     ) -> None:
-        if not isinstance(motion, MotionModel):
-            raise ValueError(f"motion must be a MotionModel, got {type(motion).__name__}")
-        if association not in ("known", "nearest"):
-            raise ValueError(f"association must be 'known' or 'nearest', got {association!r}")
-        if invalid not in ("drop", "raise"):
-            raise ValueError(f"invalid must be 'drop' or 'raise', got {invalid!r}")
-        if sensor is not None and not isinstance(sensor, SensorLimits):
-            raise ValueError("sensor must be a SensorLimits")
-        if gates is not None and not isinstance(gates, AssociationConfig):
-            raise ValueError("gates must be an AssociationConfig")
+        check_instance("motion", motion, MotionModel)
+        check_choice("association", association, ("known", "nearest"))
+        check_choice("invalid", invalid, ("drop", "raise"))
+        if sensor is not None:
+            check_instance("sensor", sensor, SensorLimits)
+        if gates is not None:
+            check_instance("gates", gates, AssociationConfig)
         check_count("capacity", capacity, 1)
         self.motion = motion
         self.association: Association = association

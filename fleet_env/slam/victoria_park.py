@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from fleet_env.data import dataset_dir
-from fleet_env.validation import check_number, check_positive
+from fleet_env.validation import check_instance, check_number, check_positive
 from fleet_env.slam.association import AssociationConfig
 from fleet_env.slam.consistency import best_rotation, rigid_align_rms
 from fleet_env.slam.ekf import EKFSLAM
@@ -173,8 +173,7 @@ class VictoriaParkConfig:
             check_positive("model_noise", v, allow_zero=True)
         if self.initial_heading is not None:
             check_number("initial_heading", self.initial_heading)
-        if not isinstance(self.gates, AssociationConfig):
-            raise ValueError("gates must be an AssociationConfig")
+        check_instance("gates", self.gates, AssociationConfig)
 
 
 @dataclass(frozen=True)
