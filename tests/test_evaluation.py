@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 
 import baselines
-from baselines.evaluation.harness import COLUMNS, episode_values, main, paired_difference
+from baselines.evaluation.catalog import headers
+from baselines.evaluation.harness import COLUMNS, main, paired_difference
+from baselines.evaluation.metrics import episode_values
 from baselines.evaluation.rollout import rollout
 from baselines.policies.protocol import BatchedPolicy, EnvSpec
 from fleet_env.config import make_config
@@ -87,7 +89,7 @@ def test_a_bad_policy_scores_worse_than_c1_on_the_formation_metrics(tmp_path):
     assert names == ["comparison_thesis_s2_n3_known.png", "evaluation.csv", "evaluation.md"]
     text = (tmp_path / "evaluation.md").read_text()
     assert "| zero torque |" in text and "## thesis_s2, n = 3, known" in text
-    for _, header, _, _ in COLUMNS:
+    for header in headers(COLUMNS):
         assert header in text
     rows = list(csv.DictReader((tmp_path / "evaluation.csv").open()))
     assert [r["policy"] for r in rows] == ["C1", "zero torque"]
@@ -103,6 +105,56 @@ def test_a_diverging_policy_is_a_failed_cell_not_a_crash():
     assert result.result(case, "nan").failure.startswith("diverged")
     assert result.paired(case, "nan", "return") is None
     assert "diverged" in result.markdown()
+
+
+def test_rollout_and_the_parallel_env_fill_the_same_record_bit_for_bit():
+    """One record type, one recorder: env b of a batched rollout is the ParallelEnv's record
+    of the same seed in every field, SLAM data and the policy's diagnostics included."""
+    import dataclasses
+
+    import fleet_env
+    from fleet_env.recording import record_episode
+
+    config = make_config(n_followers=3, dynamics="unknown", max_cycles=50,
+                         localization="ekf_slam")
+    batched = rollout(config, baselines.make_policy("nn_adaptive", config), [3, 11])
+    env = fleet_env.parallel_env(config=config)
+    single = record_episode(env, baselines.make_policy("nn_adaptive", env), 11,
+                            label="nn_adaptive")
+    one = batched.episode(1)
+    assert np.isfinite(one.nees).any() and one.map_size[0, -1] > 0 and one.diagnostics
+    for f in dataclasses.fields(one):
+        if f.name in ("wall_time", "mapped_landmarks", "true_landmarks"):
+            continue        # landmarks: padded to the batch's largest map, compared below
+        a, b = getattr(one, f.name), getattr(single, f.name)
+        if isinstance(a, dict):
+            assert a.keys() == b.keys(), f.name
+            for key in a:
+                np.testing.assert_array_equal(a[key], b[key], err_msg=f"{f.name}/{key}")
+        else:
+            np.testing.assert_array_equal(a, b, err_msg=f.name)
+    for mine, theirs in zip(one.landmarks(0), single.landmarks(0)):
+        np.testing.assert_array_equal(mine, theirs)
+
+
+def test_every_metric_has_one_catalog_entry_and_one_format():
+    from baselines.evaluation.catalog import CATALOG, Metric, format_cell, metric
+    from baselines.evaluation.metrics import Interval
+
+    config = make_config(scenario="thesis_s2", dynamics="unknown", max_cycles=40)
+    record = rollout(config, baselines.make_policy("nn_adaptive", config), [0, 1])
+    assert set(episode_values(record)) == set(CATALOG)     # NN entries included
+    assert len({m.header for m in CATALOG.values()}) == len(CATALOG)
+    assert all(record.window(m.window).shape == record.time.shape for m in CATALOG.values())
+    interval = Interval(0.01234, 0.0005, 3, 4)
+    assert format_cell("shape_rms_moving", interval) == "12.34 ± 0.50 (3/4)"   # mm
+    assert format_cell("w_rise", interval) == "1.2e-02 ± 5.0e-04 (3/4)"
+    assert format_cell("settling_time", Interval(np.nan, np.nan, 0, 5)) == ">hold (0/5 settled)"
+    assert format_cell("effort", None) == "–"
+    with pytest.raises(ValueError, match="no metric"):
+        metric("speed")
+    with pytest.raises(ValueError, match="window"):
+        Metric(key="x", label="x", window="later")
 
 
 def test_paired_difference_uses_the_per_seed_differences():
