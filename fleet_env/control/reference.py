@@ -31,8 +31,8 @@ class ReferenceGains(PotentialGains):
 
     Attributes
     ----------
-    center_gain, agent_gain : K_c, K_a of the formation potential, as in
-        :class:`~fleet_env.formation.PotentialGains` (defaults and checks there) [N/m]
+    center_gain, agent_gain : inherited from :class:`~fleet_env.formation.PotentialGains`
+        (K_c, K_a [N/m]); K_c also sets the outer bandwidth below
     damping : K_v1, damping of the virtual agent [N s/m]
     mass : m of the virtual agent [kg] (a design value, not the robot's: C2 knows no
         dynamic parameters); outer bandwidth ``omega_o = sqrt(K_c / m)``
