@@ -19,35 +19,31 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fleet_env.control._checks import check_gains
 from fleet_env.control.filter import (apply_filter_inverse, apply_filter_inverse_derivative,
                                       apply_filter_transpose)
+from fleet_env.formation import PotentialGains
+from fleet_env.validation import check_flag, check_pair
 
 
 @dataclass(frozen=True, kw_only=True)
-class FormationGains:
+class FormationGains(PotentialGains):
     """Gains of the potential-field law (4.79), SPEC §7.2 (controller C1 / C1-FF).
 
     Attributes
     ----------
-    center_gain : K_c of the centre spring V_c [N/m]
-    agent_gain : K_a of the inter-agent repulsion V_a [N/m]
+    center_gain, agent_gain : K_c, K_a of the formation potential, as in
+        :class:`~fleet_env.formation.PotentialGains` (defaults and checks there) [N/m]
     damping : diagonal of K_v [N s/m, N m s/rad]
     feedforward : add the leader-velocity feedforward of SPEC §4.3 (C1-FF); off in C1
     """
 
-    center_gain: float = 10.0
-    agent_gain: float = 30.0
     damping: tuple[float, float] = (10.0, 6.0)
     feedforward: bool = False
 
     def __post_init__(self) -> None:
-        check_gains("FormationGains", positive={"center_gain": self.center_gain},
-                    nonnegative={"agent_gain": self.agent_gain},
-                    positive_pairs={"damping": self.damping})
-        if not isinstance(self.feedforward, bool):
-            raise ValueError(f"invalid FormationGains.feedforward: must be a bool, "
-                             f"got {self.feedforward!r}")
+        super().__post_init__()
+        check_pair("FormationGains.damping", self.damping, allow_zero=False)
+        check_flag("FormationGains.feedforward", self.feedforward)
 
 
 def feedforward_velocity(theta: np.ndarray, omega: np.ndarray, leader_velocity: np.ndarray,

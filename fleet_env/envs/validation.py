@@ -1,7 +1,7 @@
 """Input checks at the API boundary: seeds, actions and reset options.
 
-Errors name the agent and the field. Nothing here mutates simulator state, so a rejected call
-leaves the environment exactly as it was.
+Errors name the agent and the field (numbers are judged by :mod:`fleet_env.validation`).
+Nothing here mutates simulator state, so a rejected call leaves the environment exactly as it was.
 """
 
 from __future__ import annotations
@@ -11,6 +11,8 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
+
+from fleet_env.validation import is_integer
 
 TORQUE_FIELDS = ("tau_right", "tau_left")
 RESET_OPTION_KEYS = ("follower_poses", "follower_velocities")
@@ -28,7 +30,7 @@ def check_seed(seed: Any, name: str = "seed") -> int | None:
     naming ``name`` and what is allowed (a non-negative int, a numpy integer scalar or None)."""
     if seed is None:
         return None
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+    if not is_integer(seed):
         raise TypeError(f"{name} must be a non-negative int, a numpy integer scalar or None, "
                         f"got {type(seed).__name__}: {seed!r}")
     if seed < 0:

@@ -25,6 +25,7 @@ from fleet_env.envs.validation import (
 )
 from fleet_env.sim import NonFiniteTorqueError, StepResult
 from fleet_env.tasks import METRIC_KEYS
+from fleet_env.validation import is_integer
 
 
 def vector_seeds(seed: int | list[int | None] | None, num_envs: int) -> list[int | None]:
@@ -37,8 +38,7 @@ def vector_seeds(seed: int | list[int | None] | None, num_envs: int) -> list[int
             raise ValueError(f"seed must be a non-negative int, a numpy integer scalar, None or "
                              f"a list of num_envs = {num_envs} of those, got {len(seed)} seeds")
         return [check_seed(s, f"seed[{k}]") for k, s in enumerate(seed)]
-    if seed is not None and (isinstance(seed, bool)
-                             or not isinstance(seed, (int, np.integer))):
+    if seed is not None and not is_integer(seed):
         raise TypeError(f"seed must be a non-negative int, a numpy integer scalar, None or a "
                         f"list of num_envs = {num_envs} of those, got {describe(seed)}: "
                         f"{seed!r}")

@@ -23,7 +23,8 @@ from typing import ClassVar
 
 import numpy as np
 
-from fleet_env.slam._validation import check_finite, check_positive
+from fleet_env.geometry import wrap_angle
+from fleet_env.validation import check_number, check_positive
 
 __all__ = [
     "CarLikeModel",
@@ -35,17 +36,7 @@ __all__ = [
     "observation_jacobians",
     "observe",
     "observe_with_jacobian",
-    "wrap_angle",
 ]
-
-
-_TWO_PI = 2.0 * math.pi
-
-
-def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
-    """Wrap angles to (−π, π] [rad] (the one wrapping function of the SLAM code)."""
-    angle = np.asarray(angle, dtype=np.float64)
-    return angle - _TWO_PI * np.ceil((angle - math.pi) / _TWO_PI)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -198,9 +189,9 @@ class CarLikeModel(MotionModel):
 
     def __post_init__(self) -> None:
         check_positive("wheelbase", self.wheelbase)
-        check_finite("laser_forward", self.laser_forward)
-        check_finite("laser_left", self.laser_left)
-        check_finite("encoder_offset", self.encoder_offset)
+        check_number("laser_forward", self.laser_forward)
+        check_number("laser_left", self.laser_left)
+        check_number("encoder_offset", self.encoder_offset)
         if abs(self.encoder_offset) >= self.wheelbase:
             raise ValueError(f"encoder_offset must satisfy |H| < wheelbase, got {self.encoder_offset}")
         if not 0.0 < self.max_steer < math.pi / 2:
