@@ -2,8 +2,8 @@
 
 One call advances ``B`` environments x ``N`` followers by one control period and evaluates
 everything a view needs, writing into caller-owned arrays. It computes, value for value, what
-the pure-numpy reference functions compute (composed in :mod:`fleet_env.reference`, which the
-tests compare against this kernel):
+the pure-numpy step :class:`fleet_env.numpy_step.NumpyStep` computes from the documented
+reference functions (the tests compare the two):
 
 * physics, SPEC §1.3-§1.4: :func:`fleet_env.dynamics.rk4_step` of
   :func:`fleet_env.dynamics.state_derivative` held over ``control_substeps`` (zero-order-hold
@@ -14,6 +14,14 @@ tests compare against this kernel):
 * rewards, :func:`fleet_env.tasks.compute_rewards` (the once-counted potential shares of
   SPEC §3.1, effort, collisions);
 * metrics, :func:`fleet_env.formation.formation_errors` (SPEC §7.3) and the kinetic energy.
+
+Inputs and outputs are named structures: :class:`KernelState`, :class:`Plant`,
+:class:`LeaderBank`, :class:`KernelParams` (packed by :func:`pack_params` into one float64
+vector, unpacked inside by :func:`unpack_params`) and :class:`Outputs`. The entries
+:func:`run_serial` and :func:`run_parallel` take their fields flat, in the order of
+:data:`ENTRY_ARGUMENTS`, and build the structures inside the compiled code: numba types a
+namedtuple argument on its slow Python path (about 0.5 us per field and call), flat arrays on
+its fast C path, and at B = 1 a call is a few tens of microseconds.
 
 Floating point: no ``fastmath`` (no reassociation, no fused multiply-add contraction); the
 operations follow the reference's order, so the results agree with it to a few ulp. What
@@ -31,11 +39,18 @@ or thread it runs, so an env's results do not depend on the batch around it. Eac
 evaluated env by env (its ``N x N`` distances in scratch). :func:`run_parallel` gives each of
 numba's threads a contiguous span of envs; :func:`run_serial` does the same work on the calling
 thread, for batches where waking threads costs more than it saves.
+
+Where the next features go (each adds its own small functions, none grows an existing one):
+formation slots and fleet events (per-follower slot targets, alive masks), obstacles and
+sensors (extra observation blocks, contact forces) and delayed leader messages (a bank row per
+follower) each have a ``hook`` comment at the phase they extend, in :func:`_resistance`,
+:func:`_evaluate_env` and :func:`_follower_row`.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit, prange
@@ -44,35 +59,130 @@ from numba import njit, prange
 from fleet_env.noise import _COUNTER_STRIDE, _GOLDEN, _MIX1, _MIX2, _TO_UNIT
 from fleet_env.tasks import TABLE_COLUMNS
 
-# ---------------------------------------------------------------- scalar parameter vector
-# Configuration scalars travel as one float64 vector (fewer arguments to dispatch per call).
-P_DT = 0                 # physics_dt [s]
-P_CONTROL_DT = 1         # control period [s]
-P_SUBSTEPS = 2           # RK4 steps per control period
-P_OFFSET = 3             # d [m]
-P_WHEEL_RADIUS = 4       # r_w [m]
-P_HALF_AXLE = 5          # R [m]
-P_SMOOTHING = 6          # eps of tanh(nu/eps)
-P_TORQUE_LIMIT = 7       # |tau_k| bound [N m]
-P_RADIUS = 8             # circumradius r [m]
-P_SIDE = 9               # L [m]
-P_CENTER_GAIN = 10       # K_c [N/m]
-P_AGENT_GAIN = 11        # K_a [N/m]
-P_POTENTIAL_WEIGHT = 12
-P_EFFORT_WEIGHT = 13
-P_COLLISION_DISTANCE = 14
-P_COLLISION_PENALTY = 15
-P_SENSING_RANGE = 16     # S_r [m]
-P_NOISE_STD_V = 17       # white disturbance noise std [N]
-P_NOISE_STD_W = 18       # [N m]
-P_N_STEPS = 19           # episode length in env steps (truncation)
-P_TERMINATE = 20         # 1.0: end the episode at the first collision
-P_PLANT_ACTIVE = 21      # 1.0: friction and disturbance terms are present (SPEC §1.4)
-P_RUNAWAY = 22           # |v| [m/s] or |omega| [rad/s] above this ends the episode
-N_SCALARS = 23
-# After the scalars: the shape-fit rotations [cos, sin](2 pi k / N) for k < N (2N values), then
-# the observation Box bounds low (obs_size values) and high (obs_size values), all float32
-# values stored exactly in float64. See :func:`kernel_params`.
+
+# ---------------------------------------------------------------- structures
+class KernelState(NamedTuple):
+    """What the world is, updated in place by an advancing step (B envs, N followers)."""
+
+    follower_states: np.ndarray   # (B, N, 5) [x, y, theta, v, omega] [m, m, rad, m/s, rad/s]
+    step_index: np.ndarray        # (B,) int64, env steps since the reset
+    noise_keys: np.ndarray        # (B,) uint64 keys of the disturbance noise (fleet_env.noise)
+    estimate_index: np.ndarray    # (B,) int64 row of the leader estimate bank
+
+
+class Plant(NamedTuple):
+    """The true plant per robot, SPEC §1.3-§1.4 (the arrays of dynamics.PlantParams)."""
+
+    mass: np.ndarray                   # (B, N) m [kg]
+    inertia: np.ndarray                # (B, N) I [kg m^2]
+    viscous: np.ndarray                # (B, N, 2) viscous friction of (v, omega)
+    coulomb: np.ndarray                # (B, N, 2) Coulomb friction of (v, omega)
+    disturbance_amplitude: np.ndarray  # (B, N, 2) amplitude of tau_d(t)
+
+
+class LeaderBank(NamedTuple):
+    """The ``K`` precomputed leader estimates (rows) over the episode's ``T + 1`` steps."""
+
+    position: np.ndarray       # (K, T+1, 2) x_c_hat [m]
+    velocity: np.ndarray       # (K, T+1, 2) x_c_hat_dot [m/s]
+    acceleration: np.ndarray   # (K, T+1, 2) x_c_hat_ddot [m/s^2]
+    reported: np.ndarray       # (K, T+1, 3) the tasks.LEADER_REPORT_KEYS columns
+    true_position: np.ndarray  # (T+1, 2) the true leader track [m]
+
+
+class Outputs(NamedTuple):
+    """Caller-owned results; rows of skipped envs are not written."""
+
+    observations: np.ndarray   # (B, N, obs_size) float32
+    table: np.ndarray          # (B, N, N_COLUMNS) float64, columns tasks.TABLE_COLUMNS
+    ends: np.ndarray           # (2, B) bool: terminated, truncated
+
+
+class KernelParams(NamedTuple):
+    """The configuration scalars of a step and its two derived tables. Built from a
+    FleetConfig by ``fleet_env.sim._kernel_params``; ``at_*`` are the first indices of the
+    blocks of :class:`fleet_env.tasks.ObservationLayout`."""
+
+    # physics, SPEC §1.3-§1.4
+    physics_dt: float          # RK4 step [s]
+    control_dt: float          # control period [s]
+    substeps: int              # RK4 steps per control period
+    offset: float              # d [m]
+    wheel_radius: float        # r_w [m]
+    half_axle: float           # R [m]
+    coulomb_smoothing: float   # eps of tanh(nu / eps)
+    torque_limit: float        # |tau_k| bound [N m]
+    noise_std_v: float         # white disturbance noise std [N]
+    noise_std_w: float         # [N m]
+    plant_active: bool         # friction and disturbance terms present (SPEC §1.4)
+    # formation potential and reward, SPEC §3.1
+    radius: float              # circumradius r [m]
+    side: float                # L [m]
+    center_gain: float         # K_c [N/m]
+    agent_gain: float          # K_a [N/m]
+    potential_weight: float
+    effort_weight: float
+    collision_distance: float  # [m]
+    collision_penalty: float
+    # episode ends
+    n_steps: int               # episode length in env steps (truncation)
+    terminate_on_collision: bool
+    runaway_speed: float       # |v| [m/s] or |omega| [rad/s] above this ends the episode
+    # observation (tasks.ObservationLayout)
+    sensing_range: float       # S_r [m]
+    n_neighbors: int           # k neighbour slots
+    at_relative_position: int
+    at_heading: int
+    at_body_velocity: int
+    at_leader_velocity: int
+    at_leader_acceleration: int
+    at_neighbors: int
+    at_neighbor_mask: int
+    at_circumradius: int
+    at_side: int
+    # sizes of the tables below
+    n_followers: int
+    obs_size: int
+    # tables
+    rotations: np.ndarray      # (2N,) cos, sin of 2 pi k / N interleaved (shape fit, SPEC §7.3)
+    low: np.ndarray            # (obs_size,) observation Box bounds, float32 values
+    high: np.ndarray           # (obs_size,)
+
+
+_N_SCALARS = len(KernelParams._fields) - 3
+#: The entries' arguments, in order: the fields of the structures, flat.
+ENTRY_ARGUMENTS = (KernelState._fields + Plant._fields + LeaderBank._fields
+                   + ("params", "torques", "modes") + Outputs._fields + ("spans",))
+
+
+def pack_params(params: KernelParams) -> np.ndarray:
+    """``params`` as one float64 vector (the scalars in field order, then the tables), the
+    form the entries take; :func:`unpack_params` inverts it."""
+    n, size = params.n_followers, params.obs_size
+    tables = [np.asarray(t, dtype=np.float64).reshape(-1)
+              for t in (params.rotations, params.low, params.high)]
+    if [len(t) for t in tables] != [2 * n, size, size]:
+        raise ValueError(f"kernel parameter tables must have lengths (2N, obs_size, obs_size) "
+                         f"= ({2 * n}, {size}, {size}), got {[len(t) for t in tables]}")
+    scalars = np.array([float(v) for v in params[:_N_SCALARS]])
+    return np.concatenate([scalars] + tables)
+
+
+@njit(cache=True, error_model="numpy")
+def unpack_params(v):
+    """The :class:`KernelParams` of a :func:`pack_params` vector (tables as views of it).
+    Positions follow the field order of the class."""
+    n, size = int(v[33]), int(v[34])
+    s = _N_SCALARS
+    return KernelParams(
+        v[0], v[1], int(v[2]), v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10] != 0.0,
+        v[11], v[12], v[13], v[14], v[15], v[16], v[17], v[18],
+        int(v[19]), v[20] != 0.0, v[21],
+        v[22], int(v[23]), int(v[24]), int(v[25]), int(v[26]), int(v[27]), int(v[28]),
+        int(v[29]), int(v[30]), int(v[31]), int(v[32]),
+        n, size,
+        v[s:s + 2 * n], v[s + 2 * n:s + 2 * n + size], v[s + 2 * n + size:s + 2 * n + 2 * size])
+
 
 # status codes returned by run_*: (code, env, agent, component)
 OK = 0
@@ -104,18 +214,6 @@ N_COLUMNS = len(TABLE_COLUMNS)
 
 _TWO_PI = 2.0 * np.pi
 AGENTS_PER_CHUNK = 256   # the physics scratch of a chunk stays in L1/L2 cache
-
-
-def kernel_params(scalars: dict[int, float], rotations: np.ndarray, low: np.ndarray,
-                  high: np.ndarray) -> np.ndarray:
-    """The parameter vector: ``scalars`` (P_* index -> value, all N_SCALARS of them), the
-    rotations (N, 2) and the observation bounds (obs_size,) each."""
-    if sorted(scalars) != list(range(N_SCALARS)):
-        raise ValueError(f"kernel parameters need every index 0..{N_SCALARS - 1}")
-    head = np.empty(N_SCALARS)
-    head[list(scalars)] = list(scalars.values())
-    return np.concatenate((head, np.asarray(rotations, dtype=np.float64).reshape(-1),
-                           np.asarray(low, dtype=np.float64), np.asarray(high, dtype=np.float64)))
 
 
 # ---------------------------------------------------------------- physics
@@ -197,14 +295,13 @@ _STAGE_WEIGHT = (1.0, 2.0, 2.0, 1.0)
 
 
 @njit(cache=True, error_model="numpy")
-def _gather(start, stop, exact, state, torques, modes, mass, inertia, prm, sc, env_exact):
+def _gather(start, stop, exact, st, plant, p, torques, modes, sc, env_exact):
     """Copy the advancing envs of ``[start, stop)`` whose trig path is ``exact`` (headings
-    beyond REDUCED_TRIG_LIMIT, ``env_exact``) into the scratch rows; return the number of
-    agents."""
-    n = state.shape[1]
-    limit = prm[P_TORQUE_LIMIT]
-    r_w = prm[P_WHEEL_RADIUS]
-    half_axle = prm[P_HALF_AXLE]
+    beyond REDUCED_TRIG_LIMIT, ``env_exact``) into the scratch rows, with the clipped torques
+    as B_bar tau of SPEC §1.3; return the number of agents."""
+    x = st.follower_states
+    n = x.shape[1]
+    limit = p.torque_limit
     a = 0
     for b in range(start, stop):
         if modes[b] != ADVANCE or env_exact[b - start] != exact:
@@ -212,16 +309,16 @@ def _gather(start, stop, exact, state, torques, modes, mass, inertia, prm, sc, e
         for i in range(n):
             tau0 = _clip(torques[b, i, 0], limit)
             tau1 = _clip(torques[b, i, 1], limit)
-            sc[S_X, a] = state[b, i, 0]
-            sc[S_Y, a] = state[b, i, 1]
-            sc[S_TH, a] = state[b, i, 2]
-            sc[S_V, a] = state[b, i, 3]
-            sc[S_W, a] = state[b, i, 4]
+            sc[S_X, a] = x[b, i, 0]
+            sc[S_Y, a] = x[b, i, 1]
+            sc[S_TH, a] = x[b, i, 2]
+            sc[S_V, a] = x[b, i, 3]
+            sc[S_W, a] = x[b, i, 4]
             # B_bar tau of SPEC §1.3 (dynamics.generalized_forces)
-            sc[S_F0, a] = (tau0 + tau1) / r_w
-            sc[S_F1, a] = half_axle * (tau0 - tau1) / r_w
-            sc[S_MASS, a] = mass[b, i]
-            sc[S_INERTIA, a] = inertia[b, i]
+            sc[S_F0, a] = (tau0 + tau1) / p.wheel_radius
+            sc[S_F1, a] = p.half_axle * (tau0 - tau1) / p.wheel_radius
+            sc[S_MASS, a] = plant.mass[b, i]
+            sc[S_INERTIA, a] = plant.inertia[b, i]
             for row in (S_N0, S_N1, S_R0, S_R1, S_KT, S_KV, S_KW, S_AX, S_AY, S_AT, S_AV, S_AW):
                 sc[row, a] = 0.0
             a += 1
@@ -229,21 +326,22 @@ def _gather(start, stop, exact, state, torques, modes, mass, inertia, prm, sc, e
 
 
 @njit(cache=True, error_model="numpy")
-def _mark_exact_trig(start, stop, state, env_exact):
+def _mark_exact_trig(start, stop, x, env_exact):
     """env_exact[b - start]: some heading of env b is beyond REDUCED_TRIG_LIMIT (or NaN)."""
     for b in range(start, stop):
         exact = False
-        for i in range(state.shape[1]):
-            if not abs(state[b, i, 2]) <= REDUCED_TRIG_LIMIT:
+        for i in range(x.shape[1]):
+            if not abs(x[b, i, 2]) <= REDUCED_TRIG_LIMIT:
                 exact = True
         env_exact[b - start] = exact
 
 
 @njit(cache=True, error_model="numpy")
-def _scatter(start, stop, exact, state, step_index, modes, sc, env_exact):
+def _scatter(start, stop, exact, st, modes, sc, env_exact):
     """Write the integrated scratch back, advance the step counters; return the number of
     envs whose state is no longer finite."""
-    n = state.shape[1]
+    x = st.follower_states
+    n = x.shape[1]
     a = 0
     bad = 0
     for b in range(start, stop):
@@ -251,60 +349,65 @@ def _scatter(start, stop, exact, state, step_index, modes, sc, env_exact):
             continue
         finite = True
         for i in range(n):
-            state[b, i, 0] = sc[S_X, a]
-            state[b, i, 1] = sc[S_Y, a]
-            state[b, i, 2] = sc[S_TH, a]
-            state[b, i, 3] = sc[S_V, a]
-            state[b, i, 4] = sc[S_W, a]
+            x[b, i, 0] = sc[S_X, a]
+            x[b, i, 1] = sc[S_Y, a]
+            x[b, i, 2] = sc[S_TH, a]
+            x[b, i, 3] = sc[S_V, a]
+            x[b, i, 4] = sc[S_W, a]
             for c in range(5):
-                finite = finite and math.isfinite(state[b, i, c])
+                finite = finite and math.isfinite(x[b, i, c])
             a += 1
-        step_index[b] += 1
+        st.step_index[b] += 1
         if not finite:
             bad += 1
     return bad
 
 
 @njit(cache=True, error_model="numpy")
-def _resistance(start, stop, exact, j, stage, state, step_index, modes, viscous, coulomb,
-                amplitude, keys, prm, sc, env_exact):
+def _resistance(start, stop, exact, j, stage, st, plant, p, modes, sc, env_exact):
     """Noise (at stage 0) and F_bar(nu) + tau_d(t) + noise of SPEC §1.4 at the stage point
     (:func:`fleet_env.dynamics.friction`, :func:`~fleet_env.dynamics.disturbance`), per agent:
-    transcendental, so kept out of the vectorized loops."""
-    n = state.shape[1]
-    dt = prm[P_DT]
-    substeps = int(prm[P_SUBSTEPS])
-    eps = prm[P_SMOOTHING]
-    std_v = prm[P_NOISE_STD_V]
-    std_w = prm[P_NOISE_STD_W]
+    transcendental, so kept out of the vectorized loops.
+
+    hook (obstacles): a contact force of agent ``a`` joins its resistance rows S_R0, S_R1
+    here (computed by its own function from the stage point), as friction does; the RK4 stage
+    loop then needs no change."""
+    n = st.follower_states.shape[1]
+    dt = p.physics_dt
+    eps = p.coulomb_smoothing
+    std_v = p.noise_std_v
+    std_w = p.noise_std_w
     noisy = std_v > 0.0 or std_w > 0.0
-    active = prm[P_PLANT_ACTIVE] != 0.0
     a = 0
     for b in range(start, stop):
         if modes[b] != ADVANCE or env_exact[b - start] != exact:
             continue
-        t = step_index[b] * prm[P_CONTROL_DT] + j * dt
+        t = st.step_index[b] * p.control_dt + j * dt
         if stage == 1 or stage == 2:
             t = t + 0.5 * dt
         elif stage == 3:
             t = t + dt
         seed = np.uint64(0)
         if noisy and stage == 0:
-            counter = np.uint64(step_index[b] * substeps + j)
-            seed = _splitmix64(keys[b]) ^ (counter * _COUNTER_STRIDE)
+            counter = np.uint64(st.step_index[b] * p.substeps + j)
+            seed = _splitmix64(st.noise_keys[b]) ^ (counter * _COUNTER_STRIDE)
         disturbance_v = math.sin(0.5 * t)
         disturbance_w = math.sin(0.7 * t + 1.0)
         for i in range(n):
             if noisy and stage == 0:
                 sc[S_N0, a] = std_v * _normal(seed, 2 * i, 2 * n)
                 sc[S_N1, a] = std_w * _normal(seed, 2 * i + 1, 2 * n)
-            if active:
+            if p.plant_active:
                 v = sc[S_VS, a]
                 w = sc[S_WS, a]
-                sc[S_R0, a] = ((viscous[b, i, 0] * v + coulomb[b, i, 0] * math.tanh(v / eps))
-                               + amplitude[b, i, 0] * disturbance_v + sc[S_N0, a])
-                sc[S_R1, a] = ((viscous[b, i, 1] * w + coulomb[b, i, 1] * math.tanh(w / eps))
-                               + amplitude[b, i, 1] * disturbance_w + sc[S_N1, a])
+                sc[S_R0, a] = ((plant.viscous[b, i, 0] * v
+                                + plant.coulomb[b, i, 0] * math.tanh(v / eps))
+                               + plant.disturbance_amplitude[b, i, 0] * disturbance_v
+                               + sc[S_N0, a])
+                sc[S_R1, a] = ((plant.viscous[b, i, 1] * w
+                                + plant.coulomb[b, i, 1] * math.tanh(w / eps))
+                               + plant.disturbance_amplitude[b, i, 1] * disturbance_w
+                               + sc[S_N1, a])
             else:
                 sc[S_R0, a] = sc[S_N0, a]
                 sc[S_R1, a] = sc[S_N1, a]
@@ -312,14 +415,13 @@ def _resistance(start, stop, exact, j, stage, state, step_index, modes, viscous,
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _stage_loop(count, stage, exact, prm, sc):
+def _stage_loop(count, stage, exact, p, sc):
     """RK4 stage ``stage`` for ``count`` agents: the stage point ``X + c dt k_prev`` (c = 0
     for the first stage, whose k_prev rows hold finite values), the SPEC §1.3 derivative there
     (:func:`fleet_env.dynamics.state_derivative`) added to the weighted sum. Branch-free over
     agents so that LLVM vectorizes it; ``exact`` is a compile-time constant of the callers."""
-    dt = prm[P_DT]
-    d = prm[P_OFFSET]
-    c = _STAGE_OFFSET[stage] * dt
+    d = p.offset
+    c = _STAGE_OFFSET[stage] * p.physics_dt
     weight = _STAGE_WEIGHT[stage]
     for a in range(count):
         th = sc[S_TH, a] + c * sc[S_KT, a]
@@ -341,18 +443,18 @@ def _stage_loop(count, stage, exact, prm, sc):
 
 
 @njit(cache=True, error_model="numpy")
-def _stage_point(count, stage, prm, sc):
+def _stage_point(count, stage, p, sc):
     """(v, omega) at the stage point, for the friction of the unknown plant."""
-    c = _STAGE_OFFSET[stage] * prm[P_DT]
+    c = _STAGE_OFFSET[stage] * p.physics_dt
     for a in range(count):
         sc[S_VS, a] = sc[S_V, a] + c * sc[S_KV, a]
         sc[S_WS, a] = sc[S_W, a] + c * sc[S_KW, a]
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _update(count, prm, sc):
+def _update(count, p, sc):
     """X <- X + dt/6 (k1 + 2 k2 + 2 k3 + k4), and clear the sums for the next substep."""
-    sixth = prm[P_DT] / 6.0
+    sixth = p.physics_dt / 6.0
     for a in range(count):
         sc[S_X, a] = sc[S_X, a] + sixth * sc[S_AX, a]
         sc[S_Y, a] = sc[S_Y, a] + sixth * sc[S_AY, a]
@@ -367,78 +469,216 @@ def _update(count, prm, sc):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _integrate(start, stop, exact, count, state, step_index, modes, viscous, coulomb,
-               amplitude, keys, prm, sc, env_exact):
+def _integrate(start, stop, exact, count, st, plant, p, modes, sc, env_exact):
     """``control_substeps`` RK4 steps of the ``count`` gathered agents (SPEC §1.3,
     zero-order-hold torques)."""
-    plant_terms = (prm[P_PLANT_ACTIVE] != 0.0 or prm[P_NOISE_STD_V] > 0.0
-                   or prm[P_NOISE_STD_W] > 0.0)
-    for j in range(int(prm[P_SUBSTEPS])):
+    plant_terms = p.plant_active or p.noise_std_v > 0.0 or p.noise_std_w > 0.0
+    for j in range(p.substeps):
         for stage in range(4):
             if plant_terms:
-                _stage_point(count, stage, prm, sc)
-                _resistance(start, stop, exact, j, stage, state, step_index, modes, viscous,
-                            coulomb, amplitude, keys, prm, sc, env_exact)
-            _stage_loop(count, stage, exact, prm, sc)
-        _update(count, prm, sc)
+                _stage_point(count, stage, p, sc)
+                _resistance(start, stop, exact, j, stage, st, plant, p, modes, sc, env_exact)
+            _stage_loop(count, stage, exact, p, sc)
+        _update(count, p, sc)
 
 
 # One compiled copy per trig path: ``exact`` is a constant inside each, so the agent loops
 # carry no branch on it and vectorize.
 @njit(cache=True, error_model="numpy")
-def _integrate_reduced(start, stop, count, state, step_index, modes, viscous, coulomb,
-                       amplitude, keys, prm, sc, env_exact):
-    _integrate(start, stop, False, count, state, step_index, modes, viscous, coulomb,
-               amplitude, keys, prm, sc, env_exact)
+def _integrate_reduced(start, stop, count, st, plant, p, modes, sc, env_exact):
+    _integrate(start, stop, False, count, st, plant, p, modes, sc, env_exact)
 
 
 @njit(cache=True, error_model="numpy")
-def _integrate_libm(start, stop, count, state, step_index, modes, viscous, coulomb, amplitude,
-                    keys, prm, sc, env_exact):
-    _integrate(start, stop, True, count, state, step_index, modes, viscous, coulomb,
-               amplitude, keys, prm, sc, env_exact)
+def _integrate_libm(start, stop, count, st, plant, p, modes, sc, env_exact):
+    _integrate(start, stop, True, count, st, plant, p, modes, sc, env_exact)
 
 
 @njit(cache=True, error_model="numpy")
-def _advance_chunk(start, stop, state, step_index, torques, modes, mass, inertia, viscous,
-                   coulomb, amplitude, keys, prm, sc, env_exact):
+def _advance_chunk(start, stop, st, plant, p, torques, modes, sc, env_exact):
     """One control period for the advancing envs of ``[start, stop)`` (at most
     ``sc.shape[1]`` agents) with clipped torques. Returns the number of envs that diverged.
 
     Every agent's arithmetic is the same whichever chunk, lane or thread it lands in, so an
     env's trajectory does not depend on the batch it is part of."""
     bad = 0
-    _mark_exact_trig(start, stop, state, env_exact)
+    _mark_exact_trig(start, stop, st.follower_states, env_exact)
     for exact in (False, True):
-        count = _gather(start, stop, exact, state, torques, modes, mass, inertia, prm, sc,
-                        env_exact)
+        count = _gather(start, stop, exact, st, plant, p, torques, modes, sc, env_exact)
         if count == 0:
             continue
         if exact:
-            _integrate_libm(start, stop, count, state, step_index, modes, viscous, coulomb,
-                            amplitude, keys, prm, sc, env_exact)
+            _integrate_libm(start, stop, count, st, plant, p, modes, sc, env_exact)
         else:
-            _integrate_reduced(start, stop, count, state, step_index, modes, viscous,
-                               coulomb, amplitude, keys, prm, sc, env_exact)
-        bad += _scatter(start, stop, exact, state, step_index, modes, sc, env_exact)
+            _integrate_reduced(start, stop, count, st, plant, p, modes, sc, env_exact)
+        bad += _scatter(start, stop, exact, st, modes, sc, env_exact)
     return bad
 
 
 # ---------------------------------------------------------------- evaluation
+# Per env (:func:`_evaluate_env`): pairwise distances, then per follower (:func:`_follower_row`)
+# the potential share and reward row (SPEC §3.1), the metric row, the observation, then the
+# shape fit over the angular order (SPEC §7.3) and the episode ends.
 @njit(cache=True, inline="always", error_model="numpy")
-def _store(obs, b, i, s, value, prm, low):
-    """float32 observation entry clipped to the Box bounds (cast first, as numpy does); the
-    bounds start at ``prm[low]`` (low) and ``prm[low + obs_size]`` (high)."""
+def _pair_distances(x, b, dist):
+    """d_ij = ||p_j - p_i|| of env ``b`` (SPEC §3.1) into ``dist`` (N, N), with an infinite
+    diagonal as :func:`fleet_env.tasks.pair_geometry`."""
+    n = x.shape[1]
+    for i in range(n):
+        dist[i, i] = np.inf
+        xi = x[b, i, 0]
+        yi = x[b, i, 1]
+        for j in range(i + 1, n):
+            ox = x[b, j, 0] - xi
+            oy = x[b, j, 1] - yi
+            dij = math.sqrt(ox * ox + oy * oy)
+            dist[i, j] = dij
+            dist[j, i] = dij
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _pair_terms(dist, i, p):
+    """Follower ``i``'s sums over the other followers j: ``sum_j V_a(d_ij)`` with
+    ``V_a = 1/2 K_a min(d_ij - L, 0)^2`` (SPEC §3.1), the nearest ``d_ij`` and the number of
+    followers closer than the collision distance."""
+    pair = 0.0
+    nearest = np.inf
+    hits = 0.0
+    for j in range(dist.shape[1]):
+        if j != i:
+            gap = min(dist[i, j] - p.side, 0.0)
+            pair += 0.5 * p.agent_gain * (gap * gap)
+            nearest = min(nearest, dist[i, j])
+            if dist[i, j] < p.collision_distance:
+                hits += 1.0
+    return pair, nearest, hits
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _potential_share(d_c, pair, p):
+    """Follower i's share of the once-counted potential U of SPEC §3.1,
+    ``V_c(d_ci) + 1/2 sum_j V_a(d_ij)`` (:func:`fleet_env.formation.potential_shares`)."""
+    return 0.5 * p.center_gain * ((d_c - p.radius) * (d_c - p.radius)) + 0.5 * pair
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _leader_contact(xi, yi, lx, ly, p):
+    """1.0 if the follower at (xi, yi) is closer than the collision distance to the true
+    leader at (lx, ly), else 0.0 (:func:`fleet_env.tasks.compute_rewards`)."""
+    ex = xi - lx
+    ey = yi - ly
+    return 1.0 if math.sqrt(ex * ex + ey * ey) < p.collision_distance else 0.0
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _reward_row(table, b, i, share, hits, raw0, raw1, p):
+    """Follower ``i``'s reward terms into its table row (:func:`fleet_env.tasks.compute_rewards`,
+    SPEC §3.1): ``-w_U share``, ``-w_tau ||tau||^2`` of the clipped torques and
+    ``-penalty x collisions``, their sum, and the number of clipped torque components."""
+    tau0 = _clip(raw0, p.torque_limit)
+    tau1 = _clip(raw1, p.torque_limit)
+    r_potential = -p.potential_weight * share
+    r_effort = -p.effort_weight * (tau0 * tau0 + tau1 * tau1)
+    r_collision = -p.collision_penalty * hits
+    table[b, i, C_POTENTIAL_ENERGY] = share
+    table[b, i, C_REWARD_POTENTIAL] = r_potential
+    table[b, i, C_REWARD_EFFORT] = r_effort
+    table[b, i, C_REWARD_COLLISION] = r_collision
+    table[b, i, C_COLLISIONS] = hits
+    table[b, i, C_CLIPPED] = (1.0 if tau0 != raw0 else 0.0) + (1.0 if tau1 != raw1 else 0.0)
+    table[b, i, C_REWARD] = r_potential + r_effort + r_collision
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _metric_row(table, b, i, d_c, nearest, reported, row, step, v, w, m, inertia, p):
+    """Follower ``i``'s metrics of SPEC §7.3 other than the shape fit's: radius error
+    ``d_ci - r``, nearest pair distance, the leader estimate's report (bank ``reported`` at
+    ``row, step``) and the kinetic energy ``1/2 (m v^2 + (I + m d^2) omega^2)``
+    (:func:`fleet_env.dynamics.kinetic_energy`)."""
+    d = p.offset
+    table[b, i, C_RADIUS_ERROR] = d_c - p.radius
+    table[b, i, C_MIN_PAIR] = nearest
+    table[b, i, C_ESTIMATE_ERROR] = reported[row, step, 0]
+    table[b, i, C_LEADER_NEES] = reported[row, step, 1]
+    table[b, i, C_MAP_SIZE] = reported[row, step, 2]
+    table[b, i, C_KINETIC] = 0.5 * (m * (v * v) + (inertia + m * (d * d)) * (w * w))
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _store(obs, b, i, s, value, p):
+    """float32 observation entry ``s`` clipped to the Box bounds (cast first, as numpy
+    does)."""
     v32 = np.float32(value)
-    high = low + obs.shape[2]
-    obs[b, i, s] = min(max(v32, np.float32(prm[low + s])), np.float32(prm[high + s]))
+    obs[b, i, s] = min(max(v32, np.float32(p.low[s])), np.float32(p.high[s]))
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _write_observation(obs, b, i, dx, dy, theta, v, w, vel_x, vel_y, acc_x, acc_y, p):
+    """Follower ``i``'s own and leader blocks of :class:`fleet_env.tasks.ObservationLayout`
+    (offsets ``p.at_*``): ``p_i - x_c_hat``, (cos, sin) theta_i, (v_i, omega_i), the
+    leader estimate's velocity and acceleration, r and L."""
+    sin_t, cos_t = _sin_cos(theta, not abs(theta) <= REDUCED_TRIG_LIMIT)
+    _store(obs, b, i, p.at_relative_position, dx, p)
+    _store(obs, b, i, p.at_relative_position + 1, dy, p)
+    _store(obs, b, i, p.at_heading, cos_t, p)
+    _store(obs, b, i, p.at_heading + 1, sin_t, p)
+    _store(obs, b, i, p.at_body_velocity, v, p)
+    _store(obs, b, i, p.at_body_velocity + 1, w, p)
+    _store(obs, b, i, p.at_leader_velocity, vel_x, p)
+    _store(obs, b, i, p.at_leader_velocity + 1, vel_y, p)
+    _store(obs, b, i, p.at_leader_acceleration, acc_x, p)
+    _store(obs, b, i, p.at_leader_acceleration + 1, acc_y, p)
+    _store(obs, b, i, p.at_circumradius, p.radius, p)
+    _store(obs, b, i, p.at_side, p.side, p)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _k_nearest(dist, i, k_near, near_d, near_j):
+    """The ``k_near`` followers nearest to ``i`` into ``near_d`` (distances, ascending) and
+    ``near_j`` (indices), as :func:`fleet_env.tasks.nearest_neighbors`: insertion into a
+    sorted list whose strict comparisons keep the lower index first among equal distances
+    (a stable sort)."""
+    count = 0
+    for j in range(dist.shape[1]):
+        if j == i:
+            continue
+        dij = dist[i, j]
+        if count == k_near and not dij < near_d[k_near - 1]:
+            continue
+        pos = count if count < k_near else k_near - 1
+        while pos > 0 and near_d[pos - 1] > dij:
+            near_d[pos] = near_d[pos - 1]
+            near_j[pos] = near_j[pos - 1]
+            pos -= 1
+        near_d[pos] = dij
+        near_j[pos] = j
+        if count < k_near:
+            count += 1
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _write_neighbours(obs, b, i, x, near_d, near_j, k_near, p):
+    """The neighbour block (offsets ``p_j - p_i`` of the nearest first, zero where masked)
+    and its mask (1 where a slot holds a follower within ``S_r``)."""
+    for slot in range(p.n_neighbors):
+        valid = slot < k_near and near_d[slot] <= p.sensing_range
+        ox = 0.0
+        oy = 0.0
+        if valid:
+            ox = x[b, near_j[slot], 0] - x[b, i, 0]
+            oy = x[b, near_j[slot], 1] - x[b, i, 1]
+        _store(obs, b, i, p.at_neighbors + 2 * slot, ox, p)
+        _store(obs, b, i, p.at_neighbors + 2 * slot + 1, oy, p)
+        _store(obs, b, i, p.at_neighbor_mask + slot, 1.0 if valid else 0.0, p)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _angle_key(dy, dx):
     """A strictly increasing function of ``atan2(dy, dx)`` on (-pi, pi] with values in
     (-2, 2] (same branch cut), without a transcendental call: sorting by it gives the order
-    of sorting by the angle (SPEC §7.3's angular order). (0, 0) maps to 0, like atan2."""
+    of sorting by the angle. The compiled twin of the angular order of
+    :func:`fleet_env.formation.angular_order` (SPEC §7.3 orders the followers by polar angle
+    about x_c). (0, 0) maps to 0, like atan2."""
     if dx == 0.0 and dy == 0.0:
         return 0.0
     if dx >= 0.0:
@@ -448,168 +688,41 @@ def _angle_key(dy, dx):
     return -2.0 - dy / (-dx - dy)                  # (-pi, -pi/2) -> (-2, -1)
 
 
-@njit(cache=True, error_model="numpy")
-def _evaluate_env(b, state, step_index, torques, mass, inertia, est_index, est_position,
-                  est_velocity, est_acceleration, est_error, leader_true, prm, obs, table,
-                  ends, fscratch, iscratch):
-    """Observations, reward terms, metrics and episode ends of env ``b``. Scratch:
-    ``fscratch`` (N + 2, N): the distances ``||p_j - p_i||`` (rows 0..N-1), the angle keys
-    (row N) and a follower's nearest distances (row N + 1); ``iscratch`` (2, N): the angular
-    order (row 0) and a follower's nearest indices (row 1)."""
-    n = state.shape[1]
-    dist = fscratch
-    angle = fscratch[n]
-    near_d = fscratch[n + 1]
-    order = iscratch[0]
-    near_j = iscratch[1]
-    rot = N_SCALARS              # rotations of the shape fit in prm
-    low = N_SCALARS + 2 * n      # observation bounds in prm
-    k_slots = (obs.shape[2] - 12) // 3
-    k_near = min(k_slots, n - 1)
-    step = step_index[b]
-    row = est_index[b]
-    xc = est_position[row, step, 0]
-    yc = est_position[row, step, 1]
-    radius = prm[P_RADIUS]
-    side = prm[P_SIDE]
-    kc = prm[P_CENTER_GAIN]
-    ka = prm[P_AGENT_GAIN]
-    limit = prm[P_TORQUE_LIMIT]
-    sensing = prm[P_SENSING_RANGE]
-    collide = prm[P_COLLISION_DISTANCE]
-    lx = leader_true[step, 0]
-    ly = leader_true[step, 1]
-    d = prm[P_OFFSET]
-
-    # pairwise distances ||p_j - p_i|| (diagonal: inf, as tasks.pair_geometry)
-    for i in range(n):
-        dist[i, i] = np.inf
-        xi = state[b, i, 0]
-        yi = state[b, i, 1]
-        for j in range(i + 1, n):
-            ox = state[b, j, 0] - xi
-            oy = state[b, j, 1] - yi
-            dij = math.sqrt(ox * ox + oy * oy)
-            dist[i, j] = dij
-            dist[j, i] = dij
-
-    any_collision = False
-    runaway = False
-    for i in range(n):
-        if (abs(state[b, i, 3]) > prm[P_RUNAWAY]) or (abs(state[b, i, 4]) > prm[P_RUNAWAY]):
-            runaway = True
-        xi = state[b, i, 0]
-        yi = state[b, i, 1]
-        dx = xi - xc
-        dy = yi - yc
-        d_c = math.sqrt(dx * dx + dy * dy)
-        # potential share V_c(d_ci) + 1/2 sum_j V_a(d_ij), SPEC §3.1
-        pair = 0.0
-        nearest = np.inf
-        hits = 0.0
-        for j in range(n):
-            if j != i:
-                gap = min(dist[i, j] - side, 0.0)
-                pair += 0.5 * ka * (gap * gap)
-                nearest = min(nearest, dist[i, j])
-                if dist[i, j] < collide:
-                    hits += 1.0
-        share = 0.5 * kc * ((d_c - radius) * (d_c - radius)) + 0.5 * pair
-        lex = xi - lx
-        ley = yi - ly
-        if math.sqrt(lex * lex + ley * ley) < collide:
-            hits += 1.0
-        if hits > 0.0:
-            any_collision = True
-        raw0 = torques[b, i, 0]
-        raw1 = torques[b, i, 1]
-        tau0 = _clip(raw0, limit)
-        tau1 = _clip(raw1, limit)
-        clipped = (1.0 if tau0 != raw0 else 0.0) + (1.0 if tau1 != raw1 else 0.0)
-        r_potential = -prm[P_POTENTIAL_WEIGHT] * share
-        r_effort = -prm[P_EFFORT_WEIGHT] * (tau0 * tau0 + tau1 * tau1)
-        r_collision = -prm[P_COLLISION_PENALTY] * hits
-        v = state[b, i, 3]
-        w = state[b, i, 4]
-        m = mass[b, i]
-        table[b, i, C_RADIUS_ERROR] = d_c - radius
-        table[b, i, C_MIN_PAIR] = nearest
-        table[b, i, C_ESTIMATE_ERROR] = est_error[row, step, 0]
-        table[b, i, C_LEADER_NEES] = est_error[row, step, 1]
-        table[b, i, C_MAP_SIZE] = est_error[row, step, 2]
-        table[b, i, C_KINETIC] = 0.5 * (m * (v * v) + (inertia[b, i] + m * (d * d)) * (w * w))
-        table[b, i, C_POTENTIAL_ENERGY] = share
-        table[b, i, C_REWARD_POTENTIAL] = r_potential
-        table[b, i, C_REWARD_EFFORT] = r_effort
-        table[b, i, C_REWARD_COLLISION] = r_collision
-        table[b, i, C_COLLISIONS] = hits
-        table[b, i, C_CLIPPED] = clipped
-        table[b, i, C_REWARD] = r_potential + r_effort + r_collision
-
-        # observation (tasks module docstring)
-        sin_t, cos_t = _sin_cos(state[b, i, 2], not abs(state[b, i, 2]) <= REDUCED_TRIG_LIMIT)
-        _store(obs, b, i, 0, dx, prm, low)
-        _store(obs, b, i, 1, dy, prm, low)
-        _store(obs, b, i, 2, cos_t, prm, low)
-        _store(obs, b, i, 3, sin_t, prm, low)
-        _store(obs, b, i, 4, v, prm, low)
-        _store(obs, b, i, 5, w, prm, low)
-        _store(obs, b, i, 6, est_velocity[row, step, 0], prm, low)
-        _store(obs, b, i, 7, est_velocity[row, step, 1], prm, low)
-        _store(obs, b, i, 8, est_acceleration[row, step, 0], prm, low)
-        _store(obs, b, i, 9, est_acceleration[row, step, 1], prm, low)
-        # k nearest (tasks.nearest_neighbors): insertion into a sorted list of k_near;
-        # strict comparisons keep the lower index first among equal distances (stable)
-        count = 0
-        for j in range(n):
-            if j == i:
-                continue
-            dij = dist[i, j]
-            if count == k_near and not dij < near_d[k_near - 1]:
-                continue
-            pos = count if count < k_near else k_near - 1
-            while pos > 0 and near_d[pos - 1] > dij:
-                near_d[pos] = near_d[pos - 1]
-                near_j[pos] = near_j[pos - 1]
-                pos -= 1
-            near_d[pos] = dij
-            near_j[pos] = j
-            if count < k_near:
-                count += 1
-        for slot in range(k_slots):
-            valid = slot < k_near and near_d[slot] <= sensing
-            ox = 0.0
-            oy = 0.0
-            if valid:
-                ox = state[b, near_j[slot], 0] - xi
-                oy = state[b, near_j[slot], 1] - yi
-            _store(obs, b, i, 10 + 2 * slot, ox, prm, low)
-            _store(obs, b, i, 11 + 2 * slot, oy, prm, low)
-            _store(obs, b, i, 10 + 2 * k_slots + slot, 1.0 if valid else 0.0, prm, low)
-        _store(obs, b, i, 10 + 3 * k_slots, radius, prm, low)
-        _store(obs, b, i, 11 + 3 * k_slots, side, prm, low)
-        angle[i] = _angle_key(dy, dx)
-
-    # SPEC §7.3 errors: followers in angular order about x_c_hat (stable insertion sort)
+@njit(cache=True, inline="always", error_model="numpy")
+def _angular_order(keys, order):
+    """``order``: follower indices sorted by ``keys`` (:func:`_angle_key`), a stable
+    insertion sort (SPEC §7.3's angular order about x_c)."""
+    n = order.shape[0]
     for i in range(n):
         order[i] = i
     for i in range(1, n):
         current = order[i]
-        a = angle[current]
+        a = keys[current]
         j = i - 1
-        while j >= 0 and angle[order[j]] > a:
+        while j >= 0 and keys[order[j]] > a:
             order[j + 1] = order[j]
             j -= 1
         order[j + 1] = current
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _shape_fit(x, b, order, xc, yc, p, table):
+    """SPEC §7.3 shape and spacing errors of env ``b`` (:func:`fleet_env.formation.
+    formation_errors`): with z_k = p_(k) - x_c in angular ``order``,
+    ``exp(i phi*) = S / |S|`` for ``S = sum_k z_k exp(-i 2 pi k / n)``; the shape error of
+    follower (k) is ``|z_k - r exp(i (phi* + 2 pi k / n))|``, its spacing error
+    ``|p_(k+1 mod n) - p_(k)| - L``."""
+    n = order.shape[0]
+    rot = p.rotations
     sum_re = 0.0
     sum_im = 0.0
     for k in range(n):
         f = order[k]
-        zr = state[b, f, 0] - xc
-        zi = state[b, f, 1] - yc
+        zr = x[b, f, 0] - xc
+        zi = x[b, f, 1] - yc
         # z_k * exp(-i 2 pi k / n)
-        cr = prm[rot + 2 * k]
-        ci = -prm[rot + 2 * k + 1]
+        cr = rot[2 * k]
+        ci = -rot[2 * k + 1]
         sum_re += zr * cr - zi * ci
         sum_im += zr * ci + zi * cr
     norm = math.sqrt(sum_re * sum_re + sum_im * sum_im)
@@ -622,55 +735,131 @@ def _evaluate_env(b, state, step_index, torques, mass, inertia, est_index, est_p
     for k in range(n):
         f = order[k]
         nxt = order[(k + 1) % n]
-        zr = state[b, f, 0] - xc
-        zi = state[b, f, 1] - yc
+        zr = x[b, f, 0] - xc
+        zi = x[b, f, 1] - yc
         # fit_k = r exp(i (phi* + 2 pi k / n))
-        fr = radius * (ur * prm[rot + 2 * k] - ui * prm[rot + 2 * k + 1])
-        fi = radius * (ur * prm[rot + 2 * k + 1] + ui * prm[rot + 2 * k])
+        fr = p.radius * (ur * rot[2 * k] - ui * rot[2 * k + 1])
+        fi = p.radius * (ur * rot[2 * k + 1] + ui * rot[2 * k])
         er = zr - fr
         ei = zi - fi
         table[b, f, C_SHAPE_ERROR] = math.sqrt(er * er + ei * ei)
-        sr = (state[b, nxt, 0] - xc) - zr
-        si = (state[b, nxt, 1] - yc) - zi
-        table[b, f, C_SPACING_ERROR] = math.sqrt(sr * sr + si * si) - side
+        sr = (x[b, nxt, 0] - xc) - zr
+        si = (x[b, nxt, 1] - yc) - zi
+        table[b, f, C_SPACING_ERROR] = math.sqrt(sr * sr + si * si) - p.side
 
-    ended = (prm[P_TERMINATE] != 0.0 and any_collision) or runaway
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _episode_ends(ends, b, step, any_collision, runaway, p):
+    """Terminated: a collision (with ``terminate_on_collision``) or a runaway follower
+    (|v| or |omega| above ``runaway_speed``); truncated: ``n_steps`` reached and not
+    terminated."""
+    ended = (p.terminate_on_collision and any_collision) or runaway
     ends[0, b] = ended
-    ends[1, b] = step >= prm[P_N_STEPS] and not ended
+    ends[1, b] = step >= p.n_steps and not ended
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _follower_row(b, i, st, plant, bank, row, step, p, torques, out, dist, near_d, near_j):
+    """Follower ``i`` of env ``b``: its reward and metric rows and its observation, against
+    the leader estimate of bank ``row`` at ``step``. Returns (collisions, runaway, angle key
+    about x_c_hat).
+
+    hook (formation slots, fleet events): a per-follower slot target replaces (x_c, r) in
+    :func:`_potential_share` and the radius error here, read from a new KernelState array;
+    an alive mask skips the dead follower's terms in :func:`_pair_terms` and its rows.
+    hook (obstacles and sensors): an extra observation block gets its own writer called after
+    :func:`_write_neighbours`, at an offset ``p.at_<block>`` from ObservationLayout."""
+    x = st.follower_states
+    xi = x[b, i, 0]
+    yi = x[b, i, 1]
+    v = x[b, i, 3]
+    w = x[b, i, 4]
+    runaway = (abs(v) > p.runaway_speed) or (abs(w) > p.runaway_speed)
+    dx = xi - bank.position[row, step, 0]
+    dy = yi - bank.position[row, step, 1]
+    d_c = math.sqrt(dx * dx + dy * dy)
+    pair, nearest, hits = _pair_terms(dist, i, p)
+    share = _potential_share(d_c, pair, p)
+    hits += _leader_contact(xi, yi, bank.true_position[step, 0], bank.true_position[step, 1],
+                            p)
+    _reward_row(out.table, b, i, share, hits, torques[b, i, 0], torques[b, i, 1], p)
+    _metric_row(out.table, b, i, d_c, nearest, bank.reported, row, step, v, w,
+                plant.mass[b, i], plant.inertia[b, i], p)
+    obs = out.observations
+    _write_observation(obs, b, i, dx, dy, x[b, i, 2], v, w, bank.velocity[row, step, 0],
+                       bank.velocity[row, step, 1], bank.acceleration[row, step, 0],
+                       bank.acceleration[row, step, 1], p)
+    k_near = min(p.n_neighbors, x.shape[1] - 1)
+    _k_nearest(dist, i, k_near, near_d, near_j)
+    _write_neighbours(obs, b, i, x, near_d, near_j, k_near, p)
+    return hits, runaway, _angle_key(dy, dx)
+
+
+@njit(cache=True, error_model="numpy")
+def _evaluate_env(b, st, plant, bank, p, torques, out, fscratch, iscratch):
+    """Observations, reward terms, metrics and episode ends of env ``b``. Scratch:
+    ``fscratch`` (N + 2, N): the distances ``||p_j - p_i||`` (rows 0..N-1), the angle keys
+    (row N) and a follower's nearest distances (row N + 1); ``iscratch`` (2, N): the angular
+    order (row 0) and a follower's nearest indices (row 1)."""
+    x = st.follower_states
+    n = x.shape[1]
+    dist = fscratch[:n]
+    keys = fscratch[n]
+    step = st.step_index[b]
+    # hook (delayed leader messages): every follower reads the estimate of one bank row at
+    # the env's step; a per-follower bank index gives each follower its own (row, step) in
+    # the loop below (_follower_row takes them as arguments). The shape fit keeps the env's.
+    row = st.estimate_index[b]
+    _pair_distances(x, b, dist)
+    any_collision = False
+    runaway = False
+    for i in range(n):
+        hits, runs_away, keys[i] = _follower_row(b, i, st, plant, bank, row, step, p, torques,
+                                                 out, dist, fscratch[n + 1], iscratch[1])
+        any_collision = any_collision or hits > 0.0
+        runaway = runaway or runs_away
+    _angular_order(keys, iscratch[0])
+    _shape_fit(x, b, iscratch[0], bank.position[row, step, 0], bank.position[row, step, 1], p,
+               out.table)
+    # hook (fleet events): an event that ends the episode joins `runaway` here.
+    _episode_ends(out.ends, b, step, any_collision, runaway, p)
 
 
 # ---------------------------------------------------------------- drivers
 @njit(cache=True, error_model="numpy")
-def _check(state, step_index, torques, modes, est_index, est_position):
+def _check(st, bank, torques, modes):
     """Inputs of advancing envs: finite torques, leader data for the next step, valid bank
     row. Returns a status tuple (see the module constants)."""
-    b_count, n = state.shape[0], state.shape[1]
-    n_rows = est_position.shape[0]
-    last_step = est_position.shape[1] - 1
+    b_count, n = st.follower_states.shape[0], st.follower_states.shape[1]
+    n_rows = bank.position.shape[0]
+    last_step = bank.position.shape[1] - 1
     for b in range(b_count):
         if modes[b] == SKIP:
             continue
-        if est_index[b] < 0 or est_index[b] >= n_rows:
-            return BAD_ESTIMATE_INDEX, b, est_index[b], -1
+        index = st.estimate_index[b]
+        step = st.step_index[b]
+        if index < 0 or index >= n_rows:
+            return BAD_ESTIMATE_INDEX, b, index, -1
         if modes[b] == ADVANCE:
-            if step_index[b] >= last_step:
-                return PAST_EPISODE_DATA, b, step_index[b], -1
+            if step >= last_step:
+                return PAST_EPISODE_DATA, b, step, -1
             for i in range(n):
                 for c in range(2):
                     if not math.isfinite(torques[b, i, c]):
                         return NONFINITE_TORQUE, b, i, c
-        elif step_index[b] < 0 or step_index[b] > last_step:
-            return PAST_EPISODE_DATA, b, step_index[b], -1
+        elif step < 0 or step > last_step:
+            return PAST_EPISODE_DATA, b, step, -1
     return OK, -1, -1, -1
 
 
 @njit(cache=True, error_model="numpy")
-def _run_span(start, stop, state, step_index, torques, modes, mass, inertia, viscous, coulomb,
-              amplitude, keys, est_index, est_position, est_velocity, est_acceleration,
-              est_error, leader_true, prm, obs, table, ends):
+def _run_span(start, stop, st, plant, bank, params, torques, modes, out):
     """Envs ``[start, stop)`` chunk by chunk (AGENTS_PER_CHUNK agents): advance, then evaluate
-    while the chunk is in cache. Returns the number of diverged envs."""
-    n = state.shape[1]
+    while the chunk is in cache. Returns the number of diverged envs. ``params`` is the
+    packed vector, unpacked here: numba's parallel loops take namedtuples only when they are
+    built by their class in the loop's function."""
+    p = unpack_params(params)
+    n = st.follower_states.shape[1]
     chunk = max(1, min(stop - start, AGENTS_PER_CHUNK // n))
     sc = np.empty((SCRATCH_ROWS, chunk * n))
     env_exact = np.empty(chunk, dtype=np.bool_)
@@ -679,66 +868,67 @@ def _run_span(start, stop, state, step_index, torques, modes, mass, inertia, vis
     bad = 0
     for first in range(start, stop, chunk):
         last = min(first + chunk, stop)
-        bad += _advance_chunk(first, last, state, step_index, torques, modes, mass, inertia,
-                              viscous, coulomb, amplitude, keys, prm, sc, env_exact)
+        bad += _advance_chunk(first, last, st, plant, p, torques, modes, sc, env_exact)
         for b in range(first, last):
             if modes[b] != SKIP:
-                _evaluate_env(b, state, step_index, torques, mass, inertia, est_index,
-                              est_position, est_velocity, est_acceleration, est_error,
-                              leader_true, prm, obs, table, ends, fscratch, iscratch)
+                _evaluate_env(b, st, plant, bank, p, torques, out, fscratch, iscratch)
     return bad
 
 
-@njit(cache=True, error_model="numpy")
-def run_serial(state, step_index, torques, modes, mass, inertia, viscous, coulomb, amplitude,
-               keys, est_index, est_position, est_velocity, est_acceleration, est_error,
-               leader_true, prm, obs, table, ends, spans):
-    """One fused step of every env on the calling thread; see :func:`run_parallel`
-    (``spans`` is accepted for the common signature and not used)."""
-    status = _check(state, step_index, torques, modes, est_index, est_position)
-    if status[0] != OK:
-        return status
-    bad = _run_span(0, state.shape[0], state, step_index, torques, modes, mass, inertia,
-                    viscous, coulomb, amplitude, keys, est_index, est_position, est_velocity,
-                    est_acceleration, est_error, leader_true, prm, obs, table, ends)
+@njit(cache=True, inline="always", error_model="numpy")
+def _status(bad):
+    """The status of a step in which ``bad`` envs diverged."""
     if bad > 0:
         return DIVERGED, bad, -1, -1
     return OK, -1, -1, -1
 
 
+@njit(cache=True, error_model="numpy")
+def run_serial(follower_states, step_index, noise_keys, estimate_index, mass, inertia, viscous,
+               coulomb, disturbance_amplitude, position, velocity, acceleration, reported,
+               true_position, params, torques, modes, observations, table, ends, spans):
+    """One fused step of every env on the calling thread; see :func:`run_parallel`
+    (``spans`` is accepted for the common signature and not used)."""
+    st = KernelState(follower_states, step_index, noise_keys, estimate_index)
+    bank = LeaderBank(position, velocity, acceleration, reported, true_position)
+    status = _check(st, bank, torques, modes)
+    if status[0] != OK:
+        return status
+    plant = Plant(mass, inertia, viscous, coulomb, disturbance_amplitude)
+    out = Outputs(observations, table, ends)
+    return _status(_run_span(0, follower_states.shape[0], st, plant, bank, params, torques,
+                             modes, out))
+
+
 @njit(cache=True, parallel=True, error_model="numpy")
-def run_parallel(state, step_index, torques, modes, mass, inertia, viscous, coulomb, amplitude,
-                 keys, est_index, est_position, est_velocity, est_acceleration, est_error,
-                 leader_true, prm, obs, table, ends, spans):
+def run_parallel(follower_states, step_index, noise_keys, estimate_index, mass, inertia,
+                 viscous, coulomb, disturbance_amplitude, position, velocity, acceleration,
+                 reported, true_position, params, torques, modes, observations, table, ends,
+                 spans):
     """One fused step of every env; the envs are split into ``spans`` contiguous spans run on
     numba's threads (the caller passes ``numba.get_num_threads()``: reading it inside compiled
     code would keep the function from being cached).
 
-    Env ``b`` is advanced (``modes[b] == ADVANCE``: substeps, then evaluation), only evaluated
-    (``EVALUATE``) or left alone (``SKIP``); the rows of skipped envs in the outputs are not
-    written. Inputs are checked before anything changes; returns ``(code, a, b, c)`` with the
-    module's status codes.
-
-    Shapes: ``state`` (B, N, 5), ``step_index`` (B,), ``torques`` (B, N, 2), ``modes`` (B,)
-    int8, plant arrays (B, N) and (B, N, 2), ``keys`` (B,) uint64, ``est_index`` (B,), leader
-    estimate bank arrays (K, T+1, ...), ``leader_true`` (T+1, 2), ``prm`` from
-    :func:`kernel_params`; outputs ``obs`` (B, N, obs_size) float32, ``table``
-    (B, N, N_COLUMNS) and ``ends`` (2, B) bool (terminated, truncated).
+    The arguments are the fields of :class:`KernelState`, :class:`Plant`,
+    :class:`LeaderBank`, the :func:`pack_params` vector, the torques (B, N, 2) [N m], the
+    modes (B,) int8 and the fields of :class:`Outputs` (:data:`ENTRY_ARGUMENTS`). Env ``b`` is
+    advanced (``modes[b] == ADVANCE``: substeps, then evaluation), only evaluated
+    (``EVALUATE``) or left alone (``SKIP``). Inputs are checked before anything changes;
+    returns ``(code, a, b, c)`` with the module's status codes.
     """
-    status = _check(state, step_index, torques, modes, est_index, est_position)
+    st = KernelState(follower_states, step_index, noise_keys, estimate_index)
+    bank = LeaderBank(position, velocity, acceleration, reported, true_position)
+    status = _check(st, bank, torques, modes)
     if status[0] != OK:
         return status
-    b_count = state.shape[0]
+    plant = Plant(mass, inertia, viscous, coulomb, disturbance_amplitude)
+    out = Outputs(observations, table, ends)
+    b_count = follower_states.shape[0]
     spans = max(1, min(b_count, spans))
     span = (b_count + spans - 1) // spans
     bad = 0
     for t in prange(spans):
         start = min(t * span, b_count)
         stop = min(start + span, b_count)
-        bad += _run_span(start, stop, state, step_index, torques, modes, mass, inertia,
-                         viscous, coulomb, amplitude, keys, est_index, est_position,
-                         est_velocity, est_acceleration, est_error, leader_true, prm, obs,
-                         table, ends)
-    if bad > 0:
-        return DIVERGED, bad, -1, -1
-    return OK, -1, -1, -1
+        bad += _run_span(start, stop, st, plant, bank, params, torques, modes, out)
+    return _status(bad)

@@ -4,7 +4,7 @@ One core serves every view (PettingZoo ParallelEnv and AEC, the centralized Gymn
 the vector envs): the views only convert dicts and spaces. A step advances all ``B``
 environments at once in one call of the fused compiled kernel (:mod:`fleet_env.kernel`):
 physics substeps, observations, rewards and metrics, with no Python loop over environments or
-agents. ``backend="numpy"`` runs the pure-numpy reference (:mod:`fleet_env.reference`) instead.
+agents. ``backend="numpy"`` runs the pure-numpy step (:mod:`fleet_env.numpy_step`) instead.
 
 The leader does not react to the followers, so each episode's leader estimate is computed
 ahead into a bank of ``K`` rows (:meth:`FleetSimulator.set_leader_estimates`); env ``b`` reads
@@ -24,7 +24,7 @@ from fleet_env.dynamics import PlantParams, sample_plant
 from fleet_env.leader_slam import episode_estimate, pooled_estimate
 from fleet_env.localization import LeaderEstimate, truth_estimate
 from fleet_env.noise import draw_key
-from fleet_env.reference import run_reference
+from fleet_env.numpy_step import NumpyStep
 from fleet_env.scenarios import LeaderTrack, TrackSpec, build_leader_track, start_poses
 from fleet_env.tasks import METRIC_KEYS, TABLE_COLUMNS, ObservationLayout, RewardTerms
 
@@ -93,11 +93,13 @@ class StepResult:
 class FleetSimulator:
     """State and step of ``num_envs`` copies of the configured fleet task.
 
-    State arrays: ``follower_states`` (B, N, 5) = [x, y, theta, v, omega] per follower,
-    ``step_index`` (B,), the true plant per robot (:class:`PlantParams`, (B, N)), per-env
-    noise keys and the leader estimate bank with each env's row ``estimate_index`` (B,). The
-    arrays are updated in place. ``backend``: ``"numba"`` (the compiled kernel) or
-    ``"numpy"`` (the reference, for checking).
+    State arrays (:class:`fleet_env.kernel.KernelState` ``state``): ``follower_states``
+    (B, N, 5) = [x, y, theta, v, omega] per follower, ``step_index`` (B,), per-env
+    ``noise_keys`` and each env's row ``estimate_index`` (B,) of the leader estimate bank; the
+    true plant per robot (:class:`PlantParams`, (B, N)). The arrays are updated in place (the
+    attributes cannot be rebound: the kernel's inputs hold them). ``backend``: ``"numba"``
+    (the compiled kernel) or ``"numpy"`` (:class:`~fleet_env.numpy_step.NumpyStep`, for
+    checking).
     """
 
     def __init__(self, config: FleetConfig, num_envs: int = 1, backend: str = "numba") -> None:
@@ -117,11 +119,15 @@ class FleetSimulator:
         self.n_steps = (self.track.n_steps if config.max_cycles is None
                         else min(config.max_cycles, self.track.n_steps))
         b, n = num_envs, self.n
-        self.follower_states = np.zeros((b, n, 5))
-        self.step_index = np.zeros(b, dtype=np.int64)
-        self.plant: PlantParams = PlantParams.nominal(config, (b, n))
-        self.noise_keys = np.zeros(b, dtype=np.uint64)
-        self.estimate_index = np.zeros(b, dtype=np.int64)
+        self.state = kernel.KernelState(follower_states=np.zeros((b, n, 5)),
+                                        step_index=np.zeros(b, dtype=np.int64),
+                                        noise_keys=np.zeros(b, dtype=np.uint64),
+                                        estimate_index=np.zeros(b, dtype=np.int64))
+        self._plant = PlantParams.nominal(config, (b, n))
+        self._plant_arrays = kernel.Plant(*(getattr(self._plant, name)
+                                            for name in kernel.Plant._fields))
+        self._params = kernel.pack_params(_kernel_params(config, self.radius, self.n_steps,
+                                                         self.layout))
         # The bank's rows: "truth" localization shares the true track; "ekf_slam" has one row
         # per pooled realisation (filled when first drawn), or one per env with pool_size=None
         # (refilled at each reset). Rows not yet filled hold the truth and are never read.
@@ -132,16 +138,38 @@ class FleetSimulator:
         self.set_leader_estimates([truth] * rows)
         self._filled_rows: set[int] = set()
 
-        self._params = _kernel_params(config, self.radius, self.n_steps, self.layout)
         self._zero_torques = np.zeros((b, n, 2))
         self._advance_all = np.full(b, kernel.ADVANCE, dtype=np.int8)
         self._evaluate_all = np.full(b, kernel.EVALUATE, dtype=np.int8)
         parallel = b > 1 and b * n >= PARALLEL_MIN_AGENTS
         self._parallel = parallel and backend == "numba"
-        if backend == "numpy":
-            self._run_kernel = run_reference
-        else:
-            self._run_kernel = kernel.run_parallel if parallel else kernel.run_serial
+        self._numpy_step = NumpyStep(config) if backend == "numpy" else None
+        self._run_kernel = kernel.run_parallel if parallel else kernel.run_serial
+
+    @property
+    def follower_states(self) -> np.ndarray:
+        """(B, N, 5) [x, y, theta, v, omega] [m, m, rad, m/s, rad/s]."""
+        return self.state.follower_states
+
+    @property
+    def step_index(self) -> np.ndarray:
+        """(B,) env steps since each env's reset."""
+        return self.state.step_index
+
+    @property
+    def noise_keys(self) -> np.ndarray:
+        """(B,) uint64 keys of each env's disturbance noise."""
+        return self.state.noise_keys
+
+    @property
+    def estimate_index(self) -> np.ndarray:
+        """(B,) each env's row of the leader estimate bank."""
+        return self.state.estimate_index
+
+    @property
+    def plant(self) -> PlantParams:
+        """The true plant per robot, (B, N) arrays rewritten in place at resets."""
+        return self._plant
 
     # ------------------------------------------------------------------ leader estimates
     def set_leader_estimates(self, estimates: list[LeaderEstimate],
@@ -161,6 +189,11 @@ class FleetSimulator:
                                  f"the track has {rows}")
         self.estimates = list(estimates)
         self.estimate_bank = _stack_estimates(self.estimates)
+        bank = self.estimate_bank
+        self.bank = kernel.LeaderBank(bank["position"], bank["velocity"], bank["acceleration"],
+                                      bank["reported"], self.track.position)
+        # the compiled entries' leading arguments (kernel.ENTRY_ARGUMENTS), splatted per call
+        self._kernel_inputs = (*self.state, *self._plant_arrays, *self.bank, self._params)
         if index is not None:
             index = np.asarray(index, dtype=np.int64)
             if index.shape != (self.num_envs,) or index.min() < 0 or index.max() >= len(estimates):
@@ -260,13 +293,14 @@ class FleetSimulator:
             result = StepResult(np.empty((b, n, self.layout.size), dtype=np.float32),
                                 np.empty((b, n, len(TABLE_COLUMNS))),
                                 np.empty((2, b), dtype=bool))
-        plant, bank = self.plant, self.estimate_bank
-        code, first, second, third = self._run_kernel(
-            self.follower_states, self.step_index, torques, modes, plant.mass, plant.inertia,
-            plant.viscous, plant.coulomb, plant.disturbance_amplitude, self.noise_keys,
-            self.estimate_index, bank["position"], bank["velocity"], bank["acceleration"],
-            bank["reported"], self.track.position, self._params, result.observations,
-            result.table, result.ends, numba.get_num_threads() if self._parallel else 1)
+        if self._numpy_step is not None:
+            code, first, second, third = self._numpy_step(
+                self.state, self._plant_arrays, self.bank, torques, modes,
+                kernel.Outputs(result.observations, result.table, result.ends))
+        else:
+            code, first, second, third = self._run_kernel(
+                *self._kernel_inputs, torques, modes, result.observations, result.table,
+                result.ends, numba.get_num_threads() if self._parallel else 1)
         if code != kernel.OK:
             self._raise(code, first, second, third, torques)
         return result
@@ -309,33 +343,37 @@ class FleetSimulator:
 
 
 def _kernel_params(config: FleetConfig, radius: float, n_steps: int,
-                   layout: ObservationLayout) -> np.ndarray:
-    """The parameter vector of :mod:`fleet_env.kernel` for ``config``."""
+                   layout: ObservationLayout) -> kernel.KernelParams:
+    """The kernel's parameters for ``config`` (r = ``radius``, truncation at ``n_steps``,
+    observation offsets and bounds of ``layout``)."""
     unknown = config.dynamics == "unknown"
     noise = config.plant.disturbance_noise_std if unknown else (0.0, 0.0)
-    values = {
-        kernel.P_DT: config.physics_dt, kernel.P_CONTROL_DT: config.control_dt,
-        kernel.P_SUBSTEPS: config.control_substeps, kernel.P_OFFSET: config.robot.offset,
-        kernel.P_WHEEL_RADIUS: config.robot.wheel_radius,
-        kernel.P_HALF_AXLE: config.robot.half_axle,
-        kernel.P_SMOOTHING: config.plant.coulomb_smoothing,
-        kernel.P_TORQUE_LIMIT: config.robot.torque_limit, kernel.P_RADIUS: radius,
-        kernel.P_SIDE: config.formation_side, kernel.P_CENTER_GAIN: config.center_gain,
-        kernel.P_AGENT_GAIN: config.agent_gain,
-        kernel.P_POTENTIAL_WEIGHT: config.potential_weight,
-        kernel.P_EFFORT_WEIGHT: config.effort_weight,
-        kernel.P_COLLISION_DISTANCE: config.collision_distance,
-        kernel.P_COLLISION_PENALTY: config.collision_penalty,
-        kernel.P_SENSING_RANGE: config.sensing_range,
-        kernel.P_NOISE_STD_V: noise[0], kernel.P_NOISE_STD_W: noise[1],
-        kernel.P_N_STEPS: n_steps, kernel.P_TERMINATE: float(config.terminate_on_collision),
-        kernel.P_PLANT_ACTIVE: float(unknown), kernel.P_RUNAWAY: config.runaway_speed,
-    }
-    # z_k exp(-i 2 pi k / n) of the shape fit (SPEC §7.3), as numpy evaluates it
+    robot = config.robot
+    # [cos, sin](2 pi k / n) of the shape fit (SPEC §7.3), as numpy evaluates exp(-i 2 pi k/n)
     n = config.n_followers
     phases = np.exp(-2j * np.pi * np.arange(n) / n)
-    rotations = np.stack((phases.real, -phases.imag), axis=-1)
-    return kernel.kernel_params(values, rotations, *layout.bounds())
+    rotations = np.stack((phases.real, -phases.imag), axis=-1).reshape(-1)
+    low, high = layout.bounds()
+    return kernel.KernelParams(
+        physics_dt=config.physics_dt, control_dt=config.control_dt,
+        substeps=config.control_substeps, offset=robot.offset,
+        wheel_radius=robot.wheel_radius, half_axle=robot.half_axle,
+        coulomb_smoothing=config.plant.coulomb_smoothing, torque_limit=robot.torque_limit,
+        noise_std_v=noise[0], noise_std_w=noise[1], plant_active=unknown,
+        radius=radius, side=config.formation_side, center_gain=config.center_gain,
+        agent_gain=config.agent_gain, potential_weight=config.potential_weight,
+        effort_weight=config.effort_weight, collision_distance=config.collision_distance,
+        collision_penalty=config.collision_penalty,
+        n_steps=n_steps, terminate_on_collision=config.terminate_on_collision,
+        runaway_speed=config.runaway_speed,
+        sensing_range=config.sensing_range, n_neighbors=layout.n_neighbors,
+        at_relative_position=layout.relative_position.start,
+        at_heading=layout.heading.start, at_body_velocity=layout.body_velocity.start,
+        at_leader_velocity=layout.leader_velocity.start,
+        at_leader_acceleration=layout.leader_acceleration.start,
+        at_neighbors=layout.neighbors.start, at_neighbor_mask=layout.neighbor_mask.start,
+        at_circumradius=layout.circumradius, at_side=layout.side_index,
+        n_followers=n, obs_size=layout.size, rotations=rotations, low=low, high=high)
 
 
 _BANK_FIELDS = ("position", "heading", "velocity", "acceleration", "position_error", "nees",

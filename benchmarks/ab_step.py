@@ -1,0 +1,121 @@
+"""A/B step throughput of two source trees of fleet_env, side by side in one run.
+
+Usage::
+
+    python benchmarks/ab_step.py OLD_ROOT NEW_ROOT [--rounds 5] [--slice 0.5] [--threads 1]
+
+Each round starts one child process per tree (``PYTHONPATH=<root>``, so the child imports that
+tree's ``fleet_env`` and ``baselines``), alternating old, new, new, old, ... so that a drift in
+the machine's load hits both trees alike. A child builds every case with
+:mod:`baselines.throughput_cases` (the same closures as ``fleet-env bench``), warms it up, then
+times ``--slices`` slices of ``--slice`` seconds of each case (interleaved) and reports the
+median time per step. The table gives, per case, the median over rounds of each tree's time per
+step and the ratio of the new tree's throughput to the old one's (> 1: the new tree is faster).
+Before the timed rounds each tree is run once untimed, so that numba's cache is filled.
+
+Cases: the PettingZoo ParallelEnv (one env) at N = 3, 5, 10 and the Gymnasium vector env at
+N = 5, B = 4096.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+CASES = (("parallel_env", 3, 1), ("parallel_env", 5, 1), ("parallel_env", 10, 1),
+         ("vector_env", 5, 4096))
+
+
+def child(root: str, slices: int, slice_s: float) -> None:
+    """Time every case in this process (run with PYTHONPATH=root); print JSON
+    {case label: median seconds per step}."""
+    import fleet_env
+    from baselines import throughput_cases
+    if not Path(fleet_env.__file__).resolve().is_relative_to(Path(root).resolve()):
+        raise SystemExit(f"fleet_env imported from {fleet_env.__file__}, not from {root}")
+    steppers = {}
+    for api, n, b in CASES:
+        step = (throughput_cases.build_fleet_parallel(n) if api == "parallel_env"
+                else throughput_cases.build_fleet_vector(n, b))
+        for _ in range(20):
+            step()
+        steppers[label(api, n, b)] = step
+    times: dict[str, list[float]] = {name: [] for name in steppers}
+    for _ in range(slices):
+        for name, step in steppers.items():
+            count, start = 0, time.perf_counter()
+            while True:
+                step()
+                count += 1
+                elapsed = time.perf_counter() - start
+                if count >= 3 and elapsed >= slice_s:
+                    break
+            times[name].append(elapsed / count)
+    print(json.dumps({name: statistics.median(t) for name, t in times.items()}))
+
+
+def label(api: str, n: int, b: int) -> str:
+    return f"{api} N={n} B={b}"
+
+
+def run_child(root: str, args: argparse.Namespace) -> dict[str, float]:
+    env = dict(os.environ, PYTHONPATH=root, NUMBA_NUM_THREADS=str(args.threads),
+               OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
+    out = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--child", root,
+                          "--slices", str(args.slices), "--slice", str(args.slice)],
+                         env=env, capture_output=True, text=True, check=False)
+    if out.returncode != 0:
+        raise SystemExit(f"child for {root} failed:\n{out.stderr}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def table(old: list[dict[str, float]], new: list[dict[str, float]]) -> str:
+    """Markdown table: median us per step of each tree and the throughput ratio new / old."""
+    lines = ["| case | old [us/step] | new [us/step] | new/old throughput |",
+             "|---|---:|---:|---:|"]
+    for api, n, b in CASES:
+        name = label(api, n, b)
+        t_old = statistics.median(r[name] for r in old)
+        t_new = statistics.median(r[name] for r in new)
+        lines.append(f"| {name} | {t_old * 1e6:,.1f} | {t_new * 1e6:,.1f} | "
+                     f"{t_old / t_new:.3f} |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> str:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("old", nargs="?", help="source root of the old tree")
+    parser.add_argument("new", nargs="?", help="source root of the new tree")
+    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--slices", type=int, default=3, help="timed slices per case and child")
+    parser.add_argument("--slice", type=float, default=0.5, help="seconds per slice")
+    parser.add_argument("--threads", type=int, default=1, help="numba threads of the children")
+    parser.add_argument("--child", help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.child:
+        child(args.child, args.slices, args.slice)
+        return ""
+    if not (args.old and args.new):
+        parser.error("give the OLD and NEW source roots")
+    for root in (args.old, args.new):            # fill numba's caches, untimed
+        run_child(root, argparse.Namespace(**{**vars(args), "slices": 1, "slice": 0.05}))
+    results: dict[str, list[dict[str, float]]] = {args.old: [], args.new: []}
+    for r in range(args.rounds):
+        order = (args.old, args.new) if r % 2 == 0 else (args.new, args.old)
+        for root in order:
+            results[root].append(run_child(root, args))
+        print(f"round {r + 1}/{args.rounds} done", file=sys.stderr)
+    text = table(results[args.old], results[args.new])
+    print(f"old = {args.old}, new = {args.new}, {args.rounds} rounds, numba threads = "
+          f"{args.threads}\n\n{text}")
+    return text
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

@@ -1,0 +1,164 @@
+"""The batched step in plain numpy, built from the configuration: the check on the kernel.
+
+:class:`NumpyStep` has the effects and the status contract of the compiled kernel's
+:func:`fleet_env.kernel.run_serial`, but shares none of its internals: it checks its inputs
+itself, reads every gain, limit and step length from the :class:`~fleet_env.config.FleetConfig`
+(not from the kernel's packed parameters) and composes the documented numpy functions:
+:func:`fleet_env.dynamics.rk4_step` (SPEC §1.3-§1.4), :func:`fleet_env.noise.counter_normals`,
+:func:`fleet_env.tasks.build_observations`, :func:`fleet_env.tasks.compute_rewards` and
+:func:`fleet_env.formation.formation_errors` (SPEC §3.1, §7.3). So a mistake in how
+:mod:`fleet_env.sim` packs the kernel's parameters shows as a difference between the backends.
+``FleetSimulator(..., backend="numpy")`` runs it. It is slow (about a microsecond per numpy
+operation) and meant for checking, not for training.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fleet_env.config import FleetConfig
+from fleet_env.dynamics import PlantParams, generalized_forces, kinetic_energy, rk4_step
+from fleet_env.formation import formation_errors
+from fleet_env.kernel import (ADVANCE, BAD_ESTIMATE_INDEX, DIVERGED, NONFINITE_TORQUE, OK,
+                              PAST_EPISODE_DATA, SKIP, KernelState, LeaderBank, Outputs, Plant)
+from fleet_env.noise import counter_normals
+from fleet_env.tasks import (LEADER_REPORT_KEYS, TABLE_COLUMNS, ObservationLayout,
+                             build_observations, compute_rewards, pair_geometry)
+
+Status = tuple[int, int, int, int]
+
+
+def check_inputs(state: KernelState, bank: LeaderBank, torques: np.ndarray,
+                 modes: np.ndarray) -> Status:
+    """The first problem (in env order) with the inputs of the envs that are not skipped: a
+    bank row outside the bank, a step without leader data (the next step's, for an advancing
+    env), a non-finite torque of an advancing env. ``(OK, -1, -1, -1)`` if none."""
+    n_rows, last_step = bank.position.shape[:2]
+    last_step -= 1
+    row, step = state.estimate_index, state.step_index
+    active = modes != SKIP
+    advance = modes == ADVANCE
+    bad_row = active & ((row < 0) | (row >= n_rows))
+    past = active & np.where(advance, step >= last_step, (step < 0) | (step > last_step))
+    bad_torque = advance[:, None, None] & ~np.isfinite(torques)
+    bad = bad_row | past | bad_torque.any(axis=(1, 2))
+    if not bad.any():
+        return OK, -1, -1, -1
+    b = int(np.argmax(bad))
+    if bad_row[b]:
+        return BAD_ESTIMATE_INDEX, b, int(row[b]), -1
+    if past[b]:
+        return PAST_EPISODE_DATA, b, int(step[b]), -1
+    agent, component = divmod(int(np.argmax(bad_torque[b].reshape(-1))), 2)
+    return NONFINITE_TORQUE, b, agent, component
+
+
+class NumpyStep:
+    """One step of every env of a batch with the task of ``config``, in numpy."""
+
+    def __init__(self, config: FleetConfig) -> None:
+        self.config = config
+        self.radius = config.circumradius
+        self.layout = ObservationLayout(
+            n_neighbors=config.n_neighbors, position_limit=config.observation_position_limit,
+            rate_limit=config.observation_rate_limit, sensing_range=config.sensing_range,
+            radius=self.radius, side=config.formation_side)
+        self.bounds = self.layout.bounds()
+        unknown = config.dynamics == "unknown"
+        self.noise_std = np.asarray(config.plant.disturbance_noise_std if unknown else (0.0, 0.0))
+
+    def episode_steps(self, bank: LeaderBank) -> int:
+        """Truncation step: the track's end, or ``max_cycles`` if that comes first."""
+        track_steps = bank.true_position.shape[0] - 1
+        cycles = self.config.max_cycles
+        return track_steps if cycles is None else min(cycles, track_steps)
+
+    def __call__(self, state: KernelState, plant: Plant, bank: LeaderBank, torques: np.ndarray,
+                 modes: np.ndarray, out: Outputs) -> Status:
+        """Same effects and return value as :func:`fleet_env.kernel.run_serial` given the
+        fields of these structures."""
+        status = check_inputs(state, bank, torques, modes)
+        if status[0] != OK:
+            return status
+        cfg = self.config
+        rows = np.flatnonzero(modes != SKIP)
+        advance = modes[rows] == ADVANCE
+        robot = cfg.robot
+        params = PlantParams(**{name: value[rows] for name, value in plant._asdict().items()},
+                             offset=robot.offset, wheel_radius=robot.wheel_radius,
+                             half_axle=robot.half_axle,
+                             coulomb_smoothing=cfg.plant.coulomb_smoothing)
+        tau = np.clip(torques[rows], -robot.torque_limit, robot.torque_limit)
+        x = self._advance(state, params, tau, rows, advance)
+        steps = state.step_index[rows]
+        diverged = int((~np.isfinite(x).all(axis=(-2, -1)) & advance).sum())
+        self._evaluate(x, steps, state.estimate_index[rows], params, bank, tau, torques[rows],
+                       rows, out)
+        if diverged:
+            return DIVERGED, diverged, -1, -1
+        return OK, -1, -1, -1
+
+    def _advance(self, state: KernelState, plant: PlantParams, tau: np.ndarray,
+                 rows: np.ndarray, advance: np.ndarray) -> np.ndarray:
+        """``control_substeps`` RK4 steps (SPEC §1.3-§1.4, zero-order hold) of the advancing
+        rows; writes the state and step counters back, returns the rows' states."""
+        cfg = self.config
+        x = state.follower_states[rows]
+        steps = state.step_index[rows]
+        keys = state.noise_keys[rows]
+        n = x.shape[1]
+        moved = x.copy()
+        dt, substeps = cfg.physics_dt, cfg.control_substeps
+        forces = generalized_forces(tau, plant.wheel_radius, plant.half_axle)
+        t = (steps * cfg.control_dt)[:, None]
+        for j in range(substeps):
+            noise = 0.0
+            if np.any(self.noise_std > 0):
+                counter = (steps * substeps + j).astype(np.uint64)
+                noise = self.noise_std * counter_normals(keys, counter, (n, 2))
+            moved = rk4_step(moved, forces, t + j * dt, dt, plant, noise)
+        x = np.where(advance[:, None, None], moved, x)
+        state.follower_states[rows] = x
+        state.step_index[rows] = steps + advance
+        return x
+
+    def _evaluate(self, x: np.ndarray, steps: np.ndarray, est: np.ndarray, plant: PlantParams,
+                  bank: LeaderBank, tau: np.ndarray, raw: np.ndarray, rows: np.ndarray,
+                  out: Outputs) -> None:
+        """Observations, table and episode ends of the rows (SPEC §3.1, §7.3)."""
+        cfg = self.config
+        position = bank.position[est, steps]
+        p = x[..., :2]
+        pairs = pair_geometry(p)
+        rewards = compute_rewards(
+            p, pairs[1], bank.true_position[steps], position, tau, radius=self.radius,
+            side=cfg.formation_side, center_gain=cfg.center_gain, agent_gain=cfg.agent_gain,
+            potential_weight=cfg.potential_weight, effort_weight=cfg.effort_weight,
+            collision_distance=cfg.collision_distance, collision_penalty=cfg.collision_penalty)
+        out.observations[rows] = build_observations(
+            self.layout, x, pairs, position, bank.velocity[est, steps],
+            bank.acceleration[est, steps], self.bounds)
+        radius_error, spacing_error, shape_error, _ = formation_errors(
+            p, position, self.radius, cfg.formation_side)
+        columns = {
+            "radius_error": radius_error,
+            "spacing_error": spacing_error,
+            "shape_error": shape_error,
+            "min_pair_distance": pairs[1].min(axis=-1),
+            **{key: np.broadcast_to(bank.reported[est, steps, j][:, None], radius_error.shape)
+               for j, key in enumerate(LEADER_REPORT_KEYS)},
+            "kinetic_energy": kinetic_energy(x[..., 3:5], plant),
+            "potential_energy": rewards.potential_energy,
+            "reward_potential": rewards.potential,
+            "reward_effort": rewards.effort,
+            "reward_collision": rewards.collision,
+            "collisions": rewards.collisions,
+            "clipped_torques": (tau != raw).sum(axis=-1),
+            "reward": rewards.total,
+        }
+        out.table[rows] = np.stack([columns[name] for name in TABLE_COLUMNS], axis=-1)
+        ended = (np.abs(x[..., 3:5]) > cfg.runaway_speed).any(axis=(-1, -2))
+        if cfg.terminate_on_collision:
+            ended |= rewards.collisions.sum(axis=-1) > 0
+        out.ends[0, rows] = ended
+        out.ends[1, rows] = (steps >= self.episode_steps(bank)) & ~ended
