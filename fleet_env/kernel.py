@@ -795,7 +795,7 @@ def _follower_row(b, i, st, plant, bank, row, step, p, torques, out, dist, near_
     return hits, runaway, _angle_key(dy, dx)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _evaluate_env(b, st, plant, bank, p, torques, out, fscratch, iscratch):
     """Observations, reward terms, metrics and episode ends of env ``b``. Scratch:
     ``fscratch`` (N + 2, N): the distances ``||p_j - p_i||`` (rows 0..N-1), the angle keys
@@ -805,6 +805,9 @@ def _evaluate_env(b, st, plant, bank, p, torques, out, fscratch, iscratch):
     n = x.shape[1]
     dist = fscratch[:n]
     keys = fscratch[n]
+    near_d = fscratch[n + 1]
+    order = iscratch[0]
+    near_j = iscratch[1]
     step = st.step_index[b]
     # hook (delayed leader messages): every follower reads the estimate of one bank row at
     # the env's step; a per-follower bank index gives each follower its own (row, step) in
@@ -815,14 +818,23 @@ def _evaluate_env(b, st, plant, bank, p, torques, out, fscratch, iscratch):
     runaway = False
     for i in range(n):
         hits, runs_away, keys[i] = _follower_row(b, i, st, plant, bank, row, step, p, torques,
-                                                 out, dist, fscratch[n + 1], iscratch[1])
+                                                 out, dist, near_d, near_j)
         any_collision = any_collision or hits > 0.0
         runaway = runaway or runs_away
-    _angular_order(keys, iscratch[0])
-    _shape_fit(x, b, iscratch[0], bank.position[row, step, 0], bank.position[row, step, 1], p,
+    _angular_order(keys, order)
+    _shape_fit(x, b, order, bank.position[row, step, 0], bank.position[row, step, 1], p,
                out.table)
     # hook (fleet events): an event that ends the episode joins `runaway` here.
     _episode_ends(out.ends, b, step, any_collision, runaway, p)
+
+
+@njit(cache=True, error_model="numpy")
+def _evaluate_chunk(start, stop, st, plant, bank, p, torques, modes, out, fscratch, iscratch):
+    """:func:`_evaluate_env` for the envs of ``[start, stop)`` that are not skipped (one call
+    per chunk: the structures are many arguments to pass per env)."""
+    for b in range(start, stop):
+        if modes[b] != SKIP:
+            _evaluate_env(b, st, plant, bank, p, torques, out, fscratch, iscratch)
 
 
 # ---------------------------------------------------------------- drivers
@@ -869,9 +881,8 @@ def _run_span(start, stop, st, plant, bank, params, torques, modes, out):
     for first in range(start, stop, chunk):
         last = min(first + chunk, stop)
         bad += _advance_chunk(first, last, st, plant, p, torques, modes, sc, env_exact)
-        for b in range(first, last):
-            if modes[b] != SKIP:
-                _evaluate_env(b, st, plant, bank, p, torques, out, fscratch, iscratch)
+        _evaluate_chunk(first, last, st, plant, bank, p, torques, modes, out, fscratch,
+                        iscratch)
     return bad
 
 
