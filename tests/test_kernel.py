@@ -1,9 +1,15 @@
-"""The fused numba kernel against the pure-numpy reference (dynamics, tasks, formation)."""
+"""The fused numba kernel against the pure-numpy step (dynamics, tasks, formation).
+
+The numpy step reads its parameters from the FleetConfig, so these comparisons also check how
+fleet_env.sim packs the kernel's parameters.
+"""
+
+import inspect
 
 import numpy as np
 import pytest
 
-from fleet_env import kernel
+from fleet_env import kernel, numpy_step, sim as sim_module
 from fleet_env.config import FleetConfig
 from fleet_env.envs.episode import INFO_KEYS
 from fleet_env.sim import PARALLEL_MIN_AGENTS, FleetSimulator, NonFiniteTorqueError
@@ -31,7 +37,11 @@ def assert_results_close(a, b):
     dict(n_followers=2, n_neighbors=3, terminate_on_collision=True, collision_distance=1.0),
 ])
 def test_kernel_matches_numpy_reference(overrides):
-    config = FleetConfig(max_cycles=40, **overrides)
+    compare_backends(FleetConfig(max_cycles=40, **overrides))
+
+
+def compare_backends(config):
+    """25 steps of 4 envs with both backends, asserting they agree."""
     fast, slow = simulators(config, num_envs=4)
     fast.follower_states[1, :, 3:] = slow.follower_states[1, :, 3:] = [0.4, -1.5]
     assert_results_close(fast.observe(), slow.observe())
@@ -85,8 +95,94 @@ def test_env_results_do_not_depend_on_the_batch():
             np.testing.assert_array_equal(single.follower_states[0], big.follower_states[b])
 
 
-def test_non_finite_torque_is_rejected_before_any_change():
-    sim = FleetSimulator(FleetConfig(n_followers=3), 2)
+@pytest.mark.parametrize("swap", [("center_gain", "agent_gain"),
+                                  ("at_body_velocity", "at_leader_velocity"),
+                                  ("noise_std_v", "noise_std_w")])
+def test_backend_comparison_catches_a_packing_swap(monkeypatch, swap):
+    """Plant a swap of two parameters in sim's packing: the kernel then disagrees with the
+    numpy step, which reads the config itself."""
+    config = FleetConfig(max_cycles=40, n_followers=4, dynamics="unknown",
+                         randomize_dynamics=True)
+    compare_backends(config)                          # as packed: they agree
+    packed = sim_module._kernel_params
+    first, second = swap
+    params = FleetSimulator(config, 1)._params
+    names = kernel.KernelParams._fields
+    assert params[names.index(first)] != params[names.index(second)]
+
+    def swapped(*args):
+        params = packed(*args)
+        return params._replace(**{first: getattr(params, second),
+                                  second: getattr(params, first)})
+    monkeypatch.setattr(sim_module, "_kernel_params", swapped)
+    with pytest.raises(AssertionError):
+        compare_backends(config)
+
+
+def test_params_survive_packing():
+    """unpack_params(pack_params(p)) == p, with a different value in every scalar field, so
+    a wrong position on either side shows."""
+    config = FleetConfig(n_followers=4, n_neighbors=2)
+    sim = FleetSimulator(config, 1)
+    params = sim_module._kernel_params(config, sim.radius, sim.n_steps, sim.layout)
+    scalars = {}
+    for k, (name, value) in enumerate(zip(params._fields, params)):
+        if isinstance(value, bool):
+            scalars[name] = name == "plant_active"         # the two bools differ
+        elif isinstance(value, int):
+            scalars[name] = 1000 + k
+        elif not isinstance(value, np.ndarray):
+            scalars[name] = 0.25 + k
+    # the sizes must match the tables, so keep them
+    scalars.update(n_followers=params.n_followers, obs_size=params.obs_size)
+    planted = params._replace(**scalars)
+    back = kernel.unpack_params(kernel.pack_params(planted))
+    assert back._fields == planted._fields
+    for name, want, got in zip(planted._fields, planted, back):
+        if isinstance(want, np.ndarray):
+            np.testing.assert_array_equal(got, want, err_msg=name)
+        else:
+            assert got == want and type(got) is type(want), name
+    with pytest.raises(ValueError, match="tables"):
+        kernel.pack_params(params._replace(low=params.low[:-1]))
+
+
+def test_entries_take_the_structures_fields_in_order():
+    """The simulator splats the structures' fields into the entries, which rebuild the
+    structures by position: their parameters must be the fields, in order."""
+    for entry in (kernel.run_serial, kernel.run_parallel):
+        assert tuple(inspect.signature(entry.py_func).parameters) == kernel.ENTRY_ARGUMENTS
+    sim = FleetSimulator(FleetConfig(n_followers=3), 1)
+    fields = (*sim.state, *sim._plant_arrays, *sim.bank)
+    assert all(a is b for a, b in zip(sim._kernel_inputs, fields))
+    assert len(sim._kernel_inputs) == len(fields) + 1
+
+
+def test_input_checks_agree_between_backends():
+    """The kernel's compiled input check and the numpy step's own give the same first
+    problem on random batches with planted bad rows, steps and torques."""
+    rng = np.random.default_rng(5)
+    b, n, rows, steps = 6, 3, 2, 10
+    bank = kernel.LeaderBank(np.zeros((rows, steps + 1, 2)), np.zeros((rows, steps + 1, 2)),
+                             np.zeros((rows, steps + 1, 2)), np.zeros((rows, steps + 1, 3)),
+                             np.zeros((steps + 1, 2)))
+    codes = set()
+    for _ in range(400):
+        state = kernel.KernelState(np.zeros((b, n, 5)), rng.integers(-1, steps + 2, b),
+                                   np.zeros(b, dtype=np.uint64), rng.integers(-1, rows + 1, b))
+        modes = rng.integers(0, 3, b).astype(np.int8)
+        torques = rng.normal(size=(b, n, 2))
+        torques[rng.random((b, n, 2)) < 0.05] = rng.choice([np.nan, np.inf, -np.inf])
+        expected = kernel._check(state, bank, torques, modes)
+        assert numpy_step.check_inputs(state, bank, torques, modes) == expected
+        codes.add(expected[0])
+    assert codes == {kernel.OK, kernel.NONFINITE_TORQUE, kernel.PAST_EPISODE_DATA,
+                     kernel.BAD_ESTIMATE_INDEX}
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_non_finite_torque_is_rejected_before_any_change(backend):
+    sim = FleetSimulator(FleetConfig(n_followers=3), 2, backend=backend)
     for b in range(2):
         sim.reset_env(b, np.random.default_rng(b))
     before, steps = sim.follower_states.copy(), sim.step_index.copy()
@@ -102,8 +198,9 @@ def test_non_finite_torque_is_rejected_before_any_change():
     assert sim.step_index.tolist() == [1, 0] and np.isfinite(result.table).all()
 
 
-def test_stepping_past_the_leader_data_raises():
-    sim = FleetSimulator(FleetConfig(scenario="static", static_duration=0.1), 1)
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_stepping_past_the_leader_data_raises(backend):
+    sim = FleetSimulator(FleetConfig(scenario="static", static_duration=0.1), 1, backend=backend)
     sim.reset_env(0, np.random.default_rng(0))
     sim.step(np.zeros((1, 3, 2)))
     sim.step(np.zeros((1, 3, 2)))
