@@ -43,7 +43,8 @@ thread, for batches where waking threads costs more than it saves.
 Where the next features go (each adds its own small functions, none grows an existing one):
 formation slots and fleet events (per-follower slot targets, alive masks), obstacles and
 sensors (extra observation blocks, contact forces) and delayed leader messages (a bank row per
-follower) each have a ``hook`` comment at the phase they extend, in :func:`_resistance`,
+follower) each have a ``hook`` comment at the phase they extend, in :func:`_gather`,
+:func:`_resistance`,
 :func:`_evaluate_env` and :func:`_follower_row`.
 """
 
@@ -298,7 +299,10 @@ _STAGE_WEIGHT = (1.0, 2.0, 2.0, 1.0)
 def _gather(start, stop, exact, st, plant, p, torques, modes, sc, env_exact):
     """Copy the advancing envs of ``[start, stop)`` whose trig path is ``exact`` (headings
     beyond REDUCED_TRIG_LIMIT, ``env_exact``) into the scratch rows, with the clipped torques
-    as B_bar tau of SPEC §1.3; return the number of agents."""
+    as B_bar tau of SPEC §1.3; return the number of agents.
+
+    hook (fleet events): an alive mask leaves a removed follower out here (and
+    :func:`_scatter` skips it likewise), so the physics integrates only the live ones."""
     x = st.follower_states
     n = x.shape[1]
     limit = p.torque_limit
