@@ -905,13 +905,19 @@ def run_serial(follower_states, step_index, noise_keys, estimate_index, mass, in
     """One fused step of every env on the calling thread; see :func:`run_parallel`
     (``spans`` is accepted for the common signature and not used)."""
     st = KernelState(follower_states, step_index, noise_keys, estimate_index)
+    plant = Plant(mass, inertia, viscous, coulomb, disturbance_amplitude)
     bank = LeaderBank(position, velocity, acceleration, reported, true_position)
+    out = Outputs(observations, table, ends)
+    return _step_serial(st, plant, bank, params, torques, modes, out)
+
+
+@njit(cache=True, error_model="numpy")
+def _step_serial(st, plant, bank, params, torques, modes, out):
+    """:func:`run_serial` on its structures: check, then every env in one span."""
     status = _check(st, bank, torques, modes)
     if status[0] != OK:
         return status
-    plant = Plant(mass, inertia, viscous, coulomb, disturbance_amplitude)
-    out = Outputs(observations, table, ends)
-    return _status(_run_span(0, follower_states.shape[0], st, plant, bank, params, torques,
+    return _status(_run_span(0, st.follower_states.shape[0], st, plant, bank, params, torques,
                              modes, out))
 
 
@@ -932,12 +938,12 @@ def run_parallel(follower_states, step_index, noise_keys, estimate_index, mass, 
     returns ``(code, a, b, c)`` with the module's status codes.
     """
     st = KernelState(follower_states, step_index, noise_keys, estimate_index)
+    plant = Plant(mass, inertia, viscous, coulomb, disturbance_amplitude)
     bank = LeaderBank(position, velocity, acceleration, reported, true_position)
+    out = Outputs(observations, table, ends)
     status = _check(st, bank, torques, modes)
     if status[0] != OK:
         return status
-    plant = Plant(mass, inertia, viscous, coulomb, disturbance_amplitude)
-    out = Outputs(observations, table, ends)
     b_count = follower_states.shape[0]
     spans = max(1, min(b_count, spans))
     span = (b_count + spans - 1) // spans

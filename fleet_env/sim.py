@@ -14,6 +14,7 @@ row ``estimate_index[b]`` at its ``step_index[b]``, an O(1) lookup per step.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from operator import attrgetter
 
 import numba
 import numpy as np
@@ -90,6 +91,11 @@ class StepResult:
         return {key: self.column(key) for key in METRIC_KEYS}
 
 
+def _state_field(name: str, doc: str) -> property:
+    """A read-only attribute for field ``name`` of ``FleetSimulator.state``."""
+    return property(attrgetter(f"state.{name}"), doc=doc)
+
+
 class FleetSimulator:
     """State and step of ``num_envs`` copies of the configured fleet task.
 
@@ -146,25 +152,12 @@ class FleetSimulator:
         self._numpy_step = NumpyStep(config) if backend == "numpy" else None
         self._run_kernel = kernel.run_parallel if parallel else kernel.run_serial
 
-    @property
-    def follower_states(self) -> np.ndarray:
-        """(B, N, 5) [x, y, theta, v, omega] [m, m, rad, m/s, rad/s]."""
-        return self.state.follower_states
-
-    @property
-    def step_index(self) -> np.ndarray:
-        """(B,) env steps since each env's reset."""
-        return self.state.step_index
-
-    @property
-    def noise_keys(self) -> np.ndarray:
-        """(B,) uint64 keys of each env's disturbance noise."""
-        return self.state.noise_keys
-
-    @property
-    def estimate_index(self) -> np.ndarray:
-        """(B,) each env's row of the leader estimate bank."""
-        return self.state.estimate_index
+    follower_states = _state_field("follower_states",
+                                   "(B, N, 5) [x, y, theta, v, omega] [m, m, rad, m/s, rad/s].")
+    step_index = _state_field("step_index", "(B,) env steps since each env's reset.")
+    noise_keys = _state_field("noise_keys", "(B,) uint64 keys of each env's disturbance noise.")
+    estimate_index = _state_field("estimate_index",
+                                  "(B,) each env's row of the leader estimate bank.")
 
     @property
     def plant(self) -> PlantParams:
