@@ -9,8 +9,11 @@ tree's ``fleet_env`` and ``baselines``), alternating old, new, new, old, ... so 
 the machine's load hits both trees alike. A child builds every case with
 :mod:`baselines.throughput_cases` (the same closures as ``fleet-env bench``), warms it up, then
 times ``--slices`` slices of ``--slice`` seconds of each case (interleaved) and reports the
-median time per step. The table gives, per case, the median over rounds of each tree's time per
-step and the ratio of the new tree's throughput to the old one's (> 1: the new tree is faster).
+median wall-clock and process CPU time per step. The table gives, per case, the median over
+rounds of each tree's times per step and the ratios of the new tree's throughput to the old
+one's (> 1: the new tree is faster). On a shared machine the CPU time is the steadier figure
+(a process waiting for a core is not charged); with one numba thread the two agree when the
+machine is idle.
 Before the timed rounds each tree is run once untimed, so that numba's cache is filled.
 
 Cases: the PettingZoo ParallelEnv (one env) at N = 3, 5, 10 and the Gymnasium vector env at
@@ -34,7 +37,7 @@ CASES = (("parallel_env", 3, 1), ("parallel_env", 5, 1), ("parallel_env", 10, 1)
 
 def child(root: str, slices: int, slice_s: float) -> None:
     """Time every case in this process (run with PYTHONPATH=root); print JSON
-    {case label: median seconds per step}."""
+    {case label: [median wall seconds per step, median CPU seconds per step]}."""
     import fleet_env
     from baselines import throughput_cases
     if not Path(fleet_env.__file__).resolve().is_relative_to(Path(root).resolve()):
@@ -46,25 +49,26 @@ def child(root: str, slices: int, slice_s: float) -> None:
         for _ in range(20):
             step()
         steppers[label(api, n, b)] = step
-    times: dict[str, list[float]] = {name: [] for name in steppers}
+    times: dict[str, list[tuple[float, float]]] = {name: [] for name in steppers}
     for _ in range(slices):
         for name, step in steppers.items():
-            count, start = 0, time.perf_counter()
+            count, start, cpu = 0, time.perf_counter(), time.process_time()
             while True:
                 step()
                 count += 1
                 elapsed = time.perf_counter() - start
                 if count >= 3 and elapsed >= slice_s:
                     break
-            times[name].append(elapsed / count)
-    print(json.dumps({name: statistics.median(t) for name, t in times.items()}))
+            times[name].append((elapsed / count, (time.process_time() - cpu) / count))
+    print(json.dumps({name: [statistics.median(w for w, _ in t), statistics.median(c for _, c in t)]
+                      for name, t in times.items()}))
 
 
 def label(api: str, n: int, b: int) -> str:
     return f"{api} N={n} B={b}"
 
 
-def run_child(root: str, args: argparse.Namespace) -> dict[str, float]:
+def run_child(root: str, args: argparse.Namespace) -> dict[str, list[float]]:
     env = dict(os.environ, PYTHONPATH=root, NUMBA_NUM_THREADS=str(args.threads),
                OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
     out = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--child", root,
@@ -75,16 +79,19 @@ def run_child(root: str, args: argparse.Namespace) -> dict[str, float]:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def table(old: list[dict[str, float]], new: list[dict[str, float]]) -> str:
-    """Markdown table: median us per step of each tree and the throughput ratio new / old."""
-    lines = ["| case | old [us/step] | new [us/step] | new/old throughput |",
-             "|---|---:|---:|---:|"]
+def table(old: list[dict[str, list[float]]], new: list[dict[str, list[float]]]) -> str:
+    """Markdown table: per case the median over rounds of each tree's wall and CPU time per
+    step [us] and the throughput ratios new / old."""
+    lines = ["| case | old wall | new wall | new/old (wall) | old CPU | new CPU | new/old (CPU) |",
+             "|---|---:|---:|---:|---:|---:|---:|"]
     for api, n, b in CASES:
         name = label(api, n, b)
-        t_old = statistics.median(r[name] for r in old)
-        t_new = statistics.median(r[name] for r in new)
-        lines.append(f"| {name} | {t_old * 1e6:,.1f} | {t_new * 1e6:,.1f} | "
-                     f"{t_old / t_new:.3f} |")
+        cells = []
+        for k in (0, 1):                              # wall, CPU
+            t_old = statistics.median(r[name][k] for r in old)
+            t_new = statistics.median(r[name][k] for r in new)
+            cells += [f"{t_old * 1e6:,.1f}", f"{t_new * 1e6:,.1f}", f"{t_old / t_new:.3f}"]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -113,7 +120,7 @@ def main(argv: list[str] | None = None) -> str:
         print(f"round {r + 1}/{args.rounds} done", file=sys.stderr)
     text = table(results[args.old], results[args.new])
     print(f"old = {args.old}, new = {args.new}, {args.rounds} rounds, numba threads = "
-          f"{args.threads}\n\n{text}")
+          f"{args.threads}, times per step [us]\n\n{text}")
     return text
 
 

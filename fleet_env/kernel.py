@@ -367,7 +367,7 @@ def _scatter(start, stop, exact, st, modes, sc, env_exact):
     return bad
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _resistance(start, stop, exact, j, stage, st, plant, p, modes, sc, env_exact):
     """Noise (at stage 0) and F_bar(nu) + tau_d(t) + noise of SPEC §1.4 at the stage point
     (:func:`fleet_env.dynamics.friction`, :func:`~fleet_env.dynamics.disturbance`), per agent:
@@ -446,7 +446,7 @@ def _stage_loop(count, stage, exact, p, sc):
         sc[S_KW, a] = w_dot
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _stage_point(count, stage, p, sc):
     """(v, omega) at the stage point, for the friction of the unknown plant."""
     c = _STAGE_OFFSET[stage] * p.physics_dt
@@ -911,7 +911,7 @@ def run_serial(follower_states, step_index, noise_keys, estimate_index, mass, in
     return _step_serial(st, plant, bank, params, torques, modes, out)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _step_serial(st, plant, bank, params, torques, modes, out):
     """:func:`run_serial` on its structures: check, then every env in one span."""
     status = _check(st, bank, torques, modes)
