@@ -169,7 +169,7 @@ def pack_params(params: KernelParams) -> np.ndarray:
     return np.concatenate([scalars] + tables)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def unpack_params(v):
     """The :class:`KernelParams` of a :func:`pack_params` vector (tables as views of it).
     Positions follow the field order of the class."""
