@@ -8,17 +8,17 @@ adds odometry noise, simulates the laser every ``scan_every`` steps and runs :cl
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from fleet_env.validation import check_count, check_covariance, check_positive
 from fleet_env.slam.association import AssociationConfig, ObsStatus
 from fleet_env.slam.consistency import nees
 from fleet_env.slam.ekf import EKFSLAM, Association
 from fleet_env.slam.laser import LaserConfig, simulate_scans
 from fleet_env.slam.models import CarLikeModel, MotionModel
 from fleet_env.slam.prediction import preintegrate
+from fleet_env.validation import check_count, check_covariance, check_positive
 
 __all__ = ["SMALL_CAR", "OdometryNoise", "SlamRun", "run_simulated_slam", "simulate_trajectory"]
 
@@ -159,6 +159,70 @@ def run_simulated_slam(
     -------
     SlamRun
     """
+    true_poses, true_inputs, P0 = _checked_episode(true_poses, true_inputs, dt, scan_every,
+                                                   initial_cov)
+    T = true_inputs.shape[0]
+    x0 = true_poses[0] + np.linalg.cholesky(P0) @ rng.standard_normal(3)
+    u_meas = true_inputs + rng.standard_normal((T, 2)) * np.sqrt(np.diag(noise.Q))
+    scan_steps = np.arange(scan_every, T + 1, scan_every)
+    scans = simulate_scans(true_poses[scan_steps], world, laser, rng)
+
+    slam = EKFSLAM(
+        motion=motion, x0=x0, P0=P0, Q=noise.Q, R=laser.R, association=association,
+        sensor=laser.limits, gates=gates,
+    )
+    poses, covs, n_lm, tally = _filter_episode(slam, motion, u_meas, dt, noise, scan_steps, scans,
+                                               scan_every, association)
+    landmark_ids = slam.landmark_ids
+    return SlamRun(
+        poses=poses,
+        pose_covs=covs,
+        nees=nees(true_poses, poses, covs),
+        n_landmarks=n_lm,
+        landmarks=slam.landmarks,
+        landmark_ids=landmark_ids,
+        landmark_truth=np.array([tally.truth_of[i] for i in landmark_ids.tolist()], dtype=np.int64),
+        scan_steps=scan_steps,
+        nis=np.concatenate(tally.nis) if tally.nis else np.zeros(0),
+        n_wrong_associations=int(tally.n_wrong),
+        measured_inputs=u_meas,
+    )
+
+
+def _filter_episode(slam: EKFSLAM, motion: MotionModel, u_meas: np.ndarray, dt: float,
+                    noise: OdometryNoise, scan_steps: np.ndarray, scans: list, scan_every: int,
+                    association: Association
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, "_ScanTally"]:
+    """Predict over the measured odometry ``u_meas`` (T, 2) (preintegrated between scans,
+    SPEC §5.2) and update at every scan (SPEC §5.3-5.4): the pose estimates (T + 1, 3), their
+    covariances (T + 1, 3, 3), the map size (T + 1,) at every step, and the scans' tally."""
+    T = u_meas.shape[0]
+    poses = np.empty((T + 1, 3))
+    covs = np.empty((T + 1, 3, 3))
+    n_lm = np.zeros(T + 1, dtype=np.int64)
+    poses[0], covs[0] = slam.pose, slam.pose_cov
+    S = scan_steps.size
+    motion.check_input(u_meas)
+    blocks = preintegrate(
+        motion, u_meas[: S * scan_every].reshape(S, scan_every, 2), np.full((S, scan_every), float(dt)), noise.Q
+    )
+    tally = _ScanTally()
+    for s, (k, (z, ids)) in enumerate(zip(scan_steps.tolist(), scans)):
+        poses[k - scan_every + 1 : k + 1], covs[k - scan_every + 1 : k + 1] = slam.predict_increment(blocks[s])
+        n_lm[k - scan_every + 1 : k + 1] = slam.n_landmarks
+        tally.add(slam, z, ids, association)
+        poses[k], covs[k], n_lm[k] = slam.pose, slam.pose_cov, slam.n_landmarks
+    start = S * scan_every
+    if start < T:
+        poses[start + 1 :], covs[start + 1 :] = slam.predict_many(u_meas[start:], dt)
+        n_lm[start + 1 :] = slam.n_landmarks
+    return poses, covs, n_lm, tally
+
+
+def _checked_episode(true_poses: np.ndarray, true_inputs: np.ndarray, dt: float, scan_every: int,
+                     initial_cov: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The arguments of :func:`run_simulated_slam` checked: poses (T + 1, 3), inputs (T, 2)
+    and the pose prior ``P0`` (3, 3)."""
     true_poses = np.asarray(true_poses, dtype=np.float64)
     true_inputs = np.asarray(true_inputs, dtype=np.float64)
     T = true_inputs.shape[0]
@@ -172,30 +236,21 @@ def run_simulated_slam(
         "initial_cov", np.diag([0.01**2, 0.01**2, math.radians(0.5) ** 2]) if initial_cov is None else initial_cov, 3,
         definite=True,
     )
-    x0 = true_poses[0] + np.linalg.cholesky(P0) @ rng.standard_normal(3)
-    u_meas = true_inputs + rng.standard_normal((T, 2)) * np.sqrt(np.diag(noise.Q))
-    scan_steps = np.arange(scan_every, T + 1, scan_every)
-    scans = simulate_scans(true_poses[scan_steps], world, laser, rng)
+    return true_poses, true_inputs, P0
 
-    slam = EKFSLAM(
-        motion=motion, x0=x0, P0=P0, Q=noise.Q, R=laser.R, association=association,
-        sensor=laser.limits, gates=gates,
-    )
-    poses = np.empty((T + 1, 3))
-    covs = np.empty((T + 1, 3, 3))
-    n_lm = np.zeros(T + 1, dtype=np.int64)
-    poses[0], covs[0] = slam.pose, slam.pose_cov
-    truth_of: dict[int, int] = {}
-    nis_parts: list[np.ndarray] = []
-    n_wrong = 0
-    S = scan_steps.size
-    motion.check_input(u_meas)
-    blocks = preintegrate(
-        motion, u_meas[: S * scan_every].reshape(S, scan_every, 2), np.full((S, scan_every), float(dt)), noise.Q
-    )
-    for s, (k, (z, ids)) in enumerate(zip(scan_steps.tolist(), scans)):
-        poses[k - scan_every + 1 : k + 1], covs[k - scan_every + 1 : k + 1] = slam.predict_increment(blocks[s])
-        n_lm[k - scan_every + 1 : k + 1] = slam.n_landmarks
+
+@dataclass
+class _ScanTally:
+    """What the scans of a simulated run tell about association: the true landmark behind each
+    map landmark, the NIS of every associated observation, and the wrong associations."""
+
+    truth_of: dict[int, int] = field(default_factory=dict)
+    nis: list[np.ndarray] = field(default_factory=list)
+    n_wrong: int = 0
+
+    def add(self, slam: EKFSLAM, z: np.ndarray, ids: np.ndarray, association: Association) -> None:
+        """Update ``slam`` with one scan ``z`` whose true landmark ids are ``ids`` (-1:
+        clutter, which known association does not pass to the filter) and tally it."""
         if association == "known":
             real = ids >= 0
             info = slam.update(z[real], ids[real])
@@ -203,26 +258,8 @@ def run_simulated_slam(
         else:
             info = slam.update(z)
         new = info.status == ObsStatus.NEW
-        truth_of.update(zip(info.landmark_id[new].tolist(), ids[new].tolist()))
+        self.truth_of.update(zip(info.landmark_id[new].tolist(), ids[new].tolist()))
         used = info.status == ObsStatus.ASSOCIATED
-        n_wrong += sum(truth_of[lid] != tid for lid, tid in zip(info.landmark_id[used].tolist(), ids[used].tolist()))
-        nis_parts.append(info.nis)
-        poses[k], covs[k], n_lm[k] = slam.pose, slam.pose_cov, slam.n_landmarks
-    start = S * scan_every
-    if start < T:
-        poses[start + 1 :], covs[start + 1 :] = slam.predict_many(u_meas[start:], dt)
-        n_lm[start + 1 :] = slam.n_landmarks
-    landmark_ids = slam.landmark_ids
-    return SlamRun(
-        poses=poses,
-        pose_covs=covs,
-        nees=nees(true_poses, poses, covs),
-        n_landmarks=n_lm,
-        landmarks=slam.landmarks,
-        landmark_ids=landmark_ids,
-        landmark_truth=np.array([truth_of[i] for i in landmark_ids.tolist()], dtype=np.int64),
-        scan_steps=scan_steps,
-        nis=np.concatenate(nis_parts) if nis_parts else np.zeros(0),
-        n_wrong_associations=int(n_wrong),
-        measured_inputs=u_meas,
-    )
+        self.n_wrong += sum(self.truth_of[lid] != tid
+                            for lid, tid in zip(info.landmark_id[used].tolist(), ids[used].tolist()))
+        self.nis.append(info.nis)
