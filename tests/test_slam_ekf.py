@@ -306,6 +306,48 @@ def test_malformed_calls_raise(call, match: str) -> None:
     assert np.all(np.isfinite(slam.state))
 
 
+@pytest.mark.parametrize(
+    ("call", "match"),
+    [
+        (lambda s: s.predict(np.array([1e200, 0.1]), 0.05), r"u = \[1e\+200"),
+        (lambda s: s.predict(np.array([0.1, 0.1]), 1e300), r"dt = 1e\+300"),
+        (lambda s: s.predict_many(np.array([[0.1, 0.1], [1e200, 0.1]]), 0.05), "step 1"),
+        (lambda s: s.update(np.array([[1e5, 0.2]]), np.array([3])), "none was added"),
+    ],
+)
+def test_absurd_finite_inputs_raise_and_leave_the_filter_unchanged(call, match: str) -> None:
+    """Finite inputs whose result overflows (``u = 1e200``, ``dt = 1e300``, a huge range with a
+    huge pose covariance) name the input and leave state and covariance as they were."""
+    slam = make(P0=np.diag([1e300, 1e300, 1e300]))
+    slam.update(np.array([[2.0, 0.3]]), np.array([0]))
+    x, P = slam.state, slam.covariance
+    with np.errstate(all="raise"), pytest.raises(ValueError, match=match):
+        call(slam)
+    np.testing.assert_array_equal(slam.state, x)
+    np.testing.assert_array_equal(slam.covariance, P)
+    assert slam.n_landmarks == 1
+
+
+@pytest.mark.parametrize("association", ["known", "nearest"])
+def test_ranges_beyond_max_range_are_invalid(association: str) -> None:
+    """A range of 1e200 would square to inf in the new landmark's covariance: it is INVALID."""
+    slam = make(association)
+    info = slam.update(np.array([[1e200, 0.1]]), np.array([0]) if association == "known" else None)
+    assert info.status.tolist() == [ObsStatus.INVALID] and slam.n_landmarks == 0
+    with pytest.raises(ValueError, match="MAX_RANGE"):
+        make(association, invalid="raise").update(
+            np.array([[1e200, 0.1]]), np.array([0]) if association == "known" else None)
+
+
+@pytest.mark.parametrize("bad", [np.array([2**64 - 1], dtype=np.uint64), np.array([-1]), np.array([-5])])
+def test_ids_outside_the_int64_range_or_negative_are_refused(bad: np.ndarray) -> None:
+    """2**64 − 1 would wrap to −1, the "no landmark" sentinel, and a later −1 would match it."""
+    slam = make()
+    with pytest.raises(ValueError, match=f"got {int(bad[0])}"):
+        slam.update(np.array([[2.0, 0.1]]), bad)
+    assert slam.n_landmarks == 0
+
+
 def test_ids_refused_in_nearest_mode() -> None:
     with pytest.raises(ValueError, match="only accepted"):
         make("nearest").update(np.ones((1, 2)), np.array([0]))

@@ -38,14 +38,24 @@ from fleet_env.slam.models import (
 )
 from fleet_env.slam.prediction import OdometryIncrement, apply_increment, predict_steps
 
-__all__ = ["EKFSLAM", "UpdateInfo"]
+__all__ = ["EKFSLAM", "MAX_LANDMARK_ID", "MAX_RANGE", "UpdateInfo"]
 
 Association = Literal["known", "nearest"]
 
 # plain ints of ObsStatus for the hot path (enum attribute access costs microseconds)
 _ASSOCIATED, _NEW, _AMBIGUOUS, _INVALID, _OUT_OF_VIEW = (int(s) for s in ObsStatus)
+#: Largest range [m] an observation may have: rows beyond it are INVALID (like NaN or range <= 0),
+#: since a range of 1e200 would square to inf in the new landmark's covariance ``G_z R G_zᵀ``.
+MAX_RANGE = 1e6
+#: Largest landmark id (ids are stored as int64, and −1 means "no landmark").
+MAX_LANDMARK_ID = int(np.iinfo(np.int64).max)
 _SYMMETRISE_EVERY = 16  # updates between explicit ½(P + Pᵀ) passes
 _PAIR = np.arange(2)  # offsets of a landmark's (x, y) in the state
+
+
+def _all_finite(*arrays: np.ndarray) -> bool:
+    """True if every entry of every array is finite."""
+    return all(bool(np.isfinite(a).all()) for a in arrays)
 
 
 @functools.lru_cache(maxsize=8)
@@ -181,8 +191,13 @@ class EKFSLAM:
     Notes
     -----
     Bad input never reaches the state: malformed arguments (wrong shapes, non-finite inputs,
-    negative ``dt``, ids in ``"nearest"`` mode, duplicate ids) raise ``ValueError``; invalid or
-    out-of-view observation rows are dropped and counted in :attr:`last_update`.
+    negative ``dt``, ids in ``"nearest"`` mode, duplicate ids, ids outside
+    ``[0, MAX_LANDMARK_ID]``) raise ``ValueError``; invalid (NaN/inf, range <= 0 or
+    > :data:`MAX_RANGE`) or out-of-view observation rows are dropped and counted in
+    :attr:`last_update`. Finite but absurd inputs (``u = 1e200``, ``dt = 1e300``) are caught by
+    their result: a prediction, correction or new landmark is computed into temporaries and
+    committed only if finite, else ``ValueError`` names the input and the filter keeps its
+    state (a failing new landmark raises after the scan's correction was committed).
     """
 
     def __init__(
@@ -327,7 +342,13 @@ class EKFSLAM:
         self.motion.check_input(u)
         if u.shape[0] == 0:
             return np.zeros((0, 3)), np.zeros((0, 3, 3))
-        poses, covs, displacement = predict_steps(self.motion, self._x[:3], self._P[:3, :3], u, dt, self.Q, self.Q_f)
+        with np.errstate(over="ignore", invalid="ignore"):
+            poses, covs, displacement = predict_steps(self.motion, self._x[:3], self._P[:3, :3], u, dt, self.Q,
+                                                      self.Q_f)
+        if not _all_finite(poses, covs, displacement):
+            k = int(np.argmin(np.isfinite(poses).all(axis=1) & np.isfinite(covs).all(axis=(1, 2))))
+            raise ValueError(f"predict: step {k} with u = {u[k].tolist()}, dt = {float(dt[k])!r} s makes the "
+                             f"pose or its covariance non-finite; the filter is unchanged")
         self._commit_prediction(poses[-1], covs[-1], displacement)
         return poses, covs
 
@@ -345,7 +366,11 @@ class EKFSLAM:
         poses, covs : ndarray, shapes (n, 3) and (n, 3, 3)
             Pose and covariance after each step.
         """
-        poses, covs, displacement = apply_increment(self._x[:3], self._P[:3, :3], increment)
+        with np.errstate(over="ignore", invalid="ignore"):
+            poses, covs, displacement = apply_increment(self._x[:3], self._P[:3, :3], increment)
+        if not _all_finite(poses, covs, displacement):
+            raise ValueError("predict_increment: the increment makes the pose or its covariance non-finite; "
+                             "the filter is unchanged")
         self._commit_prediction(poses[-1], covs[-1], displacement)
         return poses, covs
 
@@ -431,11 +456,12 @@ class EKFSLAM:
         Returns the status array (k,) (INVALID / OUT_OF_VIEW set, the rest to be decided) and the
         indices of the usable rows.
         """
-        valid = np.isfinite(z).all(axis=1) & (z[:, 0] > 0.0)
+        valid = np.isfinite(z).all(axis=1) & (z[:, 0] > 0.0) & (z[:, 0] <= MAX_RANGE)
         status = np.where(valid, _AMBIGUOUS, _INVALID).astype(np.int8)
         if not valid.all():
             if self.invalid == "raise":
-                raise ValueError(f"z has {int((~valid).sum())} rows that are not finite or have range <= 0")
+                raise ValueError(f"z has {int((~valid).sum())} rows that are not finite or have range <= 0 "
+                                 f"or > MAX_RANGE = {MAX_RANGE:g} m (first: {z[~valid][0].tolist()})")
             z[~valid] = 0.0  # keep the arithmetic below finite; these rows are never used
         z[:, 1] = wrap_angle(z[:, 1])
         in_view = valid & self.sensor.contains(z)
@@ -455,6 +481,10 @@ class EKFSLAM:
             ids_arr = ids_arr.reshape(0).astype(np.int64)
         if ids_arr.shape != (k,) or not np.issubdtype(ids_arr.dtype, np.integer):
             raise ValueError(f"ids must be an integer array of shape ({k},), got {ids_arr.dtype} {ids_arr.shape}")
+        if k and (ids_arr.min() < 0 or ids_arr.max() > MAX_LANDMARK_ID):
+            bad = ids_arr[(ids_arr < 0) | (ids_arr > MAX_LANDMARK_ID)][0]
+            raise ValueError(f"ids must lie in [0, MAX_LANDMARK_ID = {MAX_LANDMARK_ID}] (stored as int64, "
+                             f"-1 means no landmark), got {int(bad)}")
         if len(set(ids_arr.tolist())) != k:
             raise ValueError("ids must be unique within a scan")
         return ids_arr.astype(np.int64)
@@ -503,15 +533,20 @@ class EKFSLAM:
         # SPEC §5.2: wrap the bearing innovation.
         nu[:, 1] = wrap_angle(nu[:, 1])
         nu = nu.ravel()
-        sol = np.linalg.solve(S, np.concatenate([U.T, nu[:, None]], axis=1))  # S⁻¹ [Uᵀ, ν]
-        K = sol[:, :n].T
-        x += U @ sol[:, n]  # K ν
+        with np.errstate(over="ignore", invalid="ignore"):
+            sol = np.linalg.solve(S, np.concatenate([U.T, nu[:, None]], axis=1))  # S⁻¹ [Uᵀ, ν]
+            K = sol[:, :n].T
+            dx = U @ sol[:, n]  # K ν
+            V = U - 0.5 * (K @ S)
+            # K Vᵀ + V Kᵀ as one GEMM into a preallocated buffer (no D × D temporaries per scan)
+            T = self._work[: n * n].reshape(n, n)
+            np.matmul(np.concatenate([K, V], axis=1), np.concatenate([V, K], axis=1).T, out=T)
+        if not _all_finite(dx, T):
+            raise ValueError(f"update: the observations z = {z.tolist()} make the state or covariance "
+                             f"non-finite; the filter is unchanged")
+        x += dx
         # SPEC §5.2: wrap the heading after every update.
         x[2] = wrap_angle(x[2])
-        V = U - 0.5 * (K @ S)
-        # K Vᵀ + V Kᵀ as one GEMM into a preallocated buffer (no D × D temporaries per scan)
-        T = self._work[: n * n].reshape(n, n)
-        np.matmul(np.concatenate([K, V], axis=1), np.concatenate([V, K], axis=1).T, out=T)
         P -= T
         self._n_updates += 1
         if self._n_updates % _SYMMETRISE_EVERY == 0:
@@ -549,20 +584,25 @@ class EKFSLAM:
         k = z.shape[0]
         if k == 0:
             return
+        n, x_v = self._n, self._x[:3]
+        with np.errstate(over="ignore", invalid="ignore"):
+            G_v, G_z = inverse_observation_jacobians(x_v, z, self.bearing_offset)
+            G_v = G_v.reshape(2 * k, 3)
+            rows = G_v @ self._P[:3, :n]  # P_{m,x} = G_v P_{v,x}, (2k, D)
+            block = rows[:, :3] @ G_v.T
+            block[np.arange(2 * k)[:, None] // 2 == np.arange(2 * k)[None, :] // 2] += (
+                G_z @ self.R @ G_z.transpose(0, 2, 1)
+            ).ravel()
+            m = inverse_observe(x_v, z, self.bearing_offset).ravel()
+        if not _all_finite(rows, block, m):
+            raise ValueError(f"update: new landmarks from z = {z.tolist()} would have a non-finite "
+                             f"position or covariance; none was added")
         self._reserve(2 * k)
-        n, P, x = self._n, self._P, self._x
-        x_v = x[:3]
-        G_v, G_z = inverse_observation_jacobians(x_v, z, self.bearing_offset)
-        G_v = G_v.reshape(2 * k, 3)
-        rows = G_v @ P[:3, :n]  # P_{m,x} = G_v P_{v,x}, (2k, D)
-        block = rows[:, :3] @ G_v.T
-        block[np.arange(2 * k)[:, None] // 2 == np.arange(2 * k)[None, :] // 2] += (
-            G_z @ self.R @ G_z.transpose(0, 2, 1)
-        ).ravel()
+        P, x = self._P, self._x
         P[n : n + 2 * k, :n] = rows
         P[:n, n : n + 2 * k] = rows.T
         P[n : n + 2 * k, n : n + 2 * k] = 0.5 * (block + block.T)
-        x[n : n + 2 * k] = inverse_observe(x_v, z, self.bearing_offset).ravel()
+        x[n : n + 2 * k] = m
         first = self.n_landmarks
         slots = first + np.arange(k)
         self._lm.ids[slots] = ids
