@@ -30,6 +30,20 @@ DYNAMICS = ("known", "unknown")
 LOCALIZATIONS = ("ekf_slam", "truth")
 ASSOCIATIONS = ("nearest", "known")
 
+#: Largest episode a config may describe, in env steps (the leader's track is built in full
+#: at the first reset whatever ``max_cycles`` is): 100,000 steps are 5,000 s at the default
+#: 20 Hz, 32 times the default S2 episode.
+MAX_EPISODE_STEPS = 100_000
+#: Largest ``control_substeps`` (physics steps per env step).
+MAX_CONTROL_SUBSTEPS = 1_000
+#: Largest number of physics (RK4) steps of an episode's track, ``steps * control_substeps``:
+#: the leader's track is integrated once per track at every one of them (about 15 s at the
+#: limit); the default S2 episode has 15,720.
+MAX_EPISODE_PHYSICS_STEPS = 1_000_000
+#: Largest ``runaway_speed`` [m/s, rad/s]: the runaway check must fire while the state is still
+#: far from float64 overflow (kinetic terms square the speeds).
+MAX_RUNAWAY_SPEED = 1e6
+
 
 def _set(config: Any, name: str, value: Any) -> None:
     """Store a field's canonical value (Python scalars, tuples) in a frozen dataclass."""
@@ -194,6 +208,11 @@ class FleetConfig:
         agents. Full torque needs > 1 s to get there, during which the formation potential
         grows fast, so ending an episode this way does not pay.
     max_cycles : optional cap on the episode length in env steps (else the scenario's end).
+
+    Episode size: a config whose scenario episode exceeds :data:`MAX_EPISODE_STEPS` env steps
+    or :data:`MAX_EPISODE_PHYSICS_STEPS` physics steps (e.g. ``leader_speed=1e-9``,
+    ``physics_dt=1e-5``, ``victoria_park_window=(0, 1e9)``) is refused with the numbers, as are
+    ``control_substeps > MAX_CONTROL_SUBSTEPS`` and ``runaway_speed > MAX_RUNAWAY_SPEED``.
     observation_position_limit : observed positions are clipped to +/- this [m].
     observation_rate_limit : observed velocities, yaw rates and accelerations are clipped to
         +/- this [m/s, rad/s, m/s^2]. Both only matter for robots that ran far away or spin;
@@ -259,6 +278,12 @@ class FleetConfig:
             fail("sensing_range", f"must be >= formation_side ({self.formation_side}) so that "
                  f"every repelling neighbour is sensed (SPEC §3.1)", self.sensing_range)
         _check_fields(self, "", check_count, ("n_neighbors", "control_substeps"), minimum=1)
+        if self.control_substeps > MAX_CONTROL_SUBSTEPS:
+            fail("control_substeps", f"must be <= MAX_CONTROL_SUBSTEPS = {MAX_CONTROL_SUBSTEPS}",
+                 self.control_substeps)
+        if self.runaway_speed > MAX_RUNAWAY_SPEED:
+            fail("runaway_speed", f"must be <= MAX_RUNAWAY_SPEED = {MAX_RUNAWAY_SPEED:g} m/s "
+                 f"(rad/s)", self.runaway_speed)
         if self.max_cycles is not None:
             _set(self, "max_cycles", check_count("max_cycles", self.max_cycles, 1))
         _check_fields(self, "", check_flag, ("terminate_on_collision", "randomize_dynamics"))
@@ -275,6 +300,30 @@ class FleetConfig:
             fail("start_jitter", f"could make starts coincide: the start ring spacing is "
                  f"{spacing:.3f} m; use start_jitter < {0.4 * spacing:.3f} or a larger "
                  f"start_radius", self.start_jitter)
+        self._check_episode_size()
+
+    def _check_episode_size(self) -> None:
+        """Refuse an episode longer than :data:`MAX_EPISODE_STEPS` env steps or
+        :data:`MAX_EPISODE_PHYSICS_STEPS` physics steps, before anything is allocated."""
+        from fleet_env.scenarios import TrackSpec, episode_duration, episode_steps  # scenarios imports config
+
+        spec = TrackSpec.of(self)
+        steps = episode_steps(spec)
+        physics = steps * self.control_substeps
+        if steps <= MAX_EPISODE_STEPS and physics <= MAX_EPISODE_PHYSICS_STEPS:
+            return
+        duration = episode_duration(spec)
+        if self.scenario == "static":
+            causes = "static_duration, physics_dt and control_substeps"
+        elif self.scenario == "victoria_park":
+            causes = "victoria_park_window, victoria_park_scale, leader_speed and physics_dt"
+        else:
+            causes = "leader_speed, hold_time, tail_time and physics_dt"
+        raise ValueError(
+            f"the {self.scenario} episode would last {duration:.4g} s = {steps:.4g} env steps of "
+            f"{self.control_dt:g} s ({physics:.4g} physics steps of {self.physics_dt:g} s), more "
+            f"than MAX_EPISODE_STEPS = {MAX_EPISODE_STEPS} or MAX_EPISODE_PHYSICS_STEPS = "
+            f"{MAX_EPISODE_PHYSICS_STEPS}; change {causes}")
 
     @property
     def circumradius(self) -> float:

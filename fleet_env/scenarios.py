@@ -228,14 +228,41 @@ class TrackSpec:
 
 
 def scenario_path(spec: TrackSpec) -> PathSpline | None:
-    """The leader's path of a scenario (None for a parked leader)."""
-    scenario = SCENARIO_SPECS[spec.scenario]
+    """The leader's path of a scenario (None for a parked leader), cached per path."""
     if spec.scenario == "victoria_park":
-        return PathSpline(victoria_park_waypoints(spec.victoria_park_window,
-                                                  spec.victoria_park_scale), 0.0)
-    if scenario.waypoints is None:
+        return _path(spec.scenario, spec.victoria_park_window, spec.victoria_park_scale)
+    return _path(spec.scenario, None, None)
+
+
+@functools.lru_cache(maxsize=16)
+def _path(scenario: str, window: tuple[float, float] | None, scale: float | None
+          ) -> PathSpline | None:
+    if scenario == "victoria_park":
+        return PathSpline(victoria_park_waypoints(window, scale), 0.0)
+    spec = SCENARIO_SPECS[scenario]
+    if spec.waypoints is None:
         return None
-    return PathSpline(scenario.waypoints, scenario.smoothing)
+    return PathSpline(spec.waypoints, spec.smoothing)
+
+
+def episode_duration(spec: TrackSpec) -> float:
+    """Length [s] of the scenario's episode: ``static_duration`` for a parked leader, else
+    ``T_end + tail_time`` with SPEC §7.1's ``T_end = hold + ramp/2 + length/V_c``. Cheap: it
+    builds (and caches) the path, not the track."""
+    path = scenario_path(spec)
+    if path is None:
+        return spec.static_duration
+    return (spec.hold_time + 0.5 * spec.ramp_time + path.length / spec.leader_speed
+            + spec.tail_time)
+
+
+def episode_steps(spec: TrackSpec) -> float:
+    """Env steps of the scenario's track (a float: it may be too large for an int), as
+    :func:`build_leader_track` makes them."""
+    duration, control_dt = episode_duration(spec), spec.control_dt
+    if scenario_path(spec) is None:
+        return float(round(duration / control_dt))
+    return float(math.ceil(min(duration / control_dt - 1e-9, 1e300)))
 
 
 def build_leader_track(config: FleetConfig, params: LeaderParams | None = None) -> LeaderTrack:
@@ -279,7 +306,7 @@ def _drive(spec: TrackSpec, params: LeaderParams) -> LeaderTrack:
 
     hold, ramp, cruise = spec.hold_time, spec.ramp_time, spec.leader_speed
     moving_end = hold + 0.5 * ramp + path.length / cruise
-    n_steps = int(math.ceil((moving_end + spec.tail_time) / control_dt - 1e-9))
+    n_steps = int(episode_steps(spec))
     n_fine = n_steps * substeps
 
     # Speed and path reference [x, y, psi, kappa] at every RK4 stage time (k, k + 1/2, k + 1).
