@@ -43,6 +43,10 @@ MAX_EPISODE_PHYSICS_STEPS = 1_000_000
 #: Largest ``runaway_speed`` [m/s, rad/s]: the runaway check must fire while the state is still
 #: far from float64 overflow (kinetic terms square the speeds).
 MAX_RUNAWAY_SPEED = 1e6
+#: Default observation position limit [m] of small formations (and its floor for large ones).
+OBSERVATION_POSITION_FLOOR = 100.0
+#: Margin of the derived observation position limit over the formation's extent.
+OBSERVATION_POSITION_MARGIN = 2.0
 
 
 def _set(config: Any, name: str, value: Any) -> None:
@@ -213,7 +217,12 @@ class FleetConfig:
     or :data:`MAX_EPISODE_PHYSICS_STEPS` physics steps (e.g. ``leader_speed=1e-9``,
     ``physics_dt=1e-5``, ``victoria_park_window=(0, 1e9)``) is refused with the numbers, as are
     ``control_substeps > MAX_CONTROL_SUBSTEPS`` and ``runaway_speed > MAX_RUNAWAY_SPEED``.
-    observation_position_limit : observed positions are clipped to +/- this [m].
+    observation_position_limit : observed positions, r and L are clipped to +/- this [m].
+        ``None`` (default): derived from the formation, ``max(100, 2 * extent)`` with
+        ``extent = r + start_radius + 1 m`` (the start ring's centre is up to ~1 m from the
+        leader), i.e. 100 m up to n ~ 390 at L = 1.5 m, 480 m at n = 1000 (r = 238.7 m); see
+        :attr:`formation_extent`. A set value below ``max(extent, L)`` would clip the
+        formation itself and is refused naming both numbers.
     observation_rate_limit : observed velocities, yaw rates and accelerations are clipped to
         +/- this [m/s, rad/s, m/s^2]. Both only matter for robots that ran far away or spin;
         they keep observations inside finite Box bounds.
@@ -250,7 +259,7 @@ class FleetConfig:
     terminate_on_collision: bool = False
     runaway_speed: float = 25.0
     max_cycles: int | None = None
-    observation_position_limit: float = 100.0
+    observation_position_limit: float | None = None
     observation_rate_limit: float = 20.0
     randomize_dynamics: bool = False
     mass_range: tuple[float, float] = (10.0, 14.0)
@@ -268,7 +277,7 @@ class FleetConfig:
         check_choice("localization", self.localization, LOCALIZATIONS)
         _check_fields(self, "", check_positive,
                       ("formation_side", "sensing_range", "physics_dt", "leader_speed",
-                       "ramp_time", "static_duration", "start_radius", "victoria_park_scale", "collision_distance", "observation_position_limit",
+                       "ramp_time", "static_duration", "start_radius", "victoria_park_scale", "collision_distance",
                        "runaway_speed", "observation_rate_limit"))
         _check_fields(self, "", check_positive,
                       ("hold_time", "tail_time", "start_jitter", "start_heading_jitter",
@@ -301,6 +310,23 @@ class FleetConfig:
                  f"{spacing:.3f} m; use start_jitter < {0.4 * spacing:.3f} or a larger "
                  f"start_radius", self.start_jitter)
         self._check_episode_size()
+        self._set_position_limit()
+
+    def _set_position_limit(self) -> None:
+        """Derive ``observation_position_limit`` if unset, else refuse one that clips the
+        formation (SPEC §3.4: the followers settle at r from the leader)."""
+        if self.observation_position_limit is None:
+            _set(self, "observation_position_limit", self.derived_position_limit)
+            return
+        _set(self, "observation_position_limit",
+             check_positive("observation_position_limit", self.observation_position_limit))
+        needed = max(self.formation_extent, self.formation_side)
+        if self.observation_position_limit < needed:
+            fail("observation_position_limit", f"would clip the formation's observations: "
+                 f"followers settle at r = {self.circumradius:.4g} m from the leader and start "
+                 f"up to r + start_radius + 1 m = {needed:.4g} m away; use at least "
+                 f"{needed:.4g} m or leave it None (derived: {self.derived_position_limit:.4g} m)",
+                 self.observation_position_limit)
 
     def _check_episode_size(self) -> None:
         """Refuse an episode longer than :data:`MAX_EPISODE_STEPS` env steps or
@@ -329,6 +355,19 @@ class FleetConfig:
     def circumradius(self) -> float:
         """r = L / (2 sin(pi/n)), thesis (4.12) / SPEC §3.4 [m]."""
         return self.formation_side / (2.0 * math.sin(math.pi / self.n_followers))
+
+    @property
+    def formation_extent(self) -> float:
+        """``r + start_radius + 1 m`` [m]: how far from the leader a follower is expected to be
+        (the start ring's centre lies up to ~1 m from the leader's start, SPEC §7.1)."""
+        return self.circumradius + self.start_radius + 1.0
+
+    @property
+    def derived_position_limit(self) -> float:
+        """The default ``observation_position_limit`` [m]:
+        ``max(OBSERVATION_POSITION_FLOOR, OBSERVATION_POSITION_MARGIN * formation_extent)``."""
+        return max(OBSERVATION_POSITION_FLOOR,
+                   OBSERVATION_POSITION_MARGIN * self.formation_extent)
 
     @property
     def center_gain(self) -> float:
@@ -360,7 +399,8 @@ def make_config(config: FleetConfig | None = None, **overrides: Any) -> FleetCon
 
     Keywords are the fields of :class:`FleetConfig` and the flat names of
     :data:`NESTED_KEYWORDS` (``center_gain``, ``agent_gain``), which replace that field of
-    the nested block (of ``config``'s, or of the one passed in the same call).
+    the nested block (of ``config``'s, or of the one passed in the same call). A derived
+    ``observation_position_limit`` of ``config`` is derived again for the new fields.
     """
     names = {f.name for f in fields(FleetConfig)}
     unknown = sorted(set(overrides) - names - set(NESTED_KEYWORDS))
@@ -382,4 +422,7 @@ def make_config(config: FleetConfig | None = None, **overrides: Any) -> FleetCon
         overrides[block] = replace(nested, **{key: overrides.pop(key)})
     if config is None:
         return FleetConfig(**overrides)
+    if ("observation_position_limit" not in overrides
+            and config.observation_position_limit == config.derived_position_limit):
+        overrides["observation_position_limit"] = None   # derived: derive it again
     return replace(config, **overrides)

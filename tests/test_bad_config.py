@@ -39,3 +39,27 @@ def test_the_limits_leave_room_for_the_scenarios_defaults() -> None:
     FleetConfig(control_substeps=MAX_CONTROL_SUBSTEPS, physics_dt=1e-3)
     FleetConfig(runaway_speed=MAX_RUNAWAY_SPEED)
     assert np.isfinite(MAX_RUNAWAY_SPEED)
+
+
+def test_the_observation_position_limit_grows_with_the_formation() -> None:
+    """Before: at n = 1000 (r = 238.7 m) the observed r and positions were clipped to 100 m."""
+    assert FleetConfig().observation_position_limit == 100.0          # default unchanged
+    big = make_config(n_followers=1000, start_jitter=0.0)
+    assert big.observation_position_limit == pytest.approx(2 * (big.circumradius + 1.5))
+    assert make_config(FleetConfig(), n_followers=1000, start_jitter=0.0) == big
+    with pytest.raises(ValueError, match=r"observation_position_limit.*r = 238\.7 m.*got 100"):
+        make_config(n_followers=1000, start_jitter=0.0, observation_position_limit=100.0)
+
+
+def test_a_large_formation_is_observed_unclipped() -> None:
+    import fleet_env
+
+    env = fleet_env.parallel_env(n_followers=3, formation_side=200.0, sensing_range=200.0,
+                                 scenario="static", static_duration=1.0, localization="truth")
+    obs, _ = env.reset(seed=0)
+    layout = env.simulator.layout
+    r = env.config.circumradius
+    assert r > 100.0
+    for o in obs.values():
+        assert o[layout.circumradius] == pytest.approx(r, rel=1e-6)
+        assert o[layout.side_index] == pytest.approx(200.0)
