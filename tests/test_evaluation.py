@@ -216,3 +216,53 @@ def test_a_policy_lacking_a_protocol_member_is_rejected_naming_it():
     for name in baselines.POLICIES:      # every reference policy has every member
         env = __import__("fleet_env").parallel_env(n_followers=3)
         assert isinstance(baselines.make_policy(name, env), baselines.Policy)
+
+
+def test_a_default_evaluation_runs_off_the_training_seeds_and_slam_pool():
+    """The cheap half of the check below: evaluation seeds and SLAM pool seed are not
+    training's (before: seeds 0-9, slam.seed 0 in both)."""
+    from baselines.training.stable_baselines import TrainConfig
+
+    seen = []
+    result = baselines.evaluate({"spy": lambda c: seen.append(c) or zero(c)}, dynamics="known",
+                                max_cycles=2, localization="truth")
+    training = TrainConfig()
+    train_seeds = range(training.seed, training.seed + 20_000)   # fleets, eval callback
+    assert not set(result.seeds) & set(train_seeds)
+    slam_seeds = {c.slam.seed for c in training.train_configs() + [training.eval_config()]}
+    assert seen[0].slam.seed not in slam_seeds
+    kept = baselines.evaluate({"spy": lambda c: seen.append(c) or zero(c)}, dynamics="known",
+                              max_cycles=2, localization="truth", slam_seed=None, seeds=[0])
+    assert seen[-1].slam.seed == 0 and kept.seeds == [0]
+
+
+@pytest.mark.slow
+def test_a_default_evaluation_sees_no_training_realisation():
+    """Before: evaluate() defaulted to seeds 0-9 and, like training, to the SLAM pool of
+    slam.seed = 0, so its leader estimates were the training episodes' own."""
+    from baselines.evaluation.harness import FIRST_SEED
+    from baselines.training.stable_baselines import TrainConfig
+    from fleet_env.leader_slam import pooled_estimate
+    from fleet_env.scenarios import TrackSpec
+
+    seen = []
+
+    def spy(config):
+        seen.append(config)
+        return zero(config)
+
+    steps = 20
+    result = baselines.evaluate({"spy": spy}, dynamics="known", max_cycles=steps)
+    assert result.seeds == list(range(FIRST_SEED, FIRST_SEED + 10))
+    (config,) = seen
+    assert config.localization == "ekf_slam" and config.slam.pool_size is not None
+    estimates = result.result(result.cases[0], "spy").record.estimate_position[:, 1:steps + 1]
+    training = TrainConfig()
+    for train_config in training.train_configs() + [training.eval_config()]:
+        spec = TrackSpec.of(train_config)
+        if spec != TrackSpec.of(config):     # another track: other landmarks and odometry
+            assert train_config.slam.seed != config.slam.seed
+            continue
+        for k in range(train_config.slam.pool_size):
+            pool = pooled_estimate(spec, train_config.slam, k).position[1:steps + 1]
+            assert not np.any(np.all(np.isclose(estimates, pool), axis=(1, 2))), k

@@ -11,6 +11,15 @@ per-seed difference to a reference policy, with its own interval, removes the se
 spread that both share. Tables and CSV go through :mod:`baselines.evaluation.catalog`; the
 thesis reproduction is ``evaluate`` over its declared studies.
 
+Evaluation never sees a training realisation by default: ``evaluate()`` runs seeds
+``FIRST_SEED, FIRST_SEED + 1, ...`` (training uses seeds below 20,000) and replaces the
+training pool of leader SLAM realisations (``slam.seed = 0``, the default of every training
+config, pool realisation ``k`` seeded by ``(slam.seed, k)``) by the evaluation pool
+:data:`EVALUATION_SLAM_SEED`. The pool is kept (``pool_size=16``) rather than a fresh SLAM
+run per episode, which costs ~0.2-0.4 s per episode and SLAM realisation. A config or
+override with another ``slam.seed`` is used as it is; ``slam_seed=None`` keeps the config's
+pool (e.g. to evaluate on the training realisations on purpose).
+
 ``Evaluation.write(out)`` writes ``evaluation.md``, ``evaluation.csv`` and one comparison
 figure per case (:func:`fleet_env.render.plots.plot_comparison`). ``python -m
 baselines.evaluation.harness --policy pf_fbl --policy ppo=path/to/bundle ...`` does it all
@@ -22,7 +31,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -41,7 +50,7 @@ from baselines.jobs import Job, UsageError, print_written, usage_errors
 from baselines.policies.learned import load_policy
 from baselines.policies.protocol import Policy, check_policy, looks_like_policy
 from baselines.policies.registry import LABELS, POLICIES, make_policy
-from fleet_env.config import DYNAMICS, SCENARIOS, FleetConfig, make_config
+from fleet_env.config import DYNAMICS, SCENARIOS, FleetConfig, SlamSettings, make_config
 from fleet_env.recording import EpisodeRecord
 
 #: A policy to evaluate: a reference-policy name, a policy-bundle folder, a factory
@@ -60,6 +69,12 @@ PAIRED = ("return", "shape_rms_moving")
 #: First evaluation seed of the command line: training uses seeds below 20_000 (fleets
 #: ``seed + 1000 * stage + b``, evaluation callback ``seed + 10_000 + b``).
 FIRST_SEED = 100_000
+#: SLAM pool seed of the training episodes (every training config keeps the default).
+TRAINING_SLAM_SEED = SlamSettings().seed
+#: SLAM pool seed of the evaluation episodes (``slam.seed``), disjoint from training's (0).
+EVALUATION_SLAM_SEED = FIRST_SEED
+#: Episodes of a default evaluation.
+DEFAULT_SEEDS = tuple(range(FIRST_SEED, FIRST_SEED + 10))
 
 
 @dataclass(frozen=True)
@@ -277,11 +292,11 @@ def product_cases(scenarios: str | Sequence[str], dynamics: str | Sequence[str],
 def evaluate(policies: Mapping[str, PolicySource] | Sequence[str], *,
              scenarios: str | Sequence[str] = ("thesis_s2",),
              dynamics: str | Sequence[str] = ("known", "unknown"),
-             n_followers: int | Sequence[int] = 3, seeds: Sequence[int] = tuple(range(10)),
+             n_followers: int | Sequence[int] = 3, seeds: Sequence[int] = DEFAULT_SEEDS,
              reference: str | None = None, config: FleetConfig | None = None,
              keep_records: int | None = 5, cases: Sequence[Case] | None = None,
              progress: Callable[[Case, str], None] | None = None,
-             **overrides: Any) -> Evaluation:
+             slam_seed: int | None = EVALUATION_SLAM_SEED, **overrides: Any) -> Evaluation:
     """Evaluate ``policies`` on every case, paired over ``seeds``.
 
     Parameters
@@ -293,11 +308,15 @@ def evaluate(policies: Mapping[str, PolicySource] | Sequence[str], *,
     scenarios, dynamics, n_followers : the cases (their product), unless ``cases`` lists
         them explicitly (each with its own config overrides).
     seeds : episode seeds, the same for every policy (env ``b`` of a rollout is the
-        ParallelEnv reset with ``seeds[b]``, the policy reset with it too).
+        ParallelEnv reset with ``seeds[b]``, the policy reset with it too). Default
+        :data:`DEFAULT_SEEDS` (``FIRST_SEED`` ... ``FIRST_SEED + 9``, none a training seed).
     reference : the label the paired differences compare to (default: the first).
     config, overrides : the common env configuration (``FleetConfig`` fields).
     keep_records : episodes of each cell's record kept for figures (None: all, 0: none).
     progress : called with (case, label) before each cell runs.
+    slam_seed : ``slam.seed`` of every case whose config keeps the training default (0)
+        (default :data:`EVALUATION_SLAM_SEED`: no leader SLAM realisation of training is
+        seen); None keeps the config's.
 
     A policy that produces a non-finite action (e.g. a diverging adaptive law) is recorded
     as a failed cell instead of aborting the evaluation.
@@ -314,6 +333,8 @@ def evaluate(policies: Mapping[str, PolicySource] | Sequence[str], *,
     for case in cases:
         cfg = make_config(config, scenario=case.scenario, dynamics=case.dynamics,
                           n_followers=case.n_followers, **overrides, **dict(case.overrides))
+        if slam_seed is not None and cfg.slam.seed == TRAINING_SLAM_SEED:
+            cfg = make_config(cfg, slam=replace(cfg.slam, seed=slam_seed))
         for label, source in named.items():
             if progress is not None:
                 progress(case, label)
