@@ -203,7 +203,11 @@ class FleetConfig:
     potential_weight : weight of the potential term in the reward.
     effort_weight : weight of the ||tau||^2 control-effort term [1/(N m)^2].
     collision_distance : a follower closer than this to another follower or to the leader
-        is in collision [m] (SPEC §7.3 d_safe).
+        is in collision [m] (SPEC §7.3 d_safe). On S2 the start ring's centre is 1 m behind
+        the leader, so the front follower starts ~0.51-0.54 m from it (outside this distance)
+        and is then pushed to ~0.29 m by its two neighbours' repulsion within 0.7 s: the ~20
+        collision steps the reference controllers log there are real approaches below d_safe
+        (SPEC §7.4 finding 5, d_min FL ~ 0.3 m), not an artefact of the start.
     collision_penalty : reward penalty per collision per step.
     terminate_on_collision : end the episode for all agents at the first collision.
     runaway_speed : a follower whose |v| [m/s] or |omega| [rad/s] exceeds this has run out of
