@@ -30,6 +30,24 @@ DYNAMICS = ("known", "unknown")
 LOCALIZATIONS = ("ekf_slam", "truth")
 ASSOCIATIONS = ("nearest", "known")
 
+#: Largest episode a config may describe, in env steps (the leader's track is built in full
+#: at the first reset whatever ``max_cycles`` is): 100,000 steps are 5,000 s at the default
+#: 20 Hz, 32 times the default S2 episode.
+MAX_EPISODE_STEPS = 100_000
+#: Largest ``control_substeps`` (physics steps per env step).
+MAX_CONTROL_SUBSTEPS = 1_000
+#: Largest number of physics (RK4) steps of an episode's track, ``steps * control_substeps``:
+#: the leader's track is integrated once per track at every one of them (about 15 s at the
+#: limit); the default S2 episode has 15,720.
+MAX_EPISODE_PHYSICS_STEPS = 1_000_000
+#: Largest ``runaway_speed`` [m/s, rad/s]: the runaway check must fire while the state is still
+#: far from float64 overflow (kinetic terms square the speeds).
+MAX_RUNAWAY_SPEED = 1e6
+#: Default observation position limit [m] of small formations (and its floor for large ones).
+OBSERVATION_POSITION_FLOOR = 100.0
+#: Margin of the derived observation position limit over the formation's extent.
+OBSERVATION_POSITION_MARGIN = 2.0
+
 
 def _set(config: Any, name: str, value: Any) -> None:
     """Store a field's canonical value (Python scalars, tuples) in a frozen dataclass."""
@@ -185,7 +203,11 @@ class FleetConfig:
     potential_weight : weight of the potential term in the reward.
     effort_weight : weight of the ||tau||^2 control-effort term [1/(N m)^2].
     collision_distance : a follower closer than this to another follower or to the leader
-        is in collision [m] (SPEC §7.3 d_safe).
+        is in collision [m] (SPEC §7.3 d_safe). On S2 the start ring's centre is 1 m behind
+        the leader, so the front follower starts ~0.51-0.54 m from it (outside this distance)
+        and is then pushed to ~0.29 m by its two neighbours' repulsion within 0.7 s: the ~20
+        collision steps the reference controllers log there are real approaches below d_safe
+        (SPEC §7.4 finding 5, d_min FL ~ 0.3 m), not an artefact of the start.
     collision_penalty : reward penalty per collision per step.
     terminate_on_collision : end the episode for all agents at the first collision.
     runaway_speed : a follower whose |v| [m/s] or |omega| [rad/s] exceeds this has run out of
@@ -194,7 +216,17 @@ class FleetConfig:
         agents. Full torque needs > 1 s to get there, during which the formation potential
         grows fast, so ending an episode this way does not pay.
     max_cycles : optional cap on the episode length in env steps (else the scenario's end).
-    observation_position_limit : observed positions are clipped to +/- this [m].
+
+    Episode size: a config whose scenario episode exceeds :data:`MAX_EPISODE_STEPS` env steps
+    or :data:`MAX_EPISODE_PHYSICS_STEPS` physics steps (e.g. ``leader_speed=1e-9``,
+    ``physics_dt=1e-5``, ``victoria_park_window=(0, 1e9)``) is refused with the numbers, as are
+    ``control_substeps > MAX_CONTROL_SUBSTEPS`` and ``runaway_speed > MAX_RUNAWAY_SPEED``.
+    observation_position_limit : observed positions, r and L are clipped to +/- this [m].
+        ``None`` (default): derived from the formation, ``max(100, 2 * extent)`` with
+        ``extent = r + start_radius + 1 m`` (the start ring's centre is up to ~1 m from the
+        leader), i.e. 100 m up to n ~ 390 at L = 1.5 m, 480 m at n = 1000 (r = 238.7 m); see
+        :attr:`formation_extent`. A set value below ``max(extent, L)`` would clip the
+        formation itself and is refused naming both numbers.
     observation_rate_limit : observed velocities, yaw rates and accelerations are clipped to
         +/- this [m/s, rad/s, m/s^2]. Both only matter for robots that ran far away or spin;
         they keep observations inside finite Box bounds.
@@ -231,7 +263,7 @@ class FleetConfig:
     terminate_on_collision: bool = False
     runaway_speed: float = 25.0
     max_cycles: int | None = None
-    observation_position_limit: float = 100.0
+    observation_position_limit: float | None = None
     observation_rate_limit: float = 20.0
     randomize_dynamics: bool = False
     mass_range: tuple[float, float] = (10.0, 14.0)
@@ -249,7 +281,7 @@ class FleetConfig:
         check_choice("localization", self.localization, LOCALIZATIONS)
         _check_fields(self, "", check_positive,
                       ("formation_side", "sensing_range", "physics_dt", "leader_speed",
-                       "ramp_time", "static_duration", "start_radius", "victoria_park_scale", "collision_distance", "observation_position_limit",
+                       "ramp_time", "static_duration", "start_radius", "victoria_park_scale", "collision_distance",
                        "runaway_speed", "observation_rate_limit"))
         _check_fields(self, "", check_positive,
                       ("hold_time", "tail_time", "start_jitter", "start_heading_jitter",
@@ -259,6 +291,12 @@ class FleetConfig:
             fail("sensing_range", f"must be >= formation_side ({self.formation_side}) so that "
                  f"every repelling neighbour is sensed (SPEC §3.1)", self.sensing_range)
         _check_fields(self, "", check_count, ("n_neighbors", "control_substeps"), minimum=1)
+        if self.control_substeps > MAX_CONTROL_SUBSTEPS:
+            fail("control_substeps", f"must be <= MAX_CONTROL_SUBSTEPS = {MAX_CONTROL_SUBSTEPS}",
+                 self.control_substeps)
+        if self.runaway_speed > MAX_RUNAWAY_SPEED:
+            fail("runaway_speed", f"must be <= MAX_RUNAWAY_SPEED = {MAX_RUNAWAY_SPEED:g} m/s "
+                 f"(rad/s)", self.runaway_speed)
         if self.max_cycles is not None:
             _set(self, "max_cycles", check_count("max_cycles", self.max_cycles, 1))
         _check_fields(self, "", check_flag, ("terminate_on_collision", "randomize_dynamics"))
@@ -275,11 +313,65 @@ class FleetConfig:
             fail("start_jitter", f"could make starts coincide: the start ring spacing is "
                  f"{spacing:.3f} m; use start_jitter < {0.4 * spacing:.3f} or a larger "
                  f"start_radius", self.start_jitter)
+        self._check_episode_size()
+        self._set_position_limit()
+
+    def _set_position_limit(self) -> None:
+        """Derive ``observation_position_limit`` if unset, else refuse one that clips the
+        formation (SPEC §3.4: the followers settle at r from the leader)."""
+        if self.observation_position_limit is None:
+            _set(self, "observation_position_limit", self.derived_position_limit)
+            return
+        _set(self, "observation_position_limit",
+             check_positive("observation_position_limit", self.observation_position_limit))
+        needed = max(self.formation_extent, self.formation_side)
+        if self.observation_position_limit < needed:
+            fail("observation_position_limit", f"would clip the formation's observations: "
+                 f"followers settle at r = {self.circumradius:.4g} m from the leader and start "
+                 f"up to r + start_radius + 1 m = {needed:.4g} m away; use at least "
+                 f"{needed:.4g} m or leave it None (derived: {self.derived_position_limit:.4g} m)",
+                 self.observation_position_limit)
+
+    def _check_episode_size(self) -> None:
+        """Refuse an episode longer than :data:`MAX_EPISODE_STEPS` env steps or
+        :data:`MAX_EPISODE_PHYSICS_STEPS` physics steps, before anything is allocated."""
+        from fleet_env.scenarios import TrackSpec, episode_duration, episode_steps  # scenarios imports config
+
+        spec = TrackSpec.of(self)
+        steps = episode_steps(spec)
+        physics = steps * self.control_substeps
+        if steps <= MAX_EPISODE_STEPS and physics <= MAX_EPISODE_PHYSICS_STEPS:
+            return
+        duration = episode_duration(spec)
+        if self.scenario == "static":
+            causes = "static_duration, physics_dt and control_substeps"
+        elif self.scenario == "victoria_park":
+            causes = "victoria_park_window, victoria_park_scale, leader_speed and physics_dt"
+        else:
+            causes = "leader_speed, hold_time, tail_time and physics_dt"
+        raise ValueError(
+            f"the {self.scenario} episode would last {duration:.4g} s = {steps:.4g} env steps of "
+            f"{self.control_dt:g} s ({physics:.4g} physics steps of {self.physics_dt:g} s), more "
+            f"than MAX_EPISODE_STEPS = {MAX_EPISODE_STEPS} or MAX_EPISODE_PHYSICS_STEPS = "
+            f"{MAX_EPISODE_PHYSICS_STEPS}; change {causes}")
 
     @property
     def circumradius(self) -> float:
         """r = L / (2 sin(pi/n)), thesis (4.12) / SPEC §3.4 [m]."""
         return self.formation_side / (2.0 * math.sin(math.pi / self.n_followers))
+
+    @property
+    def formation_extent(self) -> float:
+        """``r + start_radius + 1 m`` [m]: how far from the leader a follower is expected to be
+        (the start ring's centre lies up to ~1 m from the leader's start, SPEC §7.1)."""
+        return self.circumradius + self.start_radius + 1.0
+
+    @property
+    def derived_position_limit(self) -> float:
+        """The default ``observation_position_limit`` [m]:
+        ``max(OBSERVATION_POSITION_FLOOR, OBSERVATION_POSITION_MARGIN * formation_extent)``."""
+        return max(OBSERVATION_POSITION_FLOOR,
+                   OBSERVATION_POSITION_MARGIN * self.formation_extent)
 
     @property
     def center_gain(self) -> float:
@@ -311,7 +403,8 @@ def make_config(config: FleetConfig | None = None, **overrides: Any) -> FleetCon
 
     Keywords are the fields of :class:`FleetConfig` and the flat names of
     :data:`NESTED_KEYWORDS` (``center_gain``, ``agent_gain``), which replace that field of
-    the nested block (of ``config``'s, or of the one passed in the same call).
+    the nested block (of ``config``'s, or of the one passed in the same call). A derived
+    ``observation_position_limit`` of ``config`` is derived again for the new fields.
     """
     names = {f.name for f in fields(FleetConfig)}
     unknown = sorted(set(overrides) - names - set(NESTED_KEYWORDS))
@@ -333,4 +426,7 @@ def make_config(config: FleetConfig | None = None, **overrides: Any) -> FleetCon
         overrides[block] = replace(nested, **{key: overrides.pop(key)})
     if config is None:
         return FleetConfig(**overrides)
+    if ("observation_position_limit" not in overrides
+            and config.observation_position_limit == config.derived_position_limit):
+        overrides["observation_position_limit"] = None   # derived: derive it again
     return replace(config, **overrides)
