@@ -7,7 +7,8 @@ Usage::
 Each round starts one child process per tree (``PYTHONPATH=<root>``, so the child imports that
 tree's ``fleet_env`` and ``baselines``), alternating old, new, new, old, ... so that a drift in
 the machine's load hits both trees alike. A child builds every case with
-:mod:`baselines.throughput_cases` (the same closures as ``fleet-env bench``), warms it up, then
+:mod:`benchmarks.throughput_cases` (``baselines.throughput_cases`` in a tree from before
+the layout of issue 10; the same closures as ``fleet-env bench``), warms it up, then
 times ``--slices`` slices of ``--slice`` seconds of each case (interleaved) and reports the
 median wall-clock and process CPU time per step. The table gives, per case, the median over
 rounds of each tree's times per step and the ratios of the new tree's throughput to the old
@@ -38,8 +39,13 @@ CASES = (("parallel_env", 3, 1), ("parallel_env", 5, 1), ("parallel_env", 10, 1)
 def child(root: str, slices: int, slice_s: float) -> None:
     """Time every case in this process (run with PYTHONPATH=root); print JSON
     {case label: [median wall seconds per step, median CPU seconds per step]}."""
+    import importlib
+
     import fleet_env
-    from baselines import throughput_cases
+    try:                        # the cases' home since the layout of issue 10
+        throughput_cases = importlib.import_module("benchmarks.throughput_cases")
+    except ModuleNotFoundError:  # a tree from before it
+        throughput_cases = importlib.import_module("baselines.throughput_cases")
     if not Path(fleet_env.__file__).resolve().is_relative_to(Path(root).resolve()):
         raise SystemExit(f"fleet_env imported from {fleet_env.__file__}, not from {root}")
     steppers = {}

@@ -1,4 +1,10 @@
-"""Adapters: the RL-API views of the batched core."""
+"""Adapters: the RL-API views of the batched core (PettingZoo ParallelEnv and AEC, the
+centralized Gymnasium env and its ids, the Gymnasium vector env, the SB3 VecEnv).
+
+They convert dicts, spaces and seeds and check the input at the API boundary; the physics,
+observations and rewards are the core's (:mod:`fleet_env.sim`). Imports: the rest of
+:mod:`fleet_env`, gymnasium, pettingzoo; Stable-Baselines3 only in :mod:`fleet_env.envs.sb3`,
+which nothing imports until :func:`sb3_vec_env` is called."""
 
 from typing import Any
 

@@ -1,6 +1,8 @@
 """Seeing the fleet: frames (pygame, imported lazily), episode plots and videos.
 
 Importing this package loads neither pygame nor matplotlib; they are imported on first use.
+Imports: the rest of :mod:`fleet_env` (records, config, formation), pygame and matplotlib
+inside functions; nothing imports this package but the env adapters and the application.
 
 >>> import fleet_env
 >>> from fleet_env.render import RenderConfig
