@@ -15,7 +15,9 @@ rounds of each tree's times per step and the ratios of the new tree's throughput
 one's (> 1: the new tree is faster). On a shared machine the CPU time is the steadier figure
 (a process waiting for a core is not charged); with one numba thread the two agree when the
 machine is idle.
-Before the timed rounds each tree is run once untimed, so that numba's cache is filled.
+Before the timed rounds each tree is run once untimed, so that numba's cache is filled; each
+child computes the pooled leader-SLAM realisations of its configs before timing (a slice
+crosses episode resets, which would otherwise time the first use of a realisation).
 
 Cases: the PettingZoo ParallelEnv (one env) at N = 3, 5, 10 and the Gymnasium vector env at
 N = 5, B = 4096.
@@ -49,6 +51,8 @@ def child(root: str, slices: int, slice_s: float) -> None:
     if not Path(fleet_env.__file__).resolve().is_relative_to(Path(root).resolve()):
         raise SystemExit(f"fleet_env imported from {fleet_env.__file__}, not from {root}")
     steppers = {}
+    for n in sorted({n for api, n, _ in CASES if api == "parallel_env"}):
+        _fill_slam_pool(throughput_cases.fleet_config(n))
     for api, n, b in CASES:
         step = (throughput_cases.build_fleet_parallel(n) if api == "parallel_env"
                 else throughput_cases.build_fleet_vector(n, b))
@@ -68,6 +72,20 @@ def child(root: str, slices: int, slice_s: float) -> None:
             times[name].append((elapsed / count, (time.process_time() - cpu) / count))
     print(json.dumps({name: [statistics.median(w for w, _ in t), statistics.median(c for _, c in t)]
                       for name, t in times.items()}))
+
+
+def _fill_slam_pool(overrides: dict) -> None:
+    """Compute every pooled leader-SLAM realisation of a config once, untimed: the episodes a
+    slice crosses then reset from the memo, so the figures are the step's and not a 0.5 s
+    SLAM run's that a long training run pays once per realisation."""
+    from fleet_env.config import make_config
+    from fleet_env.leader_slam import pooled_estimate
+    from fleet_env.scenarios import TrackSpec
+
+    config = make_config(**overrides)
+    if config.localization == "ekf_slam" and config.slam.pool_size is not None:
+        for k in range(config.slam.pool_size):
+            pooled_estimate(TrackSpec.of(config), config.slam, k)
 
 
 def label(api: str, n: int, b: int) -> str:
