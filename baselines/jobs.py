@@ -7,7 +7,9 @@ function that adds its arguments to a parser and a ``run(args) -> exit code`` fu
 
 Bad arguments found after parsing (the configuration's own validation, a missing data set)
 are raised as :class:`UsageError` and reported like argparse's errors: a usage line, a
-one-line message naming the argument, exit code 2, no traceback.
+one-line message naming the argument, exit code 2, no traceback. Every job's output location
+(``--out`` folder, ``--output`` file) is checked before the job starts
+(:func:`check_output_location`), so a long run never ends in a failed write.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import ast
 import contextlib
 import os
 import sys
+import tempfile
 import textwrap
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
@@ -71,6 +74,10 @@ def execute(args: argparse.Namespace, *, debug: bool = False) -> int:
     """Run the job that parsed ``args``; a :class:`UsageError` exits 2 with its message
     (``debug``: raise it, with the traceback of the error behind it)."""
     try:
+        for name, folder in OUTPUT_ARGUMENTS.items():
+            if getattr(args, name, None) is not None:
+                with usage_errors(f"--{name}"):
+                    check_output_location(getattr(args, name), folder=folder)
         with closed_pipe_is_quiet():
             return args._job.run(args)
     except UsageError as error:
@@ -78,6 +85,46 @@ def execute(args: argparse.Namespace, *, debug: bool = False) -> int:
             raise (error.__cause__ or error)
         args._parser.error(str(error))   # raises SystemExit(2)
         raise                            # unreachable; keeps type checkers content
+
+
+#: The output options of the jobs: ``--out`` names a folder, ``--output`` a file.
+OUTPUT_ARGUMENTS = {"out": True, "output": False}
+
+
+def check_output_location(path: str | Path, *, folder: bool = True) -> Path:
+    """Check that the job can write ``path`` before it starts; creates nothing.
+
+    Parameters
+    ----------
+    path : the output folder (``folder=True``) or file (``folder=False``).
+    folder : whether ``path`` is a folder to create (or reuse) or a file to write.
+
+    Returns
+    -------
+    The path. Raises ``ValueError`` naming the problem: the path is an existing file (a
+    folder is wanted) or folder (a file is wanted), it lies under a file, or the nearest
+    existing folder above it cannot be written (probed with a temporary file, which also
+    catches read-only file systems and root's bypass of permission bits).
+    """
+    path = Path(path)
+    if folder and path.exists() and not path.is_dir():
+        raise ValueError(f"{str(path)!r} is a file, not a folder")
+    if not folder and path.is_dir():
+        raise ValueError(f"{str(path)!r} is a folder, not a file")
+    base = path if folder else path.parent
+    existing = base.absolute()
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise ValueError(f"{str(path)!r} lies under the file {str(existing)!r}")
+    try:
+        handle, probe = tempfile.mkstemp(dir=existing, prefix=".fleet-env-write-check-")
+    except OSError as error:
+        raise ValueError(f"cannot write {str(path)!r}: {existing} is not writable "
+                         f"({error.strerror})") from None
+    os.close(handle)
+    os.unlink(probe)
+    return path
 
 
 @contextlib.contextmanager

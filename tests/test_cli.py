@@ -2,6 +2,7 @@
 each announces exist and read back), bad arguments (exit 2, one line naming the argument)."""
 
 import csv
+import importlib
 import os
 import subprocess
 import sys
@@ -297,3 +298,54 @@ def test_set_values_are_python_literals_or_strings():
     assert assignment(" scenario = static") == ("scenario", "static")
     with pytest.raises(argparse.ArgumentTypeError, match="FIELD=VALUE"):
         assignment("hold_time")
+
+
+# ---------------------------------------------------------------------- output locations
+def _unwritable_folder() -> Path:
+    """A folder nobody can create files in, root included (sysfs)."""
+    return Path("/sys/fleet-env-output-check")
+
+
+#: the function each job's run hands its work to
+WORK = {"evaluate": "evaluate", "demo": "run_demo", "train": "train"}
+
+
+@pytest.mark.parametrize("argv", [
+    ["evaluate", "--policy", "pf_fbl", "--seeds", "1"],
+    ["demo", "--controller", "pf_fbl", "--max-cycles", "5", "--no-video", "--no-progress"],
+    ["train", "--timesteps", "10", "--no-progress", "--no-tensorboard"],
+])
+@pytest.mark.parametrize("where", ["under_a_file", "a_file", "unwritable"])
+def test_output_location_is_checked_before_the_work_starts(argv, where, tmp_path, capsys,
+                                                           monkeypatch):
+    blocker = tmp_path / "notes.txt"
+    blocker.write_text("a file, not a folder\n")
+    out = {"under_a_file": blocker / "out", "a_file": blocker,
+           "unwritable": _unwritable_folder() / "out"}[where]
+    if where == "unwritable" and os.access("/sys", os.W_OK) and os.getuid() != 0:
+        pytest.skip("/sys is writable here")
+    started = []
+    module = importlib.import_module(COMMANDS[argv[0]])
+    work = WORK[argv[0]]
+    monkeypatch.setattr(module, work, lambda *a, **k: started.append(work))
+    with pytest.raises(SystemExit) as exit_:
+        main(argv + ["--out", str(out)])
+    assert exit_.value.code == 2 and not started                # the work never started
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    line = error_line(err)
+    assert line.startswith(f"fleet-env {argv[0]}: error: argument --out: "), line
+    assert str(out) in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]   # no probe left
+
+
+def test_output_check_accepts_new_and_existing_folders_and_files(tmp_path):
+    from baselines.jobs import check_output_location
+
+    assert check_output_location(tmp_path / "a" / "b") == tmp_path / "a" / "b"
+    assert not (tmp_path / "a").exists()                      # checking creates nothing
+    assert check_output_location(tmp_path) == tmp_path
+    assert check_output_location(tmp_path / "a" / "table.md", folder=False)
+    with pytest.raises(ValueError, match="is a folder, not a file"):
+        check_output_location(tmp_path, folder=False)
+    assert list(tmp_path.iterdir()) == []
