@@ -237,3 +237,34 @@ def test_policy_objects_are_reset_with_the_seed_and_act():
     policy = Counting()
     rec = record_episode(fleet_env.parallel_env(max_cycles=4), policy, seed=7)
     assert policy.seeds == [7] and policy.calls == 4 == rec.n_steps
+
+
+@pytest.mark.parametrize("suffix", [".gif", ".mp4"])
+def test_an_interrupted_video_leaves_no_file_and_encodes_nothing(tmp_path, suffix, monkeypatch):
+    """Ctrl-C while recording: no truncated video under the final name, no temporary left,
+    and the GIF's buffered frames are dropped instead of encoded (that took 14 s)."""
+    from PIL import Image
+
+    from fleet_env.render.video import VideoWriter, record_video
+
+    saves = []
+    original = Image.Image.save
+    monkeypatch.setattr(Image.Image, "save",
+                        lambda self, *a, **k: saves.append(a) or original(self, *a, **k))
+    env = fleet_env.parallel_env(n_followers=3, max_cycles=40, render_mode="rgb_array",
+                                 render_config=SMALL)
+    steps = [0]
+
+    def interrupted(observations):
+        steps[0] += 1
+        if steps[0] == 10:
+            raise KeyboardInterrupt
+        return _dict_policy(observations)
+
+    with pytest.raises(KeyboardInterrupt):
+        record_video(env, interrupted, tmp_path / f"episode{suffix}", seed=0)
+    assert list(tmp_path.iterdir()) == [] and saves == []
+    with VideoWriter(tmp_path / f"done{suffix}", fps=5) as writer:
+        writer.append(np.zeros((8, 8, 3), np.uint8))
+        assert [p.name for p in tmp_path.iterdir()] != [f"done{suffix}"]   # not yet there
+    assert [p.name for p in tmp_path.iterdir()] == [f"done{suffix}"]

@@ -10,6 +10,8 @@ Two routes, both built on the envs' ``"rgb_array"`` frames:
 
 from __future__ import annotations
 
+import os
+import tempfile
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -33,37 +35,80 @@ def _video_path(path: str | Path) -> Path:
 class VideoWriter:
     """Streams ``(H, W, 3)`` uint8 frames into an MP4 or GIF (chosen by the suffix).
 
-    Use as a context manager; ``frames`` counts what was written.
+    The video is written under a temporary name in the target folder and renamed to
+    ``path`` only when it is complete, so a crash or Ctrl-C never leaves a truncated video
+    under its final name. Use as a context manager: leaving the block normally finishes the
+    file, an exception (``KeyboardInterrupt`` too) aborts it at once: the GIF's frames,
+    which are only encoded at the end, are dropped unencoded, and the temporary is removed.
+    ``frames`` counts what was appended.
     """
 
     def __init__(self, path: str | Path, fps: float) -> None:
-        import imageio.v2 as imageio   # lazy: only when writing video
-
         self.path = _video_path(path)
         self.fps = check_positive("fps", fps)
         self.frames = 0
+        handle, partial = tempfile.mkstemp(dir=self.path.parent, suffix=self.path.suffix,
+                                           prefix=f".{self.path.stem}.partial-")
+        os.close(handle)
+        self._partial = Path(partial)
+        self._gif_frames: list[Any] | None = None
+        self._writer = None
         if self.path.suffix.lower() == ".gif":
-            self._writer = imageio.get_writer(self.path, mode="I", duration=1000.0 / self.fps,
-                                              loop=0)
+            self._gif_frames = []      # Pillow encodes a GIF's frames together, on close
         else:
+            import imageio.v2 as imageio   # lazy: only when writing video
+
             # macro_block_size=2: only odd frame sizes are padded (yuv420p needs even sizes).
-            self._writer = imageio.get_writer(self.path, fps=self.fps, macro_block_size=2)
+            self._writer = imageio.get_writer(self._partial, fps=self.fps, macro_block_size=2)
 
     def append(self, frame: np.ndarray) -> None:
         frame = np.asarray(frame)
         if frame.ndim != 3 or frame.shape[-1] != 3 or frame.dtype != np.uint8:
             raise ValueError(f"frames must be (H, W, 3) uint8, got {frame.shape} {frame.dtype}")
-        self._writer.append_data(frame)
+        if self._gif_frames is not None:
+            from PIL import Image   # lazy: pillow comes with imageio
+
+            self._gif_frames.append(Image.fromarray(frame))
+        else:
+            self._writer.append_data(frame)
         self.frames += 1
 
     def close(self) -> None:
-        self._writer.close()
+        """Finish the video and give it its final name (no file when no frame came)."""
+        try:
+            if self._gif_frames:
+                first, *rest = self._gif_frames
+                first.save(self._partial, format="GIF", save_all=True, append_images=rest,
+                           duration=1000.0 / self.fps, loop=0)
+            elif self._writer is not None:
+                self._writer.close()
+        except BaseException:
+            self.abort()
+            raise
+        self._gif_frames, self._writer = None, None
+        if self.frames:
+            os.replace(self._partial, self.path)
+        else:
+            self._partial.unlink(missing_ok=True)
+
+    def abort(self) -> None:
+        """Stop without a video: drop the frames, stop the encoder, remove the temporary."""
+        self._gif_frames = None
+        writer, self._writer = self._writer, None
+        try:
+            if writer is not None:
+                writer.close()
+        finally:
+            self._partial.unlink(missing_ok=True)
 
     def __enter__(self) -> "VideoWriter":
         return self
 
-    def __exit__(self, *exc: Any) -> None:
-        self.close()
+    def __exit__(self, exc_type: Any, *exc: Any) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
 
 
 def write_video(frames: Iterable[np.ndarray], path: str | Path, fps: float) -> Path:
