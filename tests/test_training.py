@@ -87,9 +87,11 @@ def test_train_writes_bundles_checkpoints_logs_and_a_curve(tmp_path, one_thread)
                          eval_freq=1_500, checkpoint_freq=1_500, progress_bar=False,
                          ppo=PPOSettings(n_fleets=2, n_steps=64, batch_size=128, n_epochs=2))
     result = train(config, tmp_path)
-    assert result.timesteps >= 3_000 and result.wall_time > 0
-    assert result.eval_returns.shape == (2, 6)       # 2 evaluations x 2 fleets x 3 followers
-    np.testing.assert_array_equal(result.eval_timesteps, [1_500, 3_000])
+    # whole rollouts of 2 fleets x 3 followers x 64 steps: 3,000 -> 3,072
+    assert result.timesteps == config.planned_timesteps == 3_072 and result.wall_time > 0
+    # evaluations: untrained, the callback's every 1,500 steps, the end (x 2 fleets x 3)
+    assert result.eval_returns.shape == (4, 6)
+    np.testing.assert_array_equal(result.eval_timesteps, [0, 1_500, 3_000, 3_072])
     assert sorted(p.name for p in (tmp_path / "checkpoints").iterdir()) == [
         "ppo_1500_steps.zip", "ppo_3000_steps.zip", "ppo_vecnormalize_1500_steps.pkl",
         "ppo_vecnormalize_3000_steps.pkl"]
@@ -172,7 +174,54 @@ def test_config_validation_names_the_field():
         TrainConfig(observation_frame="polar")
     with pytest.raises(TypeError, match="unknown config"):
         TrainConfig(train_task=(("no_such_field", 1),))
-    assert TrainConfig(total_timesteps=1000).stage_timesteps() == [100, 100, 150, 250, 400]
+    # 50,000 requested: 5 whole rollouts of 16 x 3 x 256 = 12,288, spread over the stages
+    config = TrainConfig(total_timesteps=50_000)
+    assert config.rollout_timesteps == 12_288 and config.planned_timesteps == 61_440
+    assert config.stage_timesteps() == [0, 12_288, 12_288, 12_288, 24_576]
+    assert "50,000 requested, 61,440 trained" in config.rounding_note()
+    assert TrainConfig(total_timesteps=12_288).rounding_note() == ""
+    assert TrainConfig(algorithm="sac", total_timesteps=5).planned_timesteps == 6   # 2 envs
+
+
+def test_a_short_run_trains_what_it_says_and_still_evaluates(tmp_path, capsys, one_thread):
+    """Shorter than eval_freq: an evaluation of the untrained and of the final policy, a
+    learning curve, and one progress bar over the whole run that ends at what was trained
+    (it used to restart per curriculum stage and read e.g. 12,288/5,000)."""
+    config = TrainConfig(total_timesteps=1_000, eval_task=(("scenario", "thesis_s2"),
+                                                           ("max_cycles", 40)),
+                         tensorboard=False, progress_bar=True,
+                         ppo=PPOSettings(n_fleets=2, n_steps=64, batch_size=128, n_epochs=1))
+    result = train(config, tmp_path)
+    assert result.timesteps == config.planned_timesteps == 1_152           # 3 x 384
+    np.testing.assert_array_equal(result.eval_timesteps, [0, 1_152])
+    assert result.curve is not None and result.curve.is_file() and result.best is not None
+    bars = capsys.readouterr().err
+    assert "1.15k/1.15k" in bars and "/1.00k" not in bars
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert (summary["requested_timesteps"], summary["timesteps"]) == (1_000, 1_152)
+
+
+def test_command_line_scenario_and_set_reach_the_config(tmp_path, capsys):
+    import argparse
+
+    from baselines.cli import main as cli
+    from baselines.training.stable_baselines import JOB, config_from_args
+
+    parser = JOB.configure(argparse.ArgumentParser())
+    args = parser.parse_args(["--out", str(tmp_path), "--scenario", "thesis_s1", "--scenario",
+                              "static", "--set", "hold_time=1", "--set", "formation_side=2.0"])
+    config = config_from_args(args)
+    assert [c.scenario for c in config.train_configs()] == ["thesis_s1", "static"]
+    assert all(c.hold_time == 1 and c.formation_side == 2.0 for c in config.train_configs())
+    assert all(c.tail_time == 10.0 for c in config.train_configs())   # the training default
+    evaluation = config.eval_config()
+    assert (evaluation.scenario, evaluation.hold_time, evaluation.formation_side) == ("thesis_s1", 1, 2.0)
+    for bad, argument in ((["--set", "n_followers=4"], "--n-followers"),
+                          (["--set", "hold_time=-1"], "hold_time")):
+        with pytest.raises(SystemExit) as exit_:
+            cli(["train", "--out", str(tmp_path)] + bad)
+        assert exit_.value.code == 2
+        assert argument in capsys.readouterr().err.strip().splitlines()[-1]
 
 
 def test_learning_curve_plot_checks_shapes():
@@ -231,3 +280,35 @@ def test_training_fleets_are_split_over_the_scenarios():
         make_shared_env(config.train_configs(0), n_fleets=1, seed=0)
     with pytest.raises(ValueError, match="train_scenarios"):
         TrainConfig(train_scenarios=())
+
+
+def test_evaluate_takes_a_plain_sb3_zip(tmp_path):
+    """``fleet-env evaluate --policy LABEL=model.zip``: a model saved by SB3 itself (no
+    bundle, no VecNormalize) on the env's own spaces, PPO shared or SAC centralized."""
+    import gymnasium as gym
+
+    from baselines.policies.learned import load_model
+
+    shared = sb3.PPO("MlpPolicy", fleet_env.sb3_vec_env(num_envs=1, config=QUICK), n_steps=16,
+                     batch_size=16, n_epochs=1, seed=0, device="cpu")
+    shared.save(tmp_path / "shared.zip")
+    central = sb3.SAC("MlpPolicy", gym.make("fleet_env/LeaderFollower-v0", config=QUICK),
+                      learning_starts=10_000, seed=0, device="cpu")
+    central.save(tmp_path / "central.zip")
+    policy = load_model(tmp_path / "shared.zip", QUICK)
+    assert not policy.centralized and policy.action_scale == 1.0     # actions are torques
+    assert load_model(tmp_path / "central.zip", QUICK).centralized
+    obs = np.random.default_rng(0).normal(size=(2, 3, 24)).astype(np.float32)
+    expected = shared.predict(obs.reshape(6, 24), deterministic=True)[0].reshape(2, 3, 2)
+    np.testing.assert_allclose(policy.act_batch(obs), expected, rtol=1e-6)
+    # what `fleet-env evaluate --policy ppo-raw=shared.zip` hands to evaluate (short episodes)
+    result = baselines.evaluate({"ppo-raw": str(tmp_path / "shared.zip"),
+                                 "sac-raw": tmp_path / "central.zip"}, dynamics="known",
+                                seeds=[0], keep_records=0, config=QUICK, max_cycles=20)
+    assert not any(cell.failure for cell in result.results.values())
+    assert "| ppo-raw |" in result.markdown() and "| sac-raw |" in result.markdown()
+    with pytest.raises(ValueError, match="size 24"):
+        load_model(tmp_path / "shared.zip", make_config(QUICK, n_neighbors=1))
+    (tmp_path / "junk.zip").write_bytes(b"not a zip")
+    with pytest.raises(ValueError, match="not a Stable-Baselines3 model"):
+        load_model(tmp_path / "junk.zip", QUICK)

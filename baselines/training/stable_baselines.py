@@ -41,10 +41,17 @@ from typing import Any
 
 import numpy as np
 
-from baselines.jobs import Job, usage_errors
+from baselines.jobs import (
+    Job,
+    UsageError,
+    add_config_overrides,
+    print_written,
+    progress_bar,
+    usage_errors,
+)
 from baselines.policies.features import FRAMES, FeatureMap
 from baselines.policies.learned import ALGORITHMS, BundleInfo, save_bundle
-from fleet_env.config import DYNAMICS, FleetConfig, make_config
+from fleet_env.config import DYNAMICS, SCENARIOS, FleetConfig, make_config
 from fleet_env.tasks import ObservationLayout
 from fleet_env.validation import (check_choice, check_count, check_counts, check_flag,
                                   check_instance, check_positive, check_probability)
@@ -230,11 +237,49 @@ class TrainConfig:
                              f"(fraction > 0, max_cycles int >= 1 or None) whose fractions sum "
                              f"to 1, got {stages!r}")
 
+    @property
+    def n_envs(self) -> int:
+        """Sub-envs of the training VecEnv: ``n_fleets * N`` followers (PPO), one
+        centralized env per training scenario (SAC)."""
+        if self.view == "shared":
+            return self.ppo.n_fleets * self.n_followers
+        return len(self.train_scenarios)
+
+    @property
+    def rollout_timesteps(self) -> int:
+        """The unit SB3 trains in: PPO collects whole rollouts of ``n_fleets x N x n_steps``
+        follower steps, SAC ``train_freq`` steps of every env (``n_envs`` timesteps each)."""
+        if self.view == "shared":
+            return self.n_envs * self.ppo.n_steps
+        return self.n_envs * self.sac.train_freq
+
+    @property
+    def planned_timesteps(self) -> int:
+        """``total_timesteps`` rounded up to whole :attr:`rollout_timesteps`: what a run
+        trains (SB3 never stops inside a rollout)."""
+        unit = self.rollout_timesteps
+        return -(-self.total_timesteps // unit) * unit
+
     def stage_timesteps(self) -> list[int]:
-        """Timesteps of each curriculum stage (they add up to ``total_timesteps``)."""
+        """Timesteps of each curriculum stage, whole rollouts each; they add up to
+        :attr:`planned_timesteps`. A stage that gets no whole rollout (a very short run) has
+        0 and is skipped."""
+        rollouts = self.planned_timesteps // self.rollout_timesteps
         edges = np.rint(np.cumsum([0.0] + [st[0] for st in self.curriculum])
-                        * self.total_timesteps).astype(int)
-        return np.diff(edges).tolist()
+                        * rollouts).astype(int)
+        return (np.diff(edges) * self.rollout_timesteps).tolist()
+
+    def rounding_note(self) -> str:
+        """One line on how the request was rounded to whole rollouts (empty if it was not)."""
+        if self.planned_timesteps == self.total_timesteps:
+            return ""
+        unit, what = self.rollout_timesteps, (
+            f"{self.ppo.n_fleets} fleets x {self.n_followers} followers x {self.ppo.n_steps} "
+            f"steps" if self.view == "shared"
+            else f"{self.n_envs} envs x train_freq {self.sac.train_freq}")
+        return (f"{self.algorithm.upper()} trains in whole rollouts of {what} = {unit:,} "
+                f"timesteps: {self.total_timesteps:,} requested, {self.planned_timesteps:,} "
+                f"trained ({self.planned_timesteps // unit} of them)")
 
     def _config(self, task: tuple[tuple[str, Any], ...]) -> FleetConfig:
         return make_config(n_followers=self.n_followers, dynamics=self.dynamics, **dict(task))
@@ -330,8 +375,8 @@ class TrainResult:
     out: Path
     final: Path                 # the final policy bundle
     best: Path | None           # the best-evaluated policy bundle (None before any eval)
-    wall_time: float            # [s] of model.learn
-    timesteps: int
+    wall_time: float            # [s] of training, with its evaluations
+    timesteps: int              # trained (whole rollouts: ``TrainConfig.planned_timesteps``)
     eval_timesteps: np.ndarray  # (E,)
     eval_returns: np.ndarray    # (E, episodes): per-episode return on the evaluation task
     curve: Path | None
@@ -360,6 +405,18 @@ def _callbacks(config: TrainConfig, out: Path, train_env, eval_env, info: Bundle
             save_bundle(out / "best", self.model, info, self.model.get_vec_normalize_env())
             return True
 
+    class Progress(BaseCallback):
+        """One bar over the whole run (SB3's own restarts at every curriculum stage and
+        counts the stage's request, not the whole rollouts it trains)."""
+
+        def __init__(self, bar) -> None:
+            super().__init__()
+            self.bar = bar
+
+        def _on_step(self) -> bool:
+            self.bar.update(self.training_env.num_envs)
+            return True
+
     # SB3 callbacks count env.step calls, each of which is num_envs timesteps
     per_call = train_env.num_envs
     checkpoints = CheckpointCallback(max(1, config.checkpoint_freq // per_call),
@@ -370,7 +427,37 @@ def _callbacks(config: TrainConfig, out: Path, train_env, eval_env, info: Bundle
                               n_eval_episodes=episodes,
                               eval_freq=max(1, config.eval_freq // per_call),
                               log_path=str(out / "eval"), deterministic=True, verbose=0)
-    return CallbackList([checkpoints, evaluation])
+    bar = progress_bar(total=config.planned_timesteps, enabled=config.progress_bar,
+                       desc="timesteps", unit="step", unit_scale=True)
+    return CallbackList([checkpoints, evaluation, Progress(bar)]), evaluation, bar
+
+
+def _evaluate_now(model, evaluation) -> None:
+    """An evaluation outside the callback's schedule (before training, after the last
+    step), logged into the callback's ``evaluations.npz`` like its own, so that a run
+    shorter than ``eval_freq`` still has a learning curve with a start and an end."""
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.vec_env import sync_envs_normalization
+
+    timesteps = int(model.num_timesteps)
+    if evaluation.evaluations_timesteps and evaluation.evaluations_timesteps[-1] == timesteps:
+        return
+    sync_envs_normalization(model.get_env(), evaluation.eval_env)
+    returns, lengths = evaluate_policy(model, evaluation.eval_env,
+                                       n_eval_episodes=evaluation.n_eval_episodes,
+                                       deterministic=True, return_episode_rewards=True)
+    evaluation.evaluations_timesteps.append(timesteps)
+    evaluation.evaluations_results.append(returns)
+    evaluation.evaluations_length.append(lengths)
+    Path(evaluation.log_path).parent.mkdir(parents=True, exist_ok=True)
+    np.savez(evaluation.log_path, timesteps=evaluation.evaluations_timesteps,
+             results=evaluation.evaluations_results, ep_lengths=evaluation.evaluations_length)
+    mean = float(np.mean(returns))
+    if mean > evaluation.best_mean_reward:
+        evaluation.best_mean_reward = mean
+        if evaluation.callback_on_new_best is not None:
+            evaluation.callback_on_new_best.init_callback(model)
+            evaluation.callback_on_new_best.on_step()
 
 
 def _train_env(config: TrainConfig, stage: int, previous=None):
@@ -412,20 +499,26 @@ def train(config: TrainConfig, out: str | Path) -> TrainResult:
                     else (sb3.SAC, config.sac.model_kwargs()))
     model = algo("MlpPolicy", train_env, seed=config.seed, device="cpu", verbose=0,
                  tensorboard_log=str(out / "tb") if config.tensorboard else None, **kwargs)
-    callbacks = _callbacks(config, out, train_env, eval_env, info)
+    callbacks, evaluation, bar = _callbacks(config, out, train_env, eval_env, info)
     threads = torch.get_num_threads()
     start = time.perf_counter()
     try:
         if config.threads is not None:
             torch.set_num_threads(config.threads)
+        _evaluate_now(model, evaluation)          # the untrained policy: where learning starts
+        first = True
         for stage, steps in enumerate(config.stage_timesteps()):
+            if not steps:
+                continue                          # no whole rollout in this stage
             if stage:
                 train_env = _train_env(config, stage, previous=train_env)
                 model.set_env(train_env)
-            model.learn(total_timesteps=steps, callback=callbacks,
-                        progress_bar=config.progress_bar, tb_log_name=config.algorithm,
-                        reset_num_timesteps=stage == 0)
+            model.learn(total_timesteps=steps, callback=callbacks, progress_bar=False,
+                        tb_log_name=config.algorithm, reset_num_timesteps=first)
+            first = False
+        _evaluate_now(model, evaluation)          # and where it ended
     finally:
+        bar.close()
         torch.set_num_threads(threads)
     wall = time.perf_counter() - start
     final = save_bundle(out / "final", model, info, train_env)
@@ -438,7 +531,9 @@ def train(config: TrainConfig, out: str | Path) -> TrainResult:
                             out / "learning_curve.png")
     best = out / "best" if (out / "best").is_dir() else None
     summary = {"config": _jsonable(asdict(config)), "wall_time_s": wall,
+               "requested_timesteps": config.total_timesteps,
                "timesteps": int(model.num_timesteps),
+               "rollout_timesteps": config.rollout_timesteps,
                "eval_timesteps": steps.tolist(), "eval_return_mean": returns.mean(axis=1).tolist()
                if len(steps) else []}
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -506,7 +601,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dynamics", choices=DYNAMICS, default=defaults.dynamics)
     parser.add_argument("--timesteps", type=int, default=None,
                         help=f"total timesteps (PPO: follower steps, default "
-                             f"{defaults.total_timesteps}; SAC: fleet steps, default 200000)")
+                             f"{defaults.total_timesteps}; SAC: fleet steps, default 200000), "
+                             f"rounded up to whole rollouts (PPO: n-fleets x n-followers x "
+                             f"{PPOSettings().n_steps} steps; printed before training)")
+    parser.add_argument("--scenario", action="append", choices=SCENARIOS, default=None,
+                        help=f"leader path of the training episodes (repeatable: the fleets "
+                             f"are split over them); the evaluation runs the first, whole "
+                             f"(default: training on {' and '.join(TRAINING_SCENARIOS)}, "
+                             f"evaluation on thesis_s2)")
+    add_config_overrides(parser)
     parser.add_argument("--seed", type=int, default=defaults.seed)
     parser.add_argument("--eval-freq", type=int, default=None,
                         help=f"timesteps between evaluations (PPO {defaults.eval_freq}, "
@@ -522,10 +625,38 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-tensorboard", action="store_true", help="no TensorBoard logs")
 
 
+#: FleetConfig fields with an option of their own (``--set`` must not contradict them), and
+#: the training episodes' length, which is the curriculum's.
+OPTION_FIELDS = {"scenario": "--scenario", "n_followers": "--n-followers",
+                 "dynamics": "--dynamics", "max_cycles": "the curriculum (TrainConfig)"}
+
+
+def _tasks(args: argparse.Namespace) -> dict[str, Any]:
+    """``train_scenarios``, ``train_task`` and ``eval_task`` of ``--scenario`` and ``--set``
+    (the overrides apply to the training and the evaluation episodes)."""
+    overrides = list(args.overrides)
+    own = sorted({OPTION_FIELDS[k] for k, _ in overrides if k in OPTION_FIELDS})
+    if own:
+        raise UsageError(f"argument --set: use {', '.join(own)} for these fields")
+    tasks: dict[str, Any] = {}
+    if args.scenario:
+        if len(set(args.scenario)) != len(args.scenario):
+            raise UsageError(f"argument --scenario: repeated scenario in {args.scenario}")
+        tasks["train_scenarios"] = tuple(args.scenario)
+        tasks["eval_task"] = (("scenario", args.scenario[0]),)
+    if overrides:
+        tasks["train_task"] = tuple({**dict(TRAINING_TASK), **dict(overrides)}.items())
+        tasks["eval_task"] = tuple({**dict(tasks.get("eval_task", THESIS_TASK)),
+                                    **dict(overrides)}.items())
+    return tasks
+
+
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
     """The :class:`TrainConfig` of parsed command-line arguments."""
     sac = args.algorithm == "sac"
+    tasks = _tasks(args)
     return TrainConfig(
+        **tasks,
         algorithm=args.algorithm, n_followers=args.n_followers, dynamics=args.dynamics,
         total_timesteps=args.timesteps or (200_000 if sac else TrainConfig.total_timesteps),
         seed=args.seed, eval_freq=args.eval_freq or (20_000 if sac else TrainConfig.eval_freq),
@@ -539,11 +670,18 @@ def run(args: argparse.Namespace) -> int:
     """Train with the parsed arguments and report where the policy bundle is."""
     with usage_errors():
         config = config_from_args(args)
+    note = config.rounding_note()
+    if note:
+        print(note)
     result = train(config, args.out)
-    last = (f"; last evaluation return {result.eval_returns[-1].mean():.1f}"
-            if len(result.eval_timesteps) else "")
-    print(f"trained {result.timesteps} timesteps in {result.wall_time:.0f} s{last}; "
-          f"policy bundle: {result.final}")
+    returns = result.eval_returns.mean(axis=1)
+    print(f"trained {result.timesteps:,} timesteps in {result.wall_time:.0f} s; evaluation "
+          f"return per follower (whole {dict(config.eval_task)['scenario']} episodes): "
+          f"{returns[0]:.1f} untrained, {returns[-1]:.1f} at the end, best {returns.max():.1f}")
+    written = [result.final / "model.zip", result.out / "summary.json"]
+    written += [result.curve] if result.curve is not None else []
+    written += [result.best / "model.zip"] if result.best is not None else []
+    print_written(written)
     return 0
 
 
