@@ -38,7 +38,7 @@ from baselines.evaluation.catalog import (
 from baselines.evaluation.metrics import Interval, episode_values, summarize
 from baselines.evaluation.rollout import rollout
 from baselines.jobs import Job, UsageError, print_written, usage_errors
-from baselines.policies.learned import load_policy
+from baselines.policies.learned import load_model, load_policy
 from baselines.policies.protocol import Policy, check_policy, looks_like_policy
 from baselines.policies.registry import LABELS, POLICIES, make_policy
 from fleet_env.config import DYNAMICS, SCENARIOS, FleetConfig, make_config
@@ -231,9 +231,14 @@ def _resolve(source: PolicySource, config: FleetConfig, label: str) -> Policy:
     if isinstance(source, str) and source in POLICIES:
         return make_policy(source, config)
     if isinstance(source, (str, Path)):
+        if Path(source).is_file() and Path(source).suffix == ".zip":
+            try:                      # a plain SB3 model, saved outside a bundle
+                return load_model(source, config, name=label)
+            except ValueError as error:
+                raise ValueError(f"policy {label!r}: {error}") from error
         if not Path(source).is_dir():
             raise ValueError(f"policy {label!r}: {str(source)!r} is neither a reference policy "
-                             f"{list(POLICIES)} nor a policy-bundle folder")
+                             f"{list(POLICIES)}, a policy-bundle folder nor an SB3 model .zip")
         return load_policy(source, config, name=label)
     if looks_like_policy(source):
         return check_policy(source, f"policy {label!r}")

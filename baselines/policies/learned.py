@@ -13,13 +13,16 @@ training:
   if the model was trained on body-frame observations).
 
 :func:`load_policy` turns a bundle into a :class:`~baselines.policies.predict.ModelPolicy` for any fleet env
-of the same observation size, e.g. for :func:`baselines.evaluate`.
+of the same observation size, e.g. for :func:`baselines.evaluate`. :func:`load_model` does
+the same for a plain SB3 ``.zip`` saved outside a bundle (no normalisation statistics, no
+``policy.json``: what it can tell is read off the model's spaces).
 """
 
 from __future__ import annotations
 
 import json
 import pickle
+import zipfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -137,3 +140,55 @@ class Preprocess:
     def __call__(self, observations: np.ndarray) -> np.ndarray:
         obs = self.features(observations)
         return obs if self.normalizer is None else self.normalizer.normalize_obs(obs)
+
+
+def model_algorithm(path: str | Path) -> str:
+    """``"ppo"`` or ``"sac"``: the algorithm of an SB3 model ``.zip``, from the policy class
+    its ``data`` entry names (read as JSON; nothing is unpickled). ``ValueError`` if the
+    file is not an SB3 model of either."""
+    path = Path(path)
+    try:
+        with zipfile.ZipFile(path) as archive:
+            data = json.loads(archive.read("data"))
+        module = str(data["policy_class"]["__module__"])
+    except (OSError, KeyError, TypeError, ValueError, zipfile.BadZipFile) as error:
+        raise ValueError(f"{path}: not a Stable-Baselines3 model .zip ({error})") from None
+    if module.startswith("stable_baselines3.sac"):
+        return "sac"
+    if module.startswith("stable_baselines3.common.policies"):
+        return "ppo"
+    raise ValueError(f"{path}: a model of policy module {module!r}; only PPO and SAC models "
+                     f"load (or save a policy bundle, see save_bundle)")
+
+
+def load_model(path: str | Path, env: Any, name: str | None = None) -> ModelPolicy:
+    """A plain SB3 PPO/SAC model ``.zip`` as a deterministic
+    :class:`~baselines.policies.predict.ModelPolicy` for ``env`` (a fleet env or a
+    :class:`~fleet_env.config.FleetConfig`).
+
+    The model sees the env's observations as they are (world frame, no ``VecNormalize``:
+    train through :func:`baselines.training.stable_baselines.train` and load its bundle for
+    those). Its view follows from its observation size: one follower's (shared policy) or
+    the fleet's concatenation (centralized); its actions are scaled so that the bound of its
+    action space is the torque limit (1 for a model of ``sb3_vec_env``'s torques, the torque
+    limit for actions in [-1, 1]). ``ValueError`` if the sizes fit neither view.
+    """
+    path = Path(path)
+    algorithm = model_algorithm(path)
+    model = _algorithm_class(algorithm).load(path, device="cpu")
+    spec = EnvSpec.from_env(env)
+    size, n = int(np.prod(model.observation_space.shape)), len(spec.agents)
+    if size not in (spec.layout.size, n * spec.layout.size):
+        raise ValueError(f"{path}: the model expects observations of size {size}, the env "
+                         f"gives {spec.layout.size} per follower ({n} followers, "
+                         f"{n * spec.layout.size} for the fleet)")
+    centralized = size != spec.layout.size
+    actions = 2 * (n if centralized else 1)
+    if int(np.prod(model.action_space.shape)) != actions:
+        raise ValueError(f"{path}: the model gives {int(np.prod(model.action_space.shape))} "
+                         f"actions, the env needs {actions}")
+    bound = float(np.max(np.abs(model.action_space.high)))
+    if not (np.isfinite(bound) and bound > 0):
+        raise ValueError(f"{path}: the model's action space has no finite bound ({bound})")
+    return ModelPolicy(model, spec, name=name or f"{algorithm}_{path.stem}",
+                       centralized=centralized, action_scale=spec.torque_limit / bound)
