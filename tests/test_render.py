@@ -64,7 +64,7 @@ def test_rgb_array_frames_have_the_declared_shape_and_change(make):
 def test_followers_are_drawn_where_they_are():
     box = (-4.0, 4.0, -3.0, 3.0)
     env = _static_env(width=320, height=240, view="fixed", world_box=box, show_text=False,
-                      show_sensing=False)
+                      show_sensing=False, body_scale=1.0)
     poses = np.array([[-2.0, 1.5, 0.0], [2.0, 1.5, np.pi / 2], [0.5, -2.0, np.pi]])
     env.reset(seed=0, options={"follower_poses": poses})
     frame = env.render()
@@ -270,3 +270,34 @@ def test_palette_and_unknown_fields_are_checked():
         RenderConfig(colour="red")
     with pytest.raises(ValueError, match="env_index"):
         snapshot_of(fleet_env.parallel_env().simulator, env_index=1)
+
+
+@pytest.mark.parametrize("n", [3, 5])
+def test_default_robot_size_keeps_robots_in_formation_apart(n):
+    """At physical size the 1 m wide followers of the n = 3 formation (r = 0.87 m) overlap
+    each other and hide the leader; the default scale fits every robot in a circle of
+    CLEAR_FRACTION x min(r, L), and the leader shows between its followers."""
+    from fleet_env.render.config import CLEAR_FRACTION
+
+    env = fleet_env.parallel_env(n_followers=n, scenario="static", localization="truth",
+                                 max_cycles=5, render_mode="rgb_array",
+                                 render_config=RenderConfig(width=320, height=320,
+                                                            show_text=False,
+                                                            show_sensing=False))
+    env.reset(seed=0)
+    scene = snapshot_of(env.simulator)
+    k = FrameRenderer(RenderConfig()).body_scale(scene)
+    follower = np.hypot(scene.offset + 0.2, scene.half_axle + 0.05)   # farthest corner
+    assert 0 < k < 1
+    assert k * follower <= CLEAR_FRACTION * min(scene.radius, scene.side) + 1e-12
+    assert 2 * k * follower < min(scene.radius, scene.side)              # a clear gap
+    assert FrameRenderer(RenderConfig(body_scale=1.0)).body_scale(scene) == 1.0
+    # the leader's body colour shows at the leader, with the followers in their slots
+    poses = np.column_stack([scene.slots, np.full(n, scene.leader_pose[2])])
+    env.reset(seed=0, options={"follower_poses": poses})
+    frame = FrameRenderer(RenderConfig(width=320, height=320, show_text=False,
+                                       show_sensing=False, show_trails=False)).draw(
+        snapshot_of(env.simulator))
+    transform = ScreenTransform.fit(view_box(snapshot_of(env.simulator), RenderConfig()),
+                                    (320, 320))
+    assert _near(frame, transform.to_pixels(scene.leader_pose[:2]), PALETTE.leader, 1)

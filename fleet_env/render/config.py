@@ -13,6 +13,9 @@ from fleet_env.validation import (check_choice, check_count, check_flag, check_i
                                   check_positive, fail, is_integer, is_number)
 
 VIEWS = ("follow", "track", "fixed")
+#: ``body_scale=None``: a drawn robot fits in a circle of this fraction of the formation's
+#: smallest spacing (radius about its reference point), so neighbours keep a clear gap.
+CLEAR_FRACTION = 0.4
 CORNERS = ("top-left", "top-right", "bottom-left", "bottom-right")
 
 Color = tuple[int, int, int]
@@ -74,8 +77,13 @@ class RenderConfig:
     show_sensing, show_trails, show_landmarks, show_covariance, show_formation, show_paths,
     show_grid, show_text : toggles of the drawn layers.
     trail_length : follower trail points kept (one per rendered frame).
-    body_scale : drawn size of the robots relative to their true size (R = 0.5 m, d = 0.8 m,
-        the leader car); below 1 the robots no longer hide the formation polygon.
+    body_scale : drawn size of the robots relative to their physical size (followers: half
+        axle R = 0.5 m, the CoM d = 0.8 m ahead of the axle; the leader car). ``None``
+        (default): each robot is drawn to fit a circle of :data:`CLEAR_FRACTION` times the
+        formation's smallest spacing around its reference point (the smaller of the
+        leader-follower distance r and the side L), so robots in formation never hide each
+        other: at physical size (``1.0``) the 1 m wide followers of the default n = 3
+        formation (r = 0.87 m) overlap each other and the leader.
     covariance_sigma : the leader-estimate ellipse is this many standard deviations.
     controller_name : shown in the text panel when given (e.g. ``"C1-FF"``).
     font_size : text panel font size [pixels]; ``text_corner`` : where the panel sits, one of
@@ -98,7 +106,7 @@ class RenderConfig:
     show_grid: bool = True
     show_text: bool = True
     trail_length: int = 600
-    body_scale: float = 1.0
+    body_scale: float | None = None
     covariance_sigma: float = 3.0
     controller_name: str | None = None
     font_size: int = 18
@@ -124,8 +132,10 @@ class RenderConfig:
             fail("world_box", f"is only used with view='fixed' (view is {self.view!r})",
                  self.world_box)
         check_positive("margin", self.margin, allow_zero=True)
-        for name in ("min_span", "covariance_sigma", "body_scale"):
+        for name in ("min_span", "covariance_sigma"):
             check_positive(name, getattr(self, name))
+        if self.body_scale is not None:
+            check_positive("body_scale", self.body_scale)
         for name in ("show_sensing", "show_trails", "show_landmarks", "show_covariance",
                      "show_formation", "show_paths", "show_grid", "show_text"):
             check_flag(name, getattr(self, name))

@@ -13,7 +13,7 @@ from collections import deque
 import numpy as np
 
 from fleet_env.formation import angular_order
-from fleet_env.render.config import RenderConfig
+from fleet_env.render.config import CLEAR_FRACTION, RenderConfig
 from fleet_env.render.snapshot import SceneSnapshot
 from fleet_env.render.view import ScreenTransform, view_box
 
@@ -207,8 +207,20 @@ class FrameRenderer:
             paint.polyline(np.stack((p, slot)), colors.follower(i))
             paint.circle(slot, 0.08, colors.formation)
 
+    def body_scale(self, scene: SceneSnapshot) -> float:
+        """Drawn size over physical size of the robots: ``config.body_scale``, or (None) the
+        scale at which the larger robot's extent about its reference point is
+        :data:`~fleet_env.render.config.CLEAR_FRACTION` of the smallest spacing
+        ``min(r, L)`` (never above physical size)."""
+        if self.config.body_scale is not None:
+            return self.config.body_scale
+        follower = math.hypot(scene.offset + 0.2, scene.half_axle + 0.05)   # its back corner
+        leader = math.hypot(scene.wheelbase + 0.15, 0.25)
+        spacing = min(scene.radius, scene.side)
+        return min(1.0, CLEAR_FRACTION * spacing / max(follower, leader))
+
     def _draw_leader(self, paint: _Painter, scene: SceneSnapshot) -> None:
-        colors, k = self.config.palette, self.config.body_scale
+        colors, k = self.config.palette, self.body_scale(scene)
         front, back, half = k * (scene.wheelbase + 0.15), k * 0.15, k * 0.25
         x, y, heading = scene.leader_pose
         paint.polygon(body_outline(np.array([x, y]), heading, back, front, half), colors.leader)
@@ -221,7 +233,7 @@ class FrameRenderer:
 
     def _draw_follower(self, paint: _Painter, scene: SceneSnapshot, state: np.ndarray,
                        color) -> None:
-        k, palette = self.config.body_scale, self.config.palette
+        k, palette = self.body_scale(scene), self.config.palette
         p, heading = state[:2], float(state[2])
         forward, left = _unit(heading)
         offset, half_axle = k * scene.offset, k * scene.half_axle
