@@ -1,0 +1,100 @@
+"""Cold start, measured: what a newcomer waits for before the first step.
+
+``python -m benchmarks.cold_start`` runs, each in a fresh Python subprocess, ``import
+fleet_env``, the first ``parallel_env(...).reset()`` and the first ``step()``, for the default
+config (the leader's EKF-SLAM) and for ``localization="truth"``. The first round uses an
+empty ``NUMBA_CACHE_DIR`` (a temporary folder: numba compiles the kernels and caches them),
+the second the cache the first one filled (what every later run on the machine costs).
+Prints a markdown table and writes ``benchmarks/results/cold_start.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_OUTPUT = ROOT / "benchmarks" / "results" / "cold_start.md"
+#: (label, keyword arguments of ``fleet_env.parallel_env``)
+CASES: tuple[tuple[str, dict[str, str]], ...] = (("default (EKF-SLAM)", {}),
+                                                 ('localization="truth"',
+                                                  {"localization": "truth"}))
+# the measured program: wall-clock times [s] of the three phases, as JSON on stdout
+PROGRAM = """
+import json, sys, time
+start = time.perf_counter()
+import numpy as np
+import fleet_env
+imported = time.perf_counter()
+env = fleet_env.parallel_env(**json.loads(sys.argv[1]))
+observations, infos = env.reset(seed=0)
+reset = time.perf_counter()
+env.step({agent: np.zeros(2, dtype=np.float32) for agent in env.agents})
+stepped = time.perf_counter()
+print(json.dumps({"import": imported - start, "reset": reset - imported,
+                  "step": stepped - reset}))
+"""
+
+
+def measure(kwargs: dict[str, str], cache: Path) -> dict[str, float]:
+    """Times [s] of import, first reset and first step in a fresh interpreter whose numba
+    cache is ``cache``."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache),
+           "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT),
+                                                       os.environ.get("PYTHONPATH")]))}
+    result = subprocess.run([sys.executable, "-c", PROGRAM, json.dumps(kwargs)], env=env,
+                            capture_output=True, text=True, check=True, cwd=ROOT)
+    return json.loads(result.stdout.strip().splitlines()[-1])
+
+
+def run(rounds: Sequence[str] = ("empty cache", "warm cache")) -> list[tuple[str, str, dict]]:
+    """Every case, first with an empty numba cache (one per case), then with the cache it
+    filled; returns ``(case, round, times)`` rows."""
+    rows = []
+    for label, kwargs in CASES:
+        with tempfile.TemporaryDirectory(prefix="fleet-env-numba-") as cache:
+            for name in rounds:
+                rows.append((label, name, measure(kwargs, Path(cache))))
+    return rows
+
+
+def markdown(rows: Sequence[tuple[str, str, dict]]) -> str:
+    """The table: one row per (case, round), seconds of each phase and their sum."""
+    lines = ["| config | numba cache | import fleet_env [s] | first reset [s] | "
+             "first step [s] | total [s] |", "|---|---|---|---|---|---|"]
+    for label, name, t in rows:
+        total = t["import"] + t["reset"] + t["step"]
+        lines.append(f"| {label} | {name} | {t['import']:.1f} | {t['reset']:.1f} | "
+                     f"{t['step']:.2f} | {total:.1f} |")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.cold_start",
+                                     description=__doc__.split("\n\n")[0])
+    parser.add_argument("--output", type=Path, default=DEFAULT_OUTPUT, metavar="FILE",
+                        help="markdown file to write (default: %(default)s)")
+    args = parser.parse_args(argv)
+    table = markdown(run())
+    print(table)
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    args.output.write_text(
+        "# Cold start\n\n"
+        "Wall-clock seconds, each row a fresh Python process on this 2-core machine (other "
+        "jobs may share it): `import fleet_env`, the first `parallel_env().reset(seed=0)` "
+        "and the first `step()`. *Empty cache*: a new `NUMBA_CACHE_DIR`, so numba compiles "
+        "the step kernel (what the very first run on a machine costs); *warm cache*: the "
+        "same folder again, the compiled kernels loaded from it (every later run).\n\n"
+        f"{table}\n\nRegenerate: `python -m benchmarks.cold_start`.\n")
+    print(f"wrote:\n  {args.output}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
