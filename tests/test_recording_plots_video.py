@@ -168,7 +168,8 @@ def test_summary_and_comparison_figures(record, tmp_path):
                            lambda o: {a: np.zeros(2) for a in o}, seed=4)
     comparison = plots.plot_comparison({"constant": record, "zero": other.select([0, 0])})
     ax, ax_cost = comparison.axes
-    assert _labels(ax) == ["constant (1)", "zero (2)"]
+    assert _labels(ax) == ["constant", "zero (mean of 2 episodes)"]
+    assert ax.get_legend().get_title().get_text() == "shaded: min-max over the episodes"
     assert [p.get_height() for p in ax_cost.patches] == pytest.approx(
         [record.control_cost()[0], 0.0])
     assert plots.save_figure(comparison, tmp_path / "cmp.png").stat().st_size > 1000
@@ -268,3 +269,37 @@ def test_an_interrupted_video_leaves_no_file_and_encodes_nothing(tmp_path, suffi
         writer.append(np.zeros((8, 8, 3), np.uint8))
         assert [p.name for p in tmp_path.iterdir()] != [f"done{suffix}"]   # not yet there
     assert [p.name for p in tmp_path.iterdir()] == [f"done{suffix}"]
+
+
+def test_a_controller_has_one_colour_in_every_figure(record):
+    """The demo (C1, C1-FF, C2, C2-PD) and an evaluation (its own order, with learned
+    policies) draw the same label in the same colour; other labels never take one of the
+    reference controllers' colours."""
+    from fleet_env.render import plots
+
+    demo = plots.plot_comparison({"C1": record, "C1-FF": record, "C2": record})
+    evaluation = plots.plot_comparison({"PPO": record, "C2": record, "C1": record})
+    demo_lines = {ln.get_label(): ln.get_color() for ln in demo.axes[0].get_lines()}
+    eval_lines = {ln.get_label(): ln.get_color() for ln in evaluation.axes[0].get_lines()}
+    assert demo_lines["C1"] == eval_lines["C1"] and demo_lines["C2"] == eval_lines["C2"]
+    assert eval_lines["PPO"] not in plots.LABEL_COLORS.values()
+    assert plots.label_colors(["a", "b"]) == dict(zip("ab", plots.OTHER_COLORS))
+
+
+def test_the_slam_panel_shows_nees_over_the_window_and_explains_it(record):
+    """In the episode figure's SLAM panel the NEES (on a twin axis, drawn below) is not
+    hidden by an opaque window shading, and one legend inside the axes names the shading."""
+    import dataclasses
+
+    from fleet_env.render import plots
+    long = dataclasses.replace(record, hold_time=0.1 * record.time[-1],
+                               nees=np.linspace(1.0, 4.0, record.n_steps + 1)[None])
+    fig = plots.plot_episode(long)
+    slam = fig.axes[5]
+    spans = [p for ax in fig.axes[5:] for p in ax.patches if p.get_label().startswith(
+        ("leader moving", "_window"))]
+    assert spans and all(p.get_alpha() is not None and p.get_alpha() < 0.5 for p in spans)
+    legend = slam.get_legend()
+    texts = [t.get_text() for t in legend.get_texts()]
+    assert plots.WINDOW_LABEL in texts and any("NEES" in t for t in texts)
+    assert fig.axes[6].get_legend() is None                       # one legend, not two

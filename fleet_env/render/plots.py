@@ -25,6 +25,23 @@ ERROR_KEYS = (("radius_error", "radius error $e_c$ [m]"),
               ("shape_error", "shape error [m]"))
 NEES_DOF = 3            # pose [x, y, phi]
 NEES_CONFIDENCE = 0.95
+#: One colour per controller label in every figure (demo, evaluation, reproduction): the
+#: thesis's reference controllers by their labels; other labels (learned policies) take the
+#: colours of :data:`OTHER_COLORS` in the order they come.
+LABEL_COLORS = {"C1": "tab:red", "C1-FF": "tab:orange", "C2": "tab:blue", "C2-PD": "tab:cyan"}
+OTHER_COLORS = ("tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:gray")
+#: SPEC §7.3's moving window (t_hold < t < T_end), shaded in the time plots; translucent, so
+#: it never hides a trace drawn on a twin axis below it.
+WINDOW_STYLE = dict(color="0.55", alpha=0.15, lw=0, zorder=0)
+WINDOW_LABEL = "leader moving (SPEC §7.3 window)"
+
+
+def label_colors(labels) -> dict[str, str]:
+    """The colour of each label: :data:`LABEL_COLORS` for the reference controllers, the
+    next unused of :data:`OTHER_COLORS` for the others."""
+    others = iter(c for c in OTHER_COLORS * (1 + len(labels) // len(OTHER_COLORS)))
+    return {label: LABEL_COLORS[label] if label in LABEL_COLORS else next(others)
+            for label in labels}
 
 
 def _figure(rows: int = 1, cols: int = 1, size: tuple[float, float] = (6.4, 4.8), **kwargs):
@@ -44,12 +61,13 @@ def _check(record: EpisodeRecord) -> EpisodeRecord:
     return record
 
 
-def _mark_windows(ax, record: EpisodeRecord) -> None:
-    """Shade SPEC §7.3's moving window (t_hold < t < T_end) when it lies in the record."""
+def _mark_windows(ax, record: EpisodeRecord, label: bool = True) -> None:
+    """Shade SPEC §7.3's moving window (t_hold < t < T_end) when it lies in the record
+    (``label``: with a legend entry that says what the shading is)."""
     t0, t1 = record.time[0], record.time[-1]
     start, end = max(record.hold_time, t0), min(record.moving_end, t1)
     if end > start:
-        ax.axvspan(start, end, color="0.92", zorder=0, label="_moving window")
+        ax.axvspan(start, end, **WINDOW_STYLE, label=WINDOW_LABEL if label else "_window")
 
 
 def save_figure(fig, path: str | Path, dpi: int = 120) -> Path:
@@ -176,7 +194,10 @@ def nees_band(dof: int = NEES_DOF, confidence: float = NEES_CONFIDENCE) -> tuple
 
 
 def draw_slam_error(ax_error, ax_nees, record: EpisodeRecord, env: int = 0) -> None:
-    """Leader estimate error ||x_c - x_c_hat|| and, when present, the pose NEES with its band."""
+    """Leader estimate error ||x_c - x_c_hat|| and, when present, the pose NEES with its band;
+    ``ax_nees`` may be a twin of ``ax_error`` (the window is shaded once, and one legend,
+    inside the axes, lists the lines of both)."""
+    twin = ax_nees.bbox.bounds == ax_error.bbox.bounds
     _mark_windows(ax_error, record)
     ax_error.plot(record.time, record.estimate_error[env], color="tab:red", lw=1.0,
                   label="leader estimate error")
@@ -184,14 +205,20 @@ def draw_slam_error(ax_error, ax_nees, record: EpisodeRecord, env: int = 0) -> N
     nees = record.nees[env]
     finite = np.isfinite(nees)
     if finite.any():
-        _mark_windows(ax_nees, record)
+        if not twin:
+            _mark_windows(ax_nees, record)
         low, high = nees_band()
-        ax_nees.plot(record.time[finite], nees[finite], color="black", lw=0.8, label="NEES")
+        ax_nees.plot(record.time[finite], nees[finite], color="black", lw=0.8,
+                     label="pose NEES (right)" if twin else "NEES")
         ax_nees.axhspan(low, high, color="tab:green", alpha=0.15,
-                        label=f"{NEES_CONFIDENCE:.0%} $\\chi^2_{NEES_DOF}$ band")
+                        label=f"NEES {NEES_CONFIDENCE:.0%} $\\chi^2_{NEES_DOF}$ band")
         ax_nees.set_yscale("log")
-        ax_nees.legend(fontsize="small", loc="upper right")
-    else:
+        if not twin:
+            ax_nees.legend(fontsize="small", loc="upper right")
+    if twin or not finite.any():
+        handles = [h for ax in (ax_error, ax_nees) for h in ax.get_legend_handles_labels()[0]]
+        ax_error.legend(handles=handles, fontsize="small", loc="upper left", framealpha=0.5)
+    if not finite.any():
         ax_nees.text(0.5, 0.85, "no NEES: truth localization", ha="center", va="center",
                      transform=ax_nees.transAxes, color="0.4")
     ax_nees.set_ylabel("pose NEES")
@@ -236,18 +263,24 @@ def plot_comparison(records: Mapping[str, EpisodeRecord], metric: str = "shape_e
         raise ValueError("records must be a non-empty mapping {label: EpisodeRecord}")
     fig, axes = _figure(1, 2, size=(11.0, 4.2), width_ratios=(3, 1))
     ax, ax_cost = axes[0]
+    colors = label_colors(list(records))
     for i, (label, record) in enumerate(records.items()):
         curves, t = _check(record).fleet_rms(metric), record.time
-        ax.plot(t, curves.mean(axis=0), color=f"C{i}", lw=1.4,
-                label=f"{label} ({record.num_envs})")
-        ax.fill_between(t, curves.min(axis=0), curves.max(axis=0), color=f"C{i}", alpha=0.2)
+        episodes = f"{record.num_envs} episode{'s' if record.num_envs > 1 else ''}"
+        ax.plot(t, curves.mean(axis=0), color=colors[label], lw=1.4,
+                label=f"{label} (mean of {episodes})" if record.num_envs > 1 else label)
+        if record.num_envs > 1:
+            ax.fill_between(t, curves.min(axis=0), curves.max(axis=0), color=colors[label],
+                            alpha=0.2)
         costs = record.control_cost()
-        ax_cost.bar(i, costs.mean(), color=f"C{i}",
+        ax_cost.bar(i, costs.mean(), color=colors[label],
                     yerr=[[costs.mean() - costs.min()], [costs.max() - costs.mean()]])
     _mark_windows(ax, next(iter(records.values())))
     ax.set_xlabel("t [s]")
     ax.set_ylabel(f"{metric.replace('_', ' ')} RMS [m]")
-    ax.legend(fontsize="small")
+    title = "shaded: min-max over the episodes" if any(
+        r.num_envs > 1 for r in records.values()) else None
+    ax.legend(fontsize="small", title=title, title_fontsize="small")
     ax_cost.set_xticks(range(len(records)), list(records), rotation=30, ha="right")
     ax_cost.set_ylabel(r"$J_\tau$ [N$^2$ m$^2$ s]")
     ax_cost.set_title("control cost")
