@@ -72,7 +72,8 @@ class Job:
 
 def execute(args: argparse.Namespace, *, debug: bool = False) -> int:
     """Run the job that parsed ``args``; a :class:`UsageError` exits 2 with its message
-    (``debug``: raise it, with the traceback of the error behind it)."""
+    (``debug``: raise it, with the traceback of the error behind it), Ctrl-C returns 130
+    with one line."""
     try:
         for name, folder in OUTPUT_ARGUMENTS.items():
             if getattr(args, name, None) is not None:
@@ -80,6 +81,13 @@ def execute(args: argparse.Namespace, *, debug: bool = False) -> int:
                     check_output_location(getattr(args, name), folder=folder)
         with closed_pipe_is_quiet():
             return args._job.run(args)
+    except KeyboardInterrupt:
+        # Ctrl-C: what was being written is already cleaned up (e.g. a partial video,
+        # fleet_env.render.video); a line instead of a traceback, the shell's 128 + SIGINT
+        if debug:
+            raise
+        print(f"\n{args._parser.prog}: interrupted", file=sys.stderr)
+        return 130
     except UsageError as error:
         if debug:
             raise (error.__cause__ or error)

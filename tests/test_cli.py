@@ -349,3 +349,23 @@ def test_output_check_accepts_new_and_existing_folders_and_files(tmp_path):
     with pytest.raises(ValueError, match="is a folder, not a file"):
         check_output_location(tmp_path, folder=False)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_ctrl_c_stops_a_job_with_one_line_and_no_video_left(tmp_path, capsys, monkeypatch):
+    """Ctrl-C while the demo films: exit 130, one line, no traceback, no truncated GIF."""
+    from fleet_env.sim import FleetSimulator
+
+    step, calls = FleetSimulator.step, [0]
+
+    def interrupted(self, *args, **kwargs):
+        calls[0] += 1
+        if calls[0] == 30:
+            raise KeyboardInterrupt
+        return step(self, *args, **kwargs)
+
+    monkeypatch.setattr(FleetSimulator, "step", interrupted)
+    assert main(["demo", "--controller", "pf_fbl", "--max-cycles", "60", "--frame-every", "2",
+                 "--no-progress", "--out", str(tmp_path)]) == 130
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and error_line(err) == "fleet-env demo: interrupted"
+    assert not list(tmp_path.glob("*.gif")) and not list(tmp_path.glob(".*"))
