@@ -66,8 +66,8 @@ def run(rounds: Sequence[str] = ("empty cache", "warm cache")) -> list[tuple[str
 
 def markdown(rows: Sequence[tuple[str, str, dict]]) -> str:
     """The table: one row per (case, round), seconds of each phase and their sum."""
-    lines = ["| config | numba cache | import fleet_env [s] | first reset [s] | "
-             "first step [s] | total [s] |", "|---|---|---|---|---|---|"]
+    lines = [("| config | numba cache | import fleet_env [s] | first reset [s] | "
+              "first step [s] | total [s] |"), "|---|---|---|---|---|---|"]
     for label, name, t in rows:
         total = t["import"] + t["reset"] + t["step"]
         lines.append(f"| {label} | {name} | {t['import']:.1f} | {t['reset']:.1f} | "

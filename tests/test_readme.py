@@ -15,7 +15,7 @@ def section_code(title: str, language: str = "python") -> str:
     text = README.read_text()
     start = text.index(f"\n## {title}\n")
     end = text.find("\n## ", start + 1)
-    blocks = re.findall(rf"```{language}\n(.*?)```", text[start:end], flags=re.S)
+    blocks = re.findall(rf"```{language}\n(.*?)```", text[start:end], flags=re.DOTALL)
     assert blocks, f"no {language} block under '## {title}'"
     return blocks[0]
 
@@ -28,8 +28,8 @@ def test_the_readme_training_example_runs(tmp_path, capsys):
                         "eval_task=(('scenario', 'thesis_s2'), ('max_cycles', 40))")
     tiny = tiny.replace('"out/ppo"', repr(str(tmp_path / "ppo")))
     assert tiny.count("total_timesteps=1_000") == 1 and str(tmp_path) in tiny, code
-    exec(compile("from baselines.training.stable_baselines import PPOSettings\n" + tiny,
-                 str(README), "exec"), {})
+    program = "from baselines.training.stable_baselines import PPOSettings\n" + tiny
+    exec(compile(program, str(README), "exec"), {})  # noqa: S102 (the README's own example)
     printed = capsys.readouterr().out.split()
     assert printed[0] == "1152"                   # 3 whole rollouts of 2 x 3 x 64 steps
     assert (tmp_path / "ppo" / "final" / "model.zip").is_file()
@@ -37,8 +37,9 @@ def test_the_readme_training_example_runs(tmp_path, capsys):
 
 
 def test_the_readme_training_command_matches_the_options():
-    from baselines.training.stable_baselines import JOB
     import argparse
+
+    from baselines.training.stable_baselines import JOB
 
     command = section_code("Train a policy", "bash").split()
     assert command[:2] == ["fleet-env", "train"]

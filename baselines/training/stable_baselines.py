@@ -6,7 +6,11 @@ environments, trains with a progress bar, TensorBoard logs (``out/tb``), periodi
 checkpoints (``out/checkpoints``, with the ``VecNormalize`` statistics) and an evaluation
 callback on the *real* thesis scenario (``out/eval/evaluations.npz``; the best model so far is
 a policy bundle in ``out/best``), then writes the final policy bundle (``out/final``, see
-:mod:`baselines.policies.learned`), ``out/learning_curve.png`` and ``out/summary.json``.
+:mod:`baselines.policies.learned`), ``out/learning_curve.png`` and ``out/summary.json``. The
+untrained and the final policy are evaluated too, so even a run shorter than ``eval_freq``
+has a learning curve. SB3 trains in whole rollouts (PPO: ``n_fleets x N x n_steps``
+follower steps), so the request is rounded up to them before training
+(:attr:`TrainConfig.planned_timesteps`) and the progress bar counts what is trained.
 
 The task setup (the defaults of :class:`TrainConfig`):
 

@@ -32,7 +32,7 @@ LABEL_COLORS = {"C1": "tab:red", "C1-FF": "tab:orange", "C2": "tab:blue", "C2-PD
 OTHER_COLORS = ("tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:gray")
 #: SPEC §7.3's moving window (t_hold < t < T_end), shaded in the time plots; translucent, so
 #: it never hides a trace drawn on a twin axis below it.
-WINDOW_STYLE = dict(color="0.55", alpha=0.15, lw=0, zorder=0)
+WINDOW_STYLE = {"color": "0.55", "alpha": 0.15, "lw": 0, "zorder": 0}
 WINDOW_LABEL = "leader moving (SPEC §7.3 window)"
 
 
@@ -45,7 +45,7 @@ def label_colors(labels) -> dict[str, str]:
 
 
 def _figure(rows: int = 1, cols: int = 1, size: tuple[float, float] = (6.4, 4.8), **kwargs):
-    from matplotlib.figure import Figure   # lazy: matplotlib only when plotting
+    from matplotlib.figure import Figure  # lazy: matplotlib only when plotting
     fig = Figure(figsize=size, layout="constrained")
     axes = fig.subplots(rows, cols, squeeze=False, **kwargs)
     return fig, axes

@@ -56,7 +56,7 @@ class VideoWriter:
         if self.path.suffix.lower() == ".gif":
             self._gif_frames = []      # Pillow encodes a GIF's frames together, on close
         else:
-            import imageio.v2 as imageio   # lazy: only when writing video
+            import imageio.v2 as imageio  # lazy: only when writing video
 
             # macro_block_size=2: only odd frame sizes are padded (yuv420p needs even sizes).
             self._writer = imageio.get_writer(self._partial, fps=self.fps, macro_block_size=2)
@@ -66,7 +66,7 @@ class VideoWriter:
         if frame.ndim != 3 or frame.shape[-1] != 3 or frame.dtype != np.uint8:
             raise ValueError(f"frames must be (H, W, 3) uint8, got {frame.shape} {frame.dtype}")
         if self._gif_frames is not None:
-            from PIL import Image   # lazy: pillow comes with imageio
+            from PIL import Image  # lazy: pillow comes with imageio
 
             self._gif_frames.append(Image.fromarray(frame))
         else:
@@ -101,10 +101,10 @@ class VideoWriter:
         finally:
             self._partial.unlink(missing_ok=True)
 
-    def __enter__(self) -> "VideoWriter":
+    def __enter__(self) -> VideoWriter:
         return self
 
-    def __exit__(self, exc_type: Any, *exc: Any) -> None:
+    def __exit__(self, exc_type: type[BaseException] | None, *exc: object) -> None:
         if exc_type is None:
             self.close()
         else:
