@@ -156,7 +156,7 @@ def test_sac_trains_on_the_centralized_id(tmp_path, one_thread):
                          tensorboard=False,
                          sac=SACSettings(learning_starts=100, batch_size=64, net_arch=(32,)))
     result = train(config, tmp_path)
-    assert result.eval_returns.shape == (2, 2)        # 2 evaluations x 2 fleet episodes
+    assert result.eval_returns.shape == (3, 2)        # untrained, 300, 600 x 2 fleet episodes
     policy = load_policy(result.final, QUICK)
     assert policy.centralized and not policy.decentralized
     torques = policy.act_batch(np.zeros((2, 3, 24), dtype=np.float32) + 0.1)

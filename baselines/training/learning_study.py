@@ -32,7 +32,7 @@ from pathlib import Path
 
 from baselines.evaluation.harness import FIRST_SEED, REFERENCE_LABELS, Evaluation, evaluate
 from baselines.training.stable_baselines import TrainConfig, read_evaluations, train
-from fleet_env.render.plots import save_figure
+from fleet_env.render.plots import label_colors, save_figure
 
 DYNAMICS = ("known", "unknown")
 SEEDS = (0, 1, 2)
@@ -92,9 +92,10 @@ def plot_curves(out: Path, evaluation: Evaluation):
             if len(steps):
                 ax.plot(steps, returns.mean(axis=1), "o-", ms=2.5, lw=1.0,
                         color=f"C{4 + seed}", label=f"PPO seed {seed}")
-        for i, label in enumerate(REFERENCE_LABELS.values()):
+        colors = label_colors(list(REFERENCE_LABELS.values()))
+        for label in REFERENCE_LABELS.values():
             value = evaluation.result(case, label).summary["return"].mean / case.n_followers
-            ax.axhline(value, color=f"C{i}", ls="--", lw=1.2, label=label)
+            ax.axhline(value, color=colors[label], ls="--", lw=1.2, label=label)
         ax.set_yscale("symlog", linthresh=100.0)
         ax.set_ylim(-1e7, -50.0)   # every return is negative; runaway evaluations go off
         ax.set_xlabel("training timesteps (follower steps)")
