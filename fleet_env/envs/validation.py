@@ -7,6 +7,7 @@ Nothing here mutates simulator state, so a rejected call leaves the environment 
 from __future__ import annotations
 
 import difflib
+import operator
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
@@ -19,6 +20,8 @@ RESET_OPTION_KEYS = ("follower_poses", "follower_velocities")
 #: numpy dtype kinds of real numbers: signed and unsigned integers, floating point (no bool,
 #: complex, string or object).
 REAL_KINDS = "iuf"
+_REAL_KIND_SET = frozenset(REAL_KINDS)
+_DTYPE_KIND = operator.attrgetter("dtype.kind")
 # A reset-option key this close to a known key (or to its short form) is taken for a typo.
 _NEAR_MISS = {key.lower(): key for key in RESET_OPTION_KEYS}
 _NEAR_MISS.update({key.removeprefix("follower_"): key for key in RESET_OPTION_KEYS})
@@ -151,9 +154,13 @@ def stack_action_dict(actions: Any, agents: Sequence[str]) -> np.ndarray:
 
 
 def _plain_real(values: list[Any]) -> bool:
-    """Whether every action in ``values`` is obviously real numbers (a real ndarray, or a
-    list/tuple of python floats and ints); else the full per-agent checks run. A plain loop:
-    this is on every step's path."""
+    """Whether every action in ``values`` is obviously real numbers (real ndarrays, or
+    lists/tuples of python floats and ints); else the full per-agent checks run. On every
+    step's path: the usual all-ndarray case is one set of dtype kinds."""
+    try:
+        return _REAL_KIND_SET.issuperset(map(_DTYPE_KIND, values))
+    except AttributeError:          # not all arrays: lists of python numbers, or bad input
+        pass
     for value in values:
         kind = type(value)
         if kind is np.ndarray:

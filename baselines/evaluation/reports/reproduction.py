@@ -450,7 +450,10 @@ def run_reproduction(out: str | Path = DEFAULT_OUT, *, quick: bool = False,
             evaluation = evaluate({c.label: c.make for c in study.controllers},
                                   cases=study.cases, seeds=range(n_seeds),
                                   keep_records=RECORDS_PER_CELL if study.name == "metrics"
-                                  else 0, progress=tick, **overrides)
+                                  else 0, progress=tick,
+                                  # the published tables' leader SLAM pool (seed 0): a
+                                  # reproduction trains nothing, so no realisation leaks
+                                  slam_seed=None, **overrides)
             evaluations[_study_key(study)] = evaluation
             written += write_study(study, evaluation, out)
     if figures and "main" in evaluations:
