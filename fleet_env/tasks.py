@@ -13,8 +13,15 @@ index          name                   meaning [unit]
 10:10+2k       neighbors              p_j - p_i of the k nearest followers within S_r,
                                       nearest first, zero where masked [m]
 10+2k:10+3k    neighbor_mask          1 where the neighbour slot is valid, else 0
-10+3k          circumradius           r [m]
+10+3k          circumradius           r [m] (with fleet events: of the live followers' polygon)
 11+3k          side                   L [m]
+12+3k:15+3k    slot                   only with slot formations (``ObservationLayout.slots``):
+                                      [active, s_x, s_y]: 1 while the target is a slot shape
+                                      (0 for the polygon, then s = 0), and the assigned slot
+                                      ``s_i - x_c_hat`` [m] (world frame)
+last           broadcast_age          only with an imperfect leader link
+                                      (``ObservationLayout.link``): age of the leader
+                                      message the follower holds [s]
 
 Observations are clipped to :meth:`ObservationLayout.bounds`.
 ============  =====================  ==================================================
@@ -65,6 +72,9 @@ class ObservationLayout:
     sensing_range: float = 3.0
     radius: float = 1.0
     side: float = 1.5
+    slots: bool = False
+    link: bool = False
+    age_limit: float = 3600.0
 
     relative_position = slice(0, 2)
     heading = slice(2, 4)
@@ -89,8 +99,19 @@ class ObservationLayout:
         return 11 + 3 * self.n_neighbors
 
     @property
+    def slot(self) -> slice:
+        """[active, s_x, s_y] (empty without ``slots``)."""
+        start = 12 + 3 * self.n_neighbors
+        return slice(start, start + 3 * self.slots)
+
+    @property
+    def broadcast_age(self) -> int:
+        """Index of the message age (only meaningful with ``link``)."""
+        return self.slot.stop
+
+    @property
     def size(self) -> int:
-        return 12 + 3 * self.n_neighbors
+        return self.slot.stop + int(self.link)
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Box bounds (low, high) as float32 arrays."""
@@ -101,8 +122,17 @@ class ObservationLayout:
         high[self.neighbors] = self.sensing_range
         high[self.neighbor_mask] = 1.0
         high[self.circumradius] = high[self.side_index] = self.position_limit
+        high[self.slot] = self.position_limit
+        if self.slots:
+            high[self.slot.start] = 1.0
+        if self.link:
+            high[self.broadcast_age] = self.age_limit
         low = -high
         low[self.neighbor_mask] = low[self.circumradius] = low[self.side_index] = 0.0
+        if self.slots:
+            low[self.slot.start] = 0.0
+        if self.link:
+            low[self.broadcast_age] = 0.0
         return low, high
 
     def unpack(self, obs: np.ndarray) -> dict[str, np.ndarray]:
@@ -119,7 +149,18 @@ class ObservationLayout:
             "neighbor_mask": obs[..., self.neighbor_mask] > 0.5,
             "circumradius": obs[..., self.circumradius],
             "side": obs[..., self.side_index],
+            **self._fleet_fields(obs),
         }
+
+    def _fleet_fields(self, obs: np.ndarray) -> dict[str, np.ndarray]:
+        """The optional blocks: ``slot_active`` (bool), ``slot`` (..., 2), ``broadcast_age``."""
+        fields = {}
+        if self.slots:
+            fields["slot_active"] = obs[..., self.slot.start] > 0.5
+            fields["slot"] = obs[..., self.slot.start + 1:self.slot.stop]
+        if self.link:
+            fields["broadcast_age"] = obs[..., self.broadcast_age]
+        return fields
 
 
 def pair_geometry(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
