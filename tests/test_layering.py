@@ -19,7 +19,12 @@ PACKAGES = ("fleet_env", "baselines")
 #: physics, sensing, estimation and control: pure numerics below the simulator
 PHYSICS = ("fleet_env.dynamics", "fleet_env.formation", "fleet_env.geometry",
            "fleet_env.validation", "fleet_env.noise", "fleet_env.slam", "fleet_env.control",
-           "fleet_env.kernel")
+           "fleet_env.kernel", "fleet_env.fleet")
+#: what the fleet-management building blocks may import (issue 12): numpy, scipy and the
+#: bottom and models layers of fleet_env, nothing of the simulator
+FLEET_ALLOWED = ("numpy", "scipy", "math", "collections", "dataclasses", "typing",
+                 "__future__", "fleet_env.fleet", "fleet_env.validation", "fleet_env.geometry",
+                 "fleet_env.formation")
 #: the RL-API, GUI and plotting libraries of the adapter and render layers
 ADAPTER_LIBRARIES = ("gymnasium", "pettingzoo", "pygame", "matplotlib", "stable_baselines3")
 
@@ -67,6 +72,8 @@ RULES = (
     Rule("geometry and validation are the bottom layer: numpy and the standard library only",
          ("fleet_env.geometry", "fleet_env.validation"),
          only=("numpy", "math", "collections", "typing", "__future__")),
+    Rule("fleet_env.fleet is a models-layer package: numpy, scipy, validation, geometry and "
+         "formation only", ("fleet_env.fleet",), only=FLEET_ALLOWED),
     Rule("only fleet_env.envs and fleet_env.render import gymnasium/pettingzoo/pygame/"
          "matplotlib/stable_baselines3", ("fleet_env",),
          forbidden=ADAPTER_LIBRARIES, exempt=("fleet_env.envs", "fleet_env.render")),
@@ -165,6 +172,9 @@ def test_the_graph_is_the_real_one():
     ("fleet_env.scenarios", "import matplotlib.pyplot as plt\n", "only fleet_env.envs"),
     ("fleet_env.render.frame", "import pygame\n", "lazily"),
     ("baselines.evaluation", "from benchmarks import jobs\n", "baselines never imports"),
+    ("fleet_env.fleet.settings", "from fleet_env.config import FleetConfig\n",
+     "models-layer package"),
+    ("fleet_env.fleet.events", "from fleet_env import kernel\n", "models-layer package"),
 ])
 def test_a_planted_back_edge_is_reported(module, source, broken):
     found = violations(imports_of(source, module))
