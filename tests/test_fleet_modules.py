@@ -281,8 +281,8 @@ def test_derived_flags(kwargs, expected):
     ({"failures": (1.0, 1)}, "failures"),
     ({"arrivals": ((0.0, 1),)}, r"arrivals\[0\] time"),
     ({"arrivals": ((1.0, 2), (3.0, 2))}, r"arrivals\[1\]: follower 2 appears twice"),
-    ({"arrivals": ((5.0, 2),), "failures": ((4.0, 2),)}, r"failures\[0\]: follower 2 must fail "
-                                                         "after it arrives"),
+    ({"arrivals": ((5.0, 2),), "failures": ((4.0, 2),)},
+     r"failures\[0\]: follower 2 must fail after it arrives"),
     ({"arrivals": ((5.0, 2),), "failures": ((5.0, 2),)}, r"failures\[0\]"),
     ({"failure_rate": -0.1}, "failure_rate"),
     ({"failure_rate": float("inf")}, "failure_rate"),

@@ -20,7 +20,7 @@ __all__ = ["FleetManagement"]
 def _formation(name: str, value: Any) -> str | tuple[tuple[float, float], ...]:
     """A formation name of FORMATIONS, or a slot array stored as a tuple of (x, y) [m]."""
     if isinstance(value, str):
-        return check_choice(name, value, FORMATIONS)
+        return str(check_choice(name, value, FORMATIONS))
     return tuple((float(x), float(y)) for x, y in slot_pairs(name, value))
 
 
@@ -102,7 +102,7 @@ class FleetManagement:
         store("formation_schedule", schedule)
         store("failures", _events("failures", self.failures))
         store("arrivals", _events("arrivals", self.arrivals))
-        arrives = dict((j, t) for t, j in self.arrivals)
+        arrives = {j: t for t, j in self.arrivals}
         for i, (t, j) in enumerate(self.failures):
             if j in arrives and t <= arrives[j]:
                 fail(f"failures[{i}]", f"follower {j} must fail after it arrives at "
