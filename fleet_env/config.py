@@ -18,7 +18,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
+from fleet_env.fleet import FleetManagement
 from fleet_env.formation import PotentialGains
+from fleet_env.presets import task_overrides
 from fleet_env.slam.association import AssociationConfig
 from fleet_env.slam.laser import LaserConfig
 from fleet_env.slam.simulate import OdometryNoise
@@ -234,6 +236,13 @@ class FleetConfig:
         friction and disturbance scale per episode from the ranges below (seeded).
     robot : nominal robot parameters (Table 3.1); ``plant`` : the unknown-dynamics plant;
         ``slam`` : the leader's EKF-SLAM settings (:class:`SlamSettings`).
+    fleet : fleet management (:class:`fleet_env.fleet.FleetManagement`; docs/
+        fleet_management.md): the target ``formation`` (``"polygon"``, a slot shape or an
+        (n, 2) slot array), ``slot_assignment``, ``formation_schedule``, ``failures``,
+        ``arrivals``, ``failure_rate`` and the leader's broadcast (``broadcast_delay``,
+        ``broadcast_dropout``, ``broadcast_period``, ``neighbor_noise``). Each of its fields is
+        also a flat keyword (``parallel_env(formation="wedge")``). The default is the thesis
+        task, unchanged.
     """
 
     n_followers: int = 3
@@ -273,6 +282,7 @@ class FleetConfig:
     robot: RobotParams = field(default_factory=RobotParams)
     plant: UnknownPlant = field(default_factory=UnknownPlant)
     slam: SlamSettings = field(default_factory=SlamSettings)
+    fleet: FleetManagement = field(default_factory=FleetManagement)
 
     def __post_init__(self) -> None:
         _set(self, "n_followers", check_count("n_followers", self.n_followers, 2))
@@ -308,6 +318,7 @@ class FleetConfig:
         check_instance("robot", self.robot, RobotParams)
         check_instance("slam", self.slam, SlamSettings)
         check_instance("plant", self.plant, UnknownPlant)
+        check_instance("fleet", self.fleet, FleetManagement)
         spacing = 2.0 * self.start_radius * math.sin(math.pi / self.n_followers)
         if not 2.0 * self.start_jitter < 0.8 * spacing:
             fail("start_jitter", f"could make starts coincide: the start ring spacing is "
@@ -315,6 +326,17 @@ class FleetConfig:
                  f"start_radius", self.start_jitter)
         self._check_episode_size()
         self._set_position_limit()
+        self._check_fleet()
+
+    def _check_fleet(self) -> None:
+        """Fleet management's fields against this fleet and episode (times inside the
+        episode, follower indices, slot arrays of n rows)."""
+        from fleet_env.scenarios import TrackSpec, episode_duration  # scenarios imports config
+
+        if self.fleet.is_default:
+            return
+        self.fleet.check_against(self.n_followers, episode_duration(TrackSpec.of(self)),
+                                 self.control_dt, self.collision_distance)
 
     def _set_position_limit(self) -> None:
         """Derive ``observation_position_limit`` if unset, else refuse one that clips the
@@ -392,20 +414,32 @@ class FleetConfig:
     def agents(self) -> tuple[str, ...]:
         return tuple(f"follower_{i}" for i in range(self.n_followers))
 
+    @property
+    def fleet_management(self) -> bool:
+        """Some fleet management feature is on (``fleet`` is not the default): the step then
+        reads the follower statuses, slots and held leader messages."""
+        return not self.fleet.is_default
+
 
 #: Flat keyword arguments of the nested blocks' fields: ``center_gain=...`` sets
 #: ``potential.center_gain``.
-NESTED_KEYWORDS = {"center_gain": "potential", "agent_gain": "potential"}
+NESTED_KEYWORDS = {"center_gain": "potential", "agent_gain": "potential",
+                   **{name.name: "fleet" for name in fields(FleetManagement)}}
 
 
-def make_config(config: FleetConfig | None = None, **overrides: Any) -> FleetConfig:
+def make_config(config: FleetConfig | None = None, task: str | None = None,
+                **overrides: Any) -> FleetConfig:
     """Build a :class:`FleetConfig` from keyword arguments (``TypeError`` on unknown keys).
+
+    ``task``: a named task of :data:`fleet_env.presets.TASKS`, whose overrides apply first
+    (the other keywords override them in turn).
 
     Keywords are the fields of :class:`FleetConfig` and the flat names of
     :data:`NESTED_KEYWORDS` (``center_gain``, ``agent_gain``), which replace that field of
     the nested block (of ``config``'s, or of the one passed in the same call). A derived
     ``observation_position_limit`` of ``config`` is derived again for the new fields.
     """
+    overrides = {**task_overrides(task), **overrides}
     names = {f.name for f in fields(FleetConfig)}
     unknown = sorted(set(overrides) - names - set(NESTED_KEYWORDS))
     if unknown:

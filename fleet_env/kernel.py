@@ -40,12 +40,14 @@ evaluated env by env (its ``N x N`` distances in scratch). :func:`run_parallel` 
 numba's threads a contiguous span of envs; :func:`run_serial` does the same work on the calling
 thread, for batches where waking threads costs more than it saves.
 
-Where the next features go (each adds its own small functions, none grows an existing one):
-formation slots and fleet events (per-follower slot targets, alive masks), obstacles and
-sensors (extra observation blocks, contact forces) and delayed leader messages (a bank row per
-follower) each have a ``hook`` comment at the phase they extend, in :func:`_gather`,
-:func:`_resistance`,
-:func:`_evaluate_env` and :func:`_follower_row`.
+Fleet management (docs/fleet_management.md), read only with ``params.fleet``: a follower's
+``status`` (absent and failed robots are not integrated; absent ones are not in the world),
+its assigned slot (``slot_offsets`` in the leader's body frame, used in slot mode of
+``formation``) and the step of the leader message it holds (``message_step``, advanced by
+:func:`_receive_messages` after each step; its observation reads the bank at that step, its
+reward and metrics at the env's). Where the next features go: obstacles and sensors (extra
+observation blocks, contact forces) have ``hook`` comments in :func:`_resistance` and
+:func:`_follower_row`.
 """
 
 from __future__ import annotations
@@ -69,6 +71,11 @@ class KernelState(NamedTuple):
     step_index: np.ndarray        # (B,) int64, env steps since the reset
     noise_keys: np.ndarray        # (B,) uint64 keys of the disturbance noise (fleet_env.noise)
     estimate_index: np.ndarray    # (B,) int64 row of the leader estimate bank
+    # fleet management (read only with KernelParams.fleet; docs/fleet_management.md)
+    status: np.ndarray            # (B, N) int8 ABSENT / LIVE / FAILED
+    slot_offsets: np.ndarray      # (B, N, 2) assigned slot, leader body frame [m]
+    formation: np.ndarray         # (B, 2) [slot mode (1.0) or polygon (0.0), polygon r [m]]
+    message_step: np.ndarray      # (B, N) int64 step of the leader message each one holds
 
 
 class Plant(NamedTuple):
@@ -88,6 +95,7 @@ class LeaderBank(NamedTuple):
     velocity: np.ndarray       # (K, T+1, 2) x_c_hat_dot [m/s]
     acceleration: np.ndarray   # (K, T+1, 2) x_c_hat_ddot [m/s^2]
     reported: np.ndarray       # (K, T+1, 3) the tasks.LEADER_REPORT_KEYS columns
+    heading: np.ndarray        # (K, T+1, 2) cos, sin of the estimate's heading
     true_position: np.ndarray  # (T+1, 2) the true leader track [m]
 
 
@@ -129,6 +137,15 @@ class KernelParams(NamedTuple):
     n_steps: int               # episode length in env steps (truncation)
     terminate_on_collision: bool
     runaway_speed: float       # |v| [m/s] or |omega| [rad/s] above this ends the episode
+    # fleet management (docs/fleet_management.md): statuses, slots, the leader's broadcast
+    fleet: bool                # the KernelState fleet arrays are in use
+    link_delay: int            # broadcast delay [env steps]
+    link_period: int           # a message every this many env steps
+    link_dropout: float        # probability that a message is lost
+    link_perfect: bool         # delay 0, no loss, every step: a follower reads the env's step
+    neighbor_noise: float      # std of the sensed neighbour offsets' noise [m]
+    at_slot: int               # first index of the slot block (-1: none)
+    at_age: int                # index of the message age (-1: none)
     # observation (tasks.ObservationLayout)
     sensing_range: float       # S_r [m]
     n_neighbors: int           # k neighbour slots
@@ -173,14 +190,16 @@ def pack_params(params: KernelParams) -> np.ndarray:
 def unpack_params(v):
     """The :class:`KernelParams` of a :func:`pack_params` vector (tables as views of it).
     Positions follow the field order of the class."""
-    n, size = int(v[33]), int(v[34])
+    n, size = int(v[41]), int(v[42])
     s = _N_SCALARS
     return KernelParams(
         v[0], v[1], int(v[2]), v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10] != 0.0,
         v[11], v[12], v[13], v[14], v[15], v[16], v[17], v[18],
         int(v[19]), v[20] != 0.0, v[21],
-        v[22], int(v[23]), int(v[24]), int(v[25]), int(v[26]), int(v[27]), int(v[28]),
-        int(v[29]), int(v[30]), int(v[31]), int(v[32]),
+        v[22] != 0.0, int(v[23]), int(v[24]), v[25], v[26] != 0.0, v[27], int(v[28]),
+        int(v[29]),
+        v[30], int(v[31]), int(v[32]), int(v[33]), int(v[34]), int(v[35]), int(v[36]),
+        int(v[37]), int(v[38]), int(v[39]), int(v[40]),
         n, size,
         v[s:s + 2 * n], v[s + 2 * n:s + 2 * n + size], v[s + 2 * n + size:s + 2 * n + 2 * size])
 
@@ -194,6 +213,11 @@ DIVERGED = 4             # (number of envs with a non-finite state, -1, -1)
 
 # env modes
 SKIP, EVALUATE, ADVANCE = 0, 1, 2
+# follower statuses (KernelState.status), as fleet_env.fleet.events
+ABSENT, LIVE, FAILED = 0, 1, 2
+# salts of the counter-based streams derived from an env's noise key (fleet_env.noise)
+LINK_SALT = np.uint64(0x6C696E6B5F6C6F73)       # which leader messages are lost (fleet.link)
+NEIGHBOR_SALT = np.uint64(0x6E65696768626F72)   # the sensed neighbour offsets' noise
 
 _C = {name: i for i, name in enumerate(TABLE_COLUMNS)}
 C_RADIUS_ERROR = _C["radius_error"]
@@ -211,6 +235,9 @@ C_REWARD_COLLISION = _C["reward_collision"]
 C_COLLISIONS = _C["collisions"]
 C_CLIPPED = _C["clipped_torques"]
 C_REWARD = _C["reward"]
+C_FORMATION_ERROR = _C["formation_error"]
+C_LIVE = _C["live_followers"]
+C_AGE = _C["broadcast_age"]
 N_COLUMNS = len(TABLE_COLUMNS)
 
 _TWO_PI = 2.0 * np.pi
@@ -295,14 +322,19 @@ _STAGE_OFFSET = (0.0, 0.5, 0.5, 1.0)
 _STAGE_WEIGHT = (1.0, 2.0, 2.0, 1.0)
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _moves(st, p, b, i):
+    """Follower ``i`` of env ``b`` is integrated: it is live (absent and failed robots
+    stand still: a failed robot's brakes hold it where it stopped)."""
+    return not p.fleet or st.status[b, i] == LIVE
+
+
 @njit(cache=True, error_model="numpy")
 def _gather(start, stop, exact, st, plant, p, torques, modes, sc, env_exact):
-    """Copy the advancing envs of ``[start, stop)`` whose trig path is ``exact`` (headings
-    beyond REDUCED_TRIG_LIMIT, ``env_exact``) into the scratch rows, with the clipped torques
-    as B_bar tau of SPEC §1.3; return the number of agents.
-
-    hook (fleet events): an alive mask leaves a removed follower out here (and
-    :func:`_scatter` skips it likewise), so the physics integrates only the live ones."""
+    """Copy the live followers of the advancing envs of ``[start, stop)`` whose trig path is
+    ``exact`` (headings beyond REDUCED_TRIG_LIMIT, ``env_exact``) into the scratch rows, with
+    the clipped torques as B_bar tau of SPEC §1.3; return the number of agents.
+    :func:`_resistance` and :func:`_scatter` skip the same followers (:func:`_moves`)."""
     x = st.follower_states
     n = x.shape[1]
     limit = p.torque_limit
@@ -311,6 +343,8 @@ def _gather(start, stop, exact, st, plant, p, torques, modes, sc, env_exact):
         if modes[b] != ADVANCE or env_exact[b - start] != exact:
             continue
         for i in range(n):
+            if not _moves(st, p, b, i):
+                continue
             tau0 = _clip(torques[b, i, 0], limit)
             tau1 = _clip(torques[b, i, 1], limit)
             sc[S_X, a] = x[b, i, 0]
@@ -341,9 +375,10 @@ def _mark_exact_trig(start, stop, x, env_exact):
 
 
 @njit(cache=True, error_model="numpy")
-def _scatter(start, stop, exact, st, modes, sc, env_exact):
-    """Write the integrated scratch back, advance the step counters; return the number of
-    envs whose state is no longer finite."""
+def _scatter(start, stop, exact, st, p, modes, sc, env_exact):
+    """Write the integrated scratch back, advance the step counters and the followers'
+    leader messages (:func:`_receive_messages`); return the number of envs whose state is no
+    longer finite."""
     x = st.follower_states
     n = x.shape[1]
     a = 0
@@ -353,6 +388,8 @@ def _scatter(start, stop, exact, st, modes, sc, env_exact):
             continue
         finite = True
         for i in range(n):
+            if not _moves(st, p, b, i):
+                continue
             x[b, i, 0] = sc[S_X, a]
             x[b, i, 1] = sc[S_Y, a]
             x[b, i, 2] = sc[S_TH, a]
@@ -362,9 +399,31 @@ def _scatter(start, stop, exact, st, modes, sc, env_exact):
                 finite = finite and math.isfinite(x[b, i, c])
             a += 1
         st.step_index[b] += 1
+        if p.fleet and not p.link_perfect:
+            _receive_messages(b, st, p)
         if not finite:
             bad += 1
     return bad
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _receive_messages(b, st, p):
+    """The leader's broadcast reaching env ``b`` at its new step t (docs/fleet_management.md,
+    :func:`fleet_env.fleet.link.receive_messages`): the message sent at ``s = t - delay``
+    (sent when ``s`` is a multiple of the period) reaches follower ``i`` unless lost, with
+    probability ``dropout``, by the counter-based uniform of ``(key ^ LINK_SALT, s, i)``; the
+    newest received message is the one held."""
+    sent = st.step_index[b] - p.link_delay
+    if sent < 0 or sent % p.link_period != 0:
+        return
+    n = st.follower_states.shape[1]
+    seed = _splitmix64(st.noise_keys[b] ^ LINK_SALT) ^ (np.uint64(sent) * _COUNTER_STRIDE)
+    for i in range(n):
+        if st.message_step[b, i] >= sent:
+            continue
+        if p.link_dropout > 0.0 and _unit(_splitmix64(seed + np.uint64(i))) < p.link_dropout:
+            continue
+        st.message_step[b, i] = sent
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -398,6 +457,8 @@ def _resistance(start, stop, exact, j, stage, st, plant, p, modes, sc, env_exact
         disturbance_v = math.sin(0.5 * t)
         disturbance_w = math.sin(0.7 * t + 1.0)
         for i in range(n):
+            if not _moves(st, p, b, i):
+                continue
             if noisy and stage == 0:
                 sc[S_N0, a] = std_v * _normal(seed, 2 * i, 2 * n)
                 sc[S_N1, a] = std_w * _normal(seed, 2 * i + 1, 2 * n)
@@ -515,7 +576,7 @@ def _advance_chunk(start, stop, st, plant, p, torques, modes, sc, env_exact):
             _integrate_libm(start, stop, count, st, plant, p, modes, sc, env_exact)
         else:
             _integrate_reduced(start, stop, count, st, plant, p, modes, sc, env_exact)
-        bad += _scatter(start, stop, exact, st, modes, sc, env_exact)
+        bad += _scatter(start, stop, exact, st, p, modes, sc, env_exact)
     return bad
 
 
@@ -559,10 +620,12 @@ def _pair_terms(dist, i, p):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _potential_share(d_c, pair, p):
+def _potential_share(error, pair, p):
     """Follower i's share of the once-counted potential U of SPEC §3.1,
-    ``V_c(d_ci) + 1/2 sum_j V_a(d_ij)`` (:func:`fleet_env.formation.potential_shares`)."""
-    return 0.5 * p.center_gain * ((d_c - p.radius) * (d_c - p.radius)) + 0.5 * pair
+    ``1/2 K_c error^2 + 1/2 sum_j V_a(d_ij)`` (:func:`fleet_env.formation.potential_shares`):
+    the centre spring ``V_c`` with ``error = d_ci - r``, or the slot spring with
+    ``error = ||p_i - s_i||`` (docs/fleet_management.md)."""
+    return 0.5 * p.center_gain * (error * error) + 0.5 * pair
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -594,13 +657,13 @@ def _reward_row(table, b, i, share, hits, raw0, raw1, p):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _metric_row(table, b, i, d_c, nearest, reported, row, step, v, w, m, inertia, p):
+def _metric_row(table, b, i, radius_error, nearest, reported, row, step, v, w, m, inertia, p):
     """Follower ``i``'s metrics of SPEC §7.3 other than the shape fit's: radius error
     ``d_ci - r``, nearest pair distance, the leader estimate's report (bank ``reported`` at
     ``row, step``) and the kinetic energy ``1/2 (m v^2 + (I + m d^2) omega^2)``
     (:func:`fleet_env.dynamics.kinetic_energy`)."""
     d = p.offset
-    table[b, i, C_RADIUS_ERROR] = d_c - p.radius
+    table[b, i, C_RADIUS_ERROR] = radius_error
     table[b, i, C_MIN_PAIR] = nearest
     table[b, i, C_ESTIMATE_ERROR] = reported[row, step, 0]
     table[b, i, C_LEADER_NEES] = reported[row, step, 1]
@@ -617,7 +680,8 @@ def _store(obs, b, i, s, value, p):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _write_observation(obs, b, i, dx, dy, theta, v, w, vel_x, vel_y, acc_x, acc_y, p):
+def _write_observation(obs, b, i, dx, dy, theta, v, w, vel_x, vel_y, acc_x, acc_y, radius,
+                       p):
     """Follower ``i``'s own and leader blocks of :class:`fleet_env.tasks.ObservationLayout`
     (offsets ``p.at_*``): ``p_i - x_c_hat``, (cos, sin) theta_i, (v_i, omega_i), the
     leader estimate's velocity and acceleration, r and L."""
@@ -632,7 +696,7 @@ def _write_observation(obs, b, i, dx, dy, theta, v, w, vel_x, vel_y, acc_x, acc_
     _store(obs, b, i, p.at_leader_velocity + 1, vel_y, p)
     _store(obs, b, i, p.at_leader_acceleration, acc_x, p)
     _store(obs, b, i, p.at_leader_acceleration + 1, acc_y, p)
-    _store(obs, b, i, p.at_circumradius, p.radius, p)
+    _store(obs, b, i, p.at_circumradius, radius, p)
     _store(obs, b, i, p.at_side, p.side, p)
 
 
@@ -661,9 +725,12 @@ def _k_nearest(dist, i, k_near, near_d, near_j):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _write_neighbours(obs, b, i, x, near_d, near_j, k_near, p):
+def _write_neighbours(obs, b, i, x, near_d, near_j, k_near, seed, p):
     """The neighbour block (offsets ``p_j - p_i`` of the nearest first, zero where masked)
-    and its mask (1 where a slot holds a follower within ``S_r``)."""
+    and its mask (1 where a slot holds a follower within ``S_r``). With ``neighbor_noise``,
+    each valid offset component gets ``neighbor_noise`` x lane ``2 (i k + slot) + c`` of the
+    step's counter normals (``seed``: :func:`_neighbour_seed`)."""
+    size = 2 * x.shape[1] * p.n_neighbors
     for slot in range(p.n_neighbors):
         valid = slot < k_near and near_d[slot] <= p.sensing_range
         ox = 0.0
@@ -671,6 +738,10 @@ def _write_neighbours(obs, b, i, x, near_d, near_j, k_near, p):
         if valid:
             ox = x[b, near_j[slot], 0] - x[b, i, 0]
             oy = x[b, near_j[slot], 1] - x[b, i, 1]
+            if p.neighbor_noise > 0.0:
+                lane = 2 * (i * p.n_neighbors + slot)
+                ox += p.neighbor_noise * _normal(seed, lane, size)
+                oy += p.neighbor_noise * _normal(seed, lane + 1, size)
         _store(obs, b, i, p.at_neighbors + 2 * slot, ox, p)
         _store(obs, b, i, p.at_neighbors + 2 * slot + 1, oy, p)
         _store(obs, b, i, p.at_neighbor_mask + slot, 1.0 if valid else 0.0, p)
@@ -693,31 +764,31 @@ def _angle_key(dy, dx):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _angular_order(keys, order):
-    """``order``: follower indices sorted by ``keys`` (:func:`_angle_key`), a stable
-    insertion sort (SPEC §7.3's angular order about x_c)."""
-    n = order.shape[0]
-    for i in range(n):
-        order[i] = i
-    for i in range(1, n):
+def _angular_order(keys, order, count):
+    """Sort ``order[:count]`` (follower indices, ascending) by their ``keys[:count]`` (the
+    :func:`_angle_key` of each, position by position), a stable insertion sort that moves
+    both: SPEC §7.3's angular order about x_c, ties to the lower index."""
+    for i in range(1, count):
         current = order[i]
-        a = keys[current]
+        a = keys[i]
         j = i - 1
-        while j >= 0 and keys[order[j]] > a:
+        while j >= 0 and keys[j] > a:
             order[j + 1] = order[j]
+            keys[j + 1] = keys[j]
             j -= 1
         order[j + 1] = current
+        keys[j + 1] = a
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _shape_fit(x, b, order, xc, yc, p, table):
-    """SPEC §7.3 shape and spacing errors of env ``b`` (:func:`fleet_env.formation.
-    formation_errors`): with z_k = p_(k) - x_c in angular ``order``,
-    ``exp(i phi*) = S / |S|`` for ``S = sum_k z_k exp(-i 2 pi k / n)``; the shape error of
-    follower (k) is ``|z_k - r exp(i (phi* + 2 pi k / n))|``, its spacing error
-    ``|p_(k+1 mod n) - p_(k)| - L``."""
-    n = order.shape[0]
-    rot = p.rotations
+def _shape_fit(x, b, order, count, rot, xc, yc, radius, slot_mode, p, table):
+    """SPEC §7.3 shape and spacing errors of the ``count`` followers ``order[:count]`` of env
+    ``b`` (:func:`fleet_env.formation.formation_errors`): with z_k = p_(k) - x_c in angular
+    order, ``exp(i phi*) = S / |S|`` for ``S = sum_k z_k exp(-i 2 pi k / n)``; the shape error
+    of follower (k) is ``|z_k - r exp(i (phi* + 2 pi k / n))|``, its spacing error
+    ``|p_(k+1 mod n) - p_(k)| - L``. ``rot``: [cos, sin](2 pi k / count) interleaved. The
+    polygon's formation error is its shape error (a slot shape's is set per follower)."""
+    n = count
     sum_re = 0.0
     sum_im = 0.0
     for k in range(n):
@@ -742,35 +813,99 @@ def _shape_fit(x, b, order, xc, yc, p, table):
         zr = x[b, f, 0] - xc
         zi = x[b, f, 1] - yc
         # fit_k = r exp(i (phi* + 2 pi k / n))
-        fr = p.radius * (ur * rot[2 * k] - ui * rot[2 * k + 1])
-        fi = p.radius * (ur * rot[2 * k + 1] + ui * rot[2 * k])
+        fr = radius * (ur * rot[2 * k] - ui * rot[2 * k + 1])
+        fi = radius * (ur * rot[2 * k + 1] + ui * rot[2 * k])
         er = zr - fr
         ei = zi - fi
         table[b, f, C_SHAPE_ERROR] = math.sqrt(er * er + ei * ei)
+        if not slot_mode:
+            table[b, f, C_FORMATION_ERROR] = table[b, f, C_SHAPE_ERROR]
         sr = (x[b, nxt, 0] - xc) - zr
         si = (x[b, nxt, 1] - yc) - zi
         table[b, f, C_SPACING_ERROR] = math.sqrt(sr * sr + si * si) - p.side
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def _rotations(count, p, rot):
+    """[cos, sin](2 pi k / count) interleaved: the precomputed table for all N followers,
+    else computed into ``rot`` (fewer live followers)."""
+    if count == p.n_followers:
+        return p.rotations
+    for k in range(count):
+        phase = _TWO_PI * k / count
+        rot[2 * k] = math.cos(phase)
+        rot[2 * k + 1] = math.sin(phase)
+    return rot
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _episode_ends(ends, b, step, any_collision, runaway, p):
     """Terminated: a collision (with ``terminate_on_collision``) or a runaway follower
-    (|v| or |omega| above ``runaway_speed``); truncated: ``n_steps`` reached and not
-    terminated."""
+    (|v| or |omega| above ``runaway_speed``), or no live follower left; truncated:
+    ``n_steps`` reached and not terminated."""
     ended = (p.terminate_on_collision and any_collision) or runaway
     ends[0, b] = ended
     ends[1, b] = step >= p.n_steps and not ended
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _follower_row(b, i, st, plant, bank, row, step, p, torques, out, dist, near_d, near_j):
-    """Follower ``i`` of env ``b``: its reward and metric rows and its observation, against
-    the leader estimate of bank ``row`` at ``step``. Returns (collisions, runaway, angle key
-    about x_c_hat).
+def _slot_point(bank, row, step, ox, oy):
+    """``x_c_hat + R(theta_hat) o`` of a body-frame slot offset ``o`` at bank ``row, step``,
+    and the rotated offset ``R(theta_hat) o`` (world frame)."""
+    c = bank.heading[row, step, 0]
+    s = bank.heading[row, step, 1]
+    wx = c * ox - s * oy
+    wy = s * ox + c * oy
+    return bank.position[row, step, 0] + wx, bank.position[row, step, 1] + wy, wx, wy
 
-    hook (formation slots, fleet events): a per-follower slot target replaces (x_c, r) in
-    :func:`_potential_share` and the radius error here, read from a new KernelState array;
-    an alive mask skips the dead follower's terms in :func:`_pair_terms` and its rows.
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _centre_error(b, i, xi, yi, d_c, st, bank, row, step, p):
+    """The centre term's error of follower ``i``: ``d_ci - r`` (the polygon, r of the env
+    with fleet management) or ``||p_i - s_i||`` to its assigned slot in slot mode; and the
+    radius error ``d_ci - r``."""
+    radius = st.formation[b, 1] if p.fleet else p.radius
+    if p.fleet and st.formation[b, 0] > 0.0:
+        sx, sy, _, _ = _slot_point(bank, row, step, st.slot_offsets[b, i, 0],
+                                   st.slot_offsets[b, i, 1])
+        ex = xi - sx
+        ey = yi - sy
+        return math.sqrt(ex * ex + ey * ey), d_c - radius
+    return d_c - radius, d_c - radius
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _fleet_entries(obs, table, b, i, st, bank, row, step, msg, error, live, p):
+    """Fleet management's columns and observation blocks of follower ``i``: its formation
+    error in slot mode, the live count, the message age; the slot block
+    ``[active, R(theta_hat) o_i]`` of the held message and the age entry."""
+    slot_mode = p.fleet and st.formation[b, 0] > 0.0
+    if slot_mode:
+        table[b, i, C_FORMATION_ERROR] = error
+    age = (step - msg) * p.control_dt
+    table[b, i, C_LIVE] = live
+    table[b, i, C_AGE] = age
+    if p.at_slot >= 0:
+        wx = 0.0
+        wy = 0.0
+        if slot_mode:
+            _, _, wx, wy = _slot_point(bank, row, msg, st.slot_offsets[b, i, 0],
+                                       st.slot_offsets[b, i, 1])
+        _store(obs, b, i, p.at_slot, 1.0 if slot_mode else 0.0, p)
+        _store(obs, b, i, p.at_slot + 1, wx, p)
+        _store(obs, b, i, p.at_slot + 2, wy, p)
+    if p.at_age >= 0:
+        _store(obs, b, i, p.at_age, age, p)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _follower_row(b, i, st, plant, bank, row, step, msg, live, p, torques, out, dist, near_d,
+                  near_j, seed):
+    """Follower ``i`` of env ``b``: its reward and metric rows against the leader estimate of
+    bank ``row`` at the env's ``step``, and its observation from the leader message of step
+    ``msg`` it holds (``msg = step`` with a perfect link). Returns (collisions, runaway,
+    angle key about x_c_hat).
+
     hook (obstacles and sensors): an extra observation block gets its own writer called after
     :func:`_write_neighbours`, at an offset ``p.at_<block>`` from ObservationLayout."""
     x = st.follower_states
@@ -782,29 +917,79 @@ def _follower_row(b, i, st, plant, bank, row, step, p, torques, out, dist, near_
     dx = xi - bank.position[row, step, 0]
     dy = yi - bank.position[row, step, 1]
     d_c = math.sqrt(dx * dx + dy * dy)
+    error, radius_error = _centre_error(b, i, xi, yi, d_c, st, bank, row, step, p)
     pair, nearest, hits = _pair_terms(dist, i, p)
-    share = _potential_share(d_c, pair, p)
+    share = _potential_share(error, pair, p)
     hits += _leader_contact(xi, yi, bank.true_position[step, 0], bank.true_position[step, 1],
                             p)
     _reward_row(out.table, b, i, share, hits, torques[b, i, 0], torques[b, i, 1], p)
-    _metric_row(out.table, b, i, d_c, nearest, bank.reported, row, step, v, w,
+    _metric_row(out.table, b, i, radius_error, nearest, bank.reported, row, step, v, w,
                 plant.mass[b, i], plant.inertia[b, i], p)
     obs = out.observations
-    _write_observation(obs, b, i, dx, dy, x[b, i, 2], v, w, bank.velocity[row, step, 0],
-                       bank.velocity[row, step, 1], bank.acceleration[row, step, 0],
-                       bank.acceleration[row, step, 1], p)
+    _write_observation(obs, b, i, xi - bank.position[row, msg, 0],
+                       yi - bank.position[row, msg, 1], x[b, i, 2], v, w,
+                       bank.velocity[row, msg, 0], bank.velocity[row, msg, 1],
+                       bank.acceleration[row, msg, 0], bank.acceleration[row, msg, 1],
+                       st.formation[b, 1] if p.fleet else p.radius, p)
+    _fleet_entries(obs, out.table, b, i, st, bank, row, step, msg, error, live, p)
     k_near = min(p.n_neighbors, x.shape[1] - 1)
     _k_nearest(dist, i, k_near, near_d, near_j)
-    _write_neighbours(obs, b, i, x, near_d, near_j, k_near, p)
+    _write_neighbours(obs, b, i, x, near_d, near_j, k_near, seed, p)
     return hits, runaway, _angle_key(dy, dx)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _evaluate_env(b, st, plant, bank, p, torques, out, fscratch, iscratch):
+def _idle_row(obs, table, b, i, live):
+    """The row of an absent or failed follower: a zero observation and table row, but the
+    env's live count (docs/fleet_management.md: what a dead agent returns)."""
+    for s in range(obs.shape[2]):
+        obs[b, i, s] = 0.0
+    for c in range(table.shape[2]):
+        table[b, i, c] = 0.0
+    table[b, i, C_LIVE] = live
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _remove_absent(st, b, dist, p):
+    """Absent followers are not in the world: infinite distances to them (so they are no
+    neighbour, no collision and no pair potential)."""
+    if not p.fleet:
+        return
+    n = dist.shape[0]
+    for j in range(n):
+        if st.status[b, j] == ABSENT:
+            for i in range(n):
+                dist[i, j] = np.inf
+                dist[j, i] = np.inf
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _live_count(st, b, n, p):
+    if not p.fleet:
+        return n
+    live = 0
+    for i in range(n):
+        if st.status[b, i] == LIVE:
+            live += 1
+    return live
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _neighbour_seed(st, b, step, p):
+    """The counter seed of env ``b``'s neighbour noise at ``step`` (0 without noise)."""
+    if p.neighbor_noise > 0.0:
+        return _splitmix64(st.noise_keys[b] ^ NEIGHBOR_SALT) ^ (np.uint64(step)
+                                                                 * _COUNTER_STRIDE)
+    return np.uint64(0)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _evaluate_env(b, st, plant, bank, p, torques, out, fscratch, iscratch, rot):
     """Observations, reward terms, metrics and episode ends of env ``b``. Scratch:
     ``fscratch`` (N + 2, N): the distances ``||p_j - p_i||`` (rows 0..N-1), the angle keys
     (row N) and a follower's nearest distances (row N + 1); ``iscratch`` (2, N): the angular
-    order (row 0) and a follower's nearest indices (row 1)."""
+    order of the live followers (row 0) and a follower's nearest indices (row 1); ``rot``
+    (2N,): the shape fit's rotations for fewer live followers."""
     x = st.follower_states
     n = x.shape[1]
     dist = fscratch[:n]
@@ -813,32 +998,41 @@ def _evaluate_env(b, st, plant, bank, p, torques, out, fscratch, iscratch):
     order = iscratch[0]
     near_j = iscratch[1]
     step = st.step_index[b]
-    # hook (delayed leader messages): every follower reads the estimate of one bank row at
-    # the env's step; a per-follower bank index gives each follower its own (row, step) in
-    # the loop below (_follower_row takes them as arguments). The shape fit keeps the env's.
     row = st.estimate_index[b]
     _pair_distances(x, b, dist)
+    _remove_absent(st, b, dist, p)
+    live = _live_count(st, b, n, p)
+    seed = _neighbour_seed(st, b, step, p)
     any_collision = False
-    runaway = False
+    runaway = p.fleet and live == 0
+    count = 0
     for i in range(n):
-        hits, runs_away, keys[i] = _follower_row(b, i, st, plant, bank, row, step, p, torques,
-                                                 out, dist, near_d, near_j)
+        if not _moves(st, p, b, i):
+            _idle_row(out.observations, out.table, b, i, live)
+            continue
+        msg = st.message_step[b, i] if p.fleet and not p.link_perfect else step
+        hits, runs_away, keys[count] = _follower_row(
+            b, i, st, plant, bank, row, step, msg, live, p, torques, out, dist, near_d,
+            near_j, seed)
+        order[count] = i
+        count += 1
         any_collision = any_collision or hits > 0.0
         runaway = runaway or runs_away
-    _angular_order(keys, order)
-    _shape_fit(x, b, order, bank.position[row, step, 0], bank.position[row, step, 1], p,
-               out.table)
-    # hook (fleet events): an event that ends the episode joins `runaway` here.
+    _angular_order(keys, order, count)
+    _shape_fit(x, b, order, count, _rotations(count, p, rot), bank.position[row, step, 0],
+               bank.position[row, step, 1], st.formation[b, 1] if p.fleet else p.radius,
+               p.fleet and st.formation[b, 0] > 0.0, p, out.table)
     _episode_ends(out.ends, b, step, any_collision, runaway, p)
 
 
 @njit(cache=True, error_model="numpy")
-def _evaluate_chunk(start, stop, st, plant, bank, p, torques, modes, out, fscratch, iscratch):
+def _evaluate_chunk(start, stop, st, plant, bank, p, torques, modes, out, fscratch, iscratch,
+                    rot):
     """:func:`_evaluate_env` for the envs of ``[start, stop)`` that are not skipped (one call
     per chunk: the structures are many arguments to pass per env)."""
     for b in range(start, stop):
         if modes[b] != SKIP:
-            _evaluate_env(b, st, plant, bank, p, torques, out, fscratch, iscratch)
+            _evaluate_env(b, st, plant, bank, p, torques, out, fscratch, iscratch, rot)
 
 
 # ---------------------------------------------------------------- drivers
@@ -881,12 +1075,13 @@ def _run_span(start, stop, st, plant, bank, params, torques, modes, out):
     env_exact = np.empty(chunk, dtype=np.bool_)
     fscratch = np.empty((n + 2, n))
     iscratch = np.empty((2, n), dtype=np.int64)
+    rot = np.empty(2 * n)
     bad = 0
     for first in range(start, stop, chunk):
         last = min(first + chunk, stop)
         bad += _advance_chunk(first, last, st, plant, p, torques, modes, sc, env_exact)
         _evaluate_chunk(first, last, st, plant, bank, p, torques, modes, out, fscratch,
-                        iscratch)
+                        iscratch, rot)
     return bad
 
 
@@ -899,14 +1094,16 @@ def _status(bad):
 
 
 @njit(cache=True, error_model="numpy")
-def run_serial(follower_states, step_index, noise_keys, estimate_index, mass, inertia, viscous,
-               coulomb, disturbance_amplitude, position, velocity, acceleration, reported,
+def run_serial(follower_states, step_index, noise_keys, estimate_index, status, slot_offsets,
+               formation, message_step, mass, inertia, viscous, coulomb,
+               disturbance_amplitude, position, velocity, acceleration, reported, heading,
                true_position, params, torques, modes, observations, table, ends, spans):
     """One fused step of every env on the calling thread; see :func:`run_parallel`
     (``spans`` is accepted for the common signature and not used)."""
-    st = KernelState(follower_states, step_index, noise_keys, estimate_index)
+    st = KernelState(follower_states, step_index, noise_keys, estimate_index, status,
+                     slot_offsets, formation, message_step)
     plant = Plant(mass, inertia, viscous, coulomb, disturbance_amplitude)
-    bank = LeaderBank(position, velocity, acceleration, reported, true_position)
+    bank = LeaderBank(position, velocity, acceleration, reported, heading, true_position)
     out = Outputs(observations, table, ends)
     return _step_serial(st, plant, bank, params, torques, modes, out)
 
@@ -922,10 +1119,10 @@ def _step_serial(st, plant, bank, params, torques, modes, out):
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def run_parallel(follower_states, step_index, noise_keys, estimate_index, mass, inertia,
-                 viscous, coulomb, disturbance_amplitude, position, velocity, acceleration,
-                 reported, true_position, params, torques, modes, observations, table, ends,
-                 spans):
+def run_parallel(follower_states, step_index, noise_keys, estimate_index, status, slot_offsets,
+                 formation, message_step, mass, inertia, viscous, coulomb,
+                 disturbance_amplitude, position, velocity, acceleration, reported, heading,
+                 true_position, params, torques, modes, observations, table, ends, spans):
     """One fused step of every env; the envs are split into ``spans`` contiguous spans run on
     numba's threads (the caller passes ``numba.get_num_threads()``: reading it inside compiled
     code would keep the function from being cached).
@@ -937,9 +1134,10 @@ def run_parallel(follower_states, step_index, noise_keys, estimate_index, mass, 
     (``EVALUATE``) or left alone (``SKIP``). Inputs are checked before anything changes;
     returns ``(code, a, b, c)`` with the module's status codes.
     """
-    st = KernelState(follower_states, step_index, noise_keys, estimate_index)
+    st = KernelState(follower_states, step_index, noise_keys, estimate_index, status,
+                     slot_offsets, formation, message_step)
     plant = Plant(mass, inertia, viscous, coulomb, disturbance_amplitude)
-    bank = LeaderBank(position, velocity, acceleration, reported, true_position)
+    bank = LeaderBank(position, velocity, acceleration, reported, heading, true_position)
     out = Outputs(observations, table, ends)
     status = _check(st, bank, torques, modes)
     if status[0] != OK:

@@ -19,10 +19,12 @@ import numpy as np
 from fleet_env.config import FleetConfig
 from fleet_env.dynamics import PlantParams, generalized_forces, kinetic_energy, rk4_step
 from fleet_env.formation import formation_errors
-from fleet_env.kernel import (ADVANCE, BAD_ESTIMATE_INDEX, DIVERGED, NONFINITE_TORQUE, OK,
+from fleet_env.fleet.link import receive_messages
+from fleet_env.kernel import (ADVANCE, BAD_ESTIMATE_INDEX, DIVERGED, LIVE, NONFINITE_TORQUE, OK,
                               PAST_EPISODE_DATA, SKIP, KernelState, LeaderBank, Outputs, Plant)
+from fleet_env.numpy_fleet import FleetView
 from fleet_env.noise import counter_normals
-from fleet_env.tasks import (LEADER_REPORT_KEYS, TABLE_COLUMNS, ObservationLayout,
+from fleet_env.tasks import (LEADER_REPORT_KEYS, TABLE_COLUMNS, observation_layout,
                              build_observations, compute_rewards, pair_geometry)
 
 Status = tuple[int, int, int, int]
@@ -59,10 +61,7 @@ class NumpyStep:
     def __init__(self, config: FleetConfig) -> None:
         self.config = config
         self.radius = config.circumradius
-        self.layout = ObservationLayout(
-            n_neighbors=config.n_neighbors, position_limit=config.observation_position_limit,
-            rate_limit=config.observation_rate_limit, sensing_range=config.sensing_range,
-            radius=self.radius, side=config.formation_side)
+        self.layout = observation_layout(config)
         self.bounds = self.layout.bounds()
         unknown = config.dynamics == "unknown"
         self.noise_std = np.asarray(config.plant.disturbance_noise_std if unknown else (0.0, 0.0))
@@ -92,8 +91,12 @@ class NumpyStep:
         x = self._advance(state, params, tau, rows, advance)
         steps = state.step_index[rows]
         diverged = int((~np.isfinite(x).all(axis=(-2, -1)) & advance).sum())
-        self._evaluate(x, steps, state.estimate_index[rows], params, bank, tau, torques[rows],
-                       rows, out)
+        if cfg.fleet_management:
+            view = FleetView(cfg, self.layout, state, bank, rows)
+            view.evaluate(x, params, tau, torques[rows], out)
+        else:
+            self._evaluate(x, steps, state.estimate_index[rows], params, bank, tau,
+                           torques[rows], rows, out)
         if diverged:
             return DIVERGED, diverged, -1, -1
         return OK, -1, -1, -1
@@ -117,9 +120,18 @@ class NumpyStep:
                 counter = (steps * substeps + j).astype(np.uint64)
                 noise = self.noise_std * counter_normals(keys, counter, (n, 2))
             moved = rk4_step(moved, forces, t + j * dt, dt, plant, noise)
+        if cfg.fleet_management:    # absent and failed robots stand still
+            moved = np.where((state.status[rows] == LIVE)[..., None], moved, x)
         x = np.where(advance[:, None, None], moved, x)
         state.follower_states[rows] = x
         state.step_index[rows] = steps + advance
+        fleet = cfg.fleet
+        if cfg.fleet_management and not fleet.perfect_link:
+            held = receive_messages(state.message_step[rows], steps + 1, keys,
+                                    fleet.delay_steps(cfg.control_dt),
+                                    fleet.period_steps(cfg.control_dt), fleet.broadcast_dropout)
+            state.message_step[rows] = np.where(advance[:, None], held,
+                                                state.message_step[rows])
         return x
 
     def _evaluate(self, x: np.ndarray, steps: np.ndarray, est: np.ndarray, plant: PlantParams,
@@ -149,6 +161,9 @@ class NumpyStep:
                for j, key in enumerate(LEADER_REPORT_KEYS)},
             "kinetic_energy": kinetic_energy(x[..., 3:5], plant),
             "potential_energy": rewards.potential_energy,
+            "formation_error": shape_error,
+            "live_followers": np.full(radius_error.shape, float(cfg.n_followers)),
+            "broadcast_age": np.zeros(radius_error.shape),
             "reward_potential": rewards.potential,
             "reward_effort": rewards.effort,
             "reward_collision": rewards.collision,

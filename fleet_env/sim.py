@@ -24,10 +24,12 @@ from fleet_env.config import FleetConfig
 from fleet_env.dynamics import PlantParams, sample_plant
 from fleet_env.leader_slam import episode_estimate, pooled_estimate
 from fleet_env.localization import LeaderEstimate, truth_estimate
+from fleet_env.manager import FleetManager
 from fleet_env.noise import draw_key
 from fleet_env.numpy_step import NumpyStep
 from fleet_env.scenarios import LeaderTrack, TrackSpec, build_leader_track, start_poses
-from fleet_env.tasks import METRIC_KEYS, TABLE_COLUMNS, ObservationLayout, RewardTerms
+from fleet_env.tasks import (METRIC_KEYS, TABLE_COLUMNS, ObservationLayout, RewardTerms,
+                             observation_layout)
 
 __all__ = ["BACKENDS", "METRIC_KEYS", "FleetSimulator", "NonFiniteTorqueError", "StepResult"]
 
@@ -132,17 +134,20 @@ class FleetSimulator:
         self.backend = backend
         self.n = config.n_followers
         self.radius = config.circumradius
-        self.layout = ObservationLayout(config.n_neighbors, config.observation_position_limit,
-                                        config.observation_rate_limit, config.sensing_range,
-                                        self.radius, config.formation_side)
         self.track: LeaderTrack = build_leader_track(config)
         self.n_steps = (self.track.n_steps if config.max_cycles is None
                         else min(config.max_cycles, self.track.n_steps))
+        self.layout = observation_layout(config)
         b, n = num_envs, self.n
-        self.state = kernel.KernelState(follower_states=np.zeros((b, n, 5)),
-                                        step_index=np.zeros(b, dtype=np.int64),
-                                        noise_keys=np.zeros(b, dtype=np.uint64),
-                                        estimate_index=np.zeros(b, dtype=np.int64))
+        self.state = kernel.KernelState(
+            follower_states=np.zeros((b, n, 5)), step_index=np.zeros(b, dtype=np.int64),
+            noise_keys=np.zeros(b, dtype=np.uint64), estimate_index=np.zeros(b, dtype=np.int64),
+            status=np.full((b, n), kernel.LIVE, dtype=np.int8),
+            slot_offsets=np.zeros((b, n, 2)),
+            formation=np.tile([0.0, self.radius], (b, 1)),
+            message_step=np.zeros((b, n), dtype=np.int64))
+        self.manager = (FleetManager(config, self.state, self.n_steps)
+                        if config.fleet_management else None)
         self._plant = PlantParams.nominal(config, (b, n))
         self._plant_arrays = kernel.Plant(*(getattr(self._plant, name)
                                             for name in kernel.Plant._fields))
@@ -172,6 +177,8 @@ class FleetSimulator:
     noise_keys = _state_field("noise_keys", "(B,) uint64 keys of each env's disturbance noise.")
     estimate_index = _state_field("estimate_index",
                                   "(B,) each env's row of the leader estimate bank.")
+    status = _state_field("status", "(B, N) int8 follower statuses: kernel.ABSENT (not yet "
+                          "arrived), LIVE or FAILED (docs/fleet_management.md).")
 
     @property
     def plant(self) -> PlantParams:
@@ -198,7 +205,8 @@ class FleetSimulator:
         self.estimate_bank = _stack_estimates(self.estimates)
         bank = self.estimate_bank
         self.bank = kernel.LeaderBank(bank["position"], bank["velocity"], bank["acceleration"],
-                                      bank["reported"], self.track.position)
+                                      bank["reported"], bank["heading_cs"],
+                                      self.track.position)
         # the compiled entries' leading arguments (kernel.ENTRY_ARGUMENTS), splatted per call
         self._kernel_inputs = (*self.state, *self._plant_arrays, *self.bank, self._params)
         if index is not None:
@@ -225,6 +233,13 @@ class FleetSimulator:
             self.plant.write(index, sample_plant(self.config, (self.n,), rng))
         self.noise_keys[index] = draw_key(rng)
         self.estimate_index[index] = self._leader_estimate_row(index, rng)
+        if self.manager is not None:   # draws last: the rng stream above is unchanged
+            self.manager.reset_env(index, rng, self._leader_pose(index))
+
+    def _leader_pose(self, index: int) -> tuple[np.ndarray, np.ndarray]:
+        """Env ``index``'s leader estimate now: position (2,), (cos, sin) of its heading."""
+        at = self.estimate_index[index], self.step_index[index]
+        return self.estimate_bank["position"][at], self.estimate_bank["heading_cs"][at]
 
     def _leader_estimate_row(self, index: int, rng: np.random.Generator) -> int:
         """Bank row of the new episode's leader estimate (SPEC §5.6 EKF-SLAM, or the truth)."""
@@ -269,7 +284,22 @@ class FleetSimulator:
             advance = np.asarray(advance, dtype=bool)
             modes = np.where(advance, kernel.ADVANCE, kernel.EVALUATE).astype(np.int8)
             torques = np.where(advance[:, None, None], torques, 0.0)   # no torque applied
-        return self._run(torques, modes, None)
+        result = self._run(torques, modes, None)
+        if self.manager is not None:
+            self._apply_events(torques, result)
+        return result
+
+    def _apply_events(self, torques: np.ndarray, result: StepResult) -> None:
+        """Apply the fleet events due at the envs' new steps and evaluate those envs again
+        into ``result`` (their observations, rewards and ends then reflect the events)."""
+        due = self.manager.due()
+        if not len(due):
+            return
+        for index in due:       # event steps only, never every step
+            self.manager.apply(index, self._leader_pose(index))
+        modes = np.full(self.num_envs, kernel.SKIP, dtype=np.int8)
+        modes[due] = kernel.EVALUATE
+        self._run(torques, modes, result)
 
     def observe(self) -> StepResult:
         """Observations and metrics of the current state (no reward is earned: zero torques)."""
@@ -356,6 +386,7 @@ def _kernel_params(config: FleetConfig, radius: float, n_steps: int,
     unknown = config.dynamics == "unknown"
     noise = config.plant.disturbance_noise_std if unknown else (0.0, 0.0)
     robot = config.robot
+    fleet = config.fleet
     # [cos, sin](2 pi k / n) of the shape fit (SPEC §7.3), as numpy evaluates exp(-i 2 pi k/n)
     n = config.n_followers
     phases = np.exp(-2j * np.pi * np.arange(n) / n)
@@ -373,6 +404,11 @@ def _kernel_params(config: FleetConfig, radius: float, n_steps: int,
         collision_penalty=config.collision_penalty,
         n_steps=n_steps, terminate_on_collision=config.terminate_on_collision,
         runaway_speed=config.runaway_speed,
+        fleet=config.fleet_management, link_delay=fleet.delay_steps(config.control_dt),
+        link_period=fleet.period_steps(config.control_dt), link_dropout=fleet.broadcast_dropout,
+        link_perfect=fleet.perfect_link, neighbor_noise=fleet.neighbor_noise,
+        at_slot=layout.slot.start if layout.slots else -1,
+        at_age=layout.broadcast_age if layout.link else -1,
         sensing_range=config.sensing_range, n_neighbors=layout.n_neighbors,
         at_relative_position=layout.relative_position.start,
         at_heading=layout.heading.start, at_body_velocity=layout.body_velocity.start,
@@ -397,6 +433,7 @@ def _reported(estimate: LeaderEstimate) -> np.ndarray:
 def _bank_row(estimate: LeaderEstimate) -> dict[str, np.ndarray]:
     row = {name: getattr(estimate, name) for name in _BANK_FIELDS}
     row["reported"] = _reported(estimate)
+    row["heading_cs"] = np.stack((np.cos(estimate.heading), np.sin(estimate.heading)), axis=-1)
     return row
 
 

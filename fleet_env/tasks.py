@@ -41,12 +41,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from fleet_env.formation import potential_shares
+from fleet_env.config import MAX_EPISODE_STEPS, FleetConfig
 from fleet_env.geometry import pairwise_deltas
 
-#: Per-agent metrics of SPEC §7.3 (reported in ``infos`` at reset and after every step).
+#: Per-agent metrics of SPEC §7.3 (reported in ``infos`` at reset and after every step), then
+#: fleet management's (docs/fleet_management.md): ``formation_error`` [m] (distance to the
+#: assigned slot; for the polygon its shape error), ``live_followers`` (the env's count) and
+#: ``broadcast_age`` [s] (age of the leader message the follower holds; 0 with a perfect link).
 METRIC_KEYS = ("radius_error", "spacing_error", "shape_error", "min_pair_distance",
                "leader_estimate_error", "leader_nees", "map_size", "kinetic_energy",
-               "potential_energy")
+               "potential_energy", "formation_error", "live_followers", "broadcast_age")
 #: What the leader estimate reports per step, in the columns of METRIC_KEYS (the simulator's
 #: truth: the estimate's error, its pose NEES (0 with truth localization) and the map size).
 LEADER_REPORT_KEYS = ("leader_estimate_error", "leader_nees", "map_size")
@@ -161,6 +165,18 @@ class ObservationLayout:
         if self.link:
             fields["broadcast_age"] = obs[..., self.broadcast_age]
         return fields
+
+
+def observation_layout(config: FleetConfig) -> ObservationLayout:
+    """The observation layout of ``config``: with the slot block for slot formations and the
+    message age for an imperfect leader link (bounded by the longest episode a config may
+    describe, ``MAX_EPISODE_STEPS`` steps)."""
+    fleet = config.fleet
+    return ObservationLayout(config.n_neighbors, config.observation_position_limit,
+                             config.observation_rate_limit, config.sensing_range,
+                             config.circumradius, config.formation_side,
+                             slots=fleet.uses_slots, link=not fleet.perfect_link,
+                             age_limit=MAX_EPISODE_STEPS * config.control_dt)
 
 
 def pair_geometry(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

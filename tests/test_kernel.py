@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from fleet_env import kernel, numpy_step, sim as sim_module
-from fleet_env.config import FleetConfig
+from fleet_env.config import FleetConfig, make_config
 from fleet_env.envs.episode import INFO_KEYS
 from fleet_env.sim import PARALLEL_MIN_AGENTS, FleetSimulator, NonFiniteTorqueError
 from fleet_env.tasks import TABLE_COLUMNS
@@ -35,9 +35,15 @@ def assert_results_close(a, b):
     dict(n_followers=5, dynamics="unknown", randomize_dynamics=True),
     dict(n_followers=12, n_neighbors=4, start_radius=1.5, sensing_range=1.6),   # masked slots
     dict(n_followers=2, n_neighbors=3, terminate_on_collision=True, collision_distance=1.0),
+    # fleet management: slots, an arrival, a failure, a switch to the polygon, a lossy link
+    dict(n_followers=5, formation="wedge", arrivals=((0.3, 4),), failures=((0.6, 1),),
+         formation_schedule=((1.0, "polygon"),), broadcast_delay=0.2, broadcast_dropout=0.3,
+         neighbor_noise=0.05),
+    dict(n_followers=4, formation=((-1.5, 0.0), (-3.0, 0.0), (-1.5, 1.5), (-1.5, -1.5)),
+         slot_assignment="fixed", broadcast_period=0.15, dynamics="unknown"),
 ])
 def test_kernel_matches_numpy_reference(overrides):
-    compare_backends(FleetConfig(max_cycles=40, **overrides))
+    compare_backends(make_config(max_cycles=40, **overrides))
 
 
 def compare_backends(config):
@@ -165,11 +171,13 @@ def test_input_checks_agree_between_backends():
     b, n, rows, steps = 6, 3, 2, 10
     bank = kernel.LeaderBank(np.zeros((rows, steps + 1, 2)), np.zeros((rows, steps + 1, 2)),
                              np.zeros((rows, steps + 1, 2)), np.zeros((rows, steps + 1, 3)),
-                             np.zeros((steps + 1, 2)))
+                             np.zeros((rows, steps + 1, 2)), np.zeros((steps + 1, 2)))
     codes = set()
     for _ in range(400):
         state = kernel.KernelState(np.zeros((b, n, 5)), rng.integers(-1, steps + 2, b),
-                                   np.zeros(b, dtype=np.uint64), rng.integers(-1, rows + 1, b))
+                                   np.zeros(b, dtype=np.uint64), rng.integers(-1, rows + 1, b),
+                                   np.ones((b, n), dtype=np.int8), np.zeros((b, n, 2)),
+                                   np.zeros((b, 2)), np.zeros((b, n), dtype=np.int64))
         modes = rng.integers(0, 3, b).astype(np.int8)
         torques = rng.normal(size=(b, n, 2))
         torques[rng.random((b, n, 2)) < 0.05] = rng.choice([np.nan, np.inf, -np.inf])

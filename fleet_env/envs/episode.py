@@ -16,6 +16,7 @@ import numpy as np
 
 from fleet_env.config import FleetConfig
 from fleet_env.envs.validation import check_seed, reset_overrides
+from fleet_env.fleet import LIVE
 from fleet_env.sim import FleetSimulator, StepResult
 from fleet_env.tasks import METRIC_KEYS, REWARD_KEYS, TABLE_COLUMNS
 
@@ -74,7 +75,23 @@ class SingleEpisode:
         self._batch = EpisodeBatch(config, 1)
         self.sim = self._batch.sim
         self.agents = config.agents
+        self.index = {agent: i for i, agent in enumerate(self.agents)}
+        self.managed = config.fleet_management
         self.running = False
+
+    def live_agents(self) -> list[str]:
+        """The agents whose robots are live (all of them without fleet management)."""
+        if not self.managed:
+            return list(self.agents)
+        status = self.sim.status[0]
+        return [a for i, a in enumerate(self.agents) if status[i] == LIVE]
+
+    def fleet_torques(self, torques: np.ndarray, agents: Sequence[str]) -> np.ndarray:
+        """The (N, 2) torques of all followers from those of the acting ``agents`` (the
+        others' are ignored by the step: absent and failed robots do not drive)."""
+        full = np.zeros((len(self.agents), 2))
+        full[[self.index[a] for a in agents]] = torques
+        return full
 
     @property
     def rng(self) -> np.random.Generator | None:
@@ -104,7 +121,10 @@ class SingleEpisode:
     def info_columns(self, result: StepResult, stepped: bool) -> dict[str, np.ndarray]:
         """Info values as (N,) float64 arrays; the reward terms only after a step."""
         row = result.table[0]
-        return {key: row[:, col] for col, key in enumerate(info_keys(stepped))}
+        columns = {key: row[:, col] for col, key in enumerate(info_keys(stepped))}
+        if self.managed:
+            columns["alive"] = self.sim.status[0] == LIVE
+        return columns
 
     def rewards_and_infos(self, result: StepResult, stepped: bool
                           ) -> tuple[list[float], list[dict[str, float]]]:

@@ -123,10 +123,14 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, float]]]:
         result = self._episode.reset(seed, options)
-        self.agents = list(self.possible_agents)
+        self.agents = self._episode.live_agents()
         obs = result.observations[0]
         _, infos = self._episode.rewards_and_infos(result, stepped=False)
         self._render_human()
+        if self._episode.managed:
+            index = self._episode.index
+            return ({a: obs[index[a]] for a in self.agents},
+                    {a: infos[index[a]] for a in self.agents})
         return ({a: obs[i] for i, a in enumerate(self.agents)},
                 {a: infos[i] for i, a in enumerate(self.agents)})
 
@@ -134,6 +138,8 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
         if not self.agents:
             raise RuntimeError("step() called before reset() or after the episode ended; "
                                "call reset() first")
+        if self._episode.managed:
+            return self._managed_step(actions)
         result = self._episode.step(stack_action_dict(actions, self.agents))
         obs = result.observations[0]
         rewards, infos = self._episode.rewards_and_infos(result, stepped=True)
@@ -145,6 +151,26 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
         return (dict(zip(agents, obs)), dict(zip(agents, rewards)),
                 dict.fromkeys(agents, terminated), dict.fromkeys(agents, truncated),
                 dict(zip(agents, infos)))
+
+    def _managed_step(self, actions: dict[str, Any]):
+        """A step with fleet management: the live agents act; an agent whose robot failed
+        in this step is terminated and leaves ``agents``; an agent that arrived joins them and
+        gets its first observation (and a reward of 0) in this step's dicts."""
+        episode = self._episode
+        acting = self.agents
+        result = episode.step(episode.fleet_torques(stack_action_dict(actions, acting), acting))
+        live = episode.live_agents()
+        arrived = [a for a in live if a not in acting]
+        rewards, infos = episode.rewards_and_infos(result, stepped=True)
+        terminated, truncated = result.ends[:, 0].tolist()
+        obs, index = result.observations[0], episode.index
+        reported = acting + arrived
+        live_set = set(live)
+        self.agents = [] if terminated or truncated else live
+        self._render_human()
+        return ({a: obs[index[a]] for a in reported}, {a: rewards[index[a]] for a in reported},
+                {a: terminated or a not in live_set for a in reported},
+                dict.fromkeys(reported, truncated), {a: infos[index[a]] for a in reported})
 
     def state(self) -> np.ndarray:
         """Global state: per follower [x - x_c_hat, y - y_c_hat, cos, sin, v, omega], then the

@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import gymnasium as gym
 
+from fleet_env.presets import TASKS
+
+THESIS_ID = "fleet_env/LeaderFollower-v0"
+
 ENV_IDS = {
     "fleet_env/LeaderFollower-v0": "fleet_env.envs.centralized:CentralizedFleetEnv",
 }
@@ -14,8 +18,14 @@ VECTOR_ENTRY_POINTS = {
 
 
 def register_envs() -> None:
-    """Register every fleet_env id with Gymnasium (idempotent)."""
+    """Register every fleet_env id with Gymnasium (idempotent): the thesis task and each
+    named task of :data:`fleet_env.presets.TASKS` (its ``task`` keyword preset)."""
     for env_id, entry_point in ENV_IDS.items():
         if env_id not in gym.registry:
             gym.register(id=env_id, entry_point=entry_point,
                          vector_entry_point=VECTOR_ENTRY_POINTS.get(env_id))
+    for task in TASKS.values():
+        if task.env_id not in gym.registry:
+            gym.register(id=task.env_id, entry_point=ENV_IDS[THESIS_ID],
+                         vector_entry_point=VECTOR_ENTRY_POINTS[THESIS_ID],
+                         kwargs={"task": task.name})

@@ -23,6 +23,7 @@ from fleet_env.envs.validation import (
     option_values,
     real_batch,
 )
+from fleet_env.fleet import LIVE
 from fleet_env.sim import NonFiniteTorqueError, StepResult
 from fleet_env.tasks import METRIC_KEYS
 from fleet_env.validation import is_integer
@@ -219,6 +220,9 @@ class FleetVectorEnv(VectorEnv):
                 values = np.where(mask[:, None], values, 0.0)
             infos[key] = values
             infos[f"_{key}"] = mask.copy()
+        if self.config.fleet_management:    # which robots are live (docs/fleet_management.md)
+            infos["alive"] = self._batch.sim.status == LIVE
+            infos["_alive"] = present.copy()
         return infos
 
     def _final(self, result: StepResult, done: np.ndarray) -> dict[str, Any]:

@@ -1,0 +1,76 @@
+"""Named tasks: configuration presets with a Gymnasium id and an env card each.
+
+``fleet_env.parallel_env(task="follower_failure")``, ``fleet_env.env(task=...)``,
+``fleet_env.vector_env(task=...)`` and ``gym.make("fleet_env/FollowerFailure-v0")`` build the
+preset's config; keyword arguments given alongside override the preset's values. The cards are
+in docs/tasks.md (``python -m fleet_env.presets`` prints them from here).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+__all__ = ["TASKS", "Task", "task_overrides"]
+
+
+@dataclass(frozen=True)
+class Task:
+    """A named task: its config overrides (``FleetConfig`` fields), Gymnasium id and card."""
+
+    name: str
+    env_id: str
+    summary: str
+    tests: str
+    overrides: dict[str, Any] = field(default_factory=dict)
+
+    def card(self) -> str:
+        """The env card (markdown): what it tests and its settings."""
+        settings = "\n".join(f"| `{key}` | `{value!r}` |" for key, value in self.overrides.items())
+        return (f"### `{self.name}` (`{self.env_id}`)\n\n{self.summary}\n\n"
+                f"**What it tests.** {self.tests}\n\n| setting | value |\n|---|---|\n{settings}\n")
+
+
+_CRUISE = dict(n_followers=5, scenario="thesis_s2")
+TASKS: dict[str, Task] = {task.name: task for task in (
+    Task("shape_switching", "fleet_env/ShapeSwitching-v0",
+         "Five followers on the thesis path S2 start in the thesis polygon, switch to a line "
+         "abreast at 60 s and to a wedge at 100 s (slot shapes in the leader's frame, slots "
+         "assigned by the Hungarian method at each switch).",
+         "Reconfiguration between a rotation-free polygon and heading-fixed slot shapes while "
+         "the leader drives and turns: reconfiguration time and collisions after each switch.",
+         {**_CRUISE, "formation_schedule": ((60.0, "line"), (100.0, "wedge"))}),
+    Task("follower_failure", "fleet_env/FollowerFailure-v0",
+         "Five followers hold the polygon on S2; follower_2's drive fails at 60 s, mid-cruise: "
+         "it brakes to a stop and stays as an obstacle, and the other four re-form the square.",
+         "Re-forming for n - 1 around a stopped robot that must not be hit; in PettingZoo the "
+         "failed agent terminates and leaves `env.agents`.",
+         {**_CRUISE, "failures": ((60.0, 2),)}),
+    Task("follower_arrival", "fleet_env/FollowerArrival-v0",
+         "Four followers start in the square on S2; follower_4 arrives at 40 s behind the "
+         "formation and the five re-form the pentagon.",
+         "Joining a moving formation: the arriving agent enters `env.agents` mid-episode and "
+         "the polygon grows from 4 to 5.",
+         {**_CRUISE, "arrivals": ((40.0, 4),)}),
+    Task("lossy_link", "fleet_env/LossyLink-v0",
+         "Five followers hold the polygon on S2 while the leader's broadcast arrives 0.5 s late "
+         "and 20 % of the messages are lost; each follower sees the last message it received "
+         "and its age.",
+         "Formation keeping on stale leader information: the error against the current leader "
+         "estimate, and how much a follower gains by extrapolating the message by its age.",
+         {**_CRUISE, "broadcast_delay": 0.5, "broadcast_dropout": 0.2}),
+)}
+
+
+def task_overrides(task: str | None) -> dict[str, Any]:
+    """The config overrides of task ``task`` (``{}`` for None); ``ValueError`` naming the
+    known tasks for another name."""
+    if task is None:
+        return {}
+    if not isinstance(task, str) or task not in TASKS:
+        raise ValueError(f"unknown task {task!r}; tasks are {sorted(TASKS)}")
+    return dict(TASKS[task].overrides)
+
+
+if __name__ == "__main__":
+    print("\n".join(task.card() for task in TASKS.values()))
