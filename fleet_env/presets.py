@@ -2,8 +2,8 @@
 
 ``fleet_env.parallel_env(task="follower_failure")``, ``fleet_env.env(task=...)``,
 ``fleet_env.vector_env(task=...)`` and ``gym.make("fleet_env/FollowerFailure-v0")`` build the
-preset's config; keyword arguments given alongside override the preset's values. The cards are
-in docs/tasks.md (``python -m fleet_env.presets`` prints them from here).
+preset's config; keyword arguments given alongside override the preset's values. The cards
+of docs/tasks.md are :func:`cards_markdown` (a test keeps the two equal).
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["TASKS", "Task", "task_overrides"]
+__all__ = ["TASKS", "Task", "cards_markdown", "task_overrides"]
 
 
 @dataclass(frozen=True)
@@ -72,5 +72,6 @@ def task_overrides(task: str | None) -> dict[str, Any]:
     return dict(TASKS[task].overrides)
 
 
-if __name__ == "__main__":
-    print("\n".join(task.card() for task in TASKS.values()))
+def cards_markdown() -> str:
+    """Every task's env card, in order (the body of docs/tasks.md)."""
+    return "\n".join(task.card() for task in TASKS.values())

@@ -24,7 +24,7 @@ PHYSICS = ("fleet_env.dynamics", "fleet_env.formation", "fleet_env.geometry",
 #: bottom and models layers of fleet_env, nothing of the simulator
 FLEET_ALLOWED = ("numpy", "scipy", "math", "collections", "dataclasses", "typing",
                  "__future__", "fleet_env.fleet", "fleet_env.validation", "fleet_env.geometry",
-                 "fleet_env.formation")
+                 "fleet_env.formation", "fleet_env.noise")
 #: the RL-API, GUI and plotting libraries of the adapter and render layers
 ADAPTER_LIBRARIES = ("gymnasium", "pettingzoo", "pygame", "matplotlib", "stable_baselines3")
 
@@ -72,8 +72,8 @@ RULES = (
     Rule("geometry and validation are the bottom layer: numpy and the standard library only",
          ("fleet_env.geometry", "fleet_env.validation"),
          only=("numpy", "math", "collections", "typing", "__future__")),
-    Rule("fleet_env.fleet is a models-layer package: numpy, scipy, validation, geometry and "
-         "formation only", ("fleet_env.fleet",), only=FLEET_ALLOWED),
+    Rule("fleet_env.fleet is a models-layer package: numpy, scipy, validation, geometry, "
+         "formation and noise only", ("fleet_env.fleet",), only=FLEET_ALLOWED),
     Rule("only fleet_env.envs and fleet_env.render import gymnasium/pettingzoo/pygame/"
          "matplotlib/stable_baselines3", ("fleet_env",),
          forbidden=ADAPTER_LIBRARIES, exempt=("fleet_env.envs", "fleet_env.render")),
