@@ -4,6 +4,14 @@ C1 is the thesis's law (4.79) through FBL (4.5) (SPEC §4.1); C1-FF adds the lea
 feedforward of SPEC §4.3. Both are memoryless and fully decentralized: each follower's torque
 is a function of its own observation only (leader-estimate-relative position, heading, body
 velocity, the leader estimate's velocity/acceleration and its sensed neighbours).
+
+Fleet tasks (issue 12, :mod:`baselines.policies.targets`): a follower with an active slot
+replaces the centre spring by the slot spring ``1/2 K_c ||p_i - s_i||^2`` (SPEC §3.4,
+:func:`fleet_env.control.local_potential_gradient`); otherwise it holds the polygon of the
+*observed* r. A late leader message is brought forward by its age. C1-FF's feedforward then
+tracks the slot's own velocity and acceleration (the leader's, plus the slot's turn with the
+leader): the argument of SPEC §4.3 holds for any target point whose velocity and acceleration
+are fed forward (``e~ = nu - J^-1 s_dot``, ``W = V_s + sum 1/2 e~^T M_bar e~``).
 """
 
 from __future__ import annotations
@@ -11,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from baselines.policies.protocol import BatchedPolicy, EnvSpec
+from baselines.policies.targets import LEADER_HORIZON, follower_target
 from fleet_env.control import (
     FormationGains,
     formation_acceleration,
@@ -24,11 +33,18 @@ class PotentialFieldPolicy(BatchedPolicy):
     """Potential-field formation law with feedback linearisation (C1, or C1-FF).
 
     Uses the nominal Table 3.1 parameters for ``M_bar``, ``V_bar`` and ``B_bar``.
+    ``leader_horizon`` [s] bounds the trust in a late leader message's acceleration and
+    ``turn_feedforward`` feeds forward a slot's turn with the leader (fleet tasks only, see
+    :func:`baselines.policies.targets.follower_target`).
     """
 
-    def __init__(self, spec: EnvSpec, gains: FormationGains | None = None) -> None:
+    def __init__(self, spec: EnvSpec, gains: FormationGains | None = None, *,
+                 leader_horizon: float = LEADER_HORIZON, turn_feedforward: bool = True
+                 ) -> None:
         super().__init__(spec)
         self.gains = gains or FormationGains()
+        self.leader_horizon = leader_horizon
+        self.turn_feedforward = turn_feedforward
         self.name = "pf_fbl_ff" if self.gains.feedforward else "pf_fbl"
         self._inertia = nominal_inertia(spec.robot)
         self._damping = np.asarray(self.gains.damping)
@@ -40,12 +56,15 @@ class PotentialFieldPolicy(BatchedPolicy):
 
     def _torques(self, view: dict[str, np.ndarray]) -> np.ndarray:
         gains, robot = self.gains, self.spec.robot
+        target = follower_target(view, self.spec.layout, self.spec.radius,
+                                 horizon=self.leader_horizon,
+                                 turn_feedforward=self.turn_feedforward)
         gradient = local_potential_gradient(
-            view["relative_position"], view["neighbors"], view["neighbor_mask"],
-            radius=self.spec.radius, side=self.spec.side, center_gain=gains.center_gain,
-            agent_gain=gains.agent_gain)
+            target.relative_position, view["neighbors"], view["neighbor_mask"],
+            radius=target.radius, side=self.spec.side, center_gain=gains.center_gain,
+            agent_gain=gains.agent_gain, slot=target.slot, slot_active=target.slot_active)
         nu, theta = view["body_velocity"], view["heading"]
-        leader = ((view["leader_velocity"], view["leader_acceleration"]) if gains.feedforward
+        leader = ((target.target_velocity, target.target_acceleration) if gains.feedforward
                   else (None, None))
         u = formation_acceleration(gradient, theta, nu, self._inertia, self._damping,
                                    robot.offset, *leader)

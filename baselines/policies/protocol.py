@@ -22,6 +22,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from fleet_env.config import FleetConfig, RobotParams
+from fleet_env.control import is_present
 from fleet_env.tasks import ObservationLayout
 
 
@@ -91,6 +92,9 @@ class EnvSpec:
     radius, side : circumradius r and polygon side L [m]
     layout : the observation layout (:class:`fleet_env.tasks.ObservationLayout`)
     robot : the *nominal* Table 3.1 parameters (what a model-based controller assumes)
+    agents_may_leave : followers may fail or arrive during an episode (issue 12): then
+        :meth:`BatchedPolicy.act` takes the observations of the agents present (PettingZoo's
+        ``env.agents``) and acts for those only
     """
 
     agents: tuple[str, ...]
@@ -100,22 +104,42 @@ class EnvSpec:
     side: float
     layout: ObservationLayout
     robot: RobotParams
+    agents_may_leave: bool = False
 
     @classmethod
     def from_env(cls, env: Any) -> "EnvSpec":
         """From a fleet env (ParallelEnv, AEC, centralized Gymnasium env, wrapped or not) or
         a :class:`~fleet_env.config.FleetConfig`."""
         config = _config_of(env)
-        layout = ObservationLayout(config.n_neighbors)
+        slots, link, may_leave = _fleet_features(config)
+        layout = ObservationLayout(config.n_neighbors, slots=slots, link=link)
         space = getattr(env, "observation_space", None)
         if callable(space) and getattr(env, "possible_agents", None):
             size = space(env.possible_agents[0]).shape[0]
             if size != layout.size:
                 raise ValueError(f"observation size {size} does not match the layout "
-                                 f"({layout.size} for n_neighbors={config.n_neighbors})")
+                                 f"({layout.size} for n_neighbors={config.n_neighbors}, "
+                                 f"slots={slots}, link={link})")
         return cls(agents=config.agents, control_dt=config.control_dt,
                    torque_limit=config.robot.torque_limit, radius=config.circumradius,
-                   side=config.formation_side, layout=layout, robot=config.robot)
+                   side=config.formation_side, layout=layout, robot=config.robot,
+                   agents_may_leave=may_leave)
+
+
+def _fleet_features(config: FleetConfig) -> tuple[bool, bool, bool]:
+    """``(slots, link, agents_may_leave)`` of a config: the observation's slot block, its
+    leader-link entry, and whether followers fail or arrive (issue 12)."""
+    # TODO(issue 12): read these from FleetConfig once it has the fleet fields (the names
+    # here are the issue's); until then a config without them is today's fixed fleet
+    formation = getattr(config, "formation", "polygon")
+    schedule = getattr(config, "formation_schedule", ())
+    shapes = [formation] + [shape for _, shape in schedule]
+    slots = any(not (isinstance(shape, str) and shape == "polygon") for shape in shapes)
+    link = any(getattr(config, name, 0.0) for name in
+               ("broadcast_delay", "broadcast_dropout", "broadcast_period"))
+    may_leave = bool(getattr(config, "failures", ()) or getattr(config, "arrivals", ())
+                     or getattr(config, "failure_rate", 0.0))
+    return slots, bool(link), may_leave
 
 
 def _config_of(env: Any) -> FleetConfig:
@@ -136,7 +160,12 @@ def _field_names(layout: ObservationLayout) -> list[str]:
     for k in range(layout.n_neighbors):
         names += [f"neighbors[{k}].x", f"neighbors[{k}].y"]
     names += [f"neighbor_mask[{k}]" for k in range(layout.n_neighbors)]
-    return names + ["circumradius", "side"]
+    names += ["circumradius", "side"]
+    if layout.slots:
+        names += ["slot.active", "slot.x", "slot.y"]
+    if layout.link:
+        names += ["broadcast_age"]
+    return names
 
 
 def _seed_list(seed: int | Sequence[int | None] | None) -> list[int | None]:
@@ -153,7 +182,8 @@ class BatchedPolicy:
 
     Subclasses implement :meth:`_allocate` (state arrays for B envs), :meth:`_reset_env`
     (one env's episode start) and :meth:`_torques` (the batched law on unpacked
-    observations). Actions are saturated to the torque limit (the actuator bound is part of
+    observations; ``view["present"]`` (B, N) is False for the all-zero observation of an
+    absent or failed follower, whose torque is then replaced by zero). Actions are saturated to the torque limit (the actuator bound is part of
     the controller, so actions always lie in the action space).
     """
 
@@ -201,19 +231,23 @@ class BatchedPolicy:
                             f"{type(observations).__name__}")
         unknown = sorted(set(observations) - set(self.agents))
         missing = [a for a in self.agents if a not in observations]
-        if unknown or missing:
+        if unknown or (missing and not self.spec.agents_may_leave):
             raise ValueError(f"observations must hold every agent {list(self.agents)}: "
                              f"unknown {unknown}, missing {missing}")
         size = self.spec.layout.size
         rows = []
         for agent in self.agents:
+            if agent not in observations:   # failed or not yet arrived: absent (all zeros)
+                rows.append(np.zeros(size))
+                continue
             row = np.asarray(observations[agent], dtype=np.float64)
             if row.shape != (size,):
                 raise ValueError(f"observation of {agent!r} must have shape ({size},), got "
                                  f"{row.shape}")
             rows.append(row)
         torques = self.act_batch(np.stack(rows)[None])[0].astype(np.float32)
-        return {agent: torques[i] for i, agent in enumerate(self.agents)}
+        return {agent: torques[i] for i, agent in enumerate(self.agents)
+                if agent in observations}
 
     def act_batch(self, observations: np.ndarray) -> np.ndarray:
         """Batched form: observations (B, N, D) -> wheel torques (B, N, 2) [N m]."""
@@ -229,7 +263,11 @@ class BatchedPolicy:
             env, agent, index = np.argwhere(bad)[0]
             raise ValueError(f"{self.name}: non-finite observation of {self.agents[agent]!r} "
                              f"(env {env}), field {self._fields[index]}")
-        torques = self._torques(self.spec.layout.unpack(obs))
+        view = self.spec.layout.unpack(obs)
+        # absent or failed followers of fixed-shape views observe all zeros: they get zero
+        # torques (the env ignores them), and stateful laws keep their state frozen
+        view["present"] = is_present(obs[..., self.spec.layout.heading])
+        torques = np.where(view["present"][..., None], self._torques(view), 0.0)
         broken = ~np.isfinite(torques).all(axis=-1)
         if broken.any():   # e.g. diverged adaptive weights: never hand NaN to the env
             env, agent = np.argwhere(broken)[0]

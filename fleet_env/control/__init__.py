@@ -6,7 +6,9 @@
 * :mod:`~fleet_env.control.formation_law`: the Lyapunov law (4.79) and the feedforward of §4.3;
 * :mod:`~fleet_env.control.reference`: the reference model (outer loop) of SPEC §6.4;
 * :mod:`~fleet_env.control.neural`: the NN adaptive tracking law of SPEC §6;
-* :mod:`~fleet_env.control.bandwidth`: the inner/outer time-scale rule of SPEC §6.4.
+* :mod:`~fleet_env.control.bandwidth`: the inner/outer time-scale rule of SPEC §6.4;
+* :mod:`~fleet_env.control.fleet`: a late leader message brought forward, and slots turning
+  with the leader (issue 12).
 
 Nothing here imports the env layer; the policies in ``baselines`` wire it to observations.
 """
@@ -17,6 +19,8 @@ from fleet_env.control.filter import (apply_filter, apply_filter_inverse,
                                       apply_filter_inverse_derivative, apply_filter_transpose,
                                       body_acceleration, filter_drift, filter_inverse,
                                       filter_inverse_derivative, filter_matrix)
+from fleet_env.control.fleet import (extrapolate_leader, is_present, leader_turn_rate,
+                                     observed_radius, rotate, slot_motion)
 from fleet_env.control.formation_law import (FormationGains, feedforward_velocity,
                                              formation_acceleration)
 from fleet_env.control.linearization import (linearizing_torques, nominal_inertia,
@@ -31,9 +35,12 @@ __all__ = [
     "INPUT_SIZE", "MINIMUM_RATIO", "RECOMMENDED_RATIO", "REFERENCE_VARIANTS", "FormationGains",
     "NeuralGains", "ReferenceGains", "apply_filter", "apply_filter_inverse",
     "apply_filter_inverse_derivative", "apply_filter_transpose", "bandwidth_ratio",
-    "body_acceleration", "check_bandwidth", "feedforward_velocity", "filter_drift",
+    "body_acceleration", "check_bandwidth", "extrapolate_leader", "feedforward_velocity",
+    "filter_drift",
     "filter_inverse", "filter_inverse_derivative", "filter_matrix", "formation_acceleration",
-    "linearizing_torques", "local_potential_gradient", "network_input", "network_output",
-    "nominal_inertia", "reference_acceleration", "reference_energy", "sigmoid_derivative",
-    "tracking_reference", "tuning_rates", "velocity_coupling", "wheel_torques",
+    "is_present", "leader_turn_rate", "linearizing_torques", "local_potential_gradient",
+    "network_input", "network_output", "nominal_inertia", "observed_radius",
+    "reference_acceleration", "reference_energy", "rotate", "sigmoid_derivative",
+    "slot_motion", "tracking_reference", "tuning_rates", "velocity_coupling",
+    "wheel_torques",
 ]
