@@ -7,6 +7,8 @@ heading*, because its wheel torques act in its body frame. :func:`to_body_frame`
 world-frame vector of an observation (position relative to the leader estimate, the leader
 estimate's velocity and acceleration, the neighbour offsets) by ``-theta``; the heading
 ``(cos theta, sin theta)``, the body velocities, the neighbour mask, ``r`` and ``L`` are kept.
+With the fleet blocks of issue 12 the assigned slot ``s_i - x_c_hat`` is rotated too (its
+``active`` flag and the message age are kept).
 The result has the same layout and size, so a network sees the same kind of input, but no
 longer has to learn the rotation itself. It uses nothing but the follower's own observation.
 """
@@ -34,6 +36,8 @@ def to_body_frame(observations: np.ndarray, layout: ObservationLayout) -> np.nda
     for k in range(layout.n_neighbors):
         start = layout.neighbors.start + 2 * k
         vectors.append(slice(start, start + 2))
+    if layout.slots:   # [active, s_x, s_y]: the slot vector
+        vectors.append(slice(layout.slot.start + 1, layout.slot.stop))
     for part in vectors:
         x = obs[..., part.start, None].astype(np.float64)
         y = obs[..., part.start + 1, None].astype(np.float64)
@@ -44,13 +48,16 @@ def to_body_frame(observations: np.ndarray, layout: ObservationLayout) -> np.nda
 
 class FeatureMap:
     """A picklable observation transform for a frame name (``"world"``: identity). Takes one
-    follower's observations (..., D) or a fleet's concatenated ones (..., N * D)."""
+    follower's observations (..., D) or a fleet's concatenated ones (..., N * D).
+    ``layout`` is the follower observation's :class:`ObservationLayout`, or its
+    ``n_neighbors`` for the default layout (no fleet blocks)."""
 
-    def __init__(self, frame: str, n_neighbors: int) -> None:
+    def __init__(self, frame: str, layout: ObservationLayout | int) -> None:
         if frame not in FRAMES:
             raise ValueError(f"observation frame must be one of {FRAMES}, got {frame!r}")
         self.frame = frame
-        self.layout = ObservationLayout(n_neighbors)
+        self.layout = (layout if isinstance(layout, ObservationLayout)
+                       else ObservationLayout(layout))
 
     def __call__(self, observations: np.ndarray) -> np.ndarray:
         obs = np.asarray(observations, dtype=np.float32)

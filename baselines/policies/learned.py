@@ -112,8 +112,7 @@ def load_policy(directory: str | Path, env: Any, name: str | None = None) -> Mod
     model = _algorithm_class(info.algorithm).load(directory / MODEL_FILE, device="cpu")
     return ModelPolicy(model, spec, name=name or f"{info.algorithm}_{info.view}",
                        centralized=info.view == "centralized",
-                       preprocess=Preprocess(FeatureMap(info.observation_frame,
-                                                        spec.layout.n_neighbors),
+                       preprocess=Preprocess(FeatureMap(info.observation_frame, spec.layout),
                                              _load_normalizer(directory / NORMALIZER_FILE)),
                        action_scale=info.action_scale)
 

@@ -10,6 +10,15 @@ Per-agent state, shaped (B, N, ...): the virtual agent's leader-relative positio
 velocity, and the weights ``W`` (N_h + 1, 2) and ``V`` (7, N_h). At the first step of an
 episode the virtual agent starts where the robot is, with the robot's leader-relative
 velocity; ``W(0) = 0`` and ``V(0) ~ U[-a, a]`` from the episode's seed.
+
+Fleet tasks (issue 12, :mod:`baselines.policies.targets`): the reference model's centre term is
+the slot spring for a follower with an active slot (SPEC §3.4) and the polygon spring on the
+observed r otherwise, and it feeds the slot's turn with the leader forward; a late leader
+message is brought forward by its age. An absent or failed follower (all-zero observation)
+keeps its state frozen, and its virtual agent restarts at the robot when it (re)appears. The
+centralized ``"open"`` variant is refused on tasks with slots or followers that leave: it would
+need every follower's slot and would not see a failed robot, which only the sensed
+neighbours show.
 """
 
 from __future__ import annotations
@@ -17,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from baselines.policies.protocol import BatchedPolicy, EnvSpec
+from baselines.policies.targets import LEADER_HORIZON, FollowerTarget, follower_target
 from fleet_env.control import (
     INPUT_SIZE,
     NeuralGains,
@@ -43,15 +53,26 @@ class NeuralAdaptivePolicy(BatchedPolicy):
     (:func:`fleet_env.control.check_bandwidth`) with the nominal ``M_bar`` as the design-time
     estimate; the law itself never uses ``M_bar``. ``enforce_bandwidth=False`` skips the
     check (for studies of the rule itself, e.g. ``benchmarks/reproduce_thesis.py``).
+    ``leader_horizon`` and ``turn_feedforward`` are those of
+    :func:`baselines.policies.targets.follower_target` (fleet tasks only).
     """
 
     def __init__(self, spec: EnvSpec, reference: ReferenceGains | None = None,
-                 neural: NeuralGains | None = None, enforce_bandwidth: bool = True) -> None:
+                 neural: NeuralGains | None = None, enforce_bandwidth: bool = True, *,
+                 leader_horizon: float = LEADER_HORIZON, turn_feedforward: bool = True
+                 ) -> None:
         super().__init__(spec)
         self.reference = reference or ReferenceGains()
         self.neural = neural or NeuralGains()
         self.name = "nn_adaptive" if self.neural.learning else "nn_pd"
         self.decentralized = self.reference.variant != "open"
+        if not self.decentralized and (spec.layout.slots or spec.agents_may_leave):
+            raise ValueError("ReferenceGains.variant='open' (centralized) is not available "
+                             "on tasks with slot formations or followers that fail or "
+                             "arrive: it needs every follower's slot and does not sense "
+                             "failed robots; use variant='hybrid' or 'closed'")
+        self.leader_horizon = leader_horizon
+        self.turn_feedforward = turn_feedforward
         inertia = nominal_inertia(spec.robot)
         # enforce_bandwidth=False only for studies of the rule itself (benchmarks)
         self.bandwidth_ratio = (check_bandwidth(self.reference, self.neural, inertia)
@@ -71,7 +92,7 @@ class NeuralAdaptivePolicy(BatchedPolicy):
         self.reference_velocity = np.zeros((num_envs, n, 2))   # p_d_dot - x_c_hat_dot [m/s]
         self.W = np.zeros((num_envs, n, h + 1, 2))
         self.V = np.zeros((num_envs, n, INPUT_SIZE, h))
-        self._started = np.zeros(num_envs, dtype=bool)
+        self._started = np.zeros((num_envs, n), dtype=bool)   # per follower (arrivals)
         self._last: dict[str, np.ndarray] = {}
 
     def _reset_env(self, index: int, rng: np.random.Generator) -> None:
@@ -85,38 +106,45 @@ class NeuralAdaptivePolicy(BatchedPolicy):
         norms ``output_weight_norm`` ||W||_F and ``hidden_weight_norm`` ||V||_F, each (B, N)."""
         return dict(self._last)
 
-    def _reference_gradient(self, view: dict[str, np.ndarray], error: np.ndarray) -> np.ndarray:
+    def _reference_gradient(self, view: dict[str, np.ndarray], target: FollowerTarget,
+                            error: np.ndarray) -> np.ndarray:
         gains, spec = self.reference, self.spec
-        kwargs = dict(radius=spec.radius, side=spec.side, center_gain=gains.center_gain,
+        kwargs = dict(radius=target.radius, side=spec.side, center_gain=gains.center_gain,
                       agent_gain=gains.agent_gain)
-        if gains.variant == "open":   # every follower's virtual point (centralized)
+        if gains.variant == "open":   # every follower's virtual point (centralized, no slots)
             origin = np.zeros(error.shape[:1] + (2,))
             return potential_gradient(self.reference_position, origin, **kwargs)
+        slot = dict(slot=target.slot, slot_active=target.slot_active)
         if gains.variant == "closed":
-            return local_potential_gradient(view["relative_position"], view["neighbors"],
-                                            view["neighbor_mask"], **kwargs)
+            return local_potential_gradient(target.relative_position, view["neighbors"],
+                                            view["neighbor_mask"], **kwargs, **slot)
         # hybrid: own virtual point, neighbours' observed actual positions:
         # p_j - p_d_i = (p_j - p_i) - e_i
         offsets = view["neighbors"] - error[..., None, :]
         return local_potential_gradient(self.reference_position, offsets,
-                                        view["neighbor_mask"], **kwargs)
+                                        view["neighbor_mask"], **kwargs, **slot)
 
     def _torques(self, view: dict[str, np.ndarray]) -> np.ndarray:
         robot, neural, dt = self.spec.robot, self.neural, self.spec.control_dt
         d = robot.offset
-        relative, theta, nu = view["relative_position"], view["heading"], view["body_velocity"]
-        leader_velocity, leader_acceleration = view["leader_velocity"], view["leader_acceleration"]
-        fresh = ~self._started
+        target = follower_target(view, self.spec.layout, self.spec.radius,
+                                 horizon=self.leader_horizon,
+                                 turn_feedforward=self.turn_feedforward)
+        relative, theta, nu = target.relative_position, view["heading"], view["body_velocity"]
+        leader_velocity, leader_acceleration = target.leader_velocity, target.leader_acceleration
+        present = view["present"]
+        self._started &= present   # an absent follower's virtual agent restarts on arrival
+        fresh = ~self._started & present
         if fresh.any():   # the virtual agent starts at the robot
             self.reference_position[fresh] = relative[fresh]
             self.reference_velocity[fresh] = (apply_filter(theta, nu, d)
                                               - leader_velocity)[fresh]
             self._started[fresh] = True
         error = self.reference_position - relative                       # e = p_d - p
-        gradient = self._reference_gradient(view, error)
+        gradient = self._reference_gradient(view, target, error)
         relative_acceleration = reference_acceleration(
             gradient, self.reference_velocity, leader_velocity, leader_acceleration,
-            self.reference)
+            self.reference, target.slot_velocity, target.slot_acceleration)
         desired_velocity = self.reference_velocity + leader_velocity
         desired_acceleration = relative_acceleration + leader_acceleration
         nu_r, nu_r_dot, r_nu = tracking_reference(theta, nu, error, desired_velocity,
@@ -125,16 +153,18 @@ class NeuralAdaptivePolicy(BatchedPolicy):
         f_hat, z, sigma = network_output(self.W, self.V, x)
         torques = wheel_torques(f_hat + self._error_gain * r_nu, robot.wheel_radius,
                                 robot.half_axle)
+        # absent followers' states stay frozen (``live`` is 0 for them)
+        live = present[..., None].astype(np.float64)
         if neural.learning:   # forward Euler at the control rate (SPEC §6.3)
             W_dot, V_dot = tuning_rates(self.W, self.V, x, z, sigma, r_nu,
                                         output_rate=neural.output_rate,
                                         hidden_rate=neural.hidden_rate,
                                         e_modification=neural.e_modification)
-            self.W += dt * W_dot
-            self.V += dt * V_dot
+            self.W += (dt * live[..., None]) * W_dot
+            self.V += (dt * live[..., None]) * V_dot
         # semi-implicit Euler of the reference model at the control rate (SPEC §6.4 allows ZOH)
-        self.reference_velocity += dt * relative_acceleration
-        self.reference_position += dt * self.reference_velocity
+        self.reference_velocity += (dt * live) * relative_acceleration
+        self.reference_position += (dt * live) * self.reference_velocity
         self._last = {
             "tracking_error": np.linalg.norm(error, axis=-1),
             "filtered_error": np.linalg.norm(r_nu, axis=-1),

@@ -183,8 +183,9 @@ class BatchedPolicy:
     Subclasses implement :meth:`_allocate` (state arrays for B envs), :meth:`_reset_env`
     (one env's episode start) and :meth:`_torques` (the batched law on unpacked
     observations; ``view["present"]`` (B, N) is False for the all-zero observation of an
-    absent or failed follower, whose torque is then replaced by zero). Actions are saturated to the torque limit (the actuator bound is part of
-    the controller, so actions always lie in the action space).
+    absent or failed follower, whose torque is then replaced by zero). Actions are
+    saturated to the torque limit (the actuator bound is part of the controller, so actions
+    always lie in the action space).
     """
 
     name = "policy"

@@ -55,8 +55,8 @@ from baselines.jobs import (
 )
 from baselines.policies.features import FRAMES, FeatureMap
 from baselines.policies.learned import ALGORITHMS, BundleInfo, save_bundle
+from baselines.policies.protocol import EnvSpec
 from fleet_env.config import DYNAMICS, SCENARIOS, FleetConfig, make_config
-from fleet_env.tasks import ObservationLayout
 from fleet_env.validation import (check_choice, check_count, check_counts, check_flag,
                                   check_instance, check_positive, check_probability)
 
@@ -336,7 +336,8 @@ def make_shared_env(configs: FleetConfig | Sequence[FleetConfig], n_fleets: int,
     venv.seed(seed)
     venv = VecMonitor(venv)
     if observation_frame != "world":
-        venv = MapObservations(venv, FeatureMap(observation_frame, configs[0].n_neighbors))
+        layout = EnvSpec.from_env(configs[0]).layout
+        venv = MapObservations(venv, FeatureMap(observation_frame, layout))
     return VecNormalize(UnitActions(venv), training=training, norm_obs=True,
                         norm_reward=training, gamma=gamma)
 
@@ -354,7 +355,7 @@ def make_centralized_env(configs: FleetConfig | Sequence[FleetConfig], seed: int
     import fleet_env  # noqa: F401  (registers the id)
 
     configs = [configs] if isinstance(configs, FleetConfig) else list(configs)
-    features = FeatureMap(observation_frame, configs[0].n_neighbors)
+    features = FeatureMap(observation_frame, EnvSpec.from_env(configs[0]).layout)
 
     def builder(config: FleetConfig):
         def build():
@@ -390,7 +391,7 @@ def _bundle_info(config: TrainConfig) -> BundleInfo:
     cfg = config.eval_config()
     return BundleInfo(algorithm=config.algorithm, view=config.view,
                       action_scale=cfg.robot.torque_limit,
-                      observation_size=ObservationLayout(cfg.n_neighbors).size,
+                      observation_size=EnvSpec.from_env(cfg).layout.size,
                       n_followers=cfg.n_followers, observation_frame=config.observation_frame)
 
 

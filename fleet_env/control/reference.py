@@ -11,6 +11,13 @@ velocity: ``delta_ddot = -(grad U + K_v1 (delta_dot + x_c_dot))/m - x_c_ddot``.
 
 Where ``grad_{p_i} U`` is evaluated is the ``variant`` (SPEC §6.4 and the decision recorded in
 :class:`ReferenceGains`).
+
+A slot target [BEYOND THESIS] (issue 12) that moves relative to the leader (it turns with the
+leader's heading) has its own leader-relative velocity ``s_dot`` and acceleration ``s_ddot``;
+the feedforward model then damps relative to the slot and feeds its acceleration forward,
+``delta_ddot = -(grad U + K_v1 (delta_dot - s_dot))/m + s_ddot``, which keeps
+``W_ref = U + sum 1/2 m ||delta_dot - s_dot||^2`` non-increasing for the slot spring
+``U = 1/2 K_c ||delta - s||^2`` (the §6.4 algebra with ``s`` in place of ``x_c``).
 """
 
 from __future__ import annotations
@@ -72,7 +79,8 @@ class ReferenceGains(PotentialGains):
 
 def reference_acceleration(gradient: np.ndarray, relative_velocity: np.ndarray,
                            leader_velocity: np.ndarray, leader_acceleration: np.ndarray,
-                           gains: ReferenceGains) -> np.ndarray:
+                           gains: ReferenceGains, slot_velocity: np.ndarray | None = None,
+                           slot_acceleration: np.ndarray | None = None) -> np.ndarray:
     """Leader-relative acceleration ``delta_ddot`` (..., 2) [m/s^2] of the virtual agent.
 
     Parameters
@@ -80,8 +88,17 @@ def reference_acceleration(gradient: np.ndarray, relative_velocity: np.ndarray,
     gradient : (..., 2) ``grad_{p_i} U`` at the variant's evaluation points [N]
     relative_velocity : (..., 2) ``delta_dot = p_d_dot - x_c_dot`` [m/s]
     leader_velocity, leader_acceleration : (..., 2) ``x_c_dot``, ``x_c_ddot``
+    slot_velocity, slot_acceleration : (..., 2) leader-relative ``s_dot``, ``s_ddot`` of a
+        moving slot target (both or neither; used by the feedforward model only)
     """
+    if (slot_velocity is None) != (slot_acceleration is None):
+        raise ValueError("reference_acceleration needs both slot_velocity and "
+                         "slot_acceleration, or neither")
     if gains.feedforward:
+        if slot_velocity is not None:
+            return (slot_acceleration
+                    - (gradient + gains.damping * (relative_velocity - slot_velocity))
+                    / gains.mass)
         return -(gradient + gains.damping * relative_velocity) / gains.mass
     absolute_velocity = relative_velocity + leader_velocity
     return -(gradient + gains.damping * absolute_velocity) / gains.mass - leader_acceleration
