@@ -23,7 +23,7 @@ import numpy as np
 
 from fleet_env.config import FleetConfig, RobotParams
 from fleet_env.control import is_present
-from fleet_env.tasks import ObservationLayout
+from fleet_env.tasks import ObservationLayout, observation_layout
 
 
 @runtime_checkable
@@ -111,8 +111,10 @@ class EnvSpec:
         """From a fleet env (ParallelEnv, AEC, centralized Gymnasium env, wrapped or not) or
         a :class:`~fleet_env.config.FleetConfig`."""
         config = _config_of(env)
-        slots, link, may_leave = _fleet_features(config)
-        layout = ObservationLayout(config.n_neighbors, slots=slots, link=link)
+        layout = observation_layout(config)     # the env's: slot block, message age
+        slots, link = layout.slots, layout.link
+        fleet = config.fleet
+        may_leave = bool(fleet.failures or fleet.arrivals or fleet.failure_rate > 0)
         space = getattr(env, "observation_space", None)
         if callable(space) and getattr(env, "possible_agents", None):
             size = space(env.possible_agents[0]).shape[0]
@@ -124,22 +126,6 @@ class EnvSpec:
                    torque_limit=config.robot.torque_limit, radius=config.circumradius,
                    side=config.formation_side, layout=layout, robot=config.robot,
                    agents_may_leave=may_leave)
-
-
-def _fleet_features(config: FleetConfig) -> tuple[bool, bool, bool]:
-    """``(slots, link, agents_may_leave)`` of a config: the observation's slot block, its
-    leader-link entry, and whether followers fail or arrive (issue 12)."""
-    # TODO(issue 12): read these from FleetConfig once it has the fleet fields (the names
-    # here are the issue's); until then a config without them is today's fixed fleet
-    formation = getattr(config, "formation", "polygon")
-    schedule = getattr(config, "formation_schedule", ())
-    shapes = [formation] + [shape for _, shape in schedule]
-    slots = any(not (isinstance(shape, str) and shape == "polygon") for shape in shapes)
-    link = any(getattr(config, name, 0.0) for name in
-               ("broadcast_delay", "broadcast_dropout", "broadcast_period"))
-    may_leave = bool(getattr(config, "failures", ()) or getattr(config, "arrivals", ())
-                     or getattr(config, "failure_rate", 0.0))
-    return slots, bool(link), may_leave
 
 
 def _config_of(env: Any) -> FleetConfig:
