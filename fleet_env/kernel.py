@@ -76,6 +76,7 @@ class KernelState(NamedTuple):
     slot_offsets: np.ndarray      # (B, N, 2) assigned slot, leader body frame [m]
     formation: np.ndarray         # (B, 2) [slot mode (1.0) or polygon (0.0), polygon r [m]]
     message_step: np.ndarray      # (B, N) int64 step of the leader message each one holds
+    next_event: np.ndarray        # (B,) int64 step of the env's next fleet event
 
 
 class Plant(NamedTuple):
@@ -378,11 +379,12 @@ def _mark_exact_trig(start, stop, x, env_exact):
 def _scatter(start, stop, exact, st, p, modes, sc, env_exact):
     """Write the integrated scratch back, advance the step counters and the followers'
     leader messages (:func:`_receive_messages`); return the number of envs whose state is no
-    longer finite."""
+    longer finite, and the number that reached their next fleet event."""
     x = st.follower_states
     n = x.shape[1]
     a = 0
     bad = 0
+    due = 0
     for b in range(start, stop):
         if modes[b] != ADVANCE or env_exact[b - start] != exact:
             continue
@@ -401,9 +403,11 @@ def _scatter(start, stop, exact, st, p, modes, sc, env_exact):
         st.step_index[b] += 1
         if p.fleet and not p.link_perfect:
             _receive_messages(b, st, p)
+        if p.fleet and st.step_index[b] >= st.next_event[b]:
+            due += 1
         if not finite:
             bad += 1
-    return bad
+    return bad, due
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -562,22 +566,26 @@ def _integrate_libm(start, stop, count, st, plant, p, modes, sc, env_exact):
 @njit(cache=True, error_model="numpy")
 def _advance_chunk(start, stop, st, plant, p, torques, modes, sc, env_exact):
     """One control period for the advancing envs of ``[start, stop)`` (at most
-    ``sc.shape[1]`` agents) with clipped torques. Returns the number of envs that diverged.
+    ``sc.shape[1]`` agents) with clipped torques. Returns the numbers of envs that diverged
+    and of envs that reached their next fleet event.
 
     Every agent's arithmetic is the same whichever chunk, lane or thread it lands in, so an
     env's trajectory does not depend on the batch it is part of."""
     bad = 0
+    due = 0
     _mark_exact_trig(start, stop, st.follower_states, env_exact)
     for exact in (False, True):
         count = _gather(start, stop, exact, st, plant, p, torques, modes, sc, env_exact)
-        if count == 0:
+        if count == 0 and not p.fleet:      # with fleet events an env may have none live
             continue
-        if exact:
+        if count > 0 and exact:
             _integrate_libm(start, stop, count, st, plant, p, modes, sc, env_exact)
-        else:
+        elif count > 0:
             _integrate_reduced(start, stop, count, st, plant, p, modes, sc, env_exact)
-        bad += _scatter(start, stop, exact, st, p, modes, sc, env_exact)
-    return bad
+        diverged, reached = _scatter(start, stop, exact, st, p, modes, sc, env_exact)
+        bad += diverged
+        due += reached
+    return bad, due
 
 
 # ---------------------------------------------------------------- evaluation
@@ -1065,7 +1073,8 @@ def _check(st, bank, torques, modes):
 @njit(cache=True, error_model="numpy")
 def _run_span(start, stop, st, plant, bank, params, torques, modes, out):
     """Envs ``[start, stop)`` chunk by chunk (AGENTS_PER_CHUNK agents): advance, then evaluate
-    while the chunk is in cache. Returns the number of diverged envs. ``params`` is the
+    while the chunk is in cache. Returns the numbers of diverged envs and of envs at their
+    next fleet event. ``params`` is the
     packed vector, unpacked here: numba's parallel loops take namedtuples only when they are
     built by their class in the loop's function."""
     p = unpack_params(params)
@@ -1077,31 +1086,36 @@ def _run_span(start, stop, st, plant, bank, params, torques, modes, out):
     iscratch = np.empty((2, n), dtype=np.int64)
     rot = np.empty(2 * n)
     bad = 0
+    due = 0
     for first in range(start, stop, chunk):
         last = min(first + chunk, stop)
-        bad += _advance_chunk(first, last, st, plant, p, torques, modes, sc, env_exact)
+        diverged, reached = _advance_chunk(first, last, st, plant, p, torques, modes, sc,
+                                           env_exact)
+        bad += diverged
+        due += reached
         _evaluate_chunk(first, last, st, plant, bank, p, torques, modes, out, fscratch,
                         iscratch, rot)
-    return bad
+    return bad, due
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _status(bad):
-    """The status of a step in which ``bad`` envs diverged."""
+def _status(bad, due):
+    """The status of a step in which ``bad`` envs diverged and ``due`` envs reached their
+    next fleet event (its last field, for an OK step)."""
     if bad > 0:
         return DIVERGED, bad, -1, -1
-    return OK, -1, -1, -1
+    return OK, -1, -1, due
 
 
 @njit(cache=True, error_model="numpy")
 def run_serial(follower_states, step_index, noise_keys, estimate_index, status, slot_offsets,
-               formation, message_step, mass, inertia, viscous, coulomb,
+               formation, message_step, next_event, mass, inertia, viscous, coulomb,
                disturbance_amplitude, position, velocity, acceleration, reported, heading,
                true_position, params, torques, modes, observations, table, ends, spans):
     """One fused step of every env on the calling thread; see :func:`run_parallel`
     (``spans`` is accepted for the common signature and not used)."""
     st = KernelState(follower_states, step_index, noise_keys, estimate_index, status,
-                     slot_offsets, formation, message_step)
+                     slot_offsets, formation, message_step, next_event)
     plant = Plant(mass, inertia, viscous, coulomb, disturbance_amplitude)
     bank = LeaderBank(position, velocity, acceleration, reported, heading, true_position)
     out = Outputs(observations, table, ends)
@@ -1114,13 +1128,14 @@ def _step_serial(st, plant, bank, params, torques, modes, out):
     status = _check(st, bank, torques, modes)
     if status[0] != OK:
         return status
-    return _status(_run_span(0, st.follower_states.shape[0], st, plant, bank, params, torques,
-                             modes, out))
+    bad, due = _run_span(0, st.follower_states.shape[0], st, plant, bank, params, torques,
+                         modes, out)
+    return _status(bad, due)
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def run_parallel(follower_states, step_index, noise_keys, estimate_index, status, slot_offsets,
-                 formation, message_step, mass, inertia, viscous, coulomb,
+                 formation, message_step, next_event, mass, inertia, viscous, coulomb,
                  disturbance_amplitude, position, velocity, acceleration, reported, heading,
                  true_position, params, torques, modes, observations, table, ends, spans):
     """One fused step of every env; the envs are split into ``spans`` contiguous spans run on
@@ -1132,10 +1147,11 @@ def run_parallel(follower_states, step_index, noise_keys, estimate_index, status
     modes (B,) int8 and the fields of :class:`Outputs` (:data:`ENTRY_ARGUMENTS`). Env ``b`` is
     advanced (``modes[b] == ADVANCE``: substeps, then evaluation), only evaluated
     (``EVALUATE``) or left alone (``SKIP``). Inputs are checked before anything changes;
-    returns ``(code, a, b, c)`` with the module's status codes.
+    returns ``(code, a, b, c)`` with the module's status codes (an OK step: ``(OK, -1, -1,
+    number of envs that reached their next fleet event)``).
     """
     st = KernelState(follower_states, step_index, noise_keys, estimate_index, status,
-                     slot_offsets, formation, message_step)
+                     slot_offsets, formation, message_step, next_event)
     plant = Plant(mass, inertia, viscous, coulomb, disturbance_amplitude)
     bank = LeaderBank(position, velocity, acceleration, reported, heading, true_position)
     out = Outputs(observations, table, ends)
@@ -1146,8 +1162,11 @@ def run_parallel(follower_states, step_index, noise_keys, estimate_index, status
     spans = max(1, min(b_count, spans))
     span = (b_count + spans - 1) // spans
     bad = 0
+    due = 0
     for t in prange(spans):
         start = min(t * span, b_count)
         stop = min(start + span, b_count)
-        bad += _run_span(start, stop, st, plant, bank, params, torques, modes, out)
-    return _status(bad)
+        diverged, reached = _run_span(start, stop, st, plant, bank, params, torques, modes, out)
+        bad += diverged
+        due += reached
+    return _status(bad, due)

@@ -67,7 +67,8 @@ class FleetManager:
         self.events: list[tuple[Event, ...]] = [()] * b
         self._cursor = np.zeros(b, dtype=np.int64)
         self._formation: list[str | tuple] = [self.settings.formation] * b
-        self.next_step = np.full(b, NO_EVENT, dtype=np.int64)
+        self.next_step = state.next_event       # read by the kernel, which counts due envs
+        self.next_step[:] = NO_EVENT
 
     # ------------------------------------------------------------------ reset
     def reset_env(self, index: int, rng: np.random.Generator, leader: tuple[np.ndarray, ...]

@@ -99,7 +99,10 @@ class NumpyStep:
                            torques[rows], rows, out)
         if diverged:
             return DIVERGED, diverged, -1, -1
-        return OK, -1, -1, -1
+        due = 0
+        if cfg.fleet_management:    # envs that reached their next fleet event
+            due = int((advance & (steps >= state.next_event[rows])).sum())
+        return OK, -1, -1, due
 
     def _advance(self, state: KernelState, plant: PlantParams, tau: np.ndarray,
                  rows: np.ndarray, advance: np.ndarray) -> np.ndarray:

@@ -145,7 +145,8 @@ class FleetSimulator:
             status=np.full((b, n), kernel.LIVE, dtype=np.int8),
             slot_offsets=np.zeros((b, n, 2)),
             formation=np.tile([0.0, self.radius], (b, 1)),
-            message_step=np.zeros((b, n), dtype=np.int64))
+            message_step=np.zeros((b, n), dtype=np.int64),
+            next_event=np.full(b, np.iinfo(np.int64).max, dtype=np.int64))
         self.manager = (FleetManager(config, self.state, self.n_steps)
                         if config.fleet_management else None)
         self._plant = PlantParams.nominal(config, (b, n))
@@ -162,6 +163,9 @@ class FleetSimulator:
             b if slam.pool_size is None else slam.pool_size)
         self.set_leader_estimates([truth] * rows)
         self._filled_rows: set[int] = set()
+        #: envs whose fleet events were applied in the last step (0 without fleet management)
+        self.events_due = 0
+        self._last_due = 0
 
         self._zero_torques = np.zeros((b, n, 2))
         self._advance_all = np.full(b, kernel.ADVANCE, dtype=np.int8)
@@ -285,16 +289,16 @@ class FleetSimulator:
             modes = np.where(advance, kernel.ADVANCE, kernel.EVALUATE).astype(np.int8)
             torques = np.where(advance[:, None, None], torques, 0.0)   # no torque applied
         result = self._run(torques, modes, None)
-        if self.manager is not None:
+        self.events_due = self._last_due
+        if self.events_due:
             self._apply_events(torques, result)
         return result
 
     def _apply_events(self, torques: np.ndarray, result: StepResult) -> None:
-        """Apply the fleet events due at the envs' new steps and evaluate those envs again
-        into ``result`` (their observations, rewards and ends then reflect the events)."""
+        """Apply the fleet events due at the envs' new steps (the kernel counted the envs
+        that reached their next event) and evaluate those envs again into ``result`` (their
+        observations, rewards and ends then reflect the events)."""
         due = self.manager.due()
-        if not len(due):
-            return
         for index in due:       # event steps only, never every step
             self.manager.apply(index, self._leader_pose(index))
         modes = np.full(self.num_envs, kernel.SKIP, dtype=np.int8)
@@ -340,6 +344,7 @@ class FleetSimulator:
                 result.ends, numba.get_num_threads() if self._parallel else 1)
         if code != kernel.OK:
             self._raise(code, first, second, third, torques)
+        self._last_due = third
         return result
 
     def _raise(self, code: int, first: int, second: int, third: int,

@@ -78,17 +78,23 @@ class SingleEpisode:
         self.index = {agent: i for i, agent in enumerate(self.agents)}
         self.managed = config.fleet_management
         self.running = False
+        self._live = list(self.agents)
 
     def live_agents(self) -> list[str]:
-        """The agents whose robots are live (all of them without fleet management)."""
-        if not self.managed:
-            return list(self.agents)
-        status = self.sim.status[0]
-        return [a for i, a in enumerate(self.agents) if status[i] == LIVE]
+        """The agents whose robots are live (all of them without fleet management); a new
+        list, recomputed only after a reset or a step with fleet events."""
+        return list(self._live)
+
+    def _update_live(self) -> None:
+        if self.managed:
+            status = self.sim.status[0].tolist()
+            self._live = [a for a, s in zip(self.agents, status) if s == LIVE]
 
     def fleet_torques(self, torques: np.ndarray, agents: Sequence[str]) -> np.ndarray:
         """The (N, 2) torques of all followers from those of the acting ``agents`` (the
         others' are ignored by the step: absent and failed robots do not drive)."""
+        if len(agents) == len(self.agents):
+            return torques
         full = np.zeros((len(self.agents), 2))
         full[[self.index[a] for a in agents]] = torques
         return full
@@ -104,6 +110,7 @@ class SingleEpisode:
         poses, velocities = self._batch.start_overrides(options)
         self._batch.reset((0,), (seed,), (poses,), (velocities,))
         self.running = True
+        self._update_live()
         return self.sim.observe()
 
     def step(self, torques: np.ndarray) -> StepResult:
@@ -116,6 +123,8 @@ class SingleEpisode:
         result = self.sim.step(torques[None])
         if result.ends[0, 0] or result.ends[1, 0]:
             self.running = False
+        if self.sim.events_due:
+            self._update_live()
         return result
 
     def info_columns(self, result: StepResult, stepped: bool) -> dict[str, np.ndarray]:

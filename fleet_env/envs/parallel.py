@@ -155,7 +155,8 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
     def _managed_step(self, actions: dict[str, Any]):
         """A step with fleet management: the live agents act; an agent whose robot failed
         in this step is terminated and leaves ``agents``; an agent that arrived joins them and
-        gets its first observation (and a reward of 0) in this step's dicts."""
+        gets its first observation and reward (its potential share at the entry point) in
+        this step's dicts (docs/fleet_management.md)."""
         episode = self._episode
         acting = self.agents
         result = episode.step(episode.fleet_torques(stack_action_dict(actions, acting), acting))
