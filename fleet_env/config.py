@@ -24,8 +24,16 @@ from fleet_env.presets import task_overrides
 from fleet_env.slam.association import AssociationConfig
 from fleet_env.slam.laser import LaserConfig
 from fleet_env.slam.simulate import OdometryNoise
-from fleet_env.validation import (check_choice, check_count, check_flag, check_instance,
-                                  check_interval, check_pair, check_positive, fail)
+from fleet_env.validation import (
+    check_choice,
+    check_count,
+    check_flag,
+    check_instance,
+    check_interval,
+    check_pair,
+    check_positive,
+    fail,
+)
 
 SCENARIOS = ("thesis_s1", "thesis_s2", "static", "victoria_park")
 DYNAMICS = ("known", "unknown")
@@ -357,7 +365,11 @@ class FleetConfig:
     def _check_episode_size(self) -> None:
         """Refuse an episode longer than :data:`MAX_EPISODE_STEPS` env steps or
         :data:`MAX_EPISODE_PHYSICS_STEPS` physics steps, before anything is allocated."""
-        from fleet_env.scenarios import TrackSpec, episode_duration, episode_steps  # scenarios imports config
+        from fleet_env.scenarios import (  # scenarios imports config
+            TrackSpec,
+            episode_duration,
+            episode_steps,
+        )
 
         spec = TrackSpec.of(self)
         steps = episode_steps(spec)

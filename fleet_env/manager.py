@@ -29,8 +29,19 @@ import math
 import numpy as np
 
 from fleet_env.config import FleetConfig
-from fleet_env.fleet import (ABSENT, ARRIVE, FAIL, FAILED, LIVE, SWITCH, Event, assign_slots,
-                             episode_events, initial_status, slot_offsets)
+from fleet_env.fleet import (
+    ABSENT,
+    ARRIVE,
+    FAIL,
+    FAILED,
+    LIVE,
+    SWITCH,
+    Event,
+    assign_slots,
+    episode_events,
+    initial_status,
+    slot_offsets,
+)
 from fleet_env.kernel import KernelState
 
 __all__ = ["FleetManager", "polygon_radius"]

@@ -19,8 +19,14 @@ from fleet_env.dynamics import PlantParams, kinetic_energy
 from fleet_env.formation import formation_errors
 from fleet_env.kernel import ABSENT, LIVE, NEIGHBOR_SALT, KernelState, LeaderBank, Outputs
 from fleet_env.noise import counter_normals
-from fleet_env.tasks import (LEADER_REPORT_KEYS, TABLE_COLUMNS, ObservationLayout,
-                             build_observations, nearest_neighbors, pair_geometry)
+from fleet_env.tasks import (
+    LEADER_REPORT_KEYS,
+    TABLE_COLUMNS,
+    ObservationLayout,
+    build_observations,
+    nearest_neighbors,
+    pair_geometry,
+)
 
 
 def _rotate(heading: np.ndarray, offsets: np.ndarray) -> np.ndarray:
@@ -78,7 +84,8 @@ class FleetView:
             "kinetic_energy": kinetic_energy(x[..., 3:5], plant),
             "potential_energy": share, "formation_error": np.where(
                 self.slot_mode[:, None], slot_error, shape_error),
-            "live_followers": np.broadcast_to(self.n_live[:, None], d_c.shape), "broadcast_age": age,
+            "live_followers": np.broadcast_to(self.n_live[:, None], d_c.shape),
+            "broadcast_age": age,
             "reward_potential": -cfg.potential_weight * share, "reward_effort": effort,
             "reward_collision": -cfg.collision_penalty * collisions, "collisions": collisions,
             "clipped_torques": (tau != raw).sum(axis=-1),

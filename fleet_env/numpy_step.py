@@ -18,14 +18,32 @@ import numpy as np
 
 from fleet_env.config import FleetConfig
 from fleet_env.dynamics import PlantParams, generalized_forces, kinetic_energy, rk4_step
-from fleet_env.formation import formation_errors
 from fleet_env.fleet.link import receive_messages
-from fleet_env.kernel import (ADVANCE, BAD_ESTIMATE_INDEX, DIVERGED, LIVE, NONFINITE_TORQUE, OK,
-                              PAST_EPISODE_DATA, SKIP, KernelState, LeaderBank, Outputs, Plant)
-from fleet_env.numpy_fleet import FleetView
+from fleet_env.formation import formation_errors
+from fleet_env.kernel import (
+    ADVANCE,
+    BAD_ESTIMATE_INDEX,
+    DIVERGED,
+    LIVE,
+    NONFINITE_TORQUE,
+    OK,
+    PAST_EPISODE_DATA,
+    SKIP,
+    KernelState,
+    LeaderBank,
+    Outputs,
+    Plant,
+)
 from fleet_env.noise import counter_normals
-from fleet_env.tasks import (LEADER_REPORT_KEYS, TABLE_COLUMNS, observation_layout,
-                             build_observations, compute_rewards, pair_geometry)
+from fleet_env.numpy_fleet import FleetView
+from fleet_env.tasks import (
+    LEADER_REPORT_KEYS,
+    TABLE_COLUMNS,
+    build_observations,
+    compute_rewards,
+    observation_layout,
+    pair_geometry,
+)
 
 Status = tuple[int, int, int, int]
 

@@ -28,8 +28,13 @@ from fleet_env.manager import FleetManager
 from fleet_env.noise import draw_key
 from fleet_env.numpy_step import NumpyStep
 from fleet_env.scenarios import LeaderTrack, TrackSpec, build_leader_track, start_poses
-from fleet_env.tasks import (METRIC_KEYS, TABLE_COLUMNS, ObservationLayout, RewardTerms,
-                             observation_layout)
+from fleet_env.tasks import (
+    METRIC_KEYS,
+    TABLE_COLUMNS,
+    ObservationLayout,
+    RewardTerms,
+    observation_layout,
+)
 
 __all__ = ["BACKENDS", "METRIC_KEYS", "FleetSimulator", "NonFiniteTorqueError", "StepResult"]
 

@@ -40,8 +40,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fleet_env.formation import potential_shares
 from fleet_env.config import MAX_EPISODE_STEPS, FleetConfig
+from fleet_env.formation import potential_shares
 from fleet_env.geometry import pairwise_deltas
 
 #: Per-agent metrics of SPEC §7.3 (reported in ``infos`` at reset and after every step), then

@@ -28,8 +28,7 @@ def run_policy(env, name="pf_fbl_ff", seed=0, steps=None):
     policy.reset(seed=seed)
     t = 0
     while env.agents and (steps is None or t < steps):
-        live = {agent: obs[agent] for agent in env.agents}    # not the ones that just ended
-        obs, rewards, terms, truncs, infos = env.step(policy.act(live))
+        obs, rewards, terms, truncs, infos = env.step(policy.act(obs))
         t += 1
         yield t, obs, rewards, terms, infos
 
@@ -99,15 +98,20 @@ def test_failed_follower_terminates_stays_put_is_not_hit_and_the_rest_reform():
     assert settled.max() < 0.05
 
 
-def test_action_for_a_failed_follower_is_refused_naming_it():
-    env = fleet_env.parallel_env(n_followers=3, failures=((0.1, 1),), **TRUTH)
+def test_a_failed_followers_action_is_ignored_and_an_absent_ones_refused_naming_it():
+    env = fleet_env.parallel_env(n_followers=3, failures=((0.1, 1),), arrivals=((10.0, 2),),
+                                 **TRUTH)
     env.reset(seed=0)
+    sim = env.simulator
     zero = np.zeros(2, np.float32)
     env.step({a: zero for a in env.agents})
     env.step({a: zero for a in env.agents})
-    assert env.agents == ["follower_0", "follower_2"]
-    with pytest.raises(ValueError, match="follower_1"):
-        env.step({a: zero for a in ("follower_0", "follower_1", "follower_2")})
+    assert env.agents == ["follower_0"]
+    parked = sim.follower_states[0, 1].copy()
+    env.step({"follower_0": zero, "follower_1": np.full(2, 5.0, np.float32)})   # ignored
+    np.testing.assert_array_equal(sim.follower_states[0, 1], parked)
+    with pytest.raises(ValueError, match="follower_2"):
+        env.step({"follower_0": zero, "follower_2": zero})
 
 
 def test_arriving_follower_joins_clear_of_the_others_and_the_pentagon_forms():

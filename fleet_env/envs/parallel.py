@@ -27,7 +27,10 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
 
     ## Agents
     ``follower_0 ... follower_{n-1}``, all acting simultaneously every ``control_dt``
-    (default 0.05 s = 5 RK4 substeps of 0.01 s, zero-order-hold torques).
+    (default 0.05 s = 5 RK4 substeps of 0.01 s, zero-order-hold torques). With fleet
+    management (``failures``, ``arrivals``, ``failure_rate``; docs/fleet_management.md) an
+    agent whose robot fails terminates and leaves ``agents``, and an arriving agent joins
+    them mid-episode.
 
     ## Action space
     ``Box(-tau_max, tau_max, (2,), float32)``: ``[tau_right, tau_left]`` wheel torques [N m],
@@ -42,7 +45,9 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
     relative to the leader estimate; the layout is :class:`fleet_env.tasks.ObservationLayout`:
     own position relative to the leader estimate, ``cos/sin`` of own heading, own ``(v, omega)``,
     the leader estimate's velocity and acceleration, the k nearest followers within
-    ``sensing_range`` (offsets, nearest first) with a validity mask, then ``r`` and ``L``.
+    ``sensing_range`` (offsets, nearest first) with a validity mask, then ``r`` and ``L``;
+    slot formations add the assigned slot ``[active, s_x, s_y]``, an imperfect leader link
+    the age of the leader message the observation is built from (docs/fleet_management.md).
     ``state()`` returns the global state (``6n + 12`` floats) for centralized critics.
 
     ## Rewards
@@ -57,8 +62,9 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
     ``min_pair_distance``, ``leader_estimate_error`` (||x_c - x_c_hat||), ``leader_nees`` (the
     leader's pose NEES, 0 with truth localization), ``map_size`` (landmarks mapped),
     ``kinetic_energy`` (1/2 nu^T M_bar nu, true parameters), ``potential_energy`` (its share
-    of U), the reward terms, ``collisions`` and ``clipped_torques`` (0.0 after a reset: the
-    keys are the same after a reset and a step).
+    of U), ``formation_error`` (distance to the assigned slot, or the polygon's shape error),
+    ``live_followers``, ``broadcast_age`` [s], the reward terms, ``collisions`` and
+    ``clipped_torques`` (0.0 after a reset: the keys are the same after a reset and a step).
 
     ## Starting state
     A ring of radius ``start_radius`` about the scenario's start centre (SPEC §7.1), jittered
@@ -76,9 +82,10 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
 
     ## Arguments
     Every field of :class:`fleet_env.config.FleetConfig` as a keyword argument, or
-    ``config=FleetConfig(...)``; ``render_mode`` (``"human"``: a pygame window, headless
-    with ``SDL_VIDEODRIVER=dummy``; ``"rgb_array"``: frames (H, W, 3) uint8, no display needed)
-    at ``metadata["render_fps"] = 1 / control_dt``; ``render_config``: a
+    ``config=FleetConfig(...)``; ``task``: a named task of :data:`fleet_env.presets.TASKS`
+    (docs/tasks.md) whose settings the other keywords override; ``render_mode``
+    (``"human"``: a pygame window, headless with ``SDL_VIDEODRIVER=dummy``; ``"rgb_array"``:
+    frames (H, W, 3) uint8, no display needed) at ``metadata["render_fps"] = 1 / control_dt``; ``render_config``: a
     :class:`fleet_env.render.RenderConfig` (size, view, layers, colours, controller name).
 
     ## Version history
@@ -95,6 +102,7 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
         self._episode = SingleEpisode(self.config)
         self.possible_agents = list(self.config.agents)
         self.agents: list[str] = []
+        self._finished: set[str] = set()
         low, high = self._episode.sim.layout.bounds()
         limit = self.config.robot.torque_limit
         self.observation_spaces = {a: spaces.Box(low, high, dtype=np.float32)
@@ -124,6 +132,7 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
               ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, float]]]:
         result = self._episode.reset(seed, options)
         self.agents = self._episode.live_agents()
+        self._finished: set[str] = set()     # agents whose robots failed this episode
         obs = result.observations[0]
         _, infos = self._episode.rewards_and_infos(result, stepped=False)
         self._render_human()
@@ -153,12 +162,16 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
                 dict(zip(agents, infos)))
 
     def _managed_step(self, actions: dict[str, Any]):
-        """A step with fleet management: the live agents act; an agent whose robot failed
-        in this step is terminated and leaves ``agents``; an agent that arrived joins them and
+        """A step with fleet management: the live agents act (actions of agents that failed
+        in earlier steps are ignored, as PettingZoo's conversions do; an agent that has not
+        arrived yet may not act); an agent whose robot failed in this step is terminated and
+        leaves ``agents``; an agent that arrived joins them and
         gets its first observation and reward (its potential share at the entry point) in
         this step's dicts (docs/fleet_management.md)."""
         episode = self._episode
         acting = self.agents
+        if self._finished and isinstance(actions, dict):   # a failed agent's action: ignored
+            actions = {a: v for a, v in actions.items() if a not in self._finished}
         result = episode.step(episode.fleet_torques(stack_action_dict(actions, acting), acting))
         live = episode.live_agents()
         arrived = [a for a in live if a not in acting]
@@ -167,6 +180,7 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
         obs, index = result.observations[0], episode.index
         reported = acting + arrived
         live_set = set(live)
+        self._finished.update(a for a in acting if a not in live_set)
         self.agents = [] if terminated or truncated else live
         self._render_human()
         return ({a: obs[index[a]] for a in reported}, {a: rewards[index[a]] for a in reported},

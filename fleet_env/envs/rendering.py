@@ -32,7 +32,7 @@ class RenderingMixin:
         self.metadata = {**self.metadata, "render_fps": 1.0 / control_dt}
         self._viewer = None
         if render_mode is not None:
-            from fleet_env.render.viewer import EnvViewer   # lazy: pygame only when rendering
+            from fleet_env.render.viewer import EnvViewer  # lazy: pygame only when rendering
             self._viewer = EnvViewer(render_mode, self.metadata["render_fps"], render_config)
         elif render_config is not None:
             raise ValueError("render_config needs a render_mode ('human' or 'rgb_array')")
