@@ -232,3 +232,26 @@ def test_every_shape_settles_below_5_cm_in_the_moving_window(shape):
         record = rollout(config, make_policy("pf_fbl_ff", config), [0])
         error = record.metrics["formation_error"][:, record.window("moving")]
         assert np.sqrt(np.mean(error**2)) < 0.05, (shape, n)
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_fleet_path_with_a_perfect_link_reproduces_the_thesis_task_bit_for_bit(backend):
+    """A config that turns fleet management on (a switch to the polygon late in the episode)
+    takes the kernel's fleet path, with a perfect link: until its event it must give exactly
+    the plain task's trajectories, observations and table."""
+    from fleet_env.sim import FleetSimulator
+
+    plain = make_config(n_followers=4, dynamics="unknown", max_cycles=300)
+    managed = make_config(plain, formation_schedule=((150.0, "polygon"),))
+    assert managed.fleet_management and managed.fleet.perfect_link
+    sims = [FleetSimulator(config, 2, backend) for config in (plain, managed)]
+    for sim in sims:
+        for b in range(2):
+            sim.reset_env(b, np.random.default_rng(b))
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        torques = rng.uniform(-3.0, 3.0, (2, 4, 2))
+        a, b = (sim.step(torques) for sim in sims)
+        np.testing.assert_array_equal(sims[0].follower_states, sims[1].follower_states)
+        np.testing.assert_array_equal(a.observations, b.observations)
+        np.testing.assert_array_equal(a.table, b.table)
