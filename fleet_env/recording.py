@@ -25,6 +25,7 @@ import numpy as np
 
 from fleet_env.control import apply_filter_inverse
 from fleet_env.envs.validation import torques_from_dict, torques_from_flat
+from fleet_env.fleet import LIVE
 from fleet_env.formation import formation_potential
 from fleet_env.sim import METRIC_KEYS
 
@@ -66,13 +67,20 @@ class EpisodeRecord:
         bound SPEC §7.3's windows [s].
     scenario, label : the scenario name and a free label (e.g. the controller);
         ``wall_time`` the seconds the stepping took.
+    status : (B, T+1, N) int8 follower statuses ``fleet_env.fleet`` ABSENT/LIVE/FAILED at
+        each step, or None (a config without fleet management: every follower live).
+    event_step, event_kind, event_follower : (B, E) int64 each episode's fleet events
+        (:class:`fleet_env.fleet.Event`: the env step, SWITCH/FAIL/ARRIVE, the follower or
+        -1), in order, padded with -1 to the most events of an episode; None without fleet
+        management. Event step k takes effect at record index k (``time[k]``).
     """
 
     #: The fields with the leading B axis (the others are shared by the B episodes).
     PER_ENV: ClassVar[tuple[str, ...]] = (
         "estimate_position", "estimate_velocity", "estimate_heading", "follower_states",
         "torques", "rewards", "metrics", "step_infos", "diagnostics", "estimate_error", "nees",
-        "map_size", "mapped_landmarks", "true_landmarks", "inertia", "terminated", "truncated")
+        "map_size", "mapped_landmarks", "true_landmarks", "inertia", "terminated", "truncated",
+        "status", "event_step", "event_kind", "event_follower")
 
     time: np.ndarray
     leader_position: np.ndarray
@@ -107,6 +115,10 @@ class EpisodeRecord:
     scenario: str
     label: str = ""
     wall_time: float = 0.0
+    status: np.ndarray | None = None
+    event_step: np.ndarray | None = None
+    event_kind: np.ndarray | None = None
+    event_follower: np.ndarray | None = None
 
     # ------------------------------------------------------------------ shape
     @property
@@ -134,6 +146,8 @@ class EpisodeRecord:
         changes = {}
         for name in self.PER_ENV:
             value = getattr(self, name)
+            if value is None:
+                continue
             changes[name] = ({k: v[index] for k, v in value.items()}
                              if isinstance(value, Mapping) else value[index])
         return replace(self, **changes)
@@ -153,11 +167,37 @@ class EpisodeRecord:
                 "moving": (t > self.hold_time) & (t < self.moving_end),
                 "tail": t >= self.moving_end}[name]
 
+    # ------------------------------------------------------------------ fleet management
+    @property
+    def fleet_managed(self) -> bool:
+        """Whether the record holds fleet statuses and events (a fleet-managed config)."""
+        return self.status is not None
+
+    def live(self) -> np.ndarray:
+        """(B, T+1, N) bool: the follower is driving (LIVE) at the step; all True without
+        fleet management."""
+        if self.status is None:
+            return np.ones(self.follower_states.shape[:3], dtype=bool)
+        return self.status == LIVE
+
+    def events(self, env: int = 0) -> np.ndarray:
+        """Episode ``env``'s events as (E_env, 3) int rows ``(step, kind, follower)``."""
+        if self.event_step is None:
+            return np.zeros((0, 3), dtype=np.int64)
+        rows = np.stack([self.event_step[env], self.event_kind[env],
+                         self.event_follower[env]], axis=-1)
+        return rows[rows[:, 0] >= 0]
+
     def fleet_rms(self, key: str) -> np.ndarray:
-        """RMS over followers of a per-agent metric at each step, (B, T+1)."""
+        """RMS over the live followers of a per-agent metric at each step, (B, T+1) (0 at
+        a step without a live follower)."""
         if key not in self.metrics:
             raise ValueError(f"unknown metric {key!r}; recorded: {sorted(self.metrics)}")
-        return np.sqrt(np.mean(self.metrics[key] ** 2, axis=-1))
+        if self.status is None:
+            return np.sqrt(np.mean(self.metrics[key] ** 2, axis=-1))
+        live = self.live()
+        squares = np.where(live, self.metrics[key] ** 2, 0.0).sum(axis=-1)
+        return np.sqrt(squares / np.maximum(live.sum(axis=-1), 1))
 
     def landmarks(self, env: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """Final mapped (m, 2) and true (M, 2) landmarks of episode ``env`` [m]."""
@@ -187,9 +227,16 @@ class EpisodeRecord:
         """``W = U + sum_i 1/2 e~_i^T M_bar e~_i`` (SPEC §4.3), (B, T+1) [J]."""
         return self.potential() + self.kinetic_energy(relative=True)
 
+    def applied_torques(self) -> np.ndarray:
+        """``torques`` of the followers live during each step, 0 for the others (the
+        simulator ignores an absent or failed robot's torques), (B, T, N, 2) [N m]."""
+        if self.status is None:
+            return self.torques
+        return np.where(self.live()[:, :-1, :, None], self.torques, 0.0)
+
     def effort(self) -> np.ndarray:
-        """Squared torque norm of each follower at each step, (B, T, N) [N^2 m^2]."""
-        return np.sum(self.torques**2, axis=-1)
+        """Squared applied torque norm of each follower at each step, (B, T, N) [N^2 m^2]."""
+        return np.sum(self.applied_torques()**2, axis=-1)
 
     def control_cost(self) -> np.ndarray:
         """``J_tau = sum_i int ||tau_i||^2 dt`` (SPEC §7.3) per episode, (B,) [N^2 m^2 s]."""
@@ -201,6 +248,8 @@ class EpisodeRecord:
         data: dict[str, Any] = {}
         for f in fields(self):
             value = getattr(self, f.name)
+            if value is None:              # an optional field left out: load's default
+                continue
             if isinstance(value, Mapping):
                 data.update({f"{f.name}/{k}": v for k, v in value.items()})
                 data[f"{f.name}/"] = np.zeros(0)   # keeps an empty mapping's name
@@ -280,7 +329,7 @@ class EpisodeRecorder:
 
     def start(self, columns: Mapping[str, np.ndarray]) -> None:
         """Begin a recording at the just-reset state with its metric ``columns``."""
-        self._steps, self._states, self._torques = [], [], []
+        self._steps, self._states, self._torques, self._status = [], [], [], []
         self._metrics: dict[str, list] = {k: [] for k in METRIC_KEYS}
         self._step_infos: dict[str, list] = {}
         self._diagnostics: dict[str, list] = {}
@@ -319,6 +368,8 @@ class EpisodeRecorder:
             self._metrics[key].append(arrays[key])
         self._steps.append(int(self._sim.step_index[0]))
         self._states.append(np.array(self._sim.follower_states, dtype=float))
+        if self._sim.manager is not None:
+            self._status.append(np.array(self._sim.status, dtype=np.int8))
         return arrays
 
     def finish(self, wall_time: float = 0.0) -> EpisodeRecord:
@@ -360,7 +411,22 @@ class EpisodeRecorder:
             offset=float(cfg.robot.offset), collision_distance=float(cfg.collision_distance),
             control_dt=float(cfg.control_dt), torque_limit=float(self._limit),
             hold_time=float(track.moving_start), moving_end=float(track.moving_end),
-            scenario=cfg.scenario, label=self.label, wall_time=float(wall_time))
+            scenario=cfg.scenario, label=self.label, wall_time=float(wall_time),
+            **self._fleet_fields())
+
+    def _fleet_fields(self) -> dict[str, np.ndarray]:
+        """``status`` and the padded event arrays of a fleet-managed simulator, else {}."""
+        manager = self._sim.manager
+        if manager is None:
+            return {}
+        events = manager.events
+        rows = np.full((len(events), max((len(e) for e in events), default=0), 3), -1,
+                       dtype=np.int64)
+        for b, env_events in enumerate(events):      # once per episode, at the end
+            if env_events:
+                rows[b, : len(env_events)] = [(e.step, e.kind, e.follower) for e in env_events]
+        return {"status": np.stack(self._status, axis=1), "event_step": rows[..., 0],
+                "event_kind": rows[..., 1], "event_follower": rows[..., 2]}
 
 
 # ---------------------------------------------------------------------- env API feeder
