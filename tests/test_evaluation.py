@@ -138,12 +138,13 @@ def test_rollout_and_the_parallel_env_fill_the_same_record_bit_for_bit():
 
 
 def test_every_metric_has_one_catalog_entry_and_one_format():
-    from baselines.evaluation.catalog import CATALOG, Metric, format_cell, metric
+    from baselines.evaluation.catalog import CATALOG, FLEET_KEYS, Metric, format_cell, metric
     from baselines.evaluation.metrics import Interval
 
     config = make_config(scenario="thesis_s2", dynamics="unknown", max_cycles=40)
     record = rollout(config, baselines.make_policy("nn_adaptive", config), [0, 1])
-    assert set(episode_values(record)) == set(CATALOG)     # NN entries included
+    # NN entries included; the fleet keys only for fleet-managed records
+    assert set(episode_values(record)) == set(CATALOG) - set(FLEET_KEYS)
     assert len({m.header for m in CATALOG.values()}) == len(CATALOG)
     assert all(record.window(m.window).shape == record.time.shape for m in CATALOG.values())
     interval = Interval(0.01234, 0.0005, 3, 4)

@@ -2,7 +2,7 @@
 
 :data:`CATALOG` maps each key of :func:`baselines.evaluation.metrics.episode_values` to one
 :class:`Metric` (label, unit, scale, decimals, window); every table and CSV of the project
-(``evaluate``, ``reproduce``, ``demo``) goes through :func:`format_cell`,
+(``evaluate``, ``reproduce``, ``demo``, the fleet-management benchmark) goes through :func:`format_cell`,
 :func:`markdown_table` and :func:`write_metrics_csv` here, so a metric reads the same
 everywhere.
 """
@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines.evaluation.metrics import Interval
+from baselines.evaluation.metrics import EVENT_NAMES, Interval
 from fleet_env.recording import WINDOWS
 
 
@@ -63,7 +63,26 @@ def _errors() -> list[Metric]:
     return out
 
 
-CATALOG: dict[str, Metric] = {m.key: m for m in _errors() + [
+def _fleet() -> list[Metric]:
+    """Fleet management: formation error over the live followers per window [mm], the
+    reconfiguration time and collisions after the events (all, and per kind), the mean
+    message age."""
+    out = [Metric(key=f"formation_rms_{window}", label=f"E_f {short}", unit="mm", scale=1e3,
+                  decimals=1 if window == "hold" else 2, window=window)
+           for window, short in _SHORT.items()]
+    for suffix, name in [("", "")] + [(f"_{n}", f" {n}") for n in EVENT_NAMES.values()]:
+        out.append(Metric(key=f"reconfiguration_time{suffix}", label=f"t_r{name}", unit="s",
+                          decimals=1, missing="never (0/{total} settled)"))
+        out.append(Metric(key=f"reconfiguration_collisions{suffix}",
+                          label=f"collisions in t_r{name}", decimals=1))
+    out.append(Metric(key="broadcast_age_mean", label="message age", unit="s"))
+    return out
+
+
+#: The keys only a fleet-managed record has (:func:`~baselines.evaluation.metrics.fleet_metrics`).
+FLEET_KEYS: tuple[str, ...] = tuple(m.key for m in _fleet())
+
+CATALOG: dict[str, Metric] = {m.key: m for m in _errors() + _fleet() + [
     Metric(key="settling_time", label="t_s", unit="s", decimals=1, window="hold",
            missing=">hold (0/{total} settled)"),
     Metric(key="phase_drift", label="phase drift", unit="rad/min", decimals=3,

@@ -7,6 +7,14 @@ confidence interval over the B seeds. The windows (*hold*, *moving*, *tail*) are
 record's (:meth:`~fleet_env.recording.EpisodeRecord.window`); a metric over an empty window
 (e.g. the moving window of the static scenario) is NaN. How each metric is shown (label,
 unit, decimals) is :mod:`baselines.evaluation.catalog`.
+
+Fleet management (docs/fleet_management.md): a record whose followers fail or arrive, or
+with fleet events, has its SPEC §7.3 errors from the recorded per-follower columns over the
+*live* followers (about the leader estimate, the target the kernel builds), its settling time
+on the fleet formation error, its safety and effort terms over the live followers, and no
+phase drift or Lyapunov rises (NaN: U is defined for a fixed fleet). Every fleet-managed
+record adds :func:`fleet_metrics` (formation error, reconfiguration after each event,
+broadcast age). A record of a default config is reduced exactly as before.
 """
 
 from __future__ import annotations
@@ -16,11 +24,14 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
+from fleet_env.fleet import ARRIVE, FAIL, SWITCH
 from fleet_env.formation import formation_errors
 from fleet_env.recording import EpisodeRecord
 
 ERROR_WINDOWS = ("hold", "moving", "tail")
 SETTLING_FRACTION = 0.05   # E(t) <= 0.05 L counts as settled (SPEC §7.3 item 4)
+#: The fleet event kinds by the name of their metrics (``reconfiguration_time_<name>``).
+EVENT_NAMES = {SWITCH: "switch", FAIL: "failure", ARRIVE: "arrival"}
 
 
 def _rms(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -28,6 +39,24 @@ def _rms(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
     if not mask.any():
         return np.full(values.shape[0], np.nan)
     return np.sqrt(np.mean(values[:, mask] ** 2, axis=(1, 2)))
+
+
+def _live_rms(values: np.ndarray, live: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """RMS over the masked times and the live followers of (B, T, N) values -> (B,)."""
+    if not mask.any():
+        return np.full(values.shape[0], np.nan)
+    alive = live[:, mask]
+    squares = np.where(alive, values[:, mask] ** 2, 0.0).sum(axis=(1, 2))
+    count = alive.sum(axis=(1, 2))
+    return np.where(count > 0, np.sqrt(squares / np.maximum(count, 1)), np.nan)
+
+
+def _fixed_fleet(record: EpisodeRecord) -> bool:
+    """Whether all N followers drive through the whole record and no fleet event happens:
+    SPEC §7.3's metrics about the true leader then apply as written."""
+    if not record.fleet_managed:
+        return True
+    return bool(record.live().all()) and not (record.event_step >= 0).any()
 
 
 def _max_rise(trace: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -56,8 +85,26 @@ def lyapunov_traces(record: EpisodeRecord) -> tuple[np.ndarray, np.ndarray]:
     return record.lyapunov(), record.tracking_lyapunov()
 
 
+def _live_accuracy(record: EpisodeRecord) -> dict[str, np.ndarray]:
+    """Items 1-4 of a changing fleet: the recorded radius, spacing and shape errors over the
+    live followers per window, the settling time of the fleet formation error; no phase
+    drift (the polygon's size and order change)."""
+    live = record.live()
+    out: dict[str, np.ndarray] = {}
+    for name in ERROR_WINDOWS:
+        mask = record.window(name)
+        for key in ("radius", "spacing", "shape"):
+            out[f"{key}_rms_{name}"] = _live_rms(record.metrics[f"{key}_error"], live, mask)
+    out["settling_time"] = settling_time(record.time, record.fleet_rms("formation_error"),
+                                         record.window("hold"), record.side)
+    out["phase_drift"] = np.full(record.num_envs, np.nan)
+    return out
+
+
 def _accuracy(record: EpisodeRecord, p: np.ndarray) -> dict[str, np.ndarray]:
     """Items 1-4 (radius, spacing, shape RMS per window; settling time) and the phase drift."""
+    if not _fixed_fleet(record):
+        return _live_accuracy(record)
     leader = record.leader_position
     radius_error, spacing_error, shape_error, phase = formation_errors(
         p, leader[None], record.radius, record.side)
@@ -82,8 +129,10 @@ def _accuracy(record: EpisodeRecord, p: np.ndarray) -> dict[str, np.ndarray]:
 def _safety_and_effort(record: EpisodeRecord, p: np.ndarray) -> dict[str, np.ndarray]:
     """Items 5-6: minimum distances, unsafe fraction; J_tau, peak, variation, saturation."""
     out: dict[str, np.ndarray] = {}
-    pair = record.metrics["min_pair_distance"]
-    to_leader = np.linalg.norm(p - record.leader_position[None, :, None, :], axis=-1)
+    live = record.live()                 # absent and failed rows are no follower's distances
+    pair = np.where(live, record.metrics["min_pair_distance"], np.inf)
+    to_leader = np.where(live, np.linalg.norm(p - record.leader_position[None, :, None, :],
+                                              axis=-1), np.inf)
     out["min_distance_ff"] = pair.min(axis=(1, 2))
     out["min_distance_fl"] = to_leader.min(axis=(1, 2))
     unsafe = ((pair < record.collision_distance)
@@ -92,15 +141,32 @@ def _safety_and_effort(record: EpisodeRecord, p: np.ndarray) -> dict[str, np.nda
     squared = record.effort()                                           # (B, T, N)
     out["effort"] = squared.sum(axis=(1, 2)) * record.control_dt
     out["peak_torque"] = np.sqrt(squared.max(axis=(1, 2)))
-    out["torque_variation"] = (np.abs(np.diff(record.torques, axis=1)).sum(axis=(1, 2, 3))
-                               / record.time[-1])
-    limit = record.torque_limit
-    out["saturation"] = (np.abs(record.torques) >= limit * (1 - 1e-12)).mean(axis=(1, 2, 3))
+    out.update(_torque_use(record, live[:, :-1]))
     return out
 
 
+def _torque_use(record: EpisodeRecord, driving: np.ndarray) -> dict[str, np.ndarray]:
+    """Torque variation [N m/s] and saturated fraction over the followers ``driving``
+    (B, T, N) during each step (the torques of the others are ignored by the simulator)."""
+    tau = record.applied_torques()
+    both = (driving[:, 1:] & driving[:, :-1])[..., None]
+    variation = np.where(both, np.abs(np.diff(tau, axis=1)), 0.0).sum(axis=(1, 2, 3))
+    saturated = np.abs(tau) >= record.torque_limit * (1 - 1e-12)
+    if record.status is None:
+        fraction = saturated.mean(axis=(1, 2, 3))
+    else:
+        fraction = (np.where(driving[..., None], saturated, False).sum(axis=(1, 2, 3))
+                    / np.maximum(2 * driving.sum(axis=(1, 2)), 1))
+    return {"torque_variation": variation / record.time[-1], "saturation": fraction}
+
+
 def _lyapunov(record: EpisodeRecord) -> dict[str, np.ndarray]:
-    """Item 7: the largest one-step rises of V~ in the hold and of W before T_end [J]."""
+    """Item 7: the largest one-step rises of V~ in the hold and of W before T_end [J]
+    (NaN for a changing fleet: U is defined over a fixed set of followers)."""
+    if not _fixed_fleet(record):
+        nan = np.full(record.num_envs, np.nan)
+        return {"lyapunov_rise_hold": nan, "lyapunov_rise_hold_after_start": nan,
+                "w_rise": nan.copy()}
     v_tilde, w = lyapunov_traces(record)
     hold = record.window("hold")
     # the first control interval from rest carries the zero-order-hold error (it shrinks
@@ -148,7 +214,96 @@ def episode_values(record: EpisodeRecord) -> dict[str, np.ndarray]:
     values["return"] = record.rewards.sum(axis=(1, 2))
     values["collision_steps"] = ((record.step_infos["collisions"] > 0).sum(axis=(1, 2))
                                  .astype(float))
+    if record.fleet_managed:
+        values.update(fleet_metrics(record))
     return values
+
+
+# ---------------------------------------------------------------------- fleet management
+def reconfiguration(time: np.ndarray, error: np.ndarray, event_step: np.ndarray,
+                    collisions: np.ndarray, threshold: float
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Reconfiguration time [s] and collisions during it of every event, each (B, E).
+
+    Event e at record index ``s = event_step[b, e]`` (-1: padding) opens a window that ends
+    before the next event of a later step, or at the record's end. Its reconfiguration time
+    is ``time[q] - time[s]`` for the first index q of the window from which the fleet error
+    ``error`` (B, T+1) stays <= ``threshold`` to the window's end (0 if it never exceeds
+    it), ``inf`` if it exceeds it at the window's last index. Its collisions are the sum of
+    ``collisions`` (B, T+1), follower-steps in collision reached at each index, over the
+    indices ``s < k <= q`` (to the window's end when unsettled). NaN for padding and for
+    events after the record's end.
+    """
+    steps = np.asarray(event_step, dtype=np.int64)
+    count = error.shape[1]
+    valid = (steps >= 0) & (steps < count)
+    start = np.where(valid, steps, count)
+    later = start[:, None, :] > start[:, :, None]                       # (B, E, E')
+    end = np.where(later, start[:, None, :], count).min(axis=-1, initial=count)
+    index = np.arange(count)
+    inside = (index >= start[..., None]) & (index < end[..., None])     # (B, E, T+1)
+    above = inside & (error > threshold)[:, None, :]
+    exceeded = above.any(axis=-1)
+    last = count - 1 - np.argmax(above[..., ::-1], axis=-1)
+    unsettled = exceeded & (last == end - 1)
+    settle = np.where(exceeded, last + 1, start)
+    clip = np.minimum(np.stack([settle, start]), count - 1)
+    duration = np.where(unsettled, np.inf, time[clip[0]] - time[clip[1]])
+    through = np.where(unsettled, end - 1, settle)
+    during = (index > start[..., None]) & (index <= through[..., None])
+    hits = np.where(during, collisions[:, None, :], 0).sum(axis=-1).astype(float)
+    return np.where(valid, duration, np.nan), np.where(valid, hits, np.nan)
+
+
+def _over_events(values: np.ndarray, chosen: np.ndarray, mean: bool) -> np.ndarray:
+    """The mean (or sum) of (B, E) values over the ``chosen`` events -> (B,); NaN for an
+    episode without one (an unsettled event's inf stays inf)."""
+    total = np.where(chosen, values, 0.0).sum(axis=-1)
+    count = chosen.sum(axis=-1)
+    return np.where(count > 0, total / np.maximum(count, 1) if mean else total, np.nan)
+
+
+def reconfiguration_metrics(record: EpisodeRecord) -> dict[str, np.ndarray]:
+    """Per episode (B,): ``reconfiguration_time`` (mean over its events) [s] and
+    ``reconfiguration_collisions`` (their sum), and both per event kind
+    (``..._switch``, ``..._failure``, ``..._arrival``) for the kinds that occur in the
+    record. The fleet error is :meth:`EpisodeRecord.fleet_rms` of ``formation_error``, the
+    threshold ``SETTLING_FRACTION * side`` (0.05 L). Empty without events."""
+    events = record.event_step >= 0
+    if not events.any():
+        return {}
+    hits = (record.step_infos["collisions"] > 0).sum(axis=-1)
+    hits = np.concatenate([np.zeros_like(hits[:, :1]), hits], axis=1)   # none at reset
+    time, collisions = reconfiguration(record.time, record.fleet_rms("formation_error"),
+                                       record.event_step, hits,
+                                       SETTLING_FRACTION * record.side)
+    events &= np.isfinite(collisions)      # events after a shortened record's end
+    out = {"reconfiguration_time": _over_events(time, events, mean=True),
+           "reconfiguration_collisions": _over_events(collisions, events, mean=False)}
+    for kind, name in EVENT_NAMES.items():
+        chosen = events & (record.event_kind == kind)
+        if chosen.any():
+            out[f"reconfiguration_time_{name}"] = _over_events(time, chosen, mean=True)
+            out[f"reconfiguration_collisions_{name}"] = _over_events(collisions, chosen,
+                                                                     mean=False)
+    return out
+
+
+def fleet_metrics(record: EpisodeRecord) -> dict[str, np.ndarray]:
+    """Fleet management's metrics of a fleet-managed record, name -> (B,): the RMS of
+    ``formation_error`` over the live followers per window [m] (``formation_rms_<window>``),
+    the mean ``broadcast_age`` of the live followers [s] and
+    :func:`reconfiguration_metrics`."""
+    if not record.fleet_managed:
+        raise ValueError("fleet_metrics needs a fleet-managed record (record.status is None)")
+    live = record.live()
+    out = {f"formation_rms_{name}": _live_rms(record.metrics["formation_error"], live,
+                                              record.window(name))
+           for name in ERROR_WINDOWS}
+    age = np.where(live, record.metrics["broadcast_age"], 0.0).sum(axis=(1, 2))
+    out["broadcast_age_mean"] = age / np.maximum(live.sum(axis=(1, 2)), 1)
+    out.update(reconfiguration_metrics(record))
+    return out
 
 
 @dataclass(frozen=True)
