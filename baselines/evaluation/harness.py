@@ -2,7 +2,7 @@
 
 ``baselines.evaluate(policies, scenarios=..., dynamics=..., seeds=...)`` runs every policy on
 every case (scenario x plant x fleet size, or declared :class:`Case` s with their own config
-overrides) with the *same* seeds, one batched :func:`~baselines.evaluation.rollout.rollout`
+overrides, optionally on a named task of :data:`fleet_env.presets.TASKS`) with the *same* seeds, one batched :func:`~baselines.evaluation.rollout.rollout`
 per cell (:func:`run_cell`, which also turns a diverging controller into a failed cell),
 reduces each episode to :func:`~baselines.evaluation.metrics.episode_values` (SPEC §7.3 plus
 the return and collision count) and summarises them over the seeds (mean and Student-t
@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from baselines.evaluation.catalog import (
+    FLEET_KEYS,
     format_cell,
     headers,
     markdown_table,
@@ -51,6 +52,7 @@ from baselines.policies.learned import load_model, load_policy
 from baselines.policies.protocol import Policy, check_policy, looks_like_policy
 from baselines.policies.registry import LABELS, POLICIES, make_policy
 from fleet_env.config import DYNAMICS, SCENARIOS, FleetConfig, SlamSettings, make_config
+from fleet_env.presets import TASKS, task_overrides
 from fleet_env.recording import EpisodeRecord
 
 #: A policy to evaluate: a reference-policy name, a policy-bundle folder, a factory
@@ -66,6 +68,10 @@ COLUMNS = ("return", "radius_rms_moving", "spacing_rms_moving", "shape_rms_hold"
            "collision_steps", "effort", "peak_torque", "saturation")
 #: Metrics compared paired against the reference in the markdown table.
 PAIRED = ("return", "shape_rms_moving")
+#: The fleet-management metrics the markdown table adds for a case whose cells have them.
+FLEET_COLUMNS = ("formation_rms_moving", "reconfiguration_time", "reconfiguration_time_switch",
+                 "reconfiguration_time_failure", "reconfiguration_time_arrival",
+                 "reconfiguration_collisions", "broadcast_age_mean")
 #: First evaluation seed of the command line: training uses seeds below 20_000 (fleets
 #: ``seed + 1000 * stage + b``, evaluation callback ``seed + 10_000 + b``).
 FIRST_SEED = 100_000
@@ -80,22 +86,32 @@ DEFAULT_SEEDS = tuple(range(FIRST_SEED, FIRST_SEED + 10))
 @dataclass(frozen=True)
 class Case:
     """One environment configuration every policy runs on; ``overrides`` are further
-    :class:`~fleet_env.config.FleetConfig` fields of this case (e.g. the localization)."""
+    :class:`~fleet_env.config.FleetConfig` fields of this case (e.g. the localization);
+    ``task`` a named task whose overrides apply first (:func:`fleet_env.make_config`)."""
 
     scenario: str
     dynamics: str
     n_followers: int
     overrides: tuple[tuple[str, Any], ...] = ()
+    task: str | None = None
 
     @property
     def label(self) -> str:
         extra = "".join(f", {k}={v}" for k, v in self.overrides)
-        return f"{self.scenario}, n = {self.n_followers}, {self.dynamics}{extra}"
+        task = f"{self.task}: " if self.task else ""
+        return f"{task}{self.scenario}, n = {self.n_followers}, {self.dynamics}{extra}"
 
     @property
     def slug(self) -> str:
         extra = "".join(f"_{v}" for _, v in self.overrides)
-        return f"{self.scenario}_n{self.n_followers}_{self.dynamics}{extra}"
+        task = f"{self.task}_" if self.task else ""
+        return f"{task}{self.scenario}_n{self.n_followers}_{self.dynamics}{extra}"
+
+    def config(self, config: FleetConfig | None = None, **overrides: Any) -> FleetConfig:
+        """The case's env configuration over ``config`` and the common ``overrides``."""
+        return make_config(config, task=self.task, scenario=self.scenario,
+                           dynamics=self.dynamics, n_followers=self.n_followers,
+                           **overrides, **dict(self.overrides))
 
 
 @dataclass
@@ -162,9 +178,16 @@ class Evaluation:
         return paired_difference(this.values[metric], ref.values[metric])
 
     # ------------------------------------------------------------------ output
-    def table(self, case: Case, keys: Sequence[str] = COLUMNS,
+    def columns(self, case: Case) -> tuple[str, ...]:
+        """:data:`COLUMNS`, and the :data:`FLEET_COLUMNS` some cell of ``case`` has."""
+        present = {k for p in self.policies for k in self.result(case, p).summary}
+        return COLUMNS + tuple(k for k in FLEET_COLUMNS if k in present)
+
+    def table(self, case: Case, keys: Sequence[str] | None = None,
               paired: Sequence[str] = PAIRED) -> str:
-        """The markdown table of one case: a row per policy, ``keys`` and Δ ``paired``."""
+        """The markdown table of one case: a row per policy, ``keys`` (default
+        :meth:`columns`) and Δ ``paired``."""
+        keys = self.columns(case) if keys is None else keys
         rows = []
         for policy in self.policies:
             cell = self.result(case, policy)
@@ -182,6 +205,10 @@ class Evaluation:
                  f"(per-seed difference, its own 95 % interval). A count (k/{len(self.seeds)})"
                  f" means only k episodes had a finite value (t_s: settled in the hold). "
                  f"Return: sum of all followers' rewards over the episode.", ""]
+        if any(k in FLEET_KEYS for case in self.cases for k in self.columns(case)):
+            lines[0] += (" Fleet tasks: E_f is the formation error over the live followers, "
+                         "t_r the time from a fleet event until it stays below 0.05 L "
+                         "(count k/B: settled before the next event or the end).")
         for case in self.cases:
             lines += [f"## {case.label}", "", self.table(case)]
         return "\n".join(lines)
@@ -193,7 +220,8 @@ class Evaluation:
         for case in self.cases:
             for policy in self.policies:
                 cell = self.result(case, policy)
-                labels.append({"scenario": case.scenario, "dynamics": case.dynamics,
+                labels.append({"task": case.task or "", "scenario": case.scenario,
+                               "dynamics": case.dynamics,
                                "n_followers": case.n_followers, "policy": policy,
                                "seeds": len(self.seeds), "failure": cell.failure})
                 summaries.append(cell.summary)
@@ -201,10 +229,11 @@ class Evaluation:
                               {k: self.paired(case, policy, k) for k in cell.summary})
         return write_metrics_csv(path, labels, summaries, paired)
 
-    def figures(self, out: str | Path, metric: str = "shape_error", episodes: int = 5
+    def figures(self, out: str | Path, metric: str | None = None, episodes: int = 5
                 ) -> list[Path]:
         """Per case, :func:`~fleet_env.render.plots.plot_comparison` of ``metric`` over time
-        and J_tau, over the first ``episodes`` seeds of every policy that ran."""
+        and J_tau, over the first ``episodes`` seeds of every policy that ran (default
+        metric: ``formation_error`` for fleet-managed records, else ``shape_error``)."""
         from fleet_env.render.plots import plot_comparison, save_figure
 
         written = []
@@ -216,9 +245,11 @@ class Evaluation:
                     groups[policy] = record.select(slice(0, episodes))
             if not groups:
                 continue
-            fig = plot_comparison(groups, metric=metric)
+            fleet = any(r.fleet_managed for r in groups.values())
+            key = metric or ("formation_error" if fleet else "shape_error")
+            fig = plot_comparison(groups, metric=key)
             fig.axes[0].set_yscale("log")
-            fig.suptitle(f"{case.label}: {metric.replace('_', ' ')} and control cost")
+            fig.suptitle(f"{case.label}: {key.replace('_', ' ')} and control cost")
             written.append(save_figure(fig, Path(out) / f"comparison_{case.slug}.png", dpi=90))
         return written
 
@@ -286,18 +317,25 @@ def _choices(values: str | Sequence[str], allowed: Sequence[str], name: str) -> 
     return values
 
 
-def product_cases(scenarios: str | Sequence[str], dynamics: str | Sequence[str],
-                  n_followers: int | Sequence[int]) -> list[Case]:
-    """Every (scenario, plant, fleet size) combination, validated."""
+def product_cases(scenarios: str | Sequence[str] | None, dynamics: str | Sequence[str],
+                  n_followers: int | Sequence[int] | None, task: str | None = None
+                  ) -> list[Case]:
+    """Every (scenario, plant, fleet size) combination, validated, on ``task`` (a name of
+    :data:`~fleet_env.presets.TASKS` or None); a None scenario or fleet size is the task's
+    (else ``thesis_s2`` and 3)."""
+    preset = task_overrides(task)
+    scenarios = preset.get("scenario", "thesis_s2") if scenarios is None else scenarios
+    n_followers = preset.get("n_followers", 3) if n_followers is None else n_followers
     sizes = [n_followers] if isinstance(n_followers, int) else list(n_followers)
-    return [Case(s, d, n) for s in _choices(scenarios, SCENARIOS, "scenarios")
+    return [Case(s, d, n, task=task) for s in _choices(scenarios, SCENARIOS, "scenarios")
             for d in _choices(dynamics, DYNAMICS, "dynamics") for n in sizes]
 
 
 def evaluate(policies: Mapping[str, PolicySource] | Sequence[str], *,
-             scenarios: str | Sequence[str] = ("thesis_s2",),
+             scenarios: str | Sequence[str] | None = None,
              dynamics: str | Sequence[str] = ("known", "unknown"),
-             n_followers: int | Sequence[int] = 3, seeds: Sequence[int] = DEFAULT_SEEDS,
+             n_followers: int | Sequence[int] | None = None, task: str | None = None,
+             seeds: Sequence[int] = DEFAULT_SEEDS,
              reference: str | None = None, config: FleetConfig | None = None,
              keep_records: int | None = 5, cases: Sequence[Case] | None = None,
              progress: Callable[[Case, str], None] | None = None,
@@ -311,7 +349,10 @@ def evaluate(policies: Mapping[str, PolicySource] | Sequence[str], *,
         (:mod:`baselines.policies.learned`), a factory ``config -> Policy`` (called once per
         case), or a ready :class:`~baselines.policies.protocol.Policy` (used as it is).
     scenarios, dynamics, n_followers : the cases (their product), unless ``cases`` lists
-        them explicitly (each with its own config overrides).
+        them explicitly (each with its own config overrides and task). Scenarios default
+        to the task's or ``thesis_s2``, fleet sizes to the task's or 3.
+    task : a named task of :data:`fleet_env.presets.TASKS` every product case runs
+        (``ValueError`` naming the tasks for another name); its overrides apply first.
     seeds : episode seeds, the same for every policy (env ``b`` of a rollout is the
         ParallelEnv reset with ``seeds[b]``, the policy reset with it too). Default
         :data:`DEFAULT_SEEDS` (``FIRST_SEED`` ... ``FIRST_SEED + 9``, none a training seed).
@@ -333,11 +374,11 @@ def evaluate(policies: Mapping[str, PolicySource] | Sequence[str], *,
     seeds = [int(s) for s in seeds]
     if not seeds or len(set(seeds)) != len(seeds):
         raise ValueError(f"seeds must be a non-empty list of distinct ints, got {seeds}")
-    cases = product_cases(scenarios, dynamics, n_followers) if cases is None else list(cases)
+    cases = (product_cases(scenarios, dynamics, n_followers, task) if cases is None
+             else list(cases))
     results: dict[tuple[Case, str], Result] = {}
     for case in cases:
-        cfg = make_config(config, scenario=case.scenario, dynamics=case.dynamics,
-                          n_followers=case.n_followers, **overrides, **dict(case.overrides))
+        cfg = case.config(config, **overrides)
         if slam_seed is not None and cfg.slam.seed == TRAINING_SLAM_SEED:
             cfg = make_config(cfg, slam=replace(cfg.slam, seed=slam_seed))
         for label, source in named.items():
@@ -364,12 +405,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         metavar="NAME|LABEL=SOURCE",
                         help=f"a reference policy {list(POLICIES)} or LABEL=BUNDLE_FOLDER "
                              f"(repeatable; default: all reference policies)")
+    parser.add_argument("--task", choices=sorted(TASKS), default=None,
+                        help="a named fleet task (fleet_env.presets.TASKS); its scenario and "
+                             "fleet size are the defaults")
     parser.add_argument("--scenario", action="append", choices=SCENARIOS, default=None,
-                        help="scenario (repeatable; default thesis_s2)")
+                        help="scenario (repeatable; default the task's, else thesis_s2)")
     parser.add_argument("--dynamics", action="append", choices=DYNAMICS, default=None,
                         help="plant (repeatable; default known and unknown)")
     parser.add_argument("--n-followers", type=int, action="append", default=None,
-                        help="fleet size (repeatable; default 3)")
+                        help="fleet size (repeatable; default the task's, else 3)")
     parser.add_argument("--seeds", type=int, default=10, help="number of seeds (default 10)")
     parser.add_argument("--first-seed", type=int, default=FIRST_SEED,
                         help=f"first seed (default {FIRST_SEED}, away from the seeds "
@@ -386,9 +430,9 @@ def run(args: argparse.Namespace) -> int:
     if len(set(labels)) != len(labels):
         raise UsageError(f"argument --policy: duplicate policy labels {labels}")
     with usage_errors():
-        result = evaluate(dict(pairs), scenarios=args.scenario or ["thesis_s2"],
+        result = evaluate(dict(pairs), scenarios=args.scenario, task=args.task,
                           dynamics=args.dynamics or list(DYNAMICS),
-                          n_followers=args.n_followers or [3],
+                          n_followers=args.n_followers,
                           seeds=range(args.first_seed, args.first_seed + args.seeds),
                           reference=args.reference, keep_records=0 if args.no_figures else 5)
     written = result.write(args.out, figures=not args.no_figures)
@@ -404,7 +448,8 @@ JOB = Job(
                 "on the same seeds, so the paired differences to the reference policy have "
                 "tight intervals. Writes evaluation.md/.csv and comparison figures.",
     examples=["{prog} --policy pf_fbl --policy nn_adaptive --seeds 5 --out out/eval",
-              "{prog} --policy ppo=out/ppo/best --policy nn_adaptive --out out/eval"],
+              "{prog} --policy ppo=out/ppo/best --policy nn_adaptive --out out/eval",
+              "{prog} --task follower_failure --dynamics known --seeds 5 --out out/failure"],
     add_arguments=add_arguments, run=run)
 
 
