@@ -147,9 +147,10 @@ def headers(keys: Sequence[str]) -> list[str]:
 
 def metric_cells(summary: Mapping[str, Interval], keys: Sequence[str], failure: str = ""
                  ) -> list[str]:
-    """The cells of ``keys``; a failed cell says ``diverged`` in its first column."""
+    """The cells of ``keys``; a failed cell says why in its first column (``diverged``, the
+    failure text before its parenthesis)."""
     if failure:
-        return ["diverged"] + [""] * (len(keys) - 1)
+        return [failure.partition(" (")[0] or "failed"] + [""] * (len(keys) - 1)
     return [format_cell(k, summary.get(k)) for k in keys]
 
 

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fleet_env.fleet import ABSENT, ARRIVE, FAIL, SWITCH
 from fleet_env.formation import formation_errors, polygon_offsets
 from fleet_env.recording import EpisodeRecord
 
@@ -34,6 +35,9 @@ OTHER_COLORS = ("tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive",
 #: it never hides a trace drawn on a twin axis below it.
 WINDOW_STYLE = {"color": "0.55", "alpha": 0.15, "lw": 0, "zorder": 0}
 WINDOW_LABEL = "leader moving (SPEC §7.3 window)"
+#: Fleet events (docs/fleet_management.md): colour, path marker and legend name per kind.
+EVENT_STYLES = {SWITCH: ("tab:green", "D", "switch"), FAIL: ("tab:red", "X", "failure"),
+                ARRIVE: ("tab:purple", "P", "arrival")}
 
 
 def label_colors(labels) -> dict[str, str]:
@@ -284,4 +288,69 @@ def plot_comparison(records: Mapping[str, EpisodeRecord], metric: str = "shape_e
     ax_cost.set_xticks(range(len(records)), list(records), rotation=30, ha="right")
     ax_cost.set_ylabel(r"$J_\tau$ [N$^2$ m$^2$ s]")
     ax_cost.set_title("control cost")
+    return fig
+
+
+# ---------------------------------------------------------------------- fleet management
+def draw_event_lines(ax, record: EpisodeRecord, env: int = 0) -> None:
+    """A dotted vertical line at each fleet event of episode ``env``, coloured by kind."""
+    named = set()
+    for step, kind, _ in _check(record).events(env):
+        color, _, name = EVENT_STYLES[int(kind)]
+        ax.axvline(record.time[step], color=color, ls=":", lw=1.3,
+                   label=f"_{name}" if kind in named else name)
+        named.add(kind)
+
+
+def draw_fleet_paths(ax, record: EpisodeRecord, env: int = 0) -> None:
+    """Leader and follower paths while present (an absent follower's steps are left out),
+    each failure and arrival marked where the follower was, each switch at the leader."""
+    states = _check(record).follower_states[env, :, :, :2]
+    present = (np.ones(states.shape[:2], dtype=bool) if record.status is None
+               else record.status[env] != ABSENT)
+    ax.plot(*record.leader_position.T, color="black", lw=1.5, label="leader (true)")
+    for i, agent in enumerate(record.agents):
+        path = np.where(present[:, i, None], states[:, i], np.nan)
+        ax.plot(*path.T, color=_color(i), lw=1.0, label=agent)
+        shown = np.flatnonzero(present[:, i])
+        if len(shown):
+            ax.plot(*path[shown[-1]], "o", color=_color(i), ms=5, label="_end")
+    named = set()
+    for step, kind, follower in record.events(env):
+        color, marker, name = EVENT_STYLES[int(kind)]
+        point = record.leader_position[step] if follower < 0 else states[step, follower]
+        ax.plot(*point, marker, color=color, ms=10, mec="black",
+                label=f"_{name}" if kind in named else name)
+        named.add(kind)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend(fontsize="small", loc="best")
+
+
+def plot_fleet_events(records: Mapping[str, EpisodeRecord], env: int = 0,
+                      threshold: float | None = None) -> object:
+    """A fleet task through its events: the paths of episode ``env`` of the first record
+    (events marked) and, for every label, the formation error over the live followers over
+    time with the event lines and the settling ``threshold`` [m] (default 0.05 L)."""
+    if not isinstance(records, Mapping) or not records:
+        raise ValueError("records must be a non-empty mapping {label: EpisodeRecord}")
+    fig, axes = _figure(1, 2, size=(13.0, 5.0), width_ratios=(1, 1.3))
+    first_label, first = next(iter(records.items()))
+    draw_fleet_paths(axes[0, 0], first, env)
+    axes[0, 0].set_title(f"paths, {first_label}, episode {env}")
+    ax = axes[0, 1]
+    _mark_windows(ax, first)
+    colors = label_colors(list(records))
+    for label, record in records.items():
+        ax.plot(record.time, _check(record).fleet_rms("formation_error")[env],
+                color=colors[label], lw=1.2, label=label)
+    draw_event_lines(ax, first, env)
+    ax.axhline(0.05 * first.side if threshold is None else threshold, color="0.3", ls="--",
+               lw=0.8, label="0.05 L")
+    ax.set_yscale("log")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("formation error, live followers, RMS [m]")
+    ax.legend(fontsize="small", loc="upper right")
+    ax.set_title("formation error through the events")
     return fig
