@@ -54,6 +54,12 @@ def task_case(task: str, localization: str | None, max_cycles: int | None) -> Ca
     extra = {"localization": localization, "max_cycles": max_cycles}
     overrides = tuple((k, v) for k, v in extra.items() if v is not None)
     config = make_config(task=task, **dict(overrides))
+    fleet = config.fleet
+    times = [t for t, _ in fleet.formation_schedule + fleet.failures + fleet.arrivals]
+    if max_cycles is not None and times and max(times) > max_cycles * config.control_dt:
+        raise ValueError(f"--max-cycles {max_cycles} ends {task}'s episodes at "
+                         f"{max_cycles * config.control_dt:g} s, before its event at "
+                         f"{max(times):g} s")
     return Case(config.scenario, config.dynamics, config.n_followers, overrides, task=task)
 
 
@@ -145,8 +151,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the followers' view of the leader (default: the task's, "
                              "EKF-SLAM)")
     parser.add_argument("--max-cycles", type=int_at_least(1), default=None,
-                        help="cap on the episode length in env steps (default: the "
-                             "scenario's end; events after the cap are dropped)")
+                        help="cap on the episode length in env steps, at or after every "
+                             "task's last event (default: the scenario's end)")
     parser.add_argument("--output", type=Path, default=RESULTS / "fleet_management.md",
                         help="markdown report (default: %(default)s)")
     parser.add_argument("--figures", type=Path, default=RESULTS / "figures",
@@ -163,7 +169,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         cases = [task_case(t, args.localization, args.max_cycles)
                  for t in args.task or list(TASKS)]
-    except ValueError as error:        # e.g. a --max-cycles that drops below an event time
+    except ValueError as error:        # e.g. a --max-cycles before a task's last event
         parser.error(str(error))
     evaluations, figures = [], {}
     for case in cases:

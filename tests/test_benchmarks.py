@@ -92,3 +92,31 @@ def test_quick_soak_covers_every_view_without_errors(tmp_path, capsys):
         assert int(cells[1].replace(",", "")) >= 2500 // len(soak.VIEWS)
         assert int(cells[3].replace(",", "")) > 0        # saturating torques end episodes
         assert cells[4].strip() == "0" and cells[5].strip() == "0"   # no NaN, no exception
+
+
+def test_fleet_management_benchmark_writes_a_table_and_a_figure_per_task(tmp_path, capsys):
+    from benchmarks import fleet_management
+
+    out = tmp_path / "fleet.md"
+    assert fleet_management.main(["--task", "follower_failure", "--controller", "pf_fbl_ff",
+                                  "--seeds", "2", "--max-cycles", "1250", "--localization",
+                                  "truth", "--output", str(out), "--figures",
+                                  str(tmp_path / "figures")]) == 0
+    text = out.read_text()
+    assert text in capsys.readouterr().out
+    header = next(line for line in text.splitlines() if line.startswith("| controller"))
+    assert "t_r failure [s]" in header and "collisions in t_r" in header and "J_τ" in header
+    row = next(line for line in text.splitlines() if line.startswith("| C1-FF |"))
+    assert len(row.split("|")) == len(header.split("|")) and "±" in row
+    figure = tmp_path / "figures" / "fleet_follower_failure.png"
+    assert figure.stat().st_size > 10_000 and "figures/fleet_follower_failure.png" in text
+
+
+def test_fleet_management_benchmark_rejects_a_cap_before_the_events(capsys):
+    from benchmarks import fleet_management
+
+    with pytest.raises(SystemExit) as exit_info:
+        fleet_management.main(["--task", "follower_failure", "--max-cycles", "100",
+                               "--no-figures"])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2 and "--max-cycles 100 ends follower_failure" in err
