@@ -111,16 +111,16 @@ def task_figure(evaluation: Evaluation, folder: Path) -> Path | None:
 def report(evaluations: Sequence[Evaluation], figures: dict[str, Path | None], output: Path,
            settings: str) -> str:
     """The markdown report: settings, then per task its card summary, table and figure."""
+    legend = ("Mean ± half-width of the 95 % Student-t interval over the seeds. E_f: RMS "
+              "formation error over the live followers (slot distance, or the live polygon's "
+              "shape error) in the moving window. t_r: time from a fleet event until E_f "
+              "stays below 0.05 L up to the next event or the episode's end (k/B: settled in "
+              "k of B episodes; `never`: in none). Collisions: follower-steps in collision, "
+              "over the episode and between the events and their settling. J_τ: Σ_i ∫ ‖τ_i‖² "
+              "dt of the live followers [N² m² s]. Message age: mean age of the leader "
+              "message the live followers hold.")
     lines = ["# Fleet management: the reference controllers on the named tasks", "",
-             settings, "",
-             "Mean ± half-width of the 95 % Student-t interval over the seeds. E_f: RMS "
-             "formation error over the live followers (slot distance, or the live polygon's "
-             "shape error) in the moving window. t_r: time from a fleet event until E_f stays "
-             "below 0.05 L up to the next event or the episode's end (k/B: settled in k of B "
-             "episodes; `never`: in none). Collisions: follower-steps in collision, over the "
-             "episode and between the events and their settling. J_τ: Σ_i ∫ ‖τ_i‖² dt of the "
-             "live followers [N² m² s]. Message age: mean age of the leader message the live "
-             "followers hold.", ""]
+             settings, "", legend, ""]
     for evaluation in evaluations:
         case = evaluation.cases[0]
         lines += [f"## {case.task}", "", TASKS[case.task].summary, "", task_table(evaluation)]

@@ -138,7 +138,13 @@ def test_rollout_and_the_parallel_env_fill_the_same_record_bit_for_bit():
 
 
 def test_every_metric_has_one_catalog_entry_and_one_format():
-    from baselines.evaluation.catalog import CATALOG, FLEET_KEYS, Metric, format_cell, metric
+    from baselines.evaluation.catalog import (
+        CATALOG,
+        FLEET_KEYS,
+        Metric,
+        format_cell,
+        metric,
+    )
     from baselines.evaluation.metrics import Interval
 
     config = make_config(scenario="thesis_s2", dynamics="unknown", max_cycles=40)

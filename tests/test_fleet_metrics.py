@@ -24,7 +24,7 @@ from fleet_env.fleet import ARRIVE, FAIL, FAILED, LIVE, SWITCH
 from fleet_env.recording import EpisodeRecord
 
 DATA = Path(__file__).parent / "data"
-FAILURE = dict(task="follower_failure", localization="truth", max_cycles=1300)   # fails at 60 s
+FAILURE = {"task": "follower_failure", "localization": "truth", "max_cycles": 1300}  # 60 s
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +39,8 @@ def test_fleet_record_keeps_statuses_and_events(failure_record, tmp_path):
     assert r.fleet_managed and r.status.shape == (2, r.n_steps + 1, 5)
     np.testing.assert_array_equal(r.events(1), [[1200, FAIL, 2]])
     assert (r.status[:, :1200] == LIVE).all()
-    assert (r.status[:, 1200:, 2] == FAILED).all() and (r.status[:, 1200:, [0, 1, 3, 4]] == LIVE).all()
+    assert (r.status[:, 1200:, 2] == FAILED).all()
+    assert (r.status[:, 1200:, [0, 1, 3, 4]] == LIVE).all()
     assert r.live()[:, 1200:, 2].sum() == 0
     one = r.select([1])
     np.testing.assert_array_equal(one.status[0], r.status[1])
@@ -113,7 +114,8 @@ def test_reconfiguration_metrics_per_kind_over_live_followers(failure_record):
     np.testing.assert_allclose(values["reconfiguration_time_failure"], [60 * dt, np.inf])
     np.testing.assert_allclose(values["reconfiguration_time"], [60 * dt, np.inf])
     assert "reconfiguration_time_switch" not in values
-    np.testing.assert_allclose(planted.fleet_rms("formation_error")[:, -1], 0.2 * side * np.array([0.05, 1]))
+    np.testing.assert_allclose(planted.fleet_rms("formation_error")[:, -1],
+                               0.2 * side * np.array([0.05, 1]))
 
 
 def test_reconfiguration_time_mean_over_kinds(failure_record):

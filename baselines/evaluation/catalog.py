@@ -2,7 +2,7 @@
 
 :data:`CATALOG` maps each key of :func:`baselines.evaluation.metrics.episode_values` to one
 :class:`Metric` (label, unit, scale, decimals, window); every table and CSV of the project
-(``evaluate``, ``reproduce``, ``demo``, the fleet-management benchmark) goes through :func:`format_cell`,
+(``evaluate``, ``reproduce``, ``demo``, the fleet benchmark) goes through :func:`format_cell`,
 :func:`markdown_table` and :func:`write_metrics_csv` here, so a metric reads the same
 everywhere.
 """

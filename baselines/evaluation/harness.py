@@ -2,7 +2,8 @@
 
 ``baselines.evaluate(policies, scenarios=..., dynamics=..., seeds=...)`` runs every policy on
 every case (scenario x plant x fleet size, or declared :class:`Case` s with their own config
-overrides, optionally on a named task of :data:`fleet_env.presets.TASKS`) with the *same* seeds, one batched :func:`~baselines.evaluation.rollout.rollout`
+overrides, optionally on a named task of :data:`fleet_env.presets.TASKS`) with the *same*
+seeds, one batched :func:`~baselines.evaluation.rollout.rollout`
 per cell (:func:`run_cell`, which also turns a diverging controller into a failed cell),
 reduces each episode to :func:`~baselines.evaluation.metrics.episode_values` (SPEC §7.3 plus
 the return and collision count) and summarises them over the seeds (mean and Student-t
