@@ -255,3 +255,20 @@ def test_fleet_path_with_a_perfect_link_reproduces_the_thesis_task_bit_for_bit(b
         np.testing.assert_array_equal(sims[0].follower_states, sims[1].follower_states)
         np.testing.assert_array_equal(a.observations, b.observations)
         np.testing.assert_array_equal(a.table, b.table)
+
+
+def test_a_frame_draws_failed_robots_grey_and_leaves_absent_ones_out():
+    from fleet_env.render import RenderConfig
+
+    palette = RenderConfig().palette
+    env = fleet_env.parallel_env(n_followers=3, failures=((0.1, 0),), arrivals=((50.0, 2),),
+                                 formation="line", render_mode="rgb_array", **TRUTH)
+    env.reset(seed=0)
+    for _ in range(3):
+        env.step({a: np.zeros(2, np.float32) for a in env.agents})
+    snapshot = fleet_env.render.snapshot_of(env.simulator)
+    assert snapshot.slot_mode and snapshot.status.tolist() == [2, 1, 0]
+    frame = env.render()
+    colours = {tuple(c) for c in frame.reshape(-1, 3)}
+    assert palette.failed in colours and palette.follower(1) in colours
+    assert palette.follower(0) not in colours and palette.follower(2) not in colours

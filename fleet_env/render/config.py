@@ -45,6 +45,7 @@ class Palette:
     true_landmark: Color = (150, 150, 150)
     mapped_landmark: Color = (148, 103, 189)
     wheel: Color = (40, 40, 40)
+    failed: Color = (170, 170, 170)     # a follower whose robot failed (an obstacle)
     followers: tuple[Color, ...] = ((31, 119, 180), (255, 127, 14), (23, 190, 207),
                                     (188, 189, 34), (227, 119, 194), (140, 86, 75))
 

@@ -12,6 +12,7 @@ from collections import deque
 
 import numpy as np
 
+from fleet_env.fleet import ABSENT, LIVE
 from fleet_env.formation import angular_order
 from fleet_env.render.config import CLEAR_FRACTION, RenderConfig
 from fleet_env.render.snapshot import SceneSnapshot
@@ -145,8 +146,10 @@ class FrameRenderer:
         self._surface.fill(colors.background)
         if cfg.show_grid:
             self._draw_grid(paint)
+        present = scene.status != ABSENT            # absent followers are not drawn
+        live = scene.status == LIVE
         if cfg.show_sensing:
-            for p in scene.followers[:, :2]:
+            for p in scene.followers[live, :2]:
                 paint.circle(p, scene.sensing_range, colors.sensing)
         if cfg.show_landmarks:
             for m in scene.true_landmarks:
@@ -169,7 +172,9 @@ class FrameRenderer:
                 paint.polyline(ellipse, colors.covariance, closed=True, width=2)
         self._draw_leader(paint, scene)
         for i, state in enumerate(scene.followers):
-            self._draw_follower(paint, scene, state, colors.follower(i))
+            if present[i]:
+                color = colors.follower(i) if live[i] else colors.failed
+                self._draw_follower(paint, scene, state, color)
         if cfg.show_text:
             self._draw_panel(scene)
         frame = pygame.surfarray.array3d(self._surface)        # (width, height, 3)
@@ -200,11 +205,14 @@ class FrameRenderer:
     def _draw_formation(self, paint: _Painter, scene: SceneSnapshot) -> None:
         colors = self.config.palette
         center = scene.estimate_pose[:2]
-        paint.circle(center, scene.radius, colors.formation)
-        order = angular_order(scene.slots, center)   # the polygon's vertices in turn
-        paint.polyline(scene.slots[order], colors.formation, closed=True, width=2)
-        for i, (p, slot) in enumerate(zip(scene.followers[:, :2], scene.slots)):
-            paint.polyline(np.stack((p, slot)), colors.follower(i))
+        live = np.flatnonzero(scene.status == LIVE)
+        slots = scene.slots[live]
+        if not scene.slot_mode and len(live):
+            paint.circle(center, scene.radius, colors.formation)
+            order = angular_order(slots, center)   # the polygon's vertices in turn
+            paint.polyline(slots[order], colors.formation, closed=True, width=2)
+        for i, slot in zip(live, slots):
+            paint.polyline(np.stack((scene.followers[i, :2], slot)), colors.follower(i))
             paint.circle(slot, 0.08, colors.formation)
 
     def body_scale(self, scene: SceneSnapshot) -> float:
@@ -254,7 +262,7 @@ class FrameRenderer:
             pygame.font.init()
             self._font = pygame.font.Font(None, cfg.font_size)
         lines = [f"t = {scene.time:7.2f} s",
-                 f"shape error {scene.shape_error_rms:.3f} m",
+                 f"{'slot' if scene.slot_mode else 'shape'} error {scene.shape_error_rms:.3f} m",
                  f"radius error {scene.radius_error_rms:.3f} m"]
         if scene.estimate_error > 0 or np.any(scene.estimate_covariance):
             lines.append(f"leader estimate error {scene.estimate_error:.3f} m")

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fleet_env.fleet import LIVE
 from fleet_env.formation import angular_order, formation_errors, polygon_offsets
 
 
@@ -29,12 +30,17 @@ class SceneSnapshot:
     route : (T + 1, 2) the leader's whole path in this scenario [m].
     track_bounds : ``(x_min, x_max, y_min, y_max)`` of the whole scenario's leader path [m].
     followers : (N, 5) ``[x, y, theta, v, omega]``; (x, y) is the CoM / reference point.
-    slots : (N, 2) each follower's vertex of the best-fitting desired polygon (the
-        rotation-invariant fit of SPEC §7.3 around the estimate) [m].
+    slots : (N, 2) each follower's target [m]: its vertex of the best-fitting desired polygon
+        (the rotation-invariant fit of SPEC §7.3 around the estimate, over the live
+        followers) or, in a slot formation, its assigned slot (docs/fleet_management.md);
+        an absent or failed follower's own position.
+    status : (N,) follower statuses (``fleet_env.fleet`` ABSENT / LIVE / FAILED); all LIVE
+        without fleet management. ``slot_mode``: the target is a slot formation.
     radius, side, sensing_range : r, L, S_r [m]; ``offset`` d and ``half_axle`` R [m];
         ``wheelbase`` L_w of the leader car [m].
-    radius_error_rms, shape_error_rms : RMS over followers of ``||p_i - x_c_hat|| - r`` and of
-        the polygon-fit error [m]; ``estimate_error`` : ``||x_c - x_c_hat||`` [m].
+    radius_error_rms, shape_error_rms : RMS over the live followers of ``||p_i - x_c_hat|| - r``
+        and of the polygon-fit error (in slot mode: of the distance to the slot) [m];
+        ``estimate_error`` : ``||x_c - x_c_hat||`` [m].
     mapped_landmarks : (m_k, 2) landmarks mapped by this step; ``true_landmarks`` (M, 2).
     """
 
@@ -60,6 +66,8 @@ class SceneSnapshot:
     estimate_error: float
     mapped_landmarks: np.ndarray
     true_landmarks: np.ndarray
+    status: np.ndarray
+    slot_mode: bool
 
 
 def _readonly(array: np.ndarray) -> np.ndarray:
@@ -94,8 +102,20 @@ def snapshot_of(sim, env_index: int = 0) -> SceneSnapshot:
     track = sim.track
     followers = np.array(sim.follower_states[env_index], dtype=float)
     center = bank["position"][row, k]
-    radius_error, _, shape_error, phase = formation_errors(followers[:, :2], center, sim.radius,
-                                                           cfg.formation_side)
+    status = np.array(sim.status[env_index])
+    live = status == LIVE
+    slot_mode, radius = bool(sim.state.formation[env_index, 0] > 0), sim.radius
+    if cfg.fleet_management:
+        radius = float(sim.state.formation[env_index, 1])
+    slots = followers[:, :2].copy()
+    radius_error = shape_error = np.zeros(1)
+    if live.any():
+        radius_error, _, shape_error, phase = formation_errors(
+            followers[live, :2], center, radius, cfg.formation_side)
+        slots[live] = (_slot_targets(sim, env_index, row, k)[live] if slot_mode else
+                       polygon_slots(followers[live, :2], center, cfg.formation_side, phase))
+        if slot_mode:       # the error to the assigned slots
+            shape_error = np.linalg.norm(followers[live, :2] - slots[live], axis=-1)
     lo, hi = track.position.min(axis=0), track.position.max(axis=0)
     n_mapped = int(bank["map_size"][row, k])
     return SceneSnapshot(
@@ -109,8 +129,8 @@ def snapshot_of(sim, env_index: int = 0) -> SceneSnapshot:
         route=_readonly(track.position),
         track_bounds=(float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1])),
         followers=_readonly(followers),
-        slots=_readonly(polygon_slots(followers[:, :2], center, cfg.formation_side, phase)),
-        radius=float(sim.radius),
+        slots=_readonly(slots),
+        radius=float(radius),
         side=float(cfg.formation_side),
         sensing_range=float(cfg.sensing_range),
         offset=float(cfg.robot.offset),
@@ -121,4 +141,16 @@ def snapshot_of(sim, env_index: int = 0) -> SceneSnapshot:
         estimate_error=float(bank["position_error"][row, k]),
         mapped_landmarks=_readonly(estimate.map_landmarks[:n_mapped]),
         true_landmarks=_readonly(estimate.true_landmarks),
+        status=_readonly(status),
+        slot_mode=slot_mode,
     )
+
+
+def _slot_targets(sim, env_index: int, row: int, step: int) -> np.ndarray:
+    """World positions ``x_c_hat + R(theta_hat) s_i`` of env ``env_index``'s assigned slots
+    (N, 2) [m], about the leader estimate at ``step``."""
+    c, s = sim.estimate_bank["heading_cs"][row, step]
+    offsets = sim.state.slot_offsets[env_index]
+    rotated = np.stack((c * offsets[:, 0] - s * offsets[:, 1],
+                        s * offsets[:, 0] + c * offsets[:, 1]), axis=-1)
+    return sim.estimate_bank["position"][row, step] + rotated
