@@ -272,3 +272,16 @@ def test_a_frame_draws_failed_robots_grey_and_leaves_absent_ones_out():
     colours = {tuple(c) for c in frame.reshape(-1, 3)}
     assert palette.failed in colours and palette.follower(1) in colours
     assert palette.follower(0) not in colours and palette.follower(2) not in colours
+
+
+def test_random_failures_are_seeded_and_follow_the_rate():
+    def failure_steps(seed):
+        env = fleet_env.parallel_env(n_followers=6, failure_rate=0.01, **TRUTH)
+        env.reset(seed=seed)
+        return [(e.step, e.follower) for e in env.simulator.manager.events[0]]
+
+    first = failure_steps(1)
+    assert first == failure_steps(1) and first != failure_steps(2)
+    # 6 robots x 157 s at 0.01 /s: P(a robot fails) = 1 - exp(-1.57) = 0.79
+    counts = [len(failure_steps(seed)) for seed in range(40)]
+    assert 0.65 < np.mean(counts) / 6 < 0.92
