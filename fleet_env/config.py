@@ -193,7 +193,14 @@ class FleetConfig:
     victoria_park_window : the part (t0, t1) [s] of the 1,550 s Victoria Park run used as the
         leader path; victoria_park_scale : its scale factor (0.2: the truck's ~4.5 m minimum
         turning radius becomes ~0.9 m, about the small leader's 0.86 m).
-    start_radius : rho_0, followers start on a ring of this radius (SPEC §7.1) [m].
+    start_radius : rho_0, followers start on a ring of this radius (SPEC §7.1) [m], or on a
+        larger one when neighbours would start closer than ``collision_distance +
+        start_jitter``: the ring's radius is :attr:`start_ring_radius`
+        ``= max(start_radius, (collision_distance + start_jitter) / (2 sin(pi/n)))`` (0.5 m
+        for n = 3..5 with the defaults, 0.55 m at n = 6, 1.06 m at n = 12). A ring grown past
+        ``start_radius`` has its centre moved away from the leader's start until the ring is
+        ``collision_distance`` from it; a start the jitter puts in collision is redrawn, so
+        no follower starts in collision (:func:`fleet_env.scenarios.start_poses`).
     start_jitter : uniform position perturbation of each start, radius [m].
     start_heading_jitter : uniform heading perturbation, +/- [rad].
     potential : K_c, K_a of the reward's formation potential U
@@ -203,11 +210,12 @@ class FleetConfig:
     potential_weight : weight of the potential term in the reward.
     effort_weight : weight of the ||tau||^2 control-effort term [1/(N m)^2].
     collision_distance : a follower closer than this to another follower or to the leader
-        is in collision [m] (SPEC §7.3 d_safe). On S2 the start ring's centre is 1 m behind
-        the leader, so the front follower starts ~0.51-0.54 m from it (outside this distance)
-        and is then pushed to ~0.29 m by its two neighbours' repulsion within 0.7 s: the ~20
-        collision steps the reference controllers log there are real approaches below d_safe
-        (SPEC §7.4 finding 5, d_min FL ~ 0.3 m), not an artefact of the start.
+        is in collision [m] (SPEC §7.3 d_safe). No follower starts in collision (see
+        ``start_radius``). On S2 the start ring's centre is 1 m behind the leader, so the
+        front follower starts ~0.5-0.59 m from it and is then pushed to ~0.29 m by its two
+        neighbours' repulsion within 0.7 s: the ~20 collision steps the reference controllers
+        log there are real approaches below d_safe (SPEC §7.4 finding 5, d_min FL ~ 0.3 m),
+        not an artefact of the start.
     collision_penalty : reward penalty per collision per step.
     terminate_on_collision : end the episode for all agents at the first collision.
     runaway_speed : a follower whose |v| [m/s] or |omega| [rad/s] exceeds this has run out of
@@ -223,9 +231,9 @@ class FleetConfig:
     ``control_substeps > MAX_CONTROL_SUBSTEPS`` and ``runaway_speed > MAX_RUNAWAY_SPEED``.
     observation_position_limit : observed positions, r and L are clipped to +/- this [m].
         ``None`` (default): derived from the formation, ``max(100, 2 * extent)`` with
-        ``extent = r + start_radius + 1 m`` (the start ring's centre is up to ~1 m from the
-        leader), i.e. 100 m up to n ~ 390 at L = 1.5 m, 480 m at n = 1000 (r = 238.7 m); see
-        :attr:`formation_extent`. A set value below ``max(extent, L)`` would clip the
+        ``extent = r + rho + max(1 m, rho + collision_distance)`` (rho the start ring's
+        radius, whose centre is ~1 m from the leader), i.e. 100 m up to n ~ 120 at L = 1.5 m,
+        829 m at n = 1000 (r = 238.7 m, rho = 87.5 m); see :attr:`formation_extent`. A set value below ``max(extent, L)`` would clip the
         formation itself and is refused naming both numbers.
     observation_rate_limit : observed velocities, yaw rates and accelerations are clipped to
         +/- this [m/s, rad/s, m/s^2]. Both only matter for robots that ran far away or spin;
@@ -308,7 +316,7 @@ class FleetConfig:
         check_instance("robot", self.robot, RobotParams)
         check_instance("slam", self.slam, SlamSettings)
         check_instance("plant", self.plant, UnknownPlant)
-        spacing = 2.0 * self.start_radius * math.sin(math.pi / self.n_followers)
+        spacing = 2.0 * self.start_ring_radius * math.sin(math.pi / self.n_followers)
         if not 2.0 * self.start_jitter < 0.8 * spacing:
             fail("start_jitter", f"could make starts coincide: the start ring spacing is "
                  f"{spacing:.3f} m; use start_jitter < {0.4 * spacing:.3f} or a larger "
@@ -328,7 +336,8 @@ class FleetConfig:
         if self.observation_position_limit < needed:
             fail("observation_position_limit", f"would clip the formation's observations: "
                  f"followers settle at r = {self.circumradius:.4g} m from the leader and start "
-                 f"up to r + start_radius + 1 m = {needed:.4g} m away; use at least "
+                 f"up to r + rho + max(1 m, rho + collision_distance) = {needed:.4g} m away "
+                 f"(rho = {self.start_ring_radius:.4g} m, the start ring); use at least "
                  f"{needed:.4g} m or leave it None (derived: {self.derived_position_limit:.4g} m)",
                  self.observation_position_limit)
 
@@ -361,10 +370,21 @@ class FleetConfig:
         return self.formation_side / (2.0 * math.sin(math.pi / self.n_followers))
 
     @property
+    def start_ring_radius(self) -> float:
+        """rho [m], the radius of the start ring (SPEC §7.1): ``start_radius``, or the ring
+        whose neighbours are ``collision_distance + start_jitter`` apart if that is larger."""
+        spaced = ((self.collision_distance + self.start_jitter)
+                  / (2.0 * math.sin(math.pi / self.n_followers)))
+        return max(self.start_radius, spaced)
+
+    @property
     def formation_extent(self) -> float:
-        """``r + start_radius + 1 m`` [m]: how far from the leader a follower is expected to be
-        (the start ring's centre lies up to ~1 m from the leader's start, SPEC §7.1)."""
-        return self.circumradius + self.start_radius + 1.0
+        """``r + rho + max(1 m, rho + collision_distance)`` [m] with rho the
+        :attr:`start_ring_radius`: how far from the leader a follower is expected to be (the
+        start ring's centre lies ~1 m from the leader's start, farther for a grown ring,
+        SPEC §7.1); ``r + start_radius + 1 m`` for n = 3..5 with the defaults."""
+        rho = self.start_ring_radius
+        return self.circumradius + rho + max(1.0, rho + self.collision_distance)
 
     @property
     def derived_position_limit(self) -> float:

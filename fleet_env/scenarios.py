@@ -352,22 +352,79 @@ def _drive(spec: TrackSpec, params: LeaderParams) -> LeaderTrack:
                        moving_end=moving_end, params=params)
 
 
+#: Rounds of redrawing the jitter of starts in collision before :func:`start_poses` gives up.
+MAX_START_REDRAWS = 1000
+
+
 def start_poses(config: FleetConfig, rng: np.random.Generator | None) -> np.ndarray:
-    """Follower starts of SPEC §7.1, (N, 3): a ring of radius rho_0 about c0 with phase 0.3,
-    theta = 0, each perturbed by ``start_jitter`` / ``start_heading_jitter`` (uniform)."""
+    """Follower starts of SPEC §7.1, (N, 3): a ring of radius ``config.start_ring_radius``
+    about c0 (:func:`start_center`) with phase 0.3, theta = 0, each perturbed by
+    ``start_jitter`` / ``start_heading_jitter`` (uniform). A follower whose jittered start is
+    closer than ``collision_distance`` to an earlier follower or to the leader gets its
+    position jitter redrawn (:func:`_redraw_collisions`), so no start is a collision; starts
+    drawn clear of collision use the generator exactly as without the redraw."""
     n = config.n_followers
+    leader = build_leader_track(config).position[0]
+    poses = np.zeros((n, 3))
+    poses[:, :2] = _ring(start_center(config, leader), config.start_ring_radius, n)
+    if rng is not None:
+        nominal = poses[:, :2].copy()
+        poses[:, :2] += _disc_jitter(config.start_jitter, n, rng)
+        poses[:, 2] = rng.uniform(-config.start_heading_jitter, config.start_heading_jitter, n)
+        _redraw_collisions(poses, nominal, leader, config, rng)
+    return poses
+
+
+def _ring(center: np.ndarray, radius: float, n: int) -> np.ndarray:
+    """The unjittered starts [m], (n, 2): ``n`` points of a ring, phase 0.3 (SPEC §7.1)."""
+    angles = 2.0 * np.pi * np.arange(n) / n + 0.3
+    return center + radius * np.stack((np.cos(angles), np.sin(angles)), -1)
+
+
+def start_center(config: FleetConfig, leader: np.ndarray) -> np.ndarray:
+    """c0 [m], the start ring's centre: the scenario's (1 m behind the leader's start
+    ``leader`` when it has none); if an unjittered start would then lie closer than
+    ``collision_distance`` to the leader (a ring grown past ``start_radius``, n >= 6 with the
+    defaults), c0 moves straight away from the leader until the whole ring is
+    ``collision_distance`` from it."""
     center = SCENARIO_SPECS[config.scenario].follower_center
     if center is None:   # 1 m behind the leader's start
         track = build_leader_track(config)
-        center = track.position[0] - np.array([np.cos(track.heading[0]),
-                                               np.sin(track.heading[0])])
-    center = np.asarray(center)
-    angles = 2.0 * np.pi * np.arange(n) / n + 0.3
-    poses = np.zeros((n, 3))
-    poses[:, :2] = center + config.start_radius * np.stack((np.cos(angles), np.sin(angles)), -1)
-    if rng is not None:
-        radius = config.start_jitter * np.sqrt(rng.uniform(size=n))
-        angle = rng.uniform(0.0, 2.0 * np.pi, size=n)
-        poses[:, :2] += radius[:, None] * np.stack((np.cos(angle), np.sin(angle)), -1)
-        poses[:, 2] = rng.uniform(-config.start_heading_jitter, config.start_heading_jitter, n)
-    return poses
+        center = leader - np.array([np.cos(track.heading[0]), np.sin(track.heading[0])])
+    center = np.asarray(center, dtype=float)
+    rho, n = config.start_ring_radius, config.n_followers
+    if np.linalg.norm(_ring(center, rho, n) - leader, axis=-1).min() >= config.collision_distance:
+        return center
+    away = center - leader   # every scenario's c0 is away from its leader's start (norm > 0)
+    return leader + away * ((rho + config.collision_distance) / math.hypot(away[0], away[1]))
+
+
+def _disc_jitter(radius: float, count: int, rng: np.random.Generator) -> np.ndarray:
+    """``count`` offsets uniform in a disc of ``radius`` [m], (count, 2)."""
+    r = radius * np.sqrt(rng.uniform(size=count))
+    angle = rng.uniform(0.0, 2.0 * np.pi, size=count)
+    return r[:, None] * np.stack((np.cos(angle), np.sin(angle)), -1)
+
+
+def _colliding(positions: np.ndarray, leader: np.ndarray, distance: float) -> np.ndarray:
+    """Indices of the followers closer than ``distance`` to a lower-index follower or to the
+    leader (the collision test of :func:`fleet_env.tasks.compute_rewards`)."""
+    gaps = np.linalg.norm(positions[:, None] - positions[None], axis=-1)
+    pair = np.tril(gaps < distance, k=-1).any(axis=1)
+    return np.flatnonzero(pair | (np.linalg.norm(positions - leader, axis=-1) < distance))
+
+
+def _redraw_collisions(poses: np.ndarray, nominal: np.ndarray, leader: np.ndarray,
+                       config: FleetConfig, rng: np.random.Generator) -> None:
+    """Redraw, in place, the position jitter of followers in collision at the start until
+    none is. The ring leaves room: neighbours are ``collision_distance + start_jitter`` apart
+    and the leader ``collision_distance`` from the ring, so a follower's unjittered start is
+    clear of the others' jittered ones and a redraw succeeds with a probability bounded
+    away from 0 (a few redraws at most in practice)."""
+    for _ in range(MAX_START_REDRAWS):
+        bad = _colliding(poses[:, :2], leader, config.collision_distance)
+        if bad.size == 0:
+            return
+        poses[bad, :2] = nominal[bad] + _disc_jitter(config.start_jitter, bad.size, rng)
+    raise RuntimeError(f"no start clear of collision_distance = {config.collision_distance} "
+                       f"in {MAX_START_REDRAWS} redraws of start_jitter = {config.start_jitter}")

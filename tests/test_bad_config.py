@@ -45,7 +45,10 @@ def test_the_observation_position_limit_grows_with_the_formation() -> None:
     """Before: at n = 1000 (r = 238.7 m) the observed r and positions were clipped to 100 m."""
     assert FleetConfig().observation_position_limit == 100.0          # default unchanged
     big = make_config(n_followers=1000, start_jitter=0.0)
-    assert big.observation_position_limit == pytest.approx(2 * (big.circumradius + 1.5))
+    assert big.observation_position_limit == pytest.approx(2 * big.formation_extent)
+    # the start ring grows with n (neighbours collision_distance apart), its centre with it
+    assert big.formation_extent == pytest.approx(big.circumradius + 2 * big.start_ring_radius
+                                                 + big.collision_distance)
     assert make_config(FleetConfig(), n_followers=1000, start_jitter=0.0) == big
     with pytest.raises(ValueError, match=r"observation_position_limit.*r = 238\.7 m.*got 100"):
         make_config(n_followers=1000, start_jitter=0.0, observation_position_limit=100.0)

@@ -3,9 +3,10 @@
 import numpy as np
 import pytest
 
+import fleet_env
 from fleet_env.config import FleetConfig
-from fleet_env.scenarios import (S1_WAYPOINTS, S2_WAYPOINTS, PathSpline, build_leader_track,
-                                 speed_profile, start_poses)
+from fleet_env.scenarios import (S1_WAYPOINTS, S2_WAYPOINTS, SCENARIO_SPECS, PathSpline,
+                                 build_leader_track, speed_profile, start_poses)
 
 
 @pytest.mark.parametrize("waypoints, smoothing, length, kappa", [
@@ -74,3 +75,58 @@ def test_start_ring_of_spec():
     jittered = start_poses(cfg, np.random.default_rng(0))
     assert np.abs(jittered[:, :2] - poses[:, :2]).max() <= 0.05
     assert np.abs(jittered[:, 2]).max() <= 0.2
+
+
+def _start_gaps(cfg, poses):
+    """(smallest follower-follower, smallest follower-leader) start distance [m]."""
+    xy = poses[:, :2]
+    gaps = np.linalg.norm(xy[:, None] - xy[None], axis=-1)
+    np.fill_diagonal(gaps, np.inf)
+    leader = build_leader_track(cfg).position[0]
+    return gaps.min(), np.linalg.norm(xy - leader, axis=-1).min()
+
+
+@pytest.mark.parametrize("scenario", sorted(SCENARIO_SPECS))
+def test_no_follower_starts_in_collision(scenario):
+    # n >= 6 used to start neighbours inside collision_distance (ring spacing <= 0.5 m), and
+    # ~3% of the seeds put the S2 front follower within it of the leader even at n = 3
+    for n in range(3, 13):
+        cfg = FleetConfig(n_followers=n, scenario=scenario, localization="truth")
+        nominal_pair, nominal_leader = _start_gaps(cfg, start_poses(cfg, None))
+        assert nominal_pair >= cfg.collision_distance + cfg.start_jitter - 1e-12
+        assert nominal_leader >= cfg.collision_distance - 1e-12
+        for seed in range(200):
+            pair, leader = _start_gaps(cfg, start_poses(cfg, np.random.default_rng(seed)))
+            assert pair >= cfg.collision_distance and leader >= cfg.collision_distance, (n, seed)
+
+
+def test_start_ring_grows_only_when_needed():
+    radii = [FleetConfig(n_followers=n).start_ring_radius for n in (3, 4, 5, 6, 12)]
+    assert radii[:3] == [0.5, 0.5, 0.5]
+    np.testing.assert_allclose(radii[3:], [0.55, 0.55 / (2 * np.sin(np.pi / 12))])
+    assert FleetConfig(n_followers=4, start_radius=2.0).start_ring_radius == 2.0
+
+
+def test_clear_starts_are_unchanged():
+    # the starts of n = 3..5 that were already clear of collisions keep their values (and
+    # the generator's state): seed 0 of the default config, as before the collision rules
+    cfg = FleetConfig(localization="truth")
+    rng = np.random.default_rng(0)
+    expected = [[0.5173582095463357, 1.151896635442183, 0.042654310306871945],
+                [-0.3567436444035452, 1.3158475494515378, 0.09179862439359937],
+                [-0.10223210219022486, 0.5071727919045463, 0.017449996586169136]]
+    np.testing.assert_array_equal(start_poses(cfg, rng), expected)
+    rng_before = np.random.default_rng(0)
+    rng_before.uniform(size=9)
+    assert rng.uniform() == rng_before.uniform()
+
+
+@pytest.mark.parametrize("n", [3, 6, 9, 12])
+def test_no_collision_counted_at_the_start(n):
+    env = fleet_env.parallel_env(n_followers=n, localization="truth")
+    distance = FleetConfig().collision_distance
+    for seed in range(5):
+        _, infos = env.reset(seed=seed)
+        assert min(i["min_pair_distance"] for i in infos.values()) >= distance
+        _, _, _, _, infos = env.step({a: np.zeros(2, dtype=np.float32) for a in env.agents})
+        assert sum(i["collisions"] for i in infos.values()) == 0, seed

@@ -61,8 +61,14 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
     keys are the same after a reset and a step).
 
     ## Starting state
-    A ring of radius ``start_radius`` about the scenario's start centre (SPEC §7.1), jittered
-    by ``start_jitter``/``start_heading_jitter``, at rest. ``reset(options=...)`` accepts
+    A ring about the scenario's start centre (SPEC §7.1), jittered by
+    ``start_jitter``/``start_heading_jitter``, at rest. No follower starts in collision: the
+    ring's radius is ``start_radius`` (0.5 m), or larger when neighbours would start closer
+    than ``collision_distance + start_jitter`` (``config.start_ring_radius``: n >= 6 with the
+    defaults, 0.55 m at n = 6, 1.06 m at n = 12); a grown ring's centre moves away from the
+    leader until the ring is ``collision_distance`` from it, and a jittered start within
+    ``collision_distance`` of another follower or of the leader is redrawn (n = 3..5: the same
+    starts as without these rules whenever they were clear). ``reset(options=...)`` accepts
     ``follower_poses`` (n, 3) [x, y, theta] (positions within ``observation_position_limit``
     of the leader's start in x and y) and ``follower_velocities`` (n, 2) [v, omega], finite; a
     near miss of these keys (``"poses"``, ``"Follower_poses"``) raises ``ValueError``, other
