@@ -195,8 +195,8 @@ def nees_band(dof: int = NEES_DOF, confidence: float = NEES_CONFIDENCE) -> tuple
 
 def draw_slam_error(ax_error, ax_nees, record: EpisodeRecord, env: int = 0) -> None:
     """Leader estimate error ||x_c - x_c_hat|| and, when present, the pose NEES with its band;
-    ``ax_nees`` may be a twin of ``ax_error`` (the window is shaded once, and one legend,
-    inside the axes, lists the lines of both)."""
+    ``ax_nees`` may be a twin of ``ax_error`` (the window is shaded once, and one legend lists
+    the lines of both). Legends sit above their axes, outside them, so they hide no data."""
     twin = ax_nees.bbox.bounds == ax_error.bbox.bounds
     _mark_windows(ax_error, record)
     ax_error.plot(record.time, record.estimate_error[env], color="tab:red", lw=1.0,
@@ -214,20 +214,27 @@ def draw_slam_error(ax_error, ax_nees, record: EpisodeRecord, env: int = 0) -> N
                         label=f"NEES {NEES_CONFIDENCE:.0%} $\\chi^2_{NEES_DOF}$ band")
         ax_nees.set_yscale("log")
         if not twin:
-            ax_nees.legend(fontsize="small", loc="upper right")
+            _legend_above(ax_nees, ax_nees.get_legend_handles_labels()[0])
     if twin or not finite.any():
         handles = [h for ax in (ax_error, ax_nees) for h in ax.get_legend_handles_labels()[0]]
-        ax_error.legend(handles=handles, fontsize="small", loc="upper left", framealpha=0.5)
+        _legend_above(ax_error, handles)
     if not finite.any():
         ax_nees.text(0.5, 0.85, "no NEES: truth localization", ha="center", va="center",
                      transform=ax_nees.transAxes, color="0.4")
     ax_nees.set_ylabel("pose NEES")
 
 
+def _legend_above(ax, handles) -> None:
+    """A legend of ``handles`` in two columns just above ``ax``, outside the data area (the
+    constrained layout makes room for it)."""
+    ax.legend(handles=handles, fontsize="small", ncol=2, loc="lower left",
+              bbox_to_anchor=(0.0, 1.01), borderaxespad=0.0, frameon=False)
+
+
 def plot_slam_error(record: EpisodeRecord, env: int = 0) -> object:
-    fig, axes = _figure(2, 1, size=(7.0, 5.0), sharex=True)
+    fig, axes = _figure(2, 1, size=(7.0, 5.6), sharex=True)
     draw_slam_error(axes[0, 0], axes[1, 0], _check(record), env)
-    axes[0, 0].set_title("leader localization")
+    fig.suptitle("leader localization")   # above the legend of the top axes
     axes[1, 0].set_xlabel("t [s]")
     return fig
 
