@@ -6,6 +6,11 @@ config (the leader's EKF-SLAM) and for ``localization="truth"``. The first round
 empty ``NUMBA_CACHE_DIR`` (a temporary folder: numba compiles the kernels and caches them),
 the second the cache the first one filled (what every later run on the machine costs).
 Prints a markdown table and writes ``benchmarks/results/cold_start.md``.
+
+``--compare OLD_ROOT`` also times the default config's empty-cache first reset of another
+source tree (e.g. a checkout of the previous commit) against this one, alternating
+old, new, new, old, ... over ``--rounds`` rounds so that a drift in the machine's load hits
+both alike, with the process CPU time of the reset (the steadier figure on a shared machine).
 """
 
 from __future__ import annotations
@@ -13,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -32,24 +38,26 @@ start = time.perf_counter()
 import numpy as np
 import fleet_env
 imported = time.perf_counter()
+cpu = time.process_time()
 env = fleet_env.parallel_env(**json.loads(sys.argv[1]))
 observations, infos = env.reset(seed=0)
 reset = time.perf_counter()
+cpu = time.process_time() - cpu
 env.step({agent: np.zeros(2, dtype=np.float32) for agent in env.agents})
 stepped = time.perf_counter()
 print(json.dumps({"import": imported - start, "reset": reset - imported,
-                  "step": stepped - reset}))
+                  "step": stepped - reset, "reset_cpu": cpu}))
 """
 
 
-def measure(kwargs: dict[str, str], cache: Path) -> dict[str, float]:
-    """Times [s] of import, first reset and first step in a fresh interpreter whose numba
-    cache is ``cache``."""
+def measure(kwargs: dict[str, str], cache: Path, root: Path = ROOT) -> dict[str, float]:
+    """Times [s] of import, first reset and first step (and the reset's CPU time) in a fresh
+    interpreter that imports ``fleet_env`` from ``root`` with the numba cache ``cache``."""
     env = {**os.environ, "NUMBA_CACHE_DIR": str(cache),
-           "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT),
+           "PYTHONPATH": os.pathsep.join(filter(None, [str(root),
                                                        os.environ.get("PYTHONPATH")]))}
     result = subprocess.run([sys.executable, "-c", PROGRAM, json.dumps(kwargs)], env=env,
-                            capture_output=True, text=True, check=True, cwd=ROOT)
+                            capture_output=True, text=True, check=True, cwd=root)
     return json.loads(result.stdout.strip().splitlines()[-1])
 
 
@@ -62,6 +70,25 @@ def run(rounds: Sequence[str] = ("empty cache", "warm cache")) -> list[tuple[str
             for name in rounds:
                 rows.append((label, name, measure(kwargs, Path(cache))))
     return rows
+
+
+def compare(old_root: Path, rounds: int) -> str:
+    """Markdown table: median empty-cache first reset (wall, CPU) [s] of the default config
+    for ``old_root`` and this tree, alternated over ``rounds`` rounds, and their ratio."""
+    trees = {"old": Path(old_root).resolve(), "new": ROOT}
+    times: dict[str, list[dict[str, float]]] = {"old": [], "new": []}
+    for r in range(rounds):
+        for name in ("old", "new") if r % 2 == 0 else ("new", "old"):
+            with tempfile.TemporaryDirectory(prefix="fleet-env-numba-") as cache:
+                times[name].append(measure({}, Path(cache), trees[name]))
+    med = {name: {key: statistics.median(t[key] for t in rows) for key in ("reset", "reset_cpu")}
+           for name, rows in times.items()}
+    lines = ["| tree | first reset, empty cache [s] | its CPU time [s] |", "|---|---|---|"]
+    lines += [f"| {name} ({trees[name].name}) | {med[name]['reset']:.1f} | "
+              f"{med[name]['reset_cpu']:.1f} |" for name in ("old", "new")]
+    lines.append(f"| new / old | {med['new']['reset'] / med['old']['reset']:.2f} | "
+                 f"{med['new']['reset_cpu'] / med['old']['reset_cpu']:.2f} |")
+    return "\n".join(lines)
 
 
 def markdown(rows: Sequence[tuple[str, str, dict]]) -> str:
@@ -80,9 +107,17 @@ def main(argv: Sequence[str] | None = None) -> int:
                                      description=__doc__.split("\n\n")[0])
     parser.add_argument("--output", type=Path, default=DEFAULT_OUTPUT, metavar="FILE",
                         help="markdown file to write (default: %(default)s)")
+    parser.add_argument("--compare", type=Path, metavar="OLD_ROOT",
+                        help="also time this source tree's default cold reset against this one")
+    parser.add_argument("--rounds", type=int, default=4, help="rounds of --compare")
     args = parser.parse_args(argv)
     table = markdown(run())
     print(table)
+    if args.compare is not None:
+        comparison = compare(args.compare, args.rounds)
+        print(comparison)
+        table += (f"\n\nSide by side (median of {args.rounds} alternated fresh-cache runs of the "
+                  f"default config):\n\n{comparison}")
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text(
         "# Cold start\n\n"
