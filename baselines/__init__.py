@@ -18,7 +18,7 @@ Where things live (one subpackage per role):
   env ``baselines/MixedTeam-v0`` (registered on import);
 * :mod:`baselines.evaluation`: batched rollouts, metrics, :func:`evaluate` and the report jobs;
 * :mod:`baselines.cli` and :mod:`baselines.jobs`: the ``fleet-env`` command, one thin
-  dispatcher over the jobs.
+  dispatcher over the jobs; :mod:`baselines.data`: its ``data`` job.
 
 Imports: :mod:`fleet_env` (never the other way round); never ``benchmarks`` at module level.
 """

@@ -13,7 +13,7 @@ import pytest
 
 from baselines.cli import COMMANDS, load_job, main
 from baselines.policies.registry import LABELS, POLICIES
-from fleet_env.data import DATA_DIR_ENV, dataset_dir
+from fleet_env.datasets import DATA_DIR_ENV, dataset_dir
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = Path(sys.executable).with_name("fleet-env")   # the venv's console script

@@ -1,6 +1,6 @@
 """Victoria Park: loader conventions (fast) and the whole EKF-SLAM run against GPS (slow).
 
-Skipped with a reason when ``../shared/data/victoria_park`` (or ``$FLEET_ENV_DATA_DIR``) is absent.
+Skipped with a reason when the data set is found nowhere (``fleet_env.datasets.find``).
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from fleet_env.data import dataset_dir
+from fleet_env.datasets import dataset_dir
 from fleet_env.slam.victoria_park import (
     VP_CAR,
     VictoriaParkConfig,

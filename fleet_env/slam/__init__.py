@@ -1,7 +1,7 @@
 """Standalone EKF-SLAM for the leader, SPEC §5 (thesis §3.3, (3.17)–(3.47), corrected).
 
 Estimation layer: imports numpy, scipy and the bottom of :mod:`fleet_env` (validation,
-geometry; :mod:`fleet_env.data` to find the Victoria Park files) only, never the simulator or
+geometry; :mod:`fleet_env.datasets` to find the Victoria Park files) only, never the simulator or
 the env adapters.
 
 Quick start::

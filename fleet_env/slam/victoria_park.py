@@ -20,13 +20,13 @@ from pathlib import Path
 
 import numpy as np
 
-from fleet_env.data import dataset_dir
-from fleet_env.validation import check_instance, check_number, check_positive
+from fleet_env.datasets import dataset_dir
 from fleet_env.slam.association import AssociationConfig
 from fleet_env.slam.consistency import best_rotation, rigid_align_rms
 from fleet_env.slam.ekf import EKFSLAM
 from fleet_env.slam.models import CarLikeModel, SensorLimits
 from fleet_env.slam.prediction import apply_increment, preintegrate
+from fleet_env.validation import check_instance, check_number, check_positive
 
 __all__ = [
     "VP_CAR",
@@ -75,22 +75,26 @@ class VictoriaParkData:
     gps: np.ndarray
 
 
-def load_victoria_park(path: str | Path | None = None) -> VictoriaParkData:
+def load_victoria_park(path: str | Path | None = None, *, download: bool = False
+                       ) -> VictoriaParkData:
     """Load odometry, tree detections and GPS of the Victoria Park run.
 
     Parameters
     ----------
     path : str or Path, optional
-        Folder of the data set; default ``fleet_env.data.dataset_dir("victoria_park")``.
+        Folder of the data set; default ``fleet_env.datasets.dataset_dir("victoria_park")``.
+    download : bool
+        Without ``path``: fetch the data set into the user cache when it is found nowhere.
 
     Raises
     ------
     FileNotFoundError
-        If the folder or one of its files is missing.
+        If the folder or one of its files is missing
+        (:class:`fleet_env.datasets.DatasetNotFoundError` without ``path``).
     """
     import scipy.io
 
-    folder = Path(path) if path is not None else dataset_dir("victoria_park")
+    folder = Path(path) if path is not None else dataset_dir("victoria_park", download=download)
     files = {
         "dr": folder / "aa3_dr.mat",
         "gps": folder / "aa3_gpsx.mat",

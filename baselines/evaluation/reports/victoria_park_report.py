@@ -10,7 +10,8 @@ Usage::
 
 Inputs are odometry, the pre-extracted tree detections (``derived/``) and the vehicle constants;
 GPS is used to score, and once to orient the start (``initial_heading_from_gps``). The data set
-is found by :func:`fleet_env.data.dataset_dir` (``FLEET_ENV_DATA_DIR``) or ``--data``.
+is found by :func:`fleet_env.datasets.dataset_dir` (``FLEET_ENV_DATA_DIR``, ``../shared/data``,
+the user cache filled by ``fleet-env data fetch victoria_park``) or ``--data``.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 from baselines.jobs import Job, UsageError, positive_float, print_written, progress_bar  # noqa: E402
-from fleet_env.data import DATA_DIR_ENV, shared_data_dir  # noqa: E402
+from fleet_env.datasets import DATA_DIR_ENV, DatasetNotFoundError  # noqa: E402
 from fleet_env.slam.association import AssociationConfig  # noqa: E402
 from fleet_env.slam.victoria_park import (  # noqa: E402
     GpsScore,
@@ -136,7 +137,8 @@ def _figure(path: Path, run: VictoriaParkRun, dr: VictoriaParkRun, data: Victori
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data", type=Path, default=None, metavar="DIR",
                         help=f"the victoria_park data folder (default: victoria_park in "
-                             f"${DATA_DIR_ENV}, else ../shared/data next to the repository)")
+                             f"${DATA_DIR_ENV}, else ../shared/data next to the repository, "
+                             f"else the user cache: fleet-env data fetch victoria_park)")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR",
                         help="folder of the report and the map figure (default: %(default)s)")
     parser.add_argument("--duration", type=positive_float, default=None, metavar="SECONDS",
@@ -160,15 +162,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def load_data(folder: Path | None) -> VictoriaParkData:
     """The data set, or a :class:`UsageError` that says where it was looked for and how to
-    point at it."""
-    where = folder if folder is not None else shared_data_dir() / "victoria_park"
+    get it or point at it."""
     try:
         return load_victoria_park(folder)
-    except FileNotFoundError as exc:
-        reason = "no such folder" if not where.is_dir() else str(exc)
-        raise UsageError(f"the Victoria Park data set is not available at {where} ({reason}); "
-                         f"set {DATA_DIR_ENV} to the folder that holds victoria_park/, or pass "
+    except DatasetNotFoundError as exc:
+        raise UsageError(f"the Victoria Park data set is not available: {exc}; or pass "
                          f"--data DIR") from None
+    except FileNotFoundError as exc:
+        reason = "no such folder" if not folder.is_dir() else str(exc)
+        raise UsageError(f"the Victoria Park data set is not available at {folder} ({reason}); "
+                         f"pass --data DIR with the folder that holds its files") from None
 
 
 def _run_stages(data, progress: bool):
@@ -356,7 +359,8 @@ JOB = Job(
     description="Victoria Park benchmark: the leader's EKF-SLAM over the whole 26-minute run "
                 "of the ACFR truck (odometry and tree detections), scored against GPS.\n\n"
                 "Writes a markdown report and a map figure. The data set is not shipped: "
-                f"it is read from victoria_park/ in ${DATA_DIR_ENV} (or --data DIR).",
+                f"it is read from victoria_park/ in ${DATA_DIR_ENV}, ../shared/data or the user "
+                "cache (fleet-env data fetch victoria_park), or from --data DIR.",
     examples=["{prog}                       # whole run: ~30 s, report + map figure",
               "{prog} --duration 120        # the first two minutes",
               "{prog} --trajectory traj.csv --sensitivity"],
