@@ -25,12 +25,11 @@ The environment library, in layers (a module imports only from its own layer or 
 ``fleet_env`` never imports ``baselines`` or ``benchmarks``.
 """
 
+from fleet_env._version import __version__
 from fleet_env.config import FleetConfig, RobotParams, SlamSettings, UnknownPlant, make_config
 from fleet_env.envs import (CentralizedFleetEnv, FleetParallelEnv, FleetVectorEnv, env,
                             parallel_env, sb3_vec_env, vector_env)
 from fleet_env.envs.registration import register_envs
-
-__version__ = "0.1.0"
 
 register_envs()
 

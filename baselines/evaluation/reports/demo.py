@@ -48,6 +48,7 @@ from fleet_env.config import (
 from fleet_env.recording import EpisodeRecord, record_episode
 
 DEFAULT_OUT = Path("out") / "demo"      # relative to the working directory
+QUICK_STEPS = 200                       # --quick: the first 10 s of the scenario
 VIDEO_FORMATS = ("gif", "mp4")
 VIDEO_DEFAULT = "pf_fbl_ff"             # the README's controller, when all of them run
 # the terminal/markdown table: SPEC §7.3 accuracy in the moving window, settling, safety, effort
@@ -194,6 +195,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-cycles", type=int_at_least(1), default=None, metavar="STEPS",
                         help="stop the episode after STEPS control steps (0.05 s each) "
                              "(default: the whole scenario)")
+    parser.add_argument("--quick", action="store_true",
+                        help=f"a check that everything runs: the first {QUICK_STEPS} steps "
+                             f"(--max-cycles {QUICK_STEPS} unless given)")
     add_config_overrides(parser)
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR",
                         help="output folder (default: %(default)s)")
@@ -225,10 +229,11 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"argument --set: use {', '.join(own)} for these fields")
     with usage_errors("--set"):
         config = make_config(**overrides)
+    max_cycles = QUICK_STEPS if args.quick and args.max_cycles is None else args.max_cycles
     with usage_errors():
         config = make_config(config, scenario=args.scenario, n_followers=args.n_followers,
                              dynamics=args.dynamics, localization=args.localization,
-                             max_cycles=args.max_cycles)
+                             max_cycles=max_cycles)
     controllers = list(POLICIES) if args.controller == "all" else [args.controller]
     if args.video_controller is not None and args.video_controller not in controllers:
         raise UsageError(f"argument --video-controller: {args.video_controller!r} does not "
@@ -256,7 +261,8 @@ JOB = Job(
     examples=["{prog}                                   # thesis S2, n = 3, every controller",
               "{prog} --scenario thesis_s1 -n 4 --dynamics unknown --controller nn_adaptive",
               "{prog} --localization truth --video-format mp4 --out out/s2_truth",
-              "{prog} --max-cycles 100 --no-video       # a 5 s smoke run"],
+              "{prog} --max-cycles 100 --no-video       # a 5 s smoke run",
+              "{prog} --quick --out /tmp/demo           # every output of a 10 s run"],
     add_arguments=add_arguments, run=run)
 
 
