@@ -23,12 +23,18 @@ class Task:
     summary: str
     tests: str
     overrides: dict[str, Any] = field(default_factory=dict)
+    #: (id version, fleet_env release, what changed), oldest first; bump the id's version
+    #: when the task's dynamics, rewards or observations change
+    history: tuple[tuple[str, str, str], ...] = (("v0", "0.1.0", "new (issue 12)."),)
 
     def card(self) -> str:
-        """The env card (markdown): what it tests and its settings."""
+        """The env card (markdown): what it tests, its settings and its version history."""
         settings = "\n".join(f"| `{key}` | `{value!r}` |" for key, value in self.overrides.items())
+        history = "\n".join(f"* {version} (fleet_env {release}): {note}"
+                            for version, release, note in self.history)
         return (f"### `{self.name}` (`{self.env_id}`)\n\n{self.summary}\n\n"
-                f"**What it tests.** {self.tests}\n\n| setting | value |\n|---|---|\n{settings}\n")
+                f"**What it tests.** {self.tests}\n\n| setting | value |\n|---|---|\n{settings}\n"
+                f"\n**Version history.**\n\n{history}\n")
 
 
 _CRUISE = dict(n_followers=5, scenario="thesis_s2")

@@ -74,6 +74,15 @@ def test_env_cards_in_the_docs_are_the_presets():
     assert cards_markdown() in text
 
 
+def test_each_task_id_carries_the_latest_version_of_its_card():
+    for task in TASKS.values():
+        version, release, _ = task.history[-1]
+        assert task.env_id.endswith(f"-{version}"), task.name
+        assert f"* {version} (fleet_env {release}): " in task.card()
+        assert tuple(int(x) for x in release.split(".")) <= tuple(
+            int(x) for x in fleet_env.__version__.split(".")), task.name
+
+
 def test_failed_follower_terminates_stays_put_is_not_hit_and_the_rest_reform():
     env = fleet_env.parallel_env(task="follower_failure", **TRUTH)
     sim = env.simulator

@@ -89,7 +89,14 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
     :class:`fleet_env.render.RenderConfig` (size, view, layers, colours, controller name).
 
     ## Version history
-    * v0: initial release.
+    Ids are bumped when the dynamics, rewards or observations change (CHANGELOG.md).
+
+    * ``fleet_env/LeaderFollower-v0`` (fleet_env 0.1.0): initial release, the thesis task.
+      The fleet-management observation entries (slot block, broadcast age) are absent by
+      default, so its observations are those of the thesis task.
+    * The named tasks (``fleet_env/ShapeSwitching-v0``, ``FollowerFailure-v0``,
+      ``FollowerArrival-v0``, ``LossyLink-v0``; :data:`fleet_env.presets.TASKS`): new in
+      0.1.0, each card has its own history.
     """
 
     metadata = {"name": "fleet_leader_follower_v0", "render_modes": ["human", "rgb_array"],
