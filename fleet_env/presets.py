@@ -16,13 +16,16 @@ __all__ = ["TASKS", "Task", "cards_markdown", "task_overrides"]
 
 @dataclass(frozen=True)
 class Task:
-    """A named task: its config overrides (``FleetConfig`` fields), Gymnasium id and card."""
+    """A named task: its config overrides (``FleetConfig`` fields), Gymnasium id and card;
+    ``history``: the id's version history, one entry per version (bump the id's version when
+    the task's dynamics, reward or observations change)."""
 
     name: str
     env_id: str
     summary: str
     tests: str
     overrides: dict[str, Any] = field(default_factory=dict)
+    history: tuple[str, ...] = ("v0: initial release.",)
 
     def card(self) -> str:
         """The env card (markdown): what it tests and its settings."""

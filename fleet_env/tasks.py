@@ -117,6 +117,21 @@ class ObservationLayout:
     def size(self) -> int:
         return self.slot.stop + int(self.link)
 
+    def fields(self) -> tuple[tuple[str, slice], ...]:
+        """The blocks present in this layout, in index order, as ``(name, slice)``; the names
+        are those of the module docstring's table (the env cards list these rows)."""
+        blocks = [("relative_position", self.relative_position), ("heading", self.heading),
+                  ("body_velocity", self.body_velocity), ("leader_velocity", self.leader_velocity),
+                  ("leader_acceleration", self.leader_acceleration),
+                  ("neighbors", self.neighbors), ("neighbor_mask", self.neighbor_mask),
+                  ("circumradius", slice(self.circumradius, self.circumradius + 1)),
+                  ("side", slice(self.side_index, self.side_index + 1))]
+        if self.slots:
+            blocks.append(("slot", self.slot))
+        if self.link:
+            blocks.append(("broadcast_age", slice(self.broadcast_age, self.broadcast_age + 1)))
+        return tuple(blocks)
+
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Box bounds (low, high) as float32 arrays."""
         high = np.empty(self.size, dtype=np.float32)
