@@ -1,5 +1,7 @@
 # Two entry points: `make demo` (the thesis scenario with the reference controllers) and
-# `make test` (the whole test suite). Both create .venv on first use.
+# `make test` (the whole test suite); `make docs` builds the documentation site into site/
+# (strict: a broken link, a missing reference or any other warning fails). All create .venv
+# on first use.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
@@ -8,10 +10,10 @@ BIN := $(VENV)/bin
 TORCH_VERSION ?= 2.13.0
 TORCH_INDEX ?=
 # every extra, so that CI runs the tests of the optional integrations (RLlib, TorchRL, peers)
-EXTRAS ?= viz,render,rl,rllib,torchrl,bench,test
+EXTRAS ?= viz,render,rl,rllib,torchrl,bench,test,docs
 DEMO_OUT ?= out/demo
 
-.PHONY: setup demo test clean
+.PHONY: setup demo test docs clean
 
 $(VENV)/.installed: pyproject.toml Makefile
 	$(PYTHON) -m venv $(VENV)
@@ -28,5 +30,9 @@ demo: setup
 test: setup
 	$(BIN)/python -m pytest -q
 
+# NO_MKDOCS_2_WARNING: silences Material's banner about a future MkDocs 2 (the extra pins 1.x)
+docs: setup
+	NO_MKDOCS_2_WARNING=1 $(BIN)/python -m mkdocs build --strict --site-dir site
+
 clean:
-	rm -rf $(VENV) out
+	rm -rf $(VENV) out site

@@ -36,14 +36,21 @@ RESULTS = (
                ("Soak", "soak.md"))),
     ("Learning", (("Learned policies", "learning/README.md"),
                   ("Policy evaluation", "learning/evaluation.md"))),
+    ("Fleet management", (("Reference controllers on the tasks", "fleet_management.md"),)),
 )
 _ROLE = re.compile(r":(?:class|func|meth|mod|data|attr|obj|exc):`~?([^`]+)`")
+_RST_TABLE = re.compile(r"^(=+(?: +=+)+)\n(?:.*\n)*?\1\n(?:.*\n)*?\1$", re.MULTILINE)
 _IMAGE = re.compile(r"!\[[^\]]*\]\(([^)\s]+)\)")
 
 
 def rst_roles_to_code(text: str) -> str:
     """``:class:`~a.B` `` and the other Sphinx roles of the docstrings as code spans."""
     return _ROLE.sub(lambda m: f"`{m.group(1)}`", text)
+
+
+def rst_tables_to_code(text: str) -> str:
+    """The docstrings' reST simple tables (three ``====  ====`` rules) as preformatted text."""
+    return _RST_TABLE.sub(lambda m: f"```text\n{m.group(0)}\n```", text)
 
 
 def _escape(text: str) -> str:
@@ -147,18 +154,14 @@ def infos_table() -> str:
 
     if TABLE_COLUMNS != METRIC_KEYS + REWARD_KEYS + ("reward",):
         raise ValueError(f"infos keys {TABLE_COLUMNS} are not the metrics and reward keys")
+
     def keys(names):
         return ", ".join(f"`{name}`" for name in names)
 
     return ("Python floats per agent, the same keys after `reset` and `step` (their meanings: "
-            "[`FleetParallelEnv`][fleet_env.envs.FleetParallelEnv]):
-
-"
-            "| keys | what |
-|---|---|
-"
-            f"| {keys(METRIC_KEYS)} | metrics (SPEC §7.3, fleet management) |
-"
+            "[`FleetParallelEnv`][fleet_env.envs.FleetParallelEnv]):\n\n"
+            "| keys | what |\n|---|---|\n"
+            f"| {keys(METRIC_KEYS)} | metrics (SPEC §7.3, fleet management) |\n"
             f"| {keys(REWARD_KEYS)} | reward terms and action bookkeeping |\n")
 
 
@@ -319,4 +322,4 @@ else:
 
         def on_instance(self, *, obj, **kwargs):
             if obj.docstring is not None:
-                obj.docstring.value = rst_roles_to_code(obj.docstring.value)
+                obj.docstring.value = rst_tables_to_code(rst_roles_to_code(obj.docstring.value))

@@ -365,6 +365,8 @@ def evaluate(policies: Mapping[str, PolicySource] | Sequence[str], *,
         (default :data:`EVALUATION_SLAM_SEED`: no leader SLAM realisation of training is
         seen); None keeps the config's.
 
+    Notes
+    -----
     A policy that produces a non-finite action (e.g. a diverging adaptive law) is recorded
     as a failed cell instead of aborting the evaluation.
     """

@@ -174,7 +174,8 @@ def train_rllib(settings: RLlibSettings, *, address: str | None = None, num_cpus
     return result
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``python -m baselines.training.rllib_ppo``."""
     defaults = RLlibSettings()
     parser = argparse.ArgumentParser(prog="python -m baselines.training.rllib_ppo",
                                      description=__doc__.split("\n\n")[0])
@@ -191,7 +192,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--train-batch-size", type=int, default=defaults.train_batch_size)
     parser.add_argument("--seed", type=int, default=defaults.seed)
     parser.add_argument("--out", default=None, help="folder for the final checkpoint")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
     settings = RLlibSettings(
         env=(("n_followers", args.n_followers), ("scenario", "thesis_s2"),
              ("dynamics", args.dynamics), ("max_cycles", args.max_cycles)),

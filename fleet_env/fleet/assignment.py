@@ -30,8 +30,11 @@ def assign_slots(positions: np.ndarray, slots: np.ndarray, method: str) -> np.nd
         Kuhn-Munkres via ``scipy.optimize.linear_sum_assignment``, rectangular when m < k,
         so k - m slots stay empty) or ``"fixed"`` (``sigma(j) = j``: slots in index order)
 
-    Raises ``ValueError`` for an unknown method, arrays not shaped (m, 2) / (k, 2), non-finite
-    entries or more followers than slots.
+    Raises
+    ------
+    ValueError
+        For an unknown method, arrays not shaped (m, 2) / (k, 2), non-finite entries or more
+        followers than slots.
     """
     check_choice("method", method, ASSIGNMENTS)
     positions = np.asarray(positions, dtype=np.float64)
