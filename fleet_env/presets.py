@@ -16,7 +16,9 @@ __all__ = ["TASKS", "Task", "cards_markdown", "task_overrides"]
 
 @dataclass(frozen=True)
 class Task:
-    """A named task: its config overrides (``FleetConfig`` fields), Gymnasium id and card."""
+    """A named task: its config overrides (``FleetConfig`` fields), Gymnasium id and card;
+    ``history``: the id's version history, one entry per version (bump the id's version when
+    the task's dynamics, reward or observations change)."""
 
     name: str
     env_id: str
@@ -27,11 +29,15 @@ class Task:
     #: when the task's dynamics, rewards or observations change
     history: tuple[tuple[str, str, str], ...] = (("v0", "0.1.0", "new (issue 12)."),)
 
+    def history_entries(self) -> list[str]:
+        """The version history, one line per version: ``v0 (fleet_env 0.1.0): new ...``."""
+        return [f"{version} (fleet_env {release}): {note}"
+                for version, release, note in self.history]
+
     def card(self) -> str:
         """The env card (markdown): what it tests, its settings and its version history."""
         settings = "\n".join(f"| `{key}` | `{value!r}` |" for key, value in self.overrides.items())
-        history = "\n".join(f"* {version} (fleet_env {release}): {note}"
-                            for version, release, note in self.history)
+        history = "\n".join(f"* {entry}" for entry in self.history_entries())
         return (f"### `{self.name}` (`{self.env_id}`)\n\n{self.summary}\n\n"
                 f"**What it tests.** {self.tests}\n\n| setting | value |\n|---|---|\n{settings}\n"
                 f"\n**Version history.**\n\n{history}\n")
