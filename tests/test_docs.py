@@ -110,7 +110,7 @@ def test_the_env_cards_have_a_row_per_observation_block_and_the_env_bounds():
         for key in ("reward_potential", "reward_effort", "reward_collision", "clipped_torques"):
             assert f"`{key}`" in text
     assert "![The thesis scenario" in pages[hooks.THESIS_PAGE][1]
-    assert "v0: initial release" in pages[hooks.THESIS_PAGE][1]
+    assert "LeaderFollower-v0`` (fleet_env 0.1.0): initial release" in pages[hooks.THESIS_PAGE][1]
 
 
 def test_a_card_refuses_an_observation_block_it_cannot_describe(monkeypatch):
