@@ -733,7 +733,7 @@ def _k_nearest(dist, i, k_near, near_d, near_j):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _write_neighbours(obs, b, i, x, near_d, near_j, k_near, seed, p):
+def _write_neighbours(obs, b, i, x, near_d, near_j, k_near, seed, p, fleet):
     """The neighbour block (offsets ``p_j - p_i`` of the nearest first, zero where masked)
     and its mask (1 where a slot holds a follower within ``S_r``). With ``neighbor_noise``,
     each valid offset component gets ``neighbor_noise`` x lane ``2 (i k + slot) + c`` of the
@@ -746,7 +746,7 @@ def _write_neighbours(obs, b, i, x, near_d, near_j, k_near, seed, p):
         if valid:
             ox = x[b, near_j[slot], 0] - x[b, i, 0]
             oy = x[b, near_j[slot], 1] - x[b, i, 1]
-            if p.neighbor_noise > 0.0:
+            if fleet and p.neighbor_noise > 0.0:
                 lane = 2 * (i * p.n_neighbors + slot)
                 ox += p.neighbor_noise * _normal(seed, lane, size)
                 oy += p.neighbor_noise * _normal(seed, lane + 1, size)
@@ -868,12 +868,13 @@ def _slot_point(bank, row, step, ox, oy):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _centre_error(b, i, xi, yi, d_c, st, bank, row, step, p):
+def _centre_error(b, i, xi, yi, d_c, st, bank, row, step, p, fleet):
     """The centre term's error of follower ``i``: ``d_ci - r`` (the polygon, r of the env
     with fleet management) or ``||p_i - s_i||`` to its assigned slot in slot mode; and the
-    radius error ``d_ci - r``."""
-    radius = st.formation[b, 1] if p.fleet else p.radius
-    if p.fleet and st.formation[b, 0] > 0.0:
+    radius error ``d_ci - r``. ``fleet`` is a constant of the inlined caller
+    (:func:`_follower_loop`), so the thesis task's copy carries none of this."""
+    radius = st.formation[b, 1] if fleet else p.radius
+    if fleet and st.formation[b, 0] > 0.0:
         sx, sy, _, _ = _slot_point(bank, row, step, st.slot_offsets[b, i, 0],
                                    st.slot_offsets[b, i, 1])
         ex = xi - sx
@@ -883,11 +884,11 @@ def _centre_error(b, i, xi, yi, d_c, st, bank, row, step, p):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _fleet_entries(obs, table, b, i, st, bank, row, step, msg, error, live, p):
+def _fleet_entries(obs, table, b, i, st, bank, row, step, msg, error, live, p, fleet):
     """Fleet management's columns and observation blocks of follower ``i``: its formation
     error in slot mode, the live count, the message age; the slot block
     ``[active, R(theta_hat) o_i]`` of the held message and the age entry."""
-    slot_mode = p.fleet and st.formation[b, 0] > 0.0
+    slot_mode = fleet and st.formation[b, 0] > 0.0
     if slot_mode:
         table[b, i, C_FORMATION_ERROR] = error
     age = (step - msg) * p.control_dt
@@ -908,7 +909,7 @@ def _fleet_entries(obs, table, b, i, st, bank, row, step, msg, error, live, p):
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _follower_row(b, i, st, plant, bank, row, step, msg, live, p, torques, out, dist, near_d,
-                  near_j, seed):
+                  near_j, seed, fleet):
     """Follower ``i`` of env ``b``: its reward and metric rows against the leader estimate of
     bank ``row`` at the env's ``step``, and its observation from the leader message of step
     ``msg`` it holds (``msg = step`` with a perfect link). Returns (collisions, runaway,
@@ -925,7 +926,7 @@ def _follower_row(b, i, st, plant, bank, row, step, msg, live, p, torques, out, 
     dx = xi - bank.position[row, step, 0]
     dy = yi - bank.position[row, step, 1]
     d_c = math.sqrt(dx * dx + dy * dy)
-    error, radius_error = _centre_error(b, i, xi, yi, d_c, st, bank, row, step, p)
+    error, radius_error = _centre_error(b, i, xi, yi, d_c, st, bank, row, step, p, fleet)
     pair, nearest, hits = _pair_terms(dist, i, p)
     share = _potential_share(error, pair, p)
     hits += _leader_contact(xi, yi, bank.true_position[step, 0], bank.true_position[step, 1],
@@ -938,11 +939,11 @@ def _follower_row(b, i, st, plant, bank, row, step, msg, live, p, torques, out, 
                        yi - bank.position[row, msg, 1], x[b, i, 2], v, w,
                        bank.velocity[row, msg, 0], bank.velocity[row, msg, 1],
                        bank.acceleration[row, msg, 0], bank.acceleration[row, msg, 1],
-                       st.formation[b, 1] if p.fleet else p.radius, p)
-    _fleet_entries(obs, out.table, b, i, st, bank, row, step, msg, error, live, p)
+                       st.formation[b, 1] if fleet else p.radius, p)
+    _fleet_entries(obs, out.table, b, i, st, bank, row, step, msg, error, live, p, fleet)
     k_near = min(p.n_neighbors, x.shape[1] - 1)
     _k_nearest(dist, i, k_near, near_d, near_j)
-    _write_neighbours(obs, b, i, x, near_d, near_j, k_near, seed, p)
+    _write_neighbours(obs, b, i, x, near_d, near_j, k_near, seed, p, fleet)
     return hits, runaway, _angle_key(dy, dx)
 
 
@@ -992,6 +993,30 @@ def _neighbour_seed(st, b, step, p):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def _follower_loop(b, st, plant, bank, p, torques, out, dist, keys, near_d, order, near_j, step,
+                   row, live, seed, fleet):
+    """Every follower's row of env ``b`` (:func:`_follower_row`; an absent or failed one gets
+    :func:`_idle_row`), the live ones' angle keys and indices into ``keys``/``order``.
+    Returns (live count written, any collision, any runaway)."""
+    any_collision = False
+    runaway = False
+    count = 0
+    for i in range(st.follower_states.shape[1]):
+        if fleet and st.status[b, i] != LIVE:
+            _idle_row(out.observations, out.table, b, i, live)
+            continue
+        msg = st.message_step[b, i] if fleet and not p.link_perfect else step
+        hits, runs_away, keys[count] = _follower_row(
+            b, i, st, plant, bank, row, step, msg, live, p, torques, out, dist, near_d,
+            near_j, seed, fleet)
+        order[count] = i
+        count += 1
+        any_collision = any_collision or hits > 0.0
+        runaway = runaway or runs_away
+    return count, any_collision, runaway
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _evaluate_env(b, st, plant, bank, p, torques, out, fscratch, iscratch, rot):
     """Observations, reward terms, metrics and episode ends of env ``b``. Scratch:
     ``fscratch`` (N + 2, N): the distances ``||p_j - p_i||`` (rows 0..N-1), the angle keys
@@ -1011,21 +1036,17 @@ def _evaluate_env(b, st, plant, bank, p, torques, out, fscratch, iscratch, rot):
     _remove_absent(st, b, dist, p)
     live = _live_count(st, b, n, p)
     seed = _neighbour_seed(st, b, step, p)
-    any_collision = False
-    runaway = p.fleet and live == 0
-    count = 0
-    for i in range(n):
-        if not _moves(st, p, b, i):
-            _idle_row(out.observations, out.table, b, i, live)
-            continue
-        msg = st.message_step[b, i] if p.fleet and not p.link_perfect else step
-        hits, runs_away, keys[count] = _follower_row(
-            b, i, st, plant, bank, row, step, msg, live, p, torques, out, dist, near_d,
-            near_j, seed)
-        order[count] = i
-        count += 1
-        any_collision = any_collision or hits > 0.0
-        runaway = runaway or runs_away
+    # one inlined copy of the follower loop per value of the constant `fleet`: the thesis
+    # task's copy is the plain loop, with no fleet branch left in it
+    if p.fleet:
+        count, any_collision, runaway = _follower_loop(
+            b, st, plant, bank, p, torques, out, dist, keys, near_d, order, near_j, step, row,
+            live, seed, True)
+    else:
+        count, any_collision, runaway = _follower_loop(
+            b, st, plant, bank, p, torques, out, dist, keys, near_d, order, near_j, step, row,
+            live, seed, False)
+    runaway = runaway or (p.fleet and live == 0)
     _angular_order(keys, order, count)
     _shape_fit(x, b, order, count, _rotations(count, p, rot), bank.position[row, step, 0],
                bank.position[row, step, 1], st.formation[b, 1] if p.fleet else p.radius,
