@@ -9,6 +9,14 @@ import numpy as np
 _TWO_PI = 2.0 * math.pi
 
 
+def rotate_by(vectors: np.ndarray, cos_sin: np.ndarray) -> np.ndarray:
+    """``R(theta) v`` of planar vectors (..., 2) for rotations given as ``(cos theta, sin
+    theta)`` pairs (..., 2) (broadcast against each other)."""
+    c, s = cos_sin[..., 0], cos_sin[..., 1]
+    x, y = vectors[..., 0], vectors[..., 1]
+    return np.stack((c * x - s * y, s * x + c * y), axis=-1)
+
+
 def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
     """Wrap angles to (-pi, pi] [rad]: the one wrapping function of the package.
 

@@ -42,6 +42,8 @@ from fleet_env.fleet import (
     initial_status,
     slot_offsets,
 )
+from fleet_env.formation import circumradius
+from fleet_env.geometry import rotate_by
 from fleet_env.kernel import KernelState
 
 __all__ = ["FleetManager", "polygon_radius"]
@@ -53,9 +55,7 @@ NO_EVENT = np.iinfo(np.int64).max
 def polygon_radius(live: int, side: float) -> float:
     """The live followers' polygon circumradius ``L / (2 sin(pi / m))`` [m] (SPEC §3.4), and
     ``L / 2`` for ``m <= 2``."""
-    if live <= 2:
-        return side / 2.0
-    return side / (2.0 * math.sin(math.pi / live))
+    return side / 2.0 if live < 2 else circumradius(live, side)
 
 
 def target_offsets(formation: str | tuple, live: int, side: float) -> np.ndarray | None:
@@ -137,7 +137,7 @@ class FleetManager:
         """Place an arriving follower at the entry point behind the formation, clear of the
         others (module docstring)."""
         cfg, st = self.config, self.state
-        position, (c, s) = leader
+        position, heading = leader
         side = cfg.formation_side
         live = int((st.status[index] == LIVE).sum()) + 1
         slots = target_offsets(self._formation[index], live, side)
@@ -148,11 +148,12 @@ class FleetManager:
         back = -(extent + side)
         for k in range(4 * cfg.n_followers + 1):
             lateral = side * ((k + 1) // 2) * (1 if k % 2 else -1)
-            point = position + np.array([c * back - s * lateral, s * back + c * lateral])
+            point = position + rotate_by(np.array([back, lateral]), heading)
             if not len(others) or np.min(np.linalg.norm(others - point, axis=-1)) > \
                     cfg.collision_distance + side / 2:
                 break
-        st.follower_states[index, follower] = (point[0], point[1], math.atan2(s, c), 0.0, 0.0)
+        theta = math.atan2(heading[1], heading[0])
+        st.follower_states[index, follower] = (point[0], point[1], theta, 0.0, 0.0)
         st.status[index, follower] = LIVE
         held = st.message_step[index, st.status[index] == LIVE]
         st.message_step[index, follower] = held.max() if len(held) else st.step_index[index]
@@ -169,8 +170,8 @@ class FleetManager:
         st.slot_offsets[index] = 0.0
         if slots is None or not len(live):
             return
-        position, (c, s) = leader
-        world = position + slots @ np.array([[c, s], [-s, c]])
+        position, heading = leader
+        world = position + rotate_by(slots, heading)
         chosen = assign_slots(st.follower_states[index, live, :2], world,
                               self.settings.slot_assignment)
         st.slot_offsets[index, live] = slots[chosen]

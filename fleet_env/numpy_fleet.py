@@ -17,6 +17,7 @@ import numpy as np
 from fleet_env.config import FleetConfig
 from fleet_env.dynamics import PlantParams, kinetic_energy
 from fleet_env.formation import formation_errors
+from fleet_env.geometry import rotate_by
 from fleet_env.kernel import ABSENT, LIVE, NEIGHBOR_SALT, KernelState, LeaderBank, Outputs
 from fleet_env.noise import counter_normals
 from fleet_env.tasks import (
@@ -27,13 +28,6 @@ from fleet_env.tasks import (
     nearest_neighbors,
     pair_geometry,
 )
-
-
-def _rotate(heading: np.ndarray, offsets: np.ndarray) -> np.ndarray:
-    """``R(theta) o`` for (cos, sin) ``heading`` (..., 2) and body-frame offsets (..., 2)."""
-    c, s = heading[..., 0], heading[..., 1]
-    return np.stack((c * offsets[..., 0] - s * offsets[..., 1],
-                     s * offsets[..., 0] + c * offsets[..., 1]), axis=-1)
 
 
 class FleetView:
@@ -55,9 +49,9 @@ class FleetView:
                         if config.fleet.perfect_link else state.message_step[rows])
 
     def evaluate(self, x: np.ndarray, plant: PlantParams, tau: np.ndarray, raw: np.ndarray,
-                 out: Outputs) -> None:
+                 out: Outputs, episode_steps: int) -> None:
         """Observations, table and episode ends of the rows (SPEC §3.1, §7.3 and
-        docs/fleet_management.md)."""
+        docs/fleet_management.md); truncation at ``episode_steps``."""
         cfg, bank, steps, est = self.config, self.bank, self.steps, self.est
         p = x[..., :2]
         offsets, dist = pair_geometry(p)
@@ -66,7 +60,7 @@ class FleetView:
         position = bank.position[est, steps]
         d_c = np.linalg.norm(p - position[:, None, :], axis=-1)
         radius = self.formation[:, 1:2]
-        slot = position[:, None, :] + _rotate(bank.heading[est, steps][:, None, :], self.offsets)
+        slot = position[:, None, :] + rotate_by(self.offsets, bank.heading[est, steps][:, None, :])
         slot_error = np.linalg.norm(p - slot, axis=-1)
         error = np.where(self.slot_mode[:, None], slot_error, d_c - radius)
         gap = np.minimum(dist - cfg.formation_side, 0.0)
@@ -105,12 +99,7 @@ class FleetView:
         if cfg.terminate_on_collision:
             ended |= (collisions * self.live).sum(axis=-1) > 0
         out.ends[0, self.rows] = ended
-        out.ends[1, self.rows] = (steps >= self._episode_steps()) & ~ended
-
-    def _episode_steps(self) -> int:
-        track_steps = self.bank.true_position.shape[0] - 1
-        cycles = self.config.max_cycles
-        return track_steps if cycles is None else min(cycles, track_steps)
+        out.ends[1, self.rows] = (steps >= episode_steps) & ~ended
 
     def _shape_fit(self, p: np.ndarray, position: np.ndarray, radius: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray]:
@@ -151,7 +140,7 @@ class FleetView:
             near = near + noise * normals * mask[..., None]
             obs[..., layout.neighbors] = near.reshape(near.shape[:-2] + (2 * k,))
         if layout.slots:
-            world = _rotate(bank.heading[rows], self.offsets) * self.slot_mode[:, None, None]
+            world = rotate_by(self.offsets, bank.heading[rows]) * self.slot_mode[:, None, None]
             obs[..., layout.slot.start] = self.slot_mode[:, None]
             obs[..., layout.slot.start + 1:layout.slot.stop] = world
         if layout.link:

@@ -111,7 +111,7 @@ class NumpyStep:
         diverged = int((~np.isfinite(x).all(axis=(-2, -1)) & advance).sum())
         if cfg.fleet_management:
             view = FleetView(cfg, self.layout, state, bank, rows)
-            view.evaluate(x, params, tau, torques[rows], out)
+            view.evaluate(x, params, tau, torques[rows], out, self.episode_steps(bank))
         else:
             self._evaluate(x, steps, state.estimate_index[rows], params, bank, tau,
                            torques[rows], rows, out)

@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from fleet_env.geometry import rotate_by
+
 
 def extrapolate_leader(relative_position: np.ndarray, leader_velocity: np.ndarray,
                        leader_acceleration: np.ndarray, age: np.ndarray | float,
@@ -61,9 +63,7 @@ def leader_turn_rate(leader_velocity: np.ndarray, leader_acceleration: np.ndarra
 
 def rotate(vectors: np.ndarray, angle: np.ndarray) -> np.ndarray:
     """``R(angle) vectors`` (..., 2) for angles (...) [rad]."""
-    c, s = np.cos(angle), np.sin(angle)
-    x, y = vectors[..., 0], vectors[..., 1]
-    return np.stack((c * x - s * y, s * x + c * y), -1)
+    return rotate_by(vectors, np.stack((np.cos(angle), np.sin(angle)), -1))
 
 
 def slot_motion(slot: np.ndarray, turn_rate: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

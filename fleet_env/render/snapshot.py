@@ -13,6 +13,7 @@ import numpy as np
 
 from fleet_env.fleet import LIVE
 from fleet_env.formation import angular_order, formation_errors, polygon_offsets
+from fleet_env.geometry import rotate_by
 
 
 @dataclass(frozen=True)
@@ -149,8 +150,5 @@ def snapshot_of(sim, env_index: int = 0) -> SceneSnapshot:
 def _slot_targets(sim, env_index: int, row: int, step: int) -> np.ndarray:
     """World positions ``x_c_hat + R(theta_hat) s_i`` of env ``env_index``'s assigned slots
     (N, 2) [m], about the leader estimate at ``step``."""
-    c, s = sim.estimate_bank["heading_cs"][row, step]
-    offsets = sim.state.slot_offsets[env_index]
-    rotated = np.stack((c * offsets[:, 0] - s * offsets[:, 1],
-                        s * offsets[:, 0] + c * offsets[:, 1]), axis=-1)
-    return sim.estimate_bank["position"][row, step] + rotated
+    return sim.estimate_bank["position"][row, step] + rotate_by(
+        sim.state.slot_offsets[env_index], sim.estimate_bank["heading_cs"][row, step])
