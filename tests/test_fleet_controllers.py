@@ -258,7 +258,9 @@ def test_default_layout_keeps_todays_torques():
         policy = baselines.make_policy(name, config)
         policy.reset([5, 6])
         got = np.stack([policy.act_batch(obs) for obs in stored["observations"]])
-        np.testing.assert_array_equal(got, stored[name], err_msg=name)
+        # to the last bits of a float64 sum: BLAS/numpy builds differ by ~1e-16 (numpy 2.4.6
+        # changed C1's torques by 6e-16), which is not a change of the controllers' law
+        np.testing.assert_allclose(got, stored[name], rtol=1e-12, atol=1e-12, err_msg=name)
 
 
 def test_open_variant_is_refused_on_slot_tasks():
