@@ -39,6 +39,11 @@ SCENARIOS = ("thesis_s1", "thesis_s2", "static", "victoria_park")
 DYNAMICS = ("known", "unknown")
 LOCALIZATIONS = ("ekf_slam", "truth")
 ASSOCIATIONS = ("nearest", "known")
+#: What a policy's action means (docs/action_modes.md, :mod:`fleet_env.actions`).
+ACTION_MODES = ("torque", "velocity", "residual")
+#: The reference controllers by name (:mod:`fleet_env.control.policies`), e.g. the reference
+#: law of ``action_mode="residual"``.
+REFERENCE_POLICIES = ("pf_fbl", "pf_fbl_ff", "nn_adaptive", "nn_pd")
 
 #: Largest episode a config may describe, in env steps (the leader's track is built in full
 #: at the first reset whatever ``max_cycles`` is): 100,000 steps are 5,000 s at the default
@@ -234,6 +239,20 @@ class FleetConfig:
         agents. Full torque needs > 1 s to get there, during which the formation potential
         grows fast, so ending an episode this way does not pay.
     max_cycles : optional cap on the episode length in env steps (else the scenario's end).
+    action_mode : what an action is (docs/action_modes.md, :mod:`fleet_env.actions`):
+        ``"torque"`` (default): ``[tau_right, tau_left]`` [N m] in ``+/- torque_limit``;
+        ``"velocity"``: a body-velocity command ``(v, omega)`` normalised to [-1, 1] by
+        ``velocity_limits``, tracked by the inner loop of feedback linearisation (4.5) on the
+        *nominal* model, ``u = velocity_gain (nu_cmd - nu)``; ``"residual"``: an action in
+        [-1, 1] times ``residual_scale`` added to the torque of the reference controller
+        ``residual_policy``. Normalised actions outside [-1, 1] are clipped to it.
+    velocity_limits : ``(v_max [m/s], omega_max [rad/s])`` of velocity commands (> 0).
+    velocity_gain : K [1/s] of the velocity loop; ``0 < velocity_gain * control_dt <= 1``
+        (1: the error of the nominal model is removed in one control period) with
+        ``action_mode="velocity"``.
+    residual_policy : the reference controller of ``action_mode="residual"`` (one of
+        :data:`REFERENCE_POLICIES`, with its default gains; C2 by default).
+    residual_scale : [N m] per unit residual action (> 0).
 
     Episode size: a config whose scenario episode exceeds :data:`MAX_EPISODE_STEPS` env steps
     or :data:`MAX_EPISODE_PHYSICS_STEPS` physics steps (e.g. ``leader_speed=1e-9``,
@@ -288,6 +307,11 @@ class FleetConfig:
     terminate_on_collision: bool = False
     runaway_speed: float = 25.0
     max_cycles: int | None = None
+    action_mode: str = "torque"
+    velocity_limits: tuple[float, float] = (1.0, 2.0)
+    velocity_gain: float = 20.0
+    residual_policy: str = "nn_adaptive"
+    residual_scale: float = 1.0
     observation_position_limit: float | None = None
     observation_rate_limit: float = 20.0
     randomize_dynamics: bool = False
@@ -343,6 +367,20 @@ class FleetConfig:
         self._check_episode_size()
         self._set_position_limit()
         self._check_fleet()
+        self._check_actions()
+
+    def _check_actions(self) -> None:
+        """The action-interface fields (docs/action_modes.md)."""
+        check_choice("action_mode", self.action_mode, ACTION_MODES)
+        check_choice("residual_policy", self.residual_policy, REFERENCE_POLICIES)
+        _set(self, "velocity_limits",
+             check_pair("velocity_limits", self.velocity_limits, allow_zero=False))
+        _check_fields(self, "", check_positive, ("velocity_gain", "residual_scale"))
+        step = self.velocity_gain * self.control_dt
+        if self.action_mode == "velocity" and step > 1.0:
+            fail("velocity_gain", f"must satisfy velocity_gain * control_dt <= 1 (the discrete "
+                 f"velocity loop overshoots beyond; control_dt = {self.control_dt:g} s, so at "
+                 f"most {1.0 / self.control_dt:g} 1/s)", self.velocity_gain)
 
     def _check_fleet(self) -> None:
         """Fleet management's fields against this fleet and episode (times inside the

@@ -3,7 +3,8 @@
 Sub-environment ``b`` of ``rollout(config, policy, seeds)`` is exactly the episode that
 ``fleet_env.parallel_env(**config)`` runs after ``reset(seed=seeds[b])`` with
 ``policy.reset(seeds[b])``: the core is reset with ``np.random.default_rng(seeds[b])`` and
-stepped with the policy's torques. The harness, not the policy, reads the simulator's state:
+stepped with the policy's actions, turned into torques by the config's action interface
+(:class:`fleet_env.actions.ActionMap`; the identity in the default torque mode). The harness, not the policy, reads the simulator's state:
 the result is a :class:`fleet_env.recording.EpisodeRecord` with B = ``len(seeds)``, filled by
 the same :class:`~fleet_env.recording.EpisodeRecorder` as a single env's
 :func:`~fleet_env.recording.record_episode`, for the metrics, the figures and the reports.
@@ -17,6 +18,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from baselines.policies.protocol import Policy
+from fleet_env.actions import ActionMap
 from fleet_env.config import FleetConfig
 from fleet_env.recording import EpisodeRecord, EpisodeRecorder, potential_gains_of
 from fleet_env.sim import METRIC_KEYS, FleetSimulator
@@ -27,7 +29,7 @@ STEP_COLUMNS = METRIC_KEYS + REWARD_KEYS   # what every step records (infos keys
 
 def _checked_torques(policy: Policy, observations: np.ndarray, config: FleetConfig,
                      seeds: list[int], step: int) -> np.ndarray:
-    """The policy's torques (B, N, 2), through float32 like the PettingZoo view's actions."""
+    """The policy's actions (B, N, 2), through float32 like the PettingZoo view's actions."""
     # actions pass through float32, the action space's dtype, exactly as the PettingZoo
     # view receives them from ``policy.act``: env b is then bit-for-bit a ParallelEnv
     tau = np.asarray(policy.act_batch(observations)).astype(np.float32).astype(np.float64)
@@ -50,6 +52,8 @@ def rollout(config: FleetConfig, policy: Policy, seeds: Sequence[int]) -> Episod
     sim = FleetSimulator(config, num_envs=len(seeds))
     for index, seed in enumerate(seeds):
         sim.reset_env(index, np.random.default_rng(seed))
+    actions = ActionMap(config, len(seeds))
+    actions.reset_envs(range(len(seeds)), seeds)
     policy.reset(seeds)
     recorder = EpisodeRecorder(sim, getattr(policy, "name", type(policy).__name__),
                                potential_gains_of(policy, config))
@@ -57,7 +61,9 @@ def rollout(config: FleetConfig, policy: Policy, seeds: Sequence[int]) -> Episod
     recorder.start(result.metrics)
     start = time.perf_counter()
     for k in range(sim.n_steps):
-        tau = _checked_torques(policy, result.observations, config, seeds, k)
+        actions.observe(result.observations)
+        action = _checked_torques(policy, result.observations, config, seeds, k)
+        tau = actions.torques(action, sim.follower_states[..., 3:])
         diagnostics = policy.diagnostics()
         result = sim.step(tau)
         recorder.add(tau, {key: result.column(key) for key in STEP_COLUMNS},

@@ -15,15 +15,19 @@ a policy reset with ``s_b``, so a batched rollout of many seeds equals that many
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from fleet_env.config import FleetConfig, RobotParams
-from fleet_env.control import is_present
-from fleet_env.tasks import ObservationLayout, observation_layout
+# the reference controllers' base lives in fleet_env (the residual action mode uses them)
+from fleet_env.control.policies.base import (  # noqa: F401
+    BatchedPolicy,
+    EnvSpec,
+    _config_of,
+    _field_names,
+    _seed_list,
+)
 
 
 @runtime_checkable
@@ -47,10 +51,12 @@ class Policy(Protocol):
         """Start ``len(seed)`` episodes (one for an int or ``None``)."""
 
     def act(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """PettingZoo form: ``{agent: obs (D,)}`` -> ``{agent: [tau_right, tau_left]}``."""
+        """PettingZoo form: ``{agent: obs (D,)}`` -> ``{agent: action (2,)}`` (wheel torques
+        ``[tau_right, tau_left]`` in the env's default ``action_mode="torque"``)."""
 
     def act_batch(self, observations: np.ndarray) -> np.ndarray:
-        """Batched form: observations (B, N, D) -> wheel torques (B, N, 2) [N m]."""
+        """Batched form: observations (B, N, D) -> actions (B, N, 2) in the env's action
+        mode (docs/action_modes.md)."""
 
     def diagnostics(self) -> dict[str, np.ndarray]:
         """Internal per-agent quantities of the last step, name -> (B, N)."""
@@ -80,200 +86,5 @@ def looks_like_policy(value: Any) -> bool:
     return any(hasattr(value, m) for m in ("act", "act_batch", "reset", "agents"))
 
 
-@dataclass(frozen=True)
-class EnvSpec:
-    """Everything a policy may know about its environment: the static task description, never
-    the simulator's state.
-
-    Attributes
-    ----------
-    agents : agent names in observation order
-    control_dt : control period [s]; torque_limit : per-wheel bound [N m]
-    radius, side : circumradius r and polygon side L [m]
-    layout : the observation layout (:class:`fleet_env.tasks.ObservationLayout`)
-    robot : the *nominal* Table 3.1 parameters (what a model-based controller assumes)
-    agents_may_leave : followers may fail or arrive during an episode (issue 12): then
-        :meth:`BatchedPolicy.act` takes the observations of the agents present (PettingZoo's
-        ``env.agents``) and acts for those only
-    """
-
-    agents: tuple[str, ...]
-    control_dt: float
-    torque_limit: float
-    radius: float
-    side: float
-    layout: ObservationLayout
-    robot: RobotParams
-    agents_may_leave: bool = False
-
-    @classmethod
-    def from_env(cls, env: Any) -> "EnvSpec":
-        """From a fleet env (ParallelEnv, AEC, centralized Gymnasium env, wrapped or not) or
-        a :class:`~fleet_env.config.FleetConfig`."""
-        config = _config_of(env)
-        layout = observation_layout(config)     # the env's: slot block, message age
-        slots, link = layout.slots, layout.link
-        fleet = config.fleet
-        may_leave = bool(fleet.failures or fleet.arrivals or fleet.failure_rate > 0)
-        space = getattr(env, "observation_space", None)
-        if callable(space) and getattr(env, "possible_agents", None):
-            size = space(env.possible_agents[0]).shape[0]
-            if size != layout.size:
-                raise ValueError(f"observation size {size} does not match the layout "
-                                 f"({layout.size} for n_neighbors={config.n_neighbors}, "
-                                 f"slots={slots}, link={link})")
-        return cls(agents=config.agents, control_dt=config.control_dt,
-                   torque_limit=config.robot.torque_limit, radius=config.circumradius,
-                   side=config.formation_side, layout=layout, robot=config.robot,
-                   agents_may_leave=may_leave)
-
-
-def _config_of(env: Any) -> FleetConfig:
-    if isinstance(env, FleetConfig):
-        return env
-    for candidate in (env, getattr(env, "unwrapped", None)):
-        config = getattr(candidate, "config", None)
-        if isinstance(config, FleetConfig):
-            return config
-    raise TypeError(f"expected a fleet_env environment or a FleetConfig, got "
-                    f"{type(env).__name__}")
-
-
-def _field_names(layout: ObservationLayout) -> list[str]:
-    names = ["relative_position.x", "relative_position.y", "heading.cos", "heading.sin",
-             "body_velocity.v", "body_velocity.omega", "leader_velocity.x", "leader_velocity.y",
-             "leader_acceleration.x", "leader_acceleration.y"]
-    for k in range(layout.n_neighbors):
-        names += [f"neighbors[{k}].x", f"neighbors[{k}].y"]
-    names += [f"neighbor_mask[{k}]" for k in range(layout.n_neighbors)]
-    names += ["circumradius", "side"]
-    if layout.slots:
-        names += ["slot.active", "slot.x", "slot.y"]
-    if layout.link:
-        names += ["broadcast_age"]
-    return names
-
-
-def _seed_list(seed: int | Sequence[int | None] | None) -> list[int | None]:
-    if seed is None or isinstance(seed, (int, np.integer)):
-        return [None if seed is None else int(seed)]
-    seeds = list(seed)
-    if not seeds:
-        raise ValueError("reset(seed) needs at least one seed for a batched reset")
-    return [None if s is None else int(s) for s in seeds]
-
-
-class BatchedPolicy:
-    """Base of the reference policies: seeding, batching, validation and the dict form.
-
-    Subclasses implement :meth:`_allocate` (state arrays for B envs), :meth:`_reset_env`
-    (one env's episode start) and :meth:`_torques` (the batched law on unpacked
-    observations; ``view["present"]`` (B, N) is False for the all-zero observation of an
-    absent or failed follower, whose torque is then replaced by zero). Actions are
-    saturated to the torque limit (the actuator bound is part of the controller, so actions
-    always lie in the action space).
-    """
-
-    name = "policy"
-    decentralized = True   # each follower acts from its own observation only
-
-    def __init__(self, spec: EnvSpec) -> None:
-        self.spec = spec
-        self.agents = spec.agents
-        self.num_envs = 0
-        self._fields = _field_names(spec.layout)
-        self._seed_source = np.random.default_rng()
-
-    # ------------------------------------------------------------------ episodes
-    def reset(self, seed: int | Sequence[int | None] | None = None) -> None:
-        """Start episodes in ``len(seeds)`` sub-environments (one for an int or ``None``)."""
-        seeds = _seed_list(seed)
-        self._seed_source = np.random.default_rng(
-            None if None in seeds else np.random.SeedSequence(seeds))
-        self.num_envs = len(seeds)
-        self._allocate(self.num_envs)
-        self.reset_envs(range(self.num_envs), seeds)
-
-    def reset_envs(self, indices: Iterable[int], seeds: Sequence[int | None] | None = None
-                   ) -> None:
-        """Restart the episodes of some sub-environments; without seeds, each draws a fresh
-        seed from the generator made in :meth:`reset`."""
-        indices = [int(i) for i in indices]
-        if self.num_envs == 0:
-            raise RuntimeError("reset(seed) must be called before reset_envs()")
-        if seeds is None:
-            seeds = self._seed_source.integers(0, 2**63, size=len(indices)).tolist()
-        if len(seeds) != len(indices):
-            raise ValueError(f"reset_envs got {len(indices)} indices but {len(seeds)} seeds")
-        for index, seed in zip(indices, seeds):
-            if not 0 <= index < self.num_envs:
-                raise ValueError(f"env index {index} out of range for {self.num_envs} envs")
-            self._reset_env(index, np.random.default_rng(seed))
-
-    # ------------------------------------------------------------------ acting
-    def act(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """PettingZoo form: ``{agent: obs (D,)}`` -> ``{agent: [tau_right, tau_left]}``."""
-        if not isinstance(observations, Mapping):
-            raise TypeError(f"observations must be a dict {{agent: obs}}, got "
-                            f"{type(observations).__name__}")
-        unknown = sorted(set(observations) - set(self.agents))
-        missing = [a for a in self.agents if a not in observations]
-        if unknown or (missing and not self.spec.agents_may_leave):
-            raise ValueError(f"observations must hold every agent {list(self.agents)}: "
-                             f"unknown {unknown}, missing {missing}")
-        size = self.spec.layout.size
-        rows = []
-        for agent in self.agents:
-            if agent not in observations:   # failed or not yet arrived: absent (all zeros)
-                rows.append(np.zeros(size))
-                continue
-            row = np.asarray(observations[agent], dtype=np.float64)
-            if row.shape != (size,):
-                raise ValueError(f"observation of {agent!r} must have shape ({size},), got "
-                                 f"{row.shape}")
-            rows.append(row)
-        torques = self.act_batch(np.stack(rows)[None])[0].astype(np.float32)
-        return {agent: torques[i] for i, agent in enumerate(self.agents)
-                if agent in observations}
-
-    def act_batch(self, observations: np.ndarray) -> np.ndarray:
-        """Batched form: observations (B, N, D) -> wheel torques (B, N, 2) [N m]."""
-        obs = np.asarray(observations, dtype=np.float64)
-        expected = (self.num_envs, len(self.agents), self.spec.layout.size)
-        if self.num_envs == 0:
-            raise RuntimeError(f"{self.name}: call reset(seed) before acting")
-        if obs.shape != expected:
-            raise ValueError(f"{self.name}: observations must have shape (B, N, D) = "
-                             f"{expected} (B from reset), got {obs.shape}")
-        bad = ~np.isfinite(obs)
-        if bad.any():
-            env, agent, index = np.argwhere(bad)[0]
-            raise ValueError(f"{self.name}: non-finite observation of {self.agents[agent]!r} "
-                             f"(env {env}), field {self._fields[index]}")
-        view = self.spec.layout.unpack(obs)
-        # absent or failed followers of fixed-shape views observe all zeros: they get zero
-        # torques (the env ignores them), and stateful laws keep their state frozen
-        view["present"] = is_present(obs[..., self.spec.layout.heading])
-        torques = np.where(view["present"][..., None], self._torques(view), 0.0)
-        broken = ~np.isfinite(torques).all(axis=-1)
-        if broken.any():   # e.g. diverged adaptive weights: never hand NaN to the env
-            env, agent = np.argwhere(broken)[0]
-            raise FloatingPointError(f"{self.name}: non-finite torque for "
-                                     f"{self.agents[agent]!r} (env {env}); the controller's "
-                                     f"internal state diverged")
-        limit = self.spec.torque_limit
-        return np.clip(torques, -limit, limit)
-
-    def diagnostics(self) -> dict[str, np.ndarray]:
-        """Internal per-agent quantities of the last step, each (B, N) (none by default)."""
-        return {}
-
-    # ------------------------------------------------------------------ subclass hooks
-    def _allocate(self, num_envs: int) -> None:
-        """Allocate the (B, N, ...) state arrays (stateless policies keep nothing)."""
-
-    def _reset_env(self, index: int, rng: np.random.Generator) -> None:
-        """Start the episode of sub-environment ``index``."""
-
-    def _torques(self, view: dict[str, np.ndarray]) -> np.ndarray:
-        raise NotImplementedError
+__all__ = ["POLICY_MEMBERS", "BatchedPolicy", "EnvSpec", "Policy", "check_policy",
+           "looks_like_policy"]

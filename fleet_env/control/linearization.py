@@ -57,3 +57,19 @@ def linearizing_torques(u: np.ndarray, nu: np.ndarray, robot: RobotParams) -> np
     """
     force = nominal_inertia(robot) * u + velocity_coupling(nu, robot.mass, robot.offset)
     return wheel_torques(force, robot.wheel_radius, robot.half_axle)
+
+
+def body_forces(torques: np.ndarray, wheel_radius: float, half_axle: float) -> np.ndarray:
+    """``B_bar tau = (1/r_w) [tau_R + tau_L, R (tau_R - tau_L)]`` (..., 2) [N, N m]: the body
+    force and yaw moment of wheel torques (..., 2), the inverse of :func:`wheel_torques`."""
+    right, left = torques[..., 0], torques[..., 1]
+    return np.stack((right + left, half_axle * (right - left)), -1) / wheel_radius
+
+
+def linearized_acceleration(torques: np.ndarray, nu: np.ndarray, robot: RobotParams
+                            ) -> np.ndarray:
+    """The inverse of (4.5): ``u = M_bar^-1 (B_bar tau - V_bar nu)`` (..., 2) [m/s^2,
+    rad/s^2], the body acceleration that :func:`linearizing_torques` turns into ``tau``."""
+    force = (body_forces(torques, robot.wheel_radius, robot.half_axle)
+             - velocity_coupling(nu, robot.mass, robot.offset))
+    return force / nominal_inertia(robot)

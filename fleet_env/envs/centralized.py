@@ -8,6 +8,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from fleet_env.actions import action_bounds
 from fleet_env.config import FleetConfig, make_config
 from fleet_env.envs.episode import SingleEpisode, team_rewards
 from fleet_env.envs.rendering import RenderingMixin
@@ -20,7 +21,9 @@ class CentralizedFleetEnv(RenderingMixin, gym.Env):
     * Observation: the followers' observations concatenated, ``(n * (12 + 3k),)`` float32.
     * Action: ``(2n,)`` float32 in ``[-tau_max, tau_max]``:
       ``[tau_right_0, tau_left_0, tau_right_1, ...]`` [N m] (finite values clipped, counted;
-      NaN/inf or values that are not real numbers raise naming the follower).
+      NaN/inf or values that are not real numbers raise naming the follower); in the
+      velocity and residual action modes the followers' normalised actions in [-1, 1]
+      (docs/action_modes.md).
     * Reward: the sum of the followers' rewards.
     * ``terminated``/``truncated``: as the parallel env's (all followers end together).
     * ``info``: every per-agent info key as an ``(n,)`` float64 array.
@@ -38,9 +41,10 @@ class CentralizedFleetEnv(RenderingMixin, gym.Env):
         self._episode = SingleEpisode(self.config)
         n = self.config.n_followers
         low, high = self._episode.sim.layout.bounds()
-        limit = self.config.robot.torque_limit
+        action_low, action_high = action_bounds(self.config)
         self.observation_space = spaces.Box(np.tile(low, n), np.tile(high, n), dtype=np.float32)
-        self.action_space = spaces.Box(-limit, limit, (2 * n,), dtype=np.float32)
+        self.action_space = spaces.Box(np.tile(action_low, n), np.tile(action_high, n),
+                                       dtype=np.float32)
 
     @property
     def simulator(self):

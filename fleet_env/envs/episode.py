@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from fleet_env.actions import ActionMap
 from fleet_env.config import FleetConfig
 from fleet_env.envs.validation import check_seed, reset_overrides
 from fleet_env.fleet import LIVE
@@ -36,12 +37,27 @@ def info_keys(stepped: bool) -> tuple[str, ...]:
 
 
 class EpisodeBatch:
-    """Seeding and resets of ``num_envs`` environments on one batched simulator."""
+    """Seeding, resets and steps of ``num_envs`` environments on one batched simulator, with
+    the config's action interface (:class:`fleet_env.actions.ActionMap`) in front of it."""
 
     def __init__(self, config: FleetConfig, num_envs: int, backend: str = "numba") -> None:
         self.config = config
         self.sim = FleetSimulator(config, num_envs, backend)
+        self.actions = ActionMap(config, num_envs)
         self.rngs: list[np.random.Generator | None] = [None] * num_envs
+
+    def step(self, actions: np.ndarray, advance: np.ndarray | None = None) -> StepResult:
+        """:meth:`FleetSimulator.step` with actions (B, N, 2) in the config's action mode."""
+        torques = self.actions.torques(actions, self.sim.follower_states[..., 3:], advance)
+        result = self.sim.step(torques, advance)
+        self.actions.observe(result.observations)
+        return result
+
+    def observe(self) -> StepResult:
+        """:meth:`FleetSimulator.observe`, the observations noted for the action interface."""
+        result = self.sim.observe()
+        self.actions.observe(result.observations)
+        return result
 
     def reset(self, envs: Sequence[int], seeds: Sequence[int | None] | None = None,
               poses: Sequence[np.ndarray | None] | None = None,
@@ -58,6 +74,7 @@ class EpisodeBatch:
                 self.rngs[b] = np.random.default_rng(seed)
             self.sim.reset_env(b, self.rngs[b], None if poses is None else poses[k],
                                None if velocities is None else velocities[k])
+        self.actions.reset_envs(envs, seeds)
 
     def start_overrides(self, options: Any) -> tuple[np.ndarray | None, np.ndarray | None]:
         """One env's validated ``follower_poses``/``follower_velocities`` reset options
@@ -111,16 +128,16 @@ class SingleEpisode:
         self._batch.reset((0,), (seed,), (poses,), (velocities,))
         self.running = True
         self._update_live()
-        return self.sim.observe()
+        return self._batch.observe()
 
     def step(self, torques: np.ndarray) -> StepResult:
-        """Advance with wheel torques (N, 2): finite values are clipped to the limits (counted
-        in ``clipped_torques``); NaN/inf raise ``ValueError`` naming the agent, and leave the
-        state unchanged."""
+        """Advance with actions (N, 2) (wheel torques in torque mode): finite torques are
+        clipped to the limits (counted in ``clipped_torques``); NaN/inf raise ``ValueError``
+        naming the agent, and leave the state unchanged."""
         if not self.running:
             raise RuntimeError("step() called before reset() or after the episode ended; "
                                "call reset() first")
-        result = self.sim.step(torques[None])
+        result = self._batch.step(torques[None])
         if result.ends[0, 0] or result.ends[1, 0]:
             self.running = False
         if self.sim.events_due:

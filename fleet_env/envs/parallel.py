@@ -10,6 +10,7 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
+from fleet_env.actions import action_bounds
 from fleet_env.config import FleetConfig, make_config
 from fleet_env.envs.episode import SingleEpisode
 from fleet_env.envs.rendering import RenderingMixin
@@ -33,10 +34,21 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
     them mid-episode.
 
     ## Action space
-    ``Box(-tau_max, tau_max, (2,), float32)``: ``[tau_right, tau_left]`` wheel torques [N m],
-    ``tau_max = 5``. Finite out-of-range torques are clipped to the bounds (counted in
-    ``infos["clipped_torques"]``); NaN/inf, wrong shapes, values that are not real numbers
-    (bool, complex, strings, objects) and unknown or missing agents raise
+    Per ``action_mode`` (docs/action_modes.md, :mod:`fleet_env.actions`), ``(2,)`` float32:
+
+    | ``action_mode`` | action | bounds | to torques |
+    |---|---|---|---|
+    | ``"torque"`` (default) | ``[tau_R, tau_L]`` [N m] | ``+/- 5`` | itself |
+    | ``"velocity"`` | ``[v, omega] / velocity_limits`` | ``+/- 1`` | FBL (4.5), nominal model |
+    | ``"residual"`` | ``delta_tau / residual_scale`` | ``+/- 1`` | ``tau_ref + scale * a`` |
+
+    Velocity: ``nu_cmd = a * velocity_limits`` (1 m/s, 2 rad/s) tracked by
+    ``u = velocity_gain (nu_cmd - nu)`` through (4.5); residual: ``tau_ref`` of the reference
+    controller ``residual_policy`` (C2), ``residual_scale`` 1 N m.
+
+    Finite out-of-range torques are clipped to the torque limit (counted in
+    ``infos["clipped_torques"]``), finite normalised actions to [-1, 1]; NaN/inf, wrong
+    shapes, values that are not real numbers (bool, complex, strings, objects) and unknown or missing agents raise
     ``ValueError``/``TypeError`` naming the agent, and leave the state unchanged. The AEC view
     (:func:`env`) checks each action at its agent's turn and takes ``None`` for done agents.
 
@@ -117,10 +129,10 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
         self.agents: list[str] = []
         self._finished: set[str] = set()
         low, high = self._episode.sim.layout.bounds()
-        limit = self.config.robot.torque_limit
+        action_low, action_high = action_bounds(self.config)
         self.observation_spaces = {a: spaces.Box(low, high, dtype=np.float32)
                                    for a in self.possible_agents}
-        self.action_spaces = {a: spaces.Box(-limit, limit, (2,), dtype=np.float32)
+        self.action_spaces = {a: spaces.Box(action_low, action_high, dtype=np.float32)
                               for a in self.possible_agents}
         self.state_space = spaces.Box(-np.inf, np.inf, (self._episode.sim.state_size,),
                                       dtype=np.float32)

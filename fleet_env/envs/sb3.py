@@ -15,6 +15,7 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv
 
+from fleet_env.actions import action_bounds
 from fleet_env.config import FleetConfig, make_config
 from fleet_env.envs.episode import EpisodeBatch
 from fleet_env.envs.validation import check_seed, real_batch
@@ -55,7 +56,8 @@ class FleetSB3VecEnv(VecEnv):
 
     * ``observation_space``: one follower's observation ``Box(12 + 3k,)`` float32;
       ``action_space``: ``Box(-tau_max, tau_max, (2,))`` wheel torques [N m] (finite values
-      clipped and counted; NaN/inf raise ``ValueError`` and values that are not real numbers
+      clipped and counted), or ``Box(-1, 1, (2,))`` in the velocity and residual action
+      modes (docs/action_modes.md); NaN/inf raise ``ValueError`` and values that are not real numbers
       ``TypeError``, naming the sub-env; stepping before ``reset()`` raises ``RuntimeError``).
     * ``step_wait`` returns observations ``(B*N, 12 + 3k)``, rewards ``(B*N,)`` float32,
       dones ``(B*N,)`` (all followers of a fleet end together) and one info dict per sub-env:
@@ -78,9 +80,8 @@ class FleetSB3VecEnv(VecEnv):
         self.n = self.config.n_followers
         self.render_mode = None
         low, high = self._batch.sim.layout.bounds()
-        limit = self.config.robot.torque_limit
         super().__init__(num_envs * self.n, spaces.Box(low, high, dtype=np.float32),
-                         spaces.Box(-limit, limit, (2,), dtype=np.float32))
+                         spaces.Box(*action_bounds(self.config), dtype=np.float32))
         self._actions: np.ndarray | None = None
         self._started = False
         self.last_result = None
@@ -109,7 +110,7 @@ class FleetSB3VecEnv(VecEnv):
         self._reset_options()
         self.reset_infos = [{} for _ in range(self.num_envs)]
         self._started = True
-        self.last_result = self._batch.sim.observe()
+        self.last_result = self._batch.observe()
         return self.last_result.observations.reshape(self.num_envs, -1)
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -129,7 +130,7 @@ class FleetSB3VecEnv(VecEnv):
                              f"got {torques.shape}")
         sim = self._batch.sim
         try:
-            result = sim.step(torques.reshape(self.num_fleets, self.n, 2))
+            result = self._batch.step(torques.reshape(self.num_fleets, self.n, 2))
         except NonFiniteTorqueError as error:
             raise ValueError(f"sub-env {error.env * self.n + error.agent}: {error}") from None
         rewards = result.table[..., _REWARD].reshape(-1).astype(np.float32)

@@ -14,6 +14,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from fleet_env.actions import action_bounds
 from fleet_env.config import FleetConfig, make_config
 from fleet_env.envs.episode import EpisodeBatch, info_keys, team_rewards
 from fleet_env.envs.validation import (
@@ -24,7 +25,7 @@ from fleet_env.envs.validation import (
     real_batch,
 )
 from fleet_env.fleet import LIVE
-from fleet_env.sim import NonFiniteTorqueError, StepResult
+from fleet_env.sim import StepResult
 from fleet_env.tasks import METRIC_KEYS
 from fleet_env.validation import is_integer
 
@@ -50,9 +51,13 @@ def vector_seeds(seed: int | list[int | None] | None, num_envs: int) -> list[int
 class FleetVectorEnv(VectorEnv):
     """``num_envs`` copies of :class:`fleet_env.envs.CentralizedFleetEnv` in contiguous arrays.
 
-    * Observations ``(B, N * (12 + 3k))`` float32; actions ``(B, 2N)`` wheel torques [N m]
-      (finite values clipped to the limit and counted, NaN/inf raise ``ValueError`` and values
-      that are not real numbers ``TypeError``, naming the sub-env and agent); rewards ``(B,)`` float64, the sum of each fleet's follower rewards.
+    * Observations ``(B, N * (12 + 3k))`` float32; actions ``(B, 2N)``: wheel torques [N m]
+      in ``action_mode="torque"`` (finite values clipped to the limit and counted), else the
+      normalised velocity or residual actions in [-1, 1] (docs/action_modes.md); NaN/inf
+      raise ``ValueError`` and values that are not real numbers ``TypeError``, naming the
+      sub-env and agent; rewards ``(B,)`` float64, the sum of each fleet's follower rewards.
+    * :meth:`state`: the global state ``(B, 6N + 12)`` float32, row ``b`` the
+      ParallelEnv's ``state()`` of sub-env ``b`` (``single_state_space``, ``state_space``).
     * ``infos``: Gymnasium vector-env dicts, every per-agent key as ``(B, N)`` float64 with its
       ``"_key"`` mask ``(B,)``; the reward terms are present (mask True) for sub-envs that
       stepped, absent for those that were reset instead.
@@ -88,12 +93,16 @@ class FleetVectorEnv(VectorEnv):
         self.render_mode = render_mode
         n = self.config.n_followers
         low, high = self._batch.sim.layout.bounds()
-        limit = self.config.robot.torque_limit
+        action_low, action_high = action_bounds(self.config)
         self.single_observation_space = spaces.Box(np.tile(low, n), np.tile(high, n),
                                                    dtype=np.float32)
-        self.single_action_space = spaces.Box(-limit, limit, (2 * n,), dtype=np.float32)
+        self.single_action_space = spaces.Box(np.tile(action_low, n), np.tile(action_high, n),
+                                              dtype=np.float32)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
+        self.single_state_space = spaces.Box(-np.inf, np.inf, (self._batch.sim.state_size,),
+                                             dtype=np.float32)
+        self.state_space = batch_space(self.single_state_space, num_envs)
         self._ended = np.zeros(num_envs, dtype=bool)   # episode over, reset pending
         self._started = False
 
@@ -126,8 +135,15 @@ class FleetVectorEnv(VectorEnv):
         self._batch.reset(envs, [seeds[e] for e in envs], poses, velocities)
         self._ended[envs] = False
         self._started = True
-        result = self._batch.sim.observe()
+        result = self._batch.observe()
         return self._observations(result), self._infos(result, present=mask, stepped=None)
+
+    def state(self) -> np.ndarray:
+        """The global state (B, 6N + 12) float32 of every sub-env, row ``b`` equal to
+        :meth:`fleet_env.envs.FleetParallelEnv.state` of sub-env ``b``."""
+        if not self._started:
+            raise RuntimeError("state() called before reset(); call reset() first")
+        return self._batch.sim.global_state().astype(np.float32)
 
     def _start_overrides(self, options: dict[str, Any], envs: np.ndarray
                          ) -> tuple[list[np.ndarray | None], list[np.ndarray | None]]:
@@ -153,15 +169,15 @@ class FleetVectorEnv(VectorEnv):
         if not self._started:
             raise RuntimeError("step() called before reset(); call reset() first")
         torques = self._torques(actions)
-        sim = self._batch.sim
+        batch = self._batch
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             pending = self._ended.copy()
             if pending.any():
-                _reject_non_finite(torques, ~pending)   # before the resets draw random numbers
-                self._batch.reset(np.flatnonzero(pending))
-                result = sim.step(torques, advance=~pending)
+                batch.actions.check(torques, ~pending)   # before the resets draw random numbers
+                batch.reset(np.flatnonzero(pending))
+                result = batch.step(torques, advance=~pending)
             else:
-                result = sim.step(torques)
+                result = batch.step(torques)
             rewards = team_rewards(result)
             ends = result.ends.copy()
             if pending.any():
@@ -175,7 +191,7 @@ class FleetVectorEnv(VectorEnv):
         if self.autoreset_mode == AutoresetMode.DISABLED and self._ended.any():
             raise RuntimeError(f"sub-env(s) {np.flatnonzero(self._ended).tolist()} ended; reset "
                                f"them with reset(options={{'reset_mask': mask}}) before stepping")
-        result = sim.step(torques)
+        result = batch.step(torques)
         rewards = team_rewards(result)
         ends = result.ends.copy()
         done = ends[0] | ends[1]
@@ -183,7 +199,7 @@ class FleetVectorEnv(VectorEnv):
         if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
             final = self._final(result, done)
             self._batch.reset(np.flatnonzero(done))
-            sim.refresh(result, done)
+            batch.sim.refresh(result, done)
             stepped = ~done
         else:
             stepped = np.ones(self.num_envs, dtype=bool)
@@ -198,8 +214,9 @@ class FleetVectorEnv(VectorEnv):
         array = real_batch(actions, self.config.agents, "(num_envs, 2 * n_followers)",
                            lambda b, agent: f"sub-env {b}, {agent!r},")
         if array.shape != (self.num_envs, 2 * n):
+            pair = ", ".join(self._batch.actions.fields)
             raise ValueError(f"actions must have shape (num_envs, 2 * n_followers) = "
-                             f"({self.num_envs}, {2 * n}) = [tau_right, tau_left] per follower, "
+                             f"({self.num_envs}, {2 * n}) = [{pair}] per follower, "
                              f"got shape {array.shape}")
         return array.reshape(self.num_envs, n, 2)
 
@@ -239,14 +256,6 @@ class FleetVectorEnv(VectorEnv):
 
     def close_extras(self, **kwargs: Any) -> None:
         """Nothing to release: the sub-envs are arrays of one in-process simulator."""
-
-
-def _reject_non_finite(torques: np.ndarray, envs: np.ndarray) -> None:
-    """Raise as the simulator would for a NaN/inf torque of the envs in ``envs``."""
-    bad = ~np.isfinite(torques) & envs[:, None, None]
-    if bad.any():
-        b, i, c = (int(k) for k in np.argwhere(bad)[0])
-        raise NonFiniteTorqueError(b, i, c, float(torques[b, i, c]))
 
 
 def vector_env(num_envs: int = 1, **kwargs: Any) -> FleetVectorEnv:
