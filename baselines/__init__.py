@@ -24,7 +24,7 @@ Imports: :mod:`fleet_env` (never the other way round); never ``benchmarks`` at m
 """
 
 from baselines.evaluation.harness import Evaluation, evaluate
-from baselines.policies.learned import load_policy
+from baselines.policies.learned import bundle_config, load_policy
 from baselines.policies.neural_adaptive import NeuralAdaptivePolicy
 from baselines.policies.potential_field import PotentialFieldPolicy
 from baselines.policies.predict import ModelPolicy, PredictAdapter
@@ -36,4 +36,4 @@ register_envs()
 
 __all__ = ["BatchedPolicy", "DESCRIPTIONS", "EnvSpec", "Evaluation", "MixedTeamEnv",
            "ModelPolicy", "NeuralAdaptivePolicy", "POLICIES", "Policy", "PotentialFieldPolicy",
-           "PredictAdapter", "evaluate", "load_policy", "make_policy"]
+           "PredictAdapter", "bundle_config", "evaluate", "load_policy", "make_policy"]

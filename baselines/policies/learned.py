@@ -10,7 +10,10 @@ training:
   torques out, every follower running the same network; ``"centralized"``: the
   ``fleet_env/LeaderFollower-v0`` view), the action scale (the torque limit for actions
   rescaled to [-1, 1]), the observation size and frame (:mod:`baselines.policies.features`: ``"body"``
-  if the model was trained on body-frame observations).
+  if the model was trained on body-frame observations), and under ``"env"`` the
+  :class:`~fleet_env.config.FleetConfig` settings it was trained for (the fields that differ
+  from the defaults, e.g. ``action_mode``; :func:`env_settings`), from which
+  :func:`bundle_config` rebuilds the env's configuration.
 
 :func:`load_policy` turns a bundle into a :class:`~baselines.policies.predict.ModelPolicy` for any fleet env
 of the same observation size, e.g. for :func:`baselines.evaluate`. :func:`load_model` does
@@ -23,7 +26,7 @@ from __future__ import annotations
 import json
 import pickle
 import zipfile
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +35,7 @@ import numpy as np
 from baselines.policies.features import FRAMES, FeatureMap
 from baselines.policies.predict import ModelPolicy
 from baselines.policies.protocol import EnvSpec
+from fleet_env.config import NESTED_KEYWORDS, FleetConfig, make_config
 
 MODEL_FILE = "model.zip"
 NORMALIZER_FILE = "vecnormalize.pkl"
@@ -50,6 +54,7 @@ class BundleInfo:
     observation_size: int
     n_followers: int
     observation_frame: str = "world"
+    env: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.algorithm not in ALGORITHMS:
@@ -61,6 +66,49 @@ class BundleInfo:
                              f"{self.observation_frame!r}")
         if not self.action_scale > 0:
             raise ValueError(f"action_scale must be > 0, got {self.action_scale!r}")
+
+
+def _plain(value: Any) -> Any:
+    """``value`` as JSON (tuples as lists), or raise ``TypeError`` for what JSON cannot hold."""
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    if isinstance(value, (tuple, list)):
+        return [_plain(v) for v in value]
+    raise TypeError(f"not a plain value: {type(value).__name__}")
+
+
+def env_settings(config: FleetConfig) -> dict[str, Any]:
+    """The settings of ``config`` that differ from the default :class:`FleetConfig`, as
+    JSON-able keyword arguments of :func:`fleet_env.make_config` (nested blocks by their flat
+    keywords, e.g. ``center_gain``; a derived ``observation_position_limit`` is left out).
+    ``ValueError`` names a setting that has no plain form (e.g. a changed ``slam`` block)."""
+    default = FleetConfig()
+    settings: dict[str, Any] = {}
+    for f in fields(FleetConfig):
+        value, standard = getattr(config, f.name), getattr(default, f.name)
+        if f.name == "observation_position_limit" and value == config.derived_position_limit:
+            continue
+        if value == standard:
+            continue
+        flat = [k for k, block in NESTED_KEYWORDS.items() if block == f.name]
+        try:
+            if flat:
+                settings.update({k: _plain(getattr(value, k)) for k in flat
+                                 if getattr(value, k) != getattr(standard, k)})
+            else:
+                settings[f.name] = _plain(value)
+        except TypeError:
+            raise ValueError(f"the env setting {f.name!r} cannot be recorded in policy.json "
+                             f"(only plain values and the flat keywords of "
+                             f"{sorted(set(NESTED_KEYWORDS.values()))} can)") from None
+    return settings
+
+
+def bundle_config(directory: str | Path, **overrides: Any) -> FleetConfig:
+    """The :class:`FleetConfig` a bundle was trained for (its ``policy.json`` ``"env"``),
+    with ``overrides`` (e.g. ``scenario``) on top; ``fleet_env.parallel_env(config=...)``
+    rebuilds its env."""
+    return make_config(**{**read_info(directory).env, **overrides})
 
 
 def save_bundle(directory: str | Path, model: Any, info: BundleInfo,
@@ -98,10 +146,15 @@ def _algorithm_class(name: str):
 def load_policy(directory: str | Path, env: Any, name: str | None = None) -> ModelPolicy:
     """A bundle as a deterministic :class:`~baselines.policies.predict.ModelPolicy` for ``env`` (a fleet
     env or a :class:`~fleet_env.config.FleetConfig`); ``ValueError`` if the env's
-    observations or fleet size do not fit the model."""
+    observations, fleet size or action mode do not fit the model."""
     directory = Path(directory)
     info = read_info(directory)
     spec = EnvSpec.from_env(env)
+    trained_mode = info.env.get("action_mode", "torque")
+    if spec.action_mode != trained_mode:
+        raise ValueError(f"{directory}: the model was trained with action_mode="
+                         f"{trained_mode!r}, the env has {spec.action_mode!r} (rebuild it with "
+                         f"baselines.policies.learned.bundle_config)")
     if spec.layout.size != info.observation_size:
         raise ValueError(f"{directory}: the model expects follower observations of size "
                          f"{info.observation_size}, the env gives {spec.layout.size} "

@@ -58,7 +58,8 @@ class ModelPolicy:
     and returns ``(2N,)`` (the ``fleet_env/LeaderFollower-v0`` view). ``preprocess`` maps the
     flattened observations before ``predict`` (e.g. ``VecNormalize.normalize_obs`` of the
     training run); actions are multiplied by ``action_scale`` (e.g. the torque limit for a
-    model trained on actions rescaled to [-1, 1]) and clipped to the torque limit.
+    model trained on actions rescaled to [-1, 1]) and clipped to the env's action bounds
+    (the torque limit, or [-1, 1] in the velocity and residual action modes).
     """
 
     def __init__(self, model: Any, spec: EnvSpec, name: str = "sb3_model", *,
@@ -90,7 +91,7 @@ class ModelPolicy:
             flat = self.preprocess(flat)
         actions, _ = self.model.predict(flat, deterministic=True)
         torques = np.asarray(actions, dtype=np.float64).reshape(b, n, 2) * self.action_scale
-        limit = self.spec.torque_limit
+        limit = self.spec.torque_limit if self.spec.action_mode == "torque" else 1.0
         return np.clip(torques, -limit, limit)
 
     def act(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:

@@ -39,7 +39,7 @@ import json
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -54,9 +54,12 @@ from baselines.jobs import (
     usage_errors,
 )
 from baselines.policies.features import FRAMES, FeatureMap
-from baselines.policies.learned import ALGORITHMS, BundleInfo, save_bundle
+from baselines.policies.learned import ALGORITHMS, BundleInfo, env_settings, save_bundle
 from baselines.policies.protocol import EnvSpec
-from fleet_env.config import DYNAMICS, SCENARIOS, FleetConfig, make_config
+from fleet_env.actions import action_bounds
+from fleet_env.config import (ACTION_MODES, DYNAMICS, NESTED_KEYWORDS, SCENARIOS, FleetConfig,
+                              make_config)
+from fleet_env.presets import TASKS, task_overrides
 from fleet_env.validation import (check_choice, check_count, check_counts, check_flag,
                                   check_instance, check_positive, check_probability)
 
@@ -390,9 +393,10 @@ class TrainResult:
 def _bundle_info(config: TrainConfig) -> BundleInfo:
     cfg = config.eval_config()
     return BundleInfo(algorithm=config.algorithm, view=config.view,
-                      action_scale=cfg.robot.torque_limit,
+                      action_scale=float(action_bounds(cfg)[1][0]),
                       observation_size=EnvSpec.from_env(cfg).layout.size,
-                      n_followers=cfg.n_followers, observation_frame=config.observation_frame)
+                      n_followers=cfg.n_followers, observation_frame=config.observation_frame,
+                      env=env_settings(cfg))
 
 
 def _callbacks(config: TrainConfig, out: Path, train_env, eval_env, info: BundleInfo):
@@ -602,7 +606,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     defaults = TrainConfig()
     parser.add_argument("--out", required=True, help="output folder")
     parser.add_argument("--algorithm", choices=ALGORITHMS, default=defaults.algorithm)
-    parser.add_argument("--n-followers", type=int, default=defaults.n_followers)
+    parser.add_argument("--n-followers", type=int, default=None,
+                        help=f"followers (default: the task's, else {defaults.n_followers})")
+    parser.add_argument("--task", choices=sorted(TASKS), default=None,
+                        help="a named task of fleet_env.presets (docs/tasks.md): its settings "
+                             "for training and evaluation, its scenario as the leader path")
+    parser.add_argument("--action-mode", choices=ACTION_MODES, default=None,
+                        help="what the policy's action is (docs/action_modes.md; default "
+                             "torque)")
     parser.add_argument("--dynamics", choices=DYNAMICS, default=defaults.dynamics)
     parser.add_argument("--timesteps", type=int, default=None,
                         help=f"total timesteps (PPO: follower steps, default "
@@ -633,17 +644,34 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 #: FleetConfig fields with an option of their own (``--set`` must not contradict them), and
 #: the training episodes' length, which is the curriculum's.
 OPTION_FIELDS = {"scenario": "--scenario", "n_followers": "--n-followers",
-                 "dynamics": "--dynamics", "max_cycles": "the curriculum (TrainConfig)"}
+                 "dynamics": "--dynamics", "action_mode": "--action-mode",
+                 "max_cycles": "the curriculum (TrainConfig)"}
 
 
 def _tasks(args: argparse.Namespace) -> dict[str, Any]:
-    """``train_scenarios``, ``train_task`` and ``eval_task`` of ``--scenario`` and ``--set``
-    (the overrides apply to the training and the evaluation episodes)."""
-    overrides = list(args.overrides)
+    """``train_scenarios``, ``train_task`` and ``eval_task`` of ``--task``, ``--scenario``,
+    ``--action-mode`` and ``--set`` (the overrides apply to the training and the evaluation
+    episodes; ``--set`` over the task's settings; the task's scenario is the leader path
+    unless ``--scenario`` says otherwise)."""
+    overrides = list(args.overrides or ())
     own = sorted({OPTION_FIELDS[k] for k, _ in overrides if k in OPTION_FIELDS})
     if own:
         raise UsageError(f"argument --set: use {', '.join(own)} for these fields")
+    known = {f.name for f in fields(FleetConfig)} | set(NESTED_KEYWORDS)
+    unknown = sorted({k for k, _ in overrides} - known)
+    if unknown:
+        raise UsageError(f"argument --set: unknown FleetConfig field(s) {unknown} (see "
+                         f"fleet_env/config.py)")
+    preset = task_overrides(args.task)
+    preset.pop("n_followers", None)             # TrainConfig.n_followers (config_from_args)
+    scenario = preset.pop("scenario", None)
+    if args.action_mode is not None:
+        preset["action_mode"] = args.action_mode
+    overrides = list(preset.items()) + overrides
     tasks: dict[str, Any] = {}
+    if scenario is not None and not args.scenario:
+        tasks["train_scenarios"] = (scenario,)
+        tasks["eval_task"] = (("scenario", scenario),)
     if args.scenario:
         if len(set(args.scenario)) != len(args.scenario):
             raise UsageError(f"argument --scenario: repeated scenario in {args.scenario}")
@@ -660,9 +688,11 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     """The :class:`TrainConfig` of parsed command-line arguments."""
     sac = args.algorithm == "sac"
     tasks = _tasks(args)
+    n_followers = args.n_followers or task_overrides(args.task).get(
+        "n_followers", TrainConfig.n_followers)
     return TrainConfig(
         **tasks,
-        algorithm=args.algorithm, n_followers=args.n_followers, dynamics=args.dynamics,
+        algorithm=args.algorithm, n_followers=n_followers, dynamics=args.dynamics,
         total_timesteps=args.timesteps or (200_000 if sac else TrainConfig.total_timesteps),
         seed=args.seed, eval_freq=args.eval_freq or (20_000 if sac else TrainConfig.eval_freq),
         checkpoint_freq=args.checkpoint_freq or (50_000 if sac
@@ -697,6 +727,8 @@ JOB = Job(
                 "fleet task; evaluate on the thesis scenario while training and keep the "
                 "best policy bundle.",
     examples=["{prog} --out out/ppo --timesteps 200000",
+              "{prog} --out out/ppo-vel --action-mode velocity --set hold_time=5",
+              "{prog} --out out/ppo-fail --task follower_failure --action-mode residual",
               "{prog} --out out/sac --algorithm sac --dynamics unknown"],
     add_arguments=add_arguments, run=run)
 
