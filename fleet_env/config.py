@@ -246,7 +246,9 @@ class FleetConfig:
         *nominal* model, ``u = velocity_gain (nu_cmd - nu)``; ``"residual"``: an action in
         [-1, 1] times ``residual_scale`` added to the torque of the reference controller
         ``residual_policy``. Normalised actions outside [-1, 1] are clipped to it.
-    velocity_limits : ``(v_max [m/s], omega_max [rad/s])`` of velocity commands (> 0).
+    velocity_limits : ``(v_max [m/s], omega_max [rad/s])`` of velocity commands (> 0); the
+        defaults hold every reference controller's commands on the thesis task (C2's start
+        transient asks up to 1.14 m/s).
     velocity_gain : K [1/s] of the velocity loop; ``0 < velocity_gain * control_dt <= 1``
         (1: the error of the nominal model is removed in one control period) with
         ``action_mode="velocity"``.
@@ -308,7 +310,7 @@ class FleetConfig:
     runaway_speed: float = 25.0
     max_cycles: int | None = None
     action_mode: str = "torque"
-    velocity_limits: tuple[float, float] = (1.0, 2.0)
+    velocity_limits: tuple[float, float] = (1.5, 2.0)
     velocity_gain: float = 20.0
     residual_policy: str = "nn_adaptive"
     residual_scale: float = 1.0

@@ -57,8 +57,14 @@ from baselines.policies.features import FRAMES, FeatureMap
 from baselines.policies.learned import ALGORITHMS, BundleInfo, env_settings, save_bundle
 from baselines.policies.protocol import EnvSpec
 from fleet_env.actions import action_bounds
-from fleet_env.config import (ACTION_MODES, DYNAMICS, NESTED_KEYWORDS, SCENARIOS, FleetConfig,
-                              make_config)
+from fleet_env.config import (
+    ACTION_MODES,
+    DYNAMICS,
+    NESTED_KEYWORDS,
+    SCENARIOS,
+    FleetConfig,
+    make_config,
+)
 from fleet_env.presets import TASKS, task_overrides
 from fleet_env.validation import (check_choice, check_count, check_counts, check_flag,
                                   check_instance, check_positive, check_probability)

@@ -42,7 +42,7 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
     | ``"velocity"`` | ``[v, omega] / velocity_limits`` | ``+/- 1`` | FBL (4.5), nominal model |
     | ``"residual"`` | ``delta_tau / residual_scale`` | ``+/- 1`` | ``tau_ref + scale * a`` |
 
-    Velocity: ``nu_cmd = a * velocity_limits`` (1 m/s, 2 rad/s) tracked by
+    Velocity: ``nu_cmd = a * velocity_limits`` (1.5 m/s, 2 rad/s) tracked by
     ``u = velocity_gain (nu_cmd - nu)`` through (4.5); residual: ``tau_ref`` of the reference
     controller ``residual_policy`` (C2), ``residual_scale`` 1 N m.
 

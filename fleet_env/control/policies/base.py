@@ -60,7 +60,7 @@ class EnvSpec:
     robot: RobotParams
     agents_may_leave: bool = False
     action_mode: str = "torque"
-    velocity_limits: tuple[float, float] = (1.0, 2.0)
+    velocity_limits: tuple[float, float] = (1.5, 2.0)
     velocity_gain: float = 20.0
     residual_policy: str = "nn_adaptive"
     residual_scale: float = 1.0
