@@ -11,7 +11,8 @@ torques the simulator applies, batched, with no loop over envs or agents:
   ``[v, omega]`` [m/s, rad/s]; the inner loop is feedback linearisation, SPEC §2 / thesis
   (4.5), with the *nominal* Table 3.1 model and a proportional velocity loop,
   ``tau = B_bar^-1 (M_bar K (nu_cmd - nu) + V_bar nu)`` (K = ``velocity_gain``,
-  :func:`fleet_env.control.velocity_loop_torques`), on each robot's measured body velocity
+  :func:`fleet_env.control.velocity_loop_torques`, precomputed in
+  :class:`~fleet_env.control.velocity.VelocityLoop`), on each robot's measured body velocity
   ``nu`` (the simulator's state, which the observation also carries). The unknown plant's
   extra mass, friction and disturbance (SPEC §1.4) are not cancelled, so they still bite.
 * ``"residual"``: ``tau = tau_ref + residual_scale * a`` with ``a`` in [-1, 1]^2 and
@@ -33,7 +34,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from fleet_env.config import FleetConfig
-from fleet_env.control import velocity_loop_torques
+from fleet_env.control.velocity import VelocityLoop
 from fleet_env.control.policies import BatchedPolicy, EnvSpec, make_policy
 from fleet_env.sim import NonFiniteTorqueError
 
@@ -69,6 +70,7 @@ class ActionMap:
         self.num_envs = num_envs
         self.fields = ACTION_FIELDS[self.mode]
         self._limits = np.asarray(config.velocity_limits)
+        self._velocity_loop = VelocityLoop(config.velocity_gain, config.robot)
         self._observations: np.ndarray | None = None
         self.reference: BatchedPolicy | None = None
         if self.mode == "residual":
@@ -104,6 +106,8 @@ class ActionMap:
     def check(self, actions: np.ndarray, envs: np.ndarray | None = None) -> None:
         """Raise for a NaN/inf action of the envs where ``envs`` (B,) is True (all by
         default), naming the env, the agent and the field."""
+        if envs is None and np.isfinite(actions).all():    # the usual case, one pass
+            return
         bad = ~np.isfinite(actions)
         if envs is not None:
             bad &= envs[:, None, None]
@@ -127,8 +131,7 @@ class ActionMap:
             actions = np.where(advance[:, None, None], actions, 0.0)
         a = np.clip(actions, -1.0, 1.0)
         if self.mode == "velocity":
-            return velocity_loop_torques(a * self._limits, body_velocity,
-                                         self.config.velocity_gain, self.config.robot)
+            return self._velocity_loop(a * self._limits, body_velocity)
         if self._observations is None:
             raise RuntimeError("the residual action mode needs the envs' observations: "
                                "reset before stepping")

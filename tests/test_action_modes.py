@@ -18,6 +18,7 @@ from fleet_env.control import (
     linearizing_torques,
     velocity_loop_torques,
 )
+from fleet_env.control.velocity import VelocityLoop
 
 MODES = ("torque", "velocity", "residual")
 QUICK = dict(localization="truth", max_cycles=60)
@@ -31,6 +32,9 @@ def test_the_velocity_loop_inverts_exactly_and_is_fbl_of_a_proportional_law():
     nu, command = rng.normal(size=(2, 7, 3, 2))
     tau = velocity_loop_torques(command, nu, 20.0, robot)
     np.testing.assert_allclose(tau, linearizing_torques(20.0 * (command - nu), nu, robot))
+    np.testing.assert_allclose(VelocityLoop(20.0, robot)(command, nu), tau, atol=1e-12)
+    np.testing.assert_allclose(VelocityLoop(7.0, robot)(command, nu),
+                               velocity_loop_torques(command, nu, 7.0, robot), atol=1e-12)
     np.testing.assert_allclose(equivalent_velocity_command(tau, nu, 20.0, robot), command,
                                atol=1e-12)
     u = rng.normal(size=(7, 3, 2))

@@ -20,7 +20,8 @@ from __future__ import annotations
 import numpy as np
 
 from fleet_env.config import RobotParams
-from fleet_env.control.linearization import linearized_acceleration, linearizing_torques
+from fleet_env.control.linearization import (linearized_acceleration, linearizing_torques,
+                                             nominal_inertia)
 
 
 def velocity_loop_torques(command: np.ndarray, nu: np.ndarray, gain: float,
@@ -42,3 +43,27 @@ def equivalent_velocity_command(torques: np.ndarray, nu: np.ndarray, gain: float
     """``nu_cmd = nu + M_bar^-1 (B_bar tau - V_bar nu) / K`` (..., 2): the command for which
     :func:`velocity_loop_torques` gives ``torques`` (..., 2) [N m] back."""
     return nu + linearized_acceleration(torques, nu, robot) / gain
+
+
+class VelocityLoop:
+    """:func:`velocity_loop_torques` with its constant matrices computed once, for the env's
+    step (a few array operations per call whatever the batch).
+
+    ``tau = (nu_cmd - nu) G^T + [omega^2, v omega] C^T`` with ``G = B_bar^-1 M_bar K`` and
+    ``C = B_bar^-1 m d diag(-1, 1)``: the same law as :func:`velocity_loop_torques`
+    (``tests/test_action_modes.py`` checks the two agree).
+    """
+
+    def __init__(self, gain: float, robot: RobotParams) -> None:
+        half = 0.5 * robot.wheel_radius
+        b_inverse = half * np.array([[1.0, 1.0 / robot.half_axle],
+                                     [1.0, -1.0 / robot.half_axle]])
+        self.gain_matrix = (b_inverse * (gain * nominal_inertia(robot))).T     # G^T
+        md = robot.mass * robot.offset
+        self.coupling_matrix = (b_inverse * np.array([-md, md])).T            # C^T
+
+    def __call__(self, command: np.ndarray, nu: np.ndarray) -> np.ndarray:
+        """Wheel torques (..., 2) [N m] for commands and body velocities (..., 2)."""
+        omega = nu[..., 1:]
+        coupling = np.concatenate((omega * omega, nu[..., :1] * omega), -1)
+        return (command - nu) @ self.gain_matrix + coupling @ self.coupling_matrix

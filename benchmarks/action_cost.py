@@ -1,0 +1,107 @@
+"""What the action interfaces cost: torque, velocity and residual mode side by side in one run.
+
+``python -m benchmarks.action_cost [--rounds 5] [--vector-envs 1024] [--steps 1000]`` times
+episodes of ``--steps`` env steps of the thesis path S2 (EKF-SLAM leader, pooled) of
+
+* the PettingZoo ParallelEnv, N = 5, and
+* the Gymnasium vector env, N = 5, B = ``--vector-envs``,
+
+in each ``action_mode``, with the same alternating actions in [-1, 1] (torques of 1 N m at
+most in torque mode, commands or residuals in the others; the residual mode with its default
+reference C2 and with C1-FF). Rounds rotate the order of the modes so that a drift in the
+machine's load hits all alike; the table gives the median wall-clock and CPU time per step and
+each mode's ratio to torque mode (the issue's target: at most 1.2). Writes the section between
+the ``action-cost`` markers of ``benchmarks/results/throughput.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+from collections.abc import Sequence
+from pathlib import Path
+
+from benchmarks.ab_step import _fill_slam_pool
+from benchmarks.fleet_cost import parallel_episode, timed, vector_episode
+
+RESULTS = Path(__file__).resolve().parent / "results" / "throughput.md"
+BEGIN, END = "<!-- action-cost:begin -->", "<!-- action-cost:end -->"
+N = 5
+#: label -> FleetConfig overrides; the residual mode with C2 (its default reference) and with
+#: the memoryless C1-FF
+MODES = {"torque": {"action_mode": "torque"}, "velocity": {"action_mode": "velocity"},
+         "residual (C2)": {"action_mode": "residual"},
+         "residual (C1-FF)": {"action_mode": "residual", "residual_policy": "pf_fbl_ff"}}
+
+
+def measure(rounds: int, num_envs: int, steps: int) -> list[dict]:
+    """Per view and mode: the median (wall, CPU) seconds per step, modes rotated per round."""
+    _fill_slam_pool({"n_followers": N})
+    views = [("ParallelEnv N=5", parallel_episode),
+             (f"vector env N=5 B={num_envs}", lambda o: vector_episode(o, num_envs))]
+    rows = []
+    for label, build in views:
+        episodes = {mode: build({**settings, "max_cycles": steps})
+                    for mode, settings in MODES.items()}
+        for episode in episodes.values():
+            episode()                              # compile and warm up, untimed
+        times: dict[str, list] = {mode: [] for mode in MODES}
+        names = list(MODES)
+        for r in range(rounds):
+            shift = r % len(names)
+            for mode in names[shift:] + names[:shift]:
+                times[mode].append(timed(episodes[mode]))
+        rows.append({"view": label, **{mode: tuple(statistics.median(v[k] for v in values)
+                                                   for k in range(2))
+                                       for mode, values in times.items()}})
+    return rows
+
+
+def markdown(rows: Sequence[dict], rounds: int, steps: int) -> str:
+    lines = [BEGIN, "## The action interfaces' cost (issue 15)", "",
+             f"Episodes of {steps} steps of S2, each `action_mode` with the same alternating "
+             f"actions in [-1, 1]; median of {rounds} rounds rotating the modes in one run "
+             f"(`python -m benchmarks.action_cost`). Per step: wall-clock and CPU time, and the "
+             f"ratio to torque mode (> 1: slower; the issue's target is <= 1.2).", "",
+             "| view | mode | wall [us] | wall ratio | CPU [us] | CPU ratio |",
+             "|---|---|---|---|---|---|"]
+    for row in rows:
+        base_wall, base_cpu = row["torque"]
+        for mode in MODES:
+            wall, cpu = row[mode]
+            lines.append(f"| {row['view']} | {mode} | {wall * 1e6:.1f} | "
+                         f"{wall / base_wall:.3f} | {cpu * 1e6:.1f} | {cpu / base_cpu:.3f} |")
+    return "\n".join(lines + ["", END])
+
+
+def replace_section(text: str, path: Path = RESULTS) -> None:
+    """Replace (or append) the action-cost section of ``path``."""
+    current = path.read_text() if path.exists() else ""
+    if BEGIN in current and END in current:
+        head, rest = current.split(BEGIN, 1)
+        text = head + text + rest.split(END, 1)[1]
+    else:
+        text = current.rstrip("\n") + "\n\n" + text + "\n"
+    path.write_text(text)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.action_cost",
+                                     description=__doc__.split("\n\n")[0])
+    parser.add_argument("--rounds", type=int, default=5, help="timed episodes per mode")
+    parser.add_argument("--vector-envs", type=int, default=1024, help="B of the vector env")
+    parser.add_argument("--steps", type=int, default=1000, help="env steps per episode")
+    parser.add_argument("--no-write", action="store_true", help="print only")
+    args = parser.parse_args(argv)
+    if min(args.rounds, args.vector_envs, args.steps) < 1:
+        parser.error("--rounds, --vector-envs and --steps must be >= 1")
+    text = markdown(measure(args.rounds, args.vector_envs, args.steps), args.rounds,
+                    args.steps)
+    print(text)
+    if not args.no_write:
+        replace_section(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
