@@ -56,6 +56,7 @@ nav:
       - tutorials/ray_cluster.md
   - Environments: []      # filled in by docs/site_hooks.py: the thesis task, then TASKS
   - Fleet management: fleet_management.md
+  - Action interfaces: action_modes.md
   - Results: []           # filled in by docs/site_hooks.py from benchmarks/results
   - API reference:
       - reference/fleet_env.md
@@ -66,5 +67,6 @@ nav:
       - reference/fleet_env.fleet.md
       - reference/fleet_env.slam.md
       - reference/fleet_env.control.md
+      - reference/fleet_env.actions.md
       - reference/baselines.md
       - reference/baselines.training.md

@@ -10,7 +10,7 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
-from fleet_env.actions import action_bounds
+from fleet_env.actions import ACTION_FIELDS, action_bounds
 from fleet_env.config import FleetConfig, make_config
 from fleet_env.envs.episode import SingleEpisode
 from fleet_env.envs.rendering import RenderingMixin
@@ -130,6 +130,7 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
         self._finished: set[str] = set()
         low, high = self._episode.sim.layout.bounds()
         action_low, action_high = action_bounds(self.config)
+        self._action_fields = ACTION_FIELDS[self.config.action_mode]
         self.observation_spaces = {a: spaces.Box(low, high, dtype=np.float32)
                                    for a in self.possible_agents}
         self.action_spaces = {a: spaces.Box(action_low, action_high, dtype=np.float32)
@@ -174,7 +175,8 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
                                "call reset() first")
         if self._episode.managed:
             return self._managed_step(actions)
-        result = self._episode.step(stack_action_dict(actions, self.agents))
+        result = self._episode.step(stack_action_dict(actions, self.agents,
+                                                      self._action_fields))
         obs = result.observations[0]
         rewards, infos = self._episode.rewards_and_infos(result, stepped=True)
         terminated, truncated = result.ends[:, 0].tolist()
@@ -197,7 +199,8 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
         acting = self.agents
         if self._finished and isinstance(actions, dict):   # a failed agent's action: ignored
             actions = {a: v for a, v in actions.items() if a not in self._finished}
-        result = episode.step(episode.fleet_torques(stack_action_dict(actions, acting), acting))
+        result = episode.step(episode.fleet_torques(
+            stack_action_dict(actions, acting, self._action_fields), acting))
         live = episode.live_agents()
         arrived = [a for a in live if a not in acting]
         rewards, infos = episode.rewards_and_infos(result, stepped=True)
@@ -236,7 +239,7 @@ class FleetAECEnv(parallel_to_aec_wrapper):
                 raise ValueError(f"{agent!r} is done (terminated or truncated): step it with "
                                  f"None, as the AEC API requires, got {action!r}")
         else:
-            action = as_torque(agent, action)
+            action = as_torque(agent, action, self.env._action_fields)
         super().step(action)
 
 

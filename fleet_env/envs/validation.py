@@ -103,23 +103,27 @@ def describe(value: Any) -> str:
     return type(value).__name__ + ("" if dtype is None else f" of dtype {dtype}")
 
 
-def as_torque(agent: str, value: Any) -> np.ndarray:
-    """One agent's action as a float64 (2,) array; ``TypeError``/``ValueError`` naming it."""
+def as_torque(agent: str, value: Any, fields: Sequence[str] = TORQUE_FIELDS) -> np.ndarray:
+    """One agent's action as a float64 (2,) array; ``TypeError``/``ValueError`` naming it and
+    the action's ``fields`` (the wheel torques, or those of another ``action_mode``)."""
+    pair = f"[{', '.join(fields)}]"
     array = real_array(value)
     if array is None:
-        raise TypeError(f"action of {agent!r} must be real numbers [tau_right, tau_left] "
-                        f"(wheel torques [N m]), got {describe(value)}: {value!r}")
+        what = " (wheel torques [N m])" if tuple(fields) == TORQUE_FIELDS else ""
+        raise TypeError(f"action of {agent!r} must be real numbers {pair}{what}, got "
+                        f"{describe(value)}: {value!r}")
     if array.shape != (2,):
-        raise ValueError(f"action of {agent!r} must have shape (2,) = [tau_right, tau_left], "
+        raise ValueError(f"action of {agent!r} must have shape (2,) = {pair}, "
                          f"got shape {array.shape}")
     bad = ~np.isfinite(array)
     if bad.any():
-        fields = [TORQUE_FIELDS[k] for k in np.flatnonzero(bad)]
-        raise ValueError(f"action of {agent!r} has non-finite {', '.join(fields)}: {array}")
+        names = [fields[k] for k in np.flatnonzero(bad)]
+        raise ValueError(f"action of {agent!r} has non-finite {', '.join(names)}: {array}")
     return array
 
 
-def torques_from_dict(actions: Any, agents: Sequence[str]) -> np.ndarray:
+def torques_from_dict(actions: Any, agents: Sequence[str],
+                      fields: Sequence[str] = TORQUE_FIELDS) -> np.ndarray:
     """Stack a PettingZoo action dict into (N, 2), checking the agent keys."""
     if not isinstance(actions, Mapping):
         raise TypeError(f"actions must be a dict {{agent: action}}, got {type(actions).__name__}")
@@ -130,10 +134,11 @@ def torques_from_dict(actions: Any, agents: Sequence[str]) -> np.ndarray:
     missing = [a for a in agents if a not in actions]
     if missing:
         raise ValueError(f"missing actions for agent(s) {missing}; every live agent must act")
-    return np.stack([as_torque(a, actions[a]) for a in agents])
+    return np.stack([as_torque(a, actions[a], fields) for a in agents])
 
 
-def stack_action_dict(actions: Any, agents: Sequence[str]) -> np.ndarray:
+def stack_action_dict(actions: Any, agents: Sequence[str],
+                      fields: Sequence[str] = TORQUE_FIELDS) -> np.ndarray:
     """:func:`torques_from_dict` for the step's hot path: one array conversion when the keys
     and shapes are right, else the full per-agent checks (and their errors). Finiteness is
     left to the simulator, which rejects NaN/inf naming the agent and field before it changes
@@ -150,7 +155,7 @@ def stack_action_dict(actions: Any, agents: Sequence[str]) -> np.ndarray:
                 array = None
             if array is not None and array.shape == (len(agents), 2):
                 return array
-    return torques_from_dict(actions, agents)
+    return torques_from_dict(actions, agents, fields)
 
 
 def _plain_real(values: list[Any]) -> bool:
