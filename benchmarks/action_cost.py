@@ -22,7 +22,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from benchmarks.ab_step import _fill_slam_pool
-from benchmarks.fleet_cost import parallel_episode, timed, vector_episode
+from benchmarks.fleet_cost import parallel_episode, timed, vector_episode, write_section
 
 RESULTS = Path(__file__).resolve().parent / "results" / "throughput.md"
 BEGIN, END = "<!-- action-cost:begin -->", "<!-- action-cost:end -->"
@@ -74,32 +74,22 @@ def markdown(rows: Sequence[dict], rounds: int, steps: int) -> str:
     return "\n".join(lines + ["", END])
 
 
-def replace_section(text: str, path: Path = RESULTS) -> None:
-    """Replace (or append) the action-cost section of ``path``."""
-    current = path.read_text() if path.exists() else ""
-    if BEGIN in current and END in current:
-        head, rest = current.split(BEGIN, 1)
-        text = head + text + rest.split(END, 1)[1]
-    else:
-        text = current.rstrip("\n") + "\n\n" + text + "\n"
-    path.write_text(text)
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.action_cost",
                                      description=__doc__.split("\n\n")[0])
-    parser.add_argument("--rounds", type=int, default=5, help="timed episodes per mode")
-    parser.add_argument("--vector-envs", type=int, default=1024, help="B of the vector env")
-    parser.add_argument("--steps", type=int, default=1000, help="env steps per episode")
+    for flag, default, what in (("--rounds", 5, "timed episodes per mode"),
+                                ("--vector-envs", 1024, "B of the vector env"),
+                                ("--steps", 1000, "env steps per episode")):
+        parser.add_argument(flag, type=int, default=default, help=f"{what} (>= 1)")
     parser.add_argument("--no-write", action="store_true", help="print only")
     args = parser.parse_args(argv)
     if min(args.rounds, args.vector_envs, args.steps) < 1:
         parser.error("--rounds, --vector-envs and --steps must be >= 1")
-    text = markdown(measure(args.rounds, args.vector_envs, args.steps), args.rounds,
-                    args.steps)
+    rows = measure(args.rounds, args.vector_envs, args.steps)
+    text = markdown(rows, args.rounds, args.steps)
     print(text)
     if not args.no_write:
-        replace_section(text)
+        write_section(text, RESULTS, BEGIN, END)
     return 0
 
 

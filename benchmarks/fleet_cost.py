@@ -121,12 +121,13 @@ def markdown(rows: Sequence[dict], rounds: int) -> str:
     return "\n".join(lines + ["", END])
 
 
-def write_section(text: str, path: Path = RESULTS) -> None:
-    """Replace (or append) the fleet-cost section of ``path``."""
+def write_section(text: str, path: Path = RESULTS, begin: str = BEGIN, end: str = END) -> None:
+    """Replace (or append) the section between the ``begin`` and ``end`` markers of ``path``
+    (the fleet-cost section by default)."""
     current = path.read_text() if path.exists() else ""
-    if BEGIN in current and END in current:
-        head, rest = current.split(BEGIN, 1)
-        current = head + text + rest.split(END, 1)[1]
+    if begin in current and end in current:
+        head, rest = current.split(begin, 1)
+        current = head + text + rest.split(end, 1)[1]
     else:
         current = current.rstrip("\n") + "\n\n" + text + "\n"
     path.write_text(current)
