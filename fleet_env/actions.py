@@ -72,6 +72,9 @@ class ActionMap:
         self._limits = np.asarray(config.velocity_limits)
         self._velocity_loop = VelocityLoop(config.velocity_gain, config.robot)
         self._observations: np.ndarray | None = None
+        #: the torques (B, N, 2) [N m] of the last :meth:`torques` call (before the
+        #: simulator's clipping), for recorders
+        self.last_torques: np.ndarray | None = None
         self.reference: BatchedPolicy | None = None
         if self.mode == "residual":
             self.reference = make_policy(config.residual_policy,
@@ -124,6 +127,11 @@ class ActionMap:
         """Wheel torques (B, N, 2) [N m] for ``actions`` (B, N, 2) float64, given the robots'
         body velocities ``nu`` (B, N, 2) [m/s, rad/s]; envs where ``advance`` (B,) is False
         are not stepped (their actions are ignored and the reference's state stays)."""
+        self.last_torques = self._torques(actions, body_velocity, advance)
+        return self.last_torques
+
+    def _torques(self, actions: np.ndarray, body_velocity: np.ndarray,
+                 advance: np.ndarray | None) -> np.ndarray:
         if self.mode == "torque":
             return actions
         self.check(actions, advance)

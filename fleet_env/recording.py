@@ -480,6 +480,8 @@ def record_episode(env: Any, policy: Any, seed: int | None = None, *,
         torques = (torques_from_dict(actions, agents) if isinstance(actions, Mapping)
                    else torques_from_flat(actions, agents))
         observations, _, terminated, truncated, infos = env.step(actions)
+        if sim.config.action_mode != "torque":   # the torques the action interface applied
+            torques = env.unwrapped.last_torques
         recorder.add(torques, _info_columns(infos, agents), _any(terminated), _any(truncated),
                      diagnostics() if callable(diagnostics) else None)
         steps += 1

@@ -280,3 +280,16 @@ def test_train_command_takes_task_action_mode_and_set_and_the_bundle_rebuilds_it
         err = capsys.readouterr().err.strip().splitlines()
         assert err and ("no_such_field" in err[-1] or "action" in err[-1]
                         or "task" in err[-1]), err
+
+
+def test_a_recorded_episode_keeps_the_torques_the_interface_applied():
+    from fleet_env.recording import record_episode
+
+    records = {}
+    for mode in ("torque", "velocity", "residual"):
+        env = fleet_env.parallel_env(action_mode=mode, **QUICK)
+        records[mode] = record_episode(env, baselines.make_policy("nn_adaptive", env), seed=0)
+    torques = records["torque"].torques
+    assert np.abs(torques).max() > 1.0
+    np.testing.assert_allclose(records["velocity"].torques, torques, atol=1e-4)
+    np.testing.assert_array_equal(records["residual"].torques, torques)

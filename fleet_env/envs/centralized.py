@@ -47,6 +47,12 @@ class CentralizedFleetEnv(RenderingMixin, gym.Env):
                                        dtype=np.float32)
 
     @property
+    def last_torques(self) -> np.ndarray | None:
+        """The wheel torques (N, 2) [N m] of the last step, before clipping (in the velocity
+        and residual action modes: what the action interface made of the actions)."""
+        return self._episode.last_torques
+
+    @property
     def simulator(self):
         """The batched core (B = 1) behind this view."""
         return self._episode.sim

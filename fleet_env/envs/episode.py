@@ -117,6 +117,14 @@ class SingleEpisode:
         return full
 
     @property
+    def last_torques(self) -> np.ndarray | None:
+        """The wheel torques (N, 2) [N m] the last step applied (before the simulator's
+        clipping): the actions themselves in torque mode, else what the action interface
+        made of them (:class:`fleet_env.actions.ActionMap`)."""
+        torques = self._batch.actions.last_torques
+        return None if torques is None else torques[0]
+
+    @property
     def rng(self) -> np.random.Generator | None:
         """The episode's generator (made by the first ``reset``)."""
         return self._batch.rngs[0]

@@ -150,6 +150,12 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
         return agent
 
     @property
+    def last_torques(self) -> np.ndarray | None:
+        """The wheel torques (N, 2) [N m] of the last step, before clipping (in the velocity
+        and residual action modes: what the action interface made of the actions)."""
+        return self._episode.last_torques
+
+    @property
     def simulator(self):
         """The batched core (B = 1) behind this view, for controllers and rendering."""
         return self._episode.sim
