@@ -34,8 +34,8 @@ from collections.abc import Sequence
 import numpy as np
 
 from fleet_env.config import FleetConfig
-from fleet_env.control.velocity import VelocityLoop
 from fleet_env.control.policies import BatchedPolicy, EnvSpec, make_policy
+from fleet_env.control.velocity import VelocityLoop
 from fleet_env.sim import NonFiniteTorqueError
 
 __all__ = ["ACTION_FIELDS", "ActionMap", "action_bounds"]
