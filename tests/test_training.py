@@ -99,7 +99,8 @@ def test_train_writes_bundles_checkpoints_logs_and_a_curve(tmp_path, one_thread)
     assert result.curve is not None and result.curve.stat().st_size > 1000
     assert read_info(result.final) == BundleInfo(algorithm="ppo", view="shared",
                                                  action_scale=5.0, observation_size=24,
-                                                 n_followers=3, observation_frame="body")
+                                                 n_followers=3, observation_frame="body",
+                                                 env={"max_cycles": 80})
     assert (result.best / "vecnormalize.pkl").is_file()
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["timesteps"] == result.timesteps
