@@ -32,8 +32,10 @@ class MixedTeamEnv(gym.Env):
 
     ## Observation and action spaces
     The learner's: ``Box(12 + 3k,)`` float32 (:class:`fleet_env.tasks.ObservationLayout`) and
-    ``Box(-tau_max, tau_max, (2,))`` wheel torques [N m]. Wrap with
-    ``gymnasium.wrappers.RescaleAction`` for actions in [-1, 1].
+    ``Box(-tau_max, tau_max, (2,))`` wheel torques [N m] (wrap with
+    ``gymnasium.wrappers.RescaleAction`` for actions in [-1, 1]), or ``Box(-1, 1, (2,))`` in
+    the velocity and residual action modes, whose teammates act through the same interface
+    (docs/action_modes.md).
 
     ## Rewards
     ``reward="own"``: the learner's per-agent reward; ``"team"``: the sum over the fleet (the
