@@ -293,3 +293,19 @@ def test_a_recorded_episode_keeps_the_torques_the_interface_applied():
     assert np.abs(torques).max() > 1.0
     np.testing.assert_allclose(records["velocity"].torques, torques, atol=1e-4)
     np.testing.assert_array_equal(records["residual"].torques, torques)
+
+
+def test_the_vector_envs_residual_reference_restarts_with_each_autoreset_episode():
+    """NEXT_STEP autoreset: the step that resets an ended sub-env leaves its reference's
+    state alone, and its next episodes are a ParallelEnv's consecutive unseeded episodes."""
+    vector = fleet_env.vector_env(num_envs=2, action_mode="residual", max_cycles=15)
+    vector.reset(seed=0)
+    got = [vector.step(np.zeros((2, 6)))[1][0] for _ in range(47)]
+    del got[15], got[30]                              # the autoreset steps: reward 0
+    env = fleet_env.parallel_env(action_mode="residual", max_cycles=15)
+    expected = []
+    for seed in (0, None, None):
+        env.reset(seed=seed)
+        while env.agents:
+            expected.append(sum(env.step({a: np.zeros(2) for a in env.agents})[1].values()))
+    np.testing.assert_allclose(got, expected, rtol=1e-12)
