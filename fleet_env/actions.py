@@ -69,8 +69,8 @@ class ActionMap:
         self.mode = config.action_mode
         self.num_envs = num_envs
         self.fields = ACTION_FIELDS[self.mode]
-        self._limits = np.asarray(config.velocity_limits)
-        self._velocity_loop = VelocityLoop(config.velocity_gain, config.robot)
+        self._velocity_loop = VelocityLoop(config.velocity_gain, config.robot,
+                                           config.velocity_limits)
         self._observations: np.ndarray | None = None
         #: the torques (B, N, 2) [N m] of the last :meth:`torques` call (before the
         #: simulator's clipping), for recorders
@@ -116,7 +116,9 @@ class ActionMap:
             bad &= envs[:, None, None]
         if not bad.any():
             return
-        b, i, c = (int(k) for k in np.argwhere(bad)[0])
+        self._raise(actions, *(int(k) for k in np.argwhere(bad)[0]))
+
+    def _raise(self, actions: np.ndarray, b: int, i: int, c: int) -> None:
         if self.mode == "torque":
             raise NonFiniteTorqueError(b, i, c, float(actions[b, i, c]))
         raise ValueError(f"action of 'follower_{i}' in env {b} has non-finite "
@@ -134,12 +136,15 @@ class ActionMap:
                  advance: np.ndarray | None) -> np.ndarray:
         if self.mode == "torque":
             return actions
+        if self.mode == "velocity":   # check, clip and law in one compiled pass
+            torques, bad = self._velocity_loop(actions, body_velocity, advance)
+            if bad is not None:
+                self._raise(actions, *bad)
+            return torques
         self.check(actions, advance)
         if advance is not None:
             actions = np.where(advance[:, None, None], actions, 0.0)
         a = np.clip(actions, -1.0, 1.0)
-        if self.mode == "velocity":
-            return self._velocity_loop(a * self._limits, body_velocity)
         if self._observations is None:
             raise RuntimeError("the residual action mode needs the envs' observations: "
                                "reset before stepping")

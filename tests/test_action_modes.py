@@ -32,9 +32,23 @@ def test_the_velocity_loop_inverts_exactly_and_is_fbl_of_a_proportional_law():
     nu, command = rng.normal(size=(2, 7, 3, 2))
     tau = velocity_loop_torques(command, nu, 20.0, robot)
     np.testing.assert_allclose(tau, linearizing_torques(20.0 * (command - nu), nu, robot))
-    np.testing.assert_allclose(VelocityLoop(20.0, robot)(command, nu), tau, atol=1e-12)
-    np.testing.assert_allclose(VelocityLoop(7.0, robot)(command, nu),
-                               velocity_loop_torques(command, nu, 7.0, robot), atol=1e-12)
+    limits = (1.5, 2.0)
+    action = np.clip(command / limits, -1.0, 1.0)
+    clipped = action * limits
+    for gain in (20.0, 7.0):
+        got, bad = VelocityLoop(gain, robot, limits)(action, nu)
+        assert bad is None
+        np.testing.assert_allclose(got, velocity_loop_torques(clipped, nu, gain, robot),
+                                   atol=1e-12)
+    wild = 3.0 * action                               # clipped to [-1, 1]
+    np.testing.assert_allclose(VelocityLoop(7.0, robot, limits)(wild, nu)[0],
+                               velocity_loop_torques(np.clip(wild, -1, 1) * limits, nu, 7.0,
+                                                     robot), atol=1e-12)
+    wild[3, 1, 1] = np.nan
+    assert VelocityLoop(7.0, robot, limits)(wild, nu)[1] == (3, 1, 1)
+    skip = np.ones(7, dtype=bool)
+    skip[3] = False                                   # not advancing: its NaN is ignored
+    assert VelocityLoop(7.0, robot, limits)(wild, nu, skip)[1] is None
     np.testing.assert_allclose(equivalent_velocity_command(tau, nu, 20.0, robot), command,
                                atol=1e-12)
     u = rng.normal(size=(7, 3, 2))

@@ -17,6 +17,7 @@ not cancelled and leaves a tracking error of about ``F_friction / (m K)``.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from fleet_env.config import RobotParams
@@ -46,24 +47,59 @@ def equivalent_velocity_command(torques: np.ndarray, nu: np.ndarray, gain: float
 
 
 class VelocityLoop:
-    """:func:`velocity_loop_torques` with its constant matrices computed once, for the env's
-    step (a few array operations per call whatever the batch).
+    """:func:`velocity_loop_torques` for the env's step: normalised actions in, wheel torques
+    out, in one compiled pass over (B, N) (check, clip to [-1, 1], scale by the limits, the
+    law) with the constant matrices computed once.
 
-    ``tau = (nu_cmd - nu) G^T + [omega^2, v omega] C^T`` with ``G = B_bar^-1 M_bar K`` and
-    ``C = B_bar^-1 m d diag(-1, 1)``: the same law as :func:`velocity_loop_torques`
-    (``tests/test_action_modes.py`` checks the two agree).
+    ``tau_R,L = g_v e_v +- g_w e_omega + c_v omega^2 +- c_w v omega`` with ``e = nu_cmd - nu``,
+    ``g_v = (r_w/2) m K``, ``g_w = (r_w/2)(I + m d^2) K / R``, ``c_v = -(r_w/2) m d`` and
+    ``c_w = (r_w/2) m d / R``: (4.5) written out (SPEC §2) with ``u = K e``; the same law as
+    :func:`velocity_loop_torques` (``tests/test_action_modes.py`` checks the two agree).
     """
 
-    def __init__(self, gain: float, robot: RobotParams) -> None:
-        half = 0.5 * robot.wheel_radius
-        b_inverse = half * np.array([[1.0, 1.0 / robot.half_axle],
-                                     [1.0, -1.0 / robot.half_axle]])
-        self.gain_matrix = (b_inverse * (gain * nominal_inertia(robot))).T     # G^T
-        md = robot.mass * robot.offset
-        self.coupling_matrix = (b_inverse * np.array([-md, md])).T            # C^T
+    def __init__(self, gain: float, robot: RobotParams, limits: tuple[float, float]) -> None:
+        half, md = 0.5 * robot.wheel_radius, robot.mass * robot.offset
+        inertia = nominal_inertia(robot)
+        self.coefficients = np.array([half * inertia[0] * gain,
+                                      half * inertia[1] * gain / robot.half_axle,
+                                      -half * md, half * md / robot.half_axle,
+                                      float(limits[0]), float(limits[1])])
 
-    def __call__(self, command: np.ndarray, nu: np.ndarray) -> np.ndarray:
-        """Wheel torques (..., 2) [N m] for commands and body velocities (..., 2)."""
-        omega = nu[..., 1:]
-        coupling = np.concatenate((omega * omega, nu[..., :1] * omega), -1)
-        return (command - nu) @ self.gain_matrix + coupling @ self.coupling_matrix
+    def __call__(self, actions: np.ndarray, nu: np.ndarray,
+                 advance: np.ndarray | None = None) -> tuple[np.ndarray, tuple[int, ...] | None]:
+        """Torques (B, N, 2) [N m] for actions (B, N, 2) (clipped to [-1, 1]; zero where
+        ``advance`` (B,) is False) and body velocities ``nu`` (B, N, 2), and the (env,
+        follower, component) of the first non-finite action of an advancing env (then the
+        torques are not meaningful), else None."""
+        b = actions.shape[0]
+        mask = np.ones(b, dtype=np.bool_) if advance is None else advance
+        out = np.empty(actions.shape)
+        where = _velocity_loop(np.ascontiguousarray(actions, dtype=np.float64), nu, mask,
+                               self.coefficients, out)
+        return out, (None if where[0] < 0 else tuple(int(k) for k in where))
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _velocity_loop(actions, nu, advance, k, out):   # pragma: no cover (compiled)
+    """The compiled pass of :class:`VelocityLoop`; returns (-1, -1, -1) or the first
+    non-finite action's (env, follower, component)."""
+    for b in range(actions.shape[0]):
+        if not advance[b]:
+            continue
+        for i in range(actions.shape[1]):
+            for c in range(2):
+                if not np.isfinite(actions[b, i, c]):
+                    return np.array([b, i, c])
+    for b in range(actions.shape[0]):
+        for i in range(actions.shape[1]):
+            if advance[b]:
+                a_v = min(max(actions[b, i, 0], -1.0), 1.0)
+                a_w = min(max(actions[b, i, 1], -1.0), 1.0)
+            else:
+                a_v = a_w = 0.0
+            v, w = nu[b, i, 0], nu[b, i, 1]
+            forward = k[0] * (a_v * k[4] - v) + k[2] * w * w
+            turn = k[1] * (a_w * k[5] - w) + k[3] * v * w
+            out[b, i, 0] = forward + turn
+            out[b, i, 1] = forward - turn
+    return np.array([-1, -1, -1])
