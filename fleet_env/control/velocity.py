@@ -64,6 +64,7 @@ class VelocityLoop:
                                       half * inertia[1] * gain / robot.half_axle,
                                       -half * md, half * md / robot.half_axle,
                                       float(limits[0]), float(limits[1])])
+        self._all: dict[int, np.ndarray] = {}     # all-True advance masks by batch size
 
     def __call__(self, actions: np.ndarray, nu: np.ndarray,
                  advance: np.ndarray | None = None) -> tuple[np.ndarray, tuple[int, ...] | None]:
@@ -71,25 +72,28 @@ class VelocityLoop:
         ``advance`` (B,) is False) and body velocities ``nu`` (B, N, 2), and the (env,
         follower, component) of the first non-finite action of an advancing env (then the
         torques are not meaningful), else None."""
-        b = actions.shape[0]
-        mask = np.ones(b, dtype=np.bool_) if advance is None else advance
+        if advance is None:
+            advance = self._all.get(actions.shape[0])
+            if advance is None:
+                advance = self._all[actions.shape[0]] = np.ones(actions.shape[0], np.bool_)
         out = np.empty(actions.shape)
-        where = _velocity_loop(np.ascontiguousarray(actions, dtype=np.float64), nu, mask,
-                               self.coefficients, out)
-        return out, (None if where[0] < 0 else tuple(int(k) for k in where))
+        where = _velocity_loop(actions, nu, advance, self.coefficients, out)
+        if where < 0:
+            return out, None
+        return out, tuple(int(k) for k in np.unravel_index(where, actions.shape))
 
 
 @numba.njit(cache=True, error_model="numpy")
 def _velocity_loop(actions, nu, advance, k, out):   # pragma: no cover (compiled)
-    """The compiled pass of :class:`VelocityLoop`; returns (-1, -1, -1) or the first
-    non-finite action's (env, follower, component)."""
+    """The compiled pass of :class:`VelocityLoop`; returns -1 or the flat index of the first
+    non-finite action of an advancing env."""
     for b in range(actions.shape[0]):
         if not advance[b]:
             continue
         for i in range(actions.shape[1]):
             for c in range(2):
                 if not np.isfinite(actions[b, i, c]):
-                    return np.array([b, i, c])
+                    return (b * actions.shape[1] + i) * 2 + c
     for b in range(actions.shape[0]):
         for i in range(actions.shape[1]):
             if advance[b]:
@@ -102,4 +106,4 @@ def _velocity_loop(actions, nu, advance, k, out):   # pragma: no cover (compiled
             turn = k[1] * (a_w * k[5] - w) + k[3] * v * w
             out[b, i, 0] = forward + turn
             out[b, i, 1] = forward - turn
-    return np.array([-1, -1, -1])
+    return -1
