@@ -10,6 +10,7 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
+from fleet_env.actions import ACTION_FIELDS, action_bounds
 from fleet_env.config import FleetConfig, make_config
 from fleet_env.envs.episode import SingleEpisode
 from fleet_env.envs.rendering import RenderingMixin
@@ -33,10 +34,21 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
     them mid-episode.
 
     ## Action space
-    ``Box(-tau_max, tau_max, (2,), float32)``: ``[tau_right, tau_left]`` wheel torques [N m],
-    ``tau_max = 5``. Finite out-of-range torques are clipped to the bounds (counted in
-    ``infos["clipped_torques"]``); NaN/inf, wrong shapes, values that are not real numbers
-    (bool, complex, strings, objects) and unknown or missing agents raise
+    Per ``action_mode`` (docs/action_modes.md, :mod:`fleet_env.actions`), ``(2,)`` float32:
+
+    | ``action_mode`` | action | bounds | to torques |
+    |---|---|---|---|
+    | ``"torque"`` (default) | ``[tau_R, tau_L]`` [N m] | ``+/- 5`` | itself |
+    | ``"velocity"`` | ``[v, omega] / velocity_limits`` | ``+/- 1`` | FBL (4.5), nominal model |
+    | ``"residual"`` | ``delta_tau / residual_scale`` | ``+/- 1`` | ``tau_ref + scale * a`` |
+
+    Velocity: ``nu_cmd = a * velocity_limits`` (1.5 m/s, 2 rad/s) tracked by
+    ``u = velocity_gain (nu_cmd - nu)`` through (4.5); residual: ``tau_ref`` of the reference
+    controller ``residual_policy`` (C2), ``residual_scale`` 1 N m.
+
+    Finite out-of-range torques are clipped to the torque limit (counted in
+    ``infos["clipped_torques"]``), finite normalised actions to [-1, 1]; NaN/inf, wrong
+    shapes, values that are not real numbers (bool, complex, strings, objects) and unknown or missing agents raise
     ``ValueError``/``TypeError`` naming the agent, and leave the state unchanged. The AEC view
     (:func:`env`) checks each action at its agent's turn and takes ``None`` for done agents.
 
@@ -117,10 +129,11 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
         self.agents: list[str] = []
         self._finished: set[str] = set()
         low, high = self._episode.sim.layout.bounds()
-        limit = self.config.robot.torque_limit
+        action_low, action_high = action_bounds(self.config)
+        self._action_fields = ACTION_FIELDS[self.config.action_mode]
         self.observation_spaces = {a: spaces.Box(low, high, dtype=np.float32)
                                    for a in self.possible_agents}
-        self.action_spaces = {a: spaces.Box(-limit, limit, (2,), dtype=np.float32)
+        self.action_spaces = {a: spaces.Box(action_low, action_high, dtype=np.float32)
                               for a in self.possible_agents}
         self.state_space = spaces.Box(-np.inf, np.inf, (self._episode.sim.state_size,),
                                       dtype=np.float32)
@@ -135,6 +148,12 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
         if agent not in self.observation_spaces:
             raise ValueError(f"unknown agent {agent!r}; agents are {self.possible_agents}")
         return agent
+
+    @property
+    def last_torques(self) -> np.ndarray | None:
+        """The wheel torques (N, 2) [N m] of the last step, before clipping (in the velocity
+        and residual action modes: what the action interface made of the actions)."""
+        return self._episode.last_torques
 
     @property
     def simulator(self):
@@ -162,7 +181,8 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
                                "call reset() first")
         if self._episode.managed:
             return self._managed_step(actions)
-        result = self._episode.step(stack_action_dict(actions, self.agents))
+        result = self._episode.step(stack_action_dict(actions, self.agents,
+                                                      self._action_fields))
         obs = result.observations[0]
         rewards, infos = self._episode.rewards_and_infos(result, stepped=True)
         terminated, truncated = result.ends[:, 0].tolist()
@@ -185,7 +205,8 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
         acting = self.agents
         if self._finished and isinstance(actions, dict):   # a failed agent's action: ignored
             actions = {a: v for a, v in actions.items() if a not in self._finished}
-        result = episode.step(episode.fleet_torques(stack_action_dict(actions, acting), acting))
+        result = episode.step(episode.fleet_torques(
+            stack_action_dict(actions, acting, self._action_fields), acting))
         live = episode.live_agents()
         arrived = [a for a in live if a not in acting]
         rewards, infos = episode.rewards_and_infos(result, stepped=True)
@@ -224,7 +245,7 @@ class FleetAECEnv(parallel_to_aec_wrapper):
                 raise ValueError(f"{agent!r} is done (terminated or truncated): step it with "
                                  f"None, as the AEC API requires, got {action!r}")
         else:
-            action = as_torque(agent, action)
+            action = as_torque(agent, action, self.env._action_fields)
         super().step(action)
 
 
