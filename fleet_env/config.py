@@ -20,6 +20,7 @@ from typing import Any
 
 from fleet_env.fleet import FleetManagement
 from fleet_env.formation import PotentialGains
+from fleet_env.paths import RandomPaths, check_leader_path
 from fleet_env.presets import task_overrides
 from fleet_env.slam.association import AssociationConfig
 from fleet_env.slam.laser import LaserConfig
@@ -35,9 +36,10 @@ from fleet_env.validation import (
     fail,
 )
 
-SCENARIOS = ("thesis_s1", "thesis_s2", "static", "victoria_park")
+SCENARIOS = ("thesis_s1", "thesis_s2", "static", "victoria_park", "random", "custom")
 DYNAMICS = ("known", "unknown")
 LOCALIZATIONS = ("ekf_slam", "truth")
+NAVIGATIONS = ("truth", "estimate")
 ASSOCIATIONS = ("nearest", "known")
 
 #: Largest episode a config may describe, in env steps (the leader's track is built in full
@@ -187,7 +189,26 @@ class FleetConfig:
     n_followers : number of follower agents ``follower_0 ... follower_{n-1}`` (n >= 2).
     scenario : leader path: ``"thesis_s1"`` (Fig. 4.5), ``"thesis_s2"`` (Figs. 4.6-4.8),
         ``"static"`` (leader parked at the origin for ``static_duration`` seconds), or
-        ``"victoria_park"`` (a window of the real Victoria Park EKF-SLAM trajectory, scaled).
+        ``"victoria_park"`` (a window of the real Victoria Park EKF-SLAM trajectory, scaled),
+        ``"random"`` (a fresh smooth random path every episode, drawn from the reset's
+        generator: ``random_path``, docs/leader.md) or ``"custom"`` (``leader_path``).
+    leader_path : the ``"custom"`` scenario's waypoints, an (m, 2) array [m] (stored as a
+        tuple of pairs; required with ``"custom"`` and refused otherwise): finite, at least 4,
+        no two consecutive equal, and a spline the car can follow (curvature at most
+        tan(35 deg) / 0.6 m = 1.17 1/m), else ``ValueError`` naming ``leader_path``.
+    leader_path_smoothing : the ``splprep`` smoothing factor s of ``leader_path``'s spline
+        (0: interpolating; S2 uses 0.1) [m^2].
+    random_path : the distribution of ``"random"`` paths (:class:`fleet_env.paths.RandomPaths`:
+        arc length 10 m, waypoints 1 m apart turning up to 40 deg, curvature below 60 % of
+        the car's 1.17 1/m). Random paths need a fresh leader SLAM run per episode:
+        ``slam.pool_size`` is not used with them.
+    leader_navigation : what the leader's path-tracking steering uses: ``"truth"`` (its true
+        pose; the track is then fixed by the path) or ``"estimate"`` (its own EKF-SLAM
+        estimate of the axle pose, held over each control period, so estimate errors move
+        the real leader off the path as on a real robot; needs ``localization="ekf_slam"``).
+        With ``"estimate"`` a SLAM realisation is a (true track, estimate) pair made in one
+        closed loop (:func:`fleet_env.leader_slam.navigated_realisation`), pooled for a fixed
+        path as ``slam.pool_size`` says.
     dynamics : ``"known"`` (Table 3.1, no friction/disturbance) or ``"unknown"`` (SPEC §1.4).
     localization : how followers see the leader: ``"ekf_slam"`` (the leader's EKF-SLAM
         estimate, SPEC §5; settings in ``slam``) or ``"truth"``.
@@ -277,6 +298,10 @@ class FleetConfig:
     static_duration: float = 60.0
     victoria_park_window: tuple[float, float] = (0.0, 90.0)
     victoria_park_scale: float = 0.2
+    leader_path: tuple[tuple[float, float], ...] | None = None
+    leader_path_smoothing: float = 0.0
+    random_path: RandomPaths = field(default_factory=RandomPaths)
+    leader_navigation: str = "truth"
     start_radius: float = 0.5
     start_jitter: float = 0.05
     start_heading_jitter: float = 0.2
@@ -305,6 +330,7 @@ class FleetConfig:
         check_choice("scenario", self.scenario, SCENARIOS)
         check_choice("dynamics", self.dynamics, DYNAMICS)
         check_choice("localization", self.localization, LOCALIZATIONS)
+        self._check_leader()
         _check_fields(self, "", check_positive,
                       ("formation_side", "sensing_range", "physics_dt", "leader_speed",
                        "ramp_time", "static_duration", "start_radius", "victoria_park_scale", "collision_distance",
@@ -343,6 +369,29 @@ class FleetConfig:
         self._check_episode_size()
         self._set_position_limit()
         self._check_fleet()
+
+    def _check_leader(self) -> None:
+        """The leader's path and navigation fields (see the class docstring)."""
+        from fleet_env.scenarios import LeaderParams  # scenarios imports config
+
+        check_instance("random_path", self.random_path, RandomPaths)
+        check_choice("leader_navigation", self.leader_navigation, NAVIGATIONS)
+        if self.leader_navigation == "estimate" and self.localization != "ekf_slam":
+            fail("leader_navigation", "'estimate' needs localization='ekf_slam' (the leader "
+                 "steers on its SLAM estimate)", self.leader_navigation)
+        _set(self, "leader_path_smoothing", check_positive(
+            "leader_path_smoothing", self.leader_path_smoothing, allow_zero=True))
+        if self.scenario != "custom":
+            if self.leader_path is not None:
+                fail("leader_path", f"is the 'custom' scenario's path; set scenario='custom' "
+                     f"(scenario is {self.scenario!r})", "(m, 2) waypoints")
+            return
+        if self.leader_path is None:
+            fail("leader_path", "is required with scenario='custom': an (m, 2) array of "
+                 "waypoints [m]", None)
+        points = check_leader_path(self.leader_path, self.leader_path_smoothing,
+                                   LeaderParams().max_curvature)
+        _set(self, "leader_path", tuple((float(x), float(y)) for x, y in points))
 
     def _check_fleet(self) -> None:
         """Fleet management's fields against this fleet and episode (times inside the

@@ -97,7 +97,8 @@ class LeaderBank(NamedTuple):
     acceleration: np.ndarray   # (K, T+1, 2) x_c_hat_ddot [m/s^2]
     reported: np.ndarray       # (K, T+1, 3) the tasks.LEADER_REPORT_KEYS columns
     heading: np.ndarray        # (K, T+1, 2) cos, sin of the estimate's heading
-    true_position: np.ndarray  # (T+1, 2) the true leader track [m]
+    true_position: np.ndarray  # (K, T+1, 2) each row's true leader track, or (1, T+1, 2) one
+    #                            shared by every row [m]
 
 
 class Outputs(NamedTuple):
@@ -929,8 +930,9 @@ def _follower_row(b, i, st, plant, bank, row, step, msg, live, p, torques, out, 
     error, radius_error = _centre_error(b, i, xi, yi, d_c, st, bank, row, step, p, fleet)
     pair, nearest, hits = _pair_terms(dist, i, p)
     share = _potential_share(error, pair, p)
-    hits += _leader_contact(xi, yi, bank.true_position[step, 0], bank.true_position[step, 1],
-                            p)
+    true_row = row if bank.true_position.shape[0] > 1 else 0   # own track, or the shared one
+    hits += _leader_contact(xi, yi, bank.true_position[true_row, step, 0],
+                            bank.true_position[true_row, step, 1], p)
     _reward_row(out.table, b, i, share, hits, torques[b, i, 0], torques[b, i, 1], p)
     _metric_row(out.table, b, i, radius_error, nearest, bank.reported, row, step, v, w,
                 plant.mass[b, i], plant.inertia[b, i], p)

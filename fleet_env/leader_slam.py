@@ -9,28 +9,56 @@ Realisations are pooled: realisation ``k`` of a track is a pure function of
 ``(track, settings, k)`` (its generator is seeded by ``(settings.seed, k)``), computed once and
 memoised, so the cost is paid at most ``pool_size`` times per track however many episodes or
 sub-environments use it. With ``pool_size=None`` each episode runs its own SLAM from the
-episode's generator instead.
+episode's generator instead, and so does every episode of a random path (``scenario="random"``).
+
+``leader_navigation="estimate"`` closes the loop (:func:`navigated_realisation`): the leader's
+steering uses its own estimate, so the true track is made together with the estimate, step by
+step; a realisation is then a (track, estimate) pair, pooled in the same way for a fixed path.
+Random and custom paths get a landmark world along the path (:func:`band_world`); the thesis
+scenarios keep theirs over the path's bounding box (:func:`landmark_world`).
 """
 
 from __future__ import annotations
 
 import functools
+import math
 
 import numpy as np
 from scipy.signal import lfilter, lfilter_zi
+from scipy.spatial import cKDTree
 
+from fleet_env import car
 from fleet_env.config import SlamSettings
 from fleet_env.localization import LeaderEstimate
-from fleet_env.scenarios import LeaderTrack, TrackSpec, track_for
-from fleet_env.slam import SlamRun, WorldConfig, random_world, run_simulated_slam
+from fleet_env.paths import PathSpline
+from fleet_env.scenarios import (
+    LeaderParams,
+    LeaderTrack,
+    TrackSpec,
+    assemble_track,
+    path_reference,
+    readonly_track,
+    scenario_path,
+    track_for,
+)
+from fleet_env.slam import EKFSLAM, SlamRun, WorldConfig, random_world, run_simulated_slam
+from fleet_env.slam.consistency import nees
+from fleet_env.slam.laser import simulate_scan
 from fleet_env.slam.models import CarLikeModel
+from fleet_env.slam.simulate import _ScanTally
+
+#: The leader's initial pose prior in the closed loop, that of
+#: :func:`fleet_env.slam.run_simulated_slam`: diag(1 cm^2, 1 cm^2, (0.5 deg)^2).
+INITIAL_POSE_COV = np.diag([0.01**2, 0.01**2, math.radians(0.5) ** 2])
+#: Spacing [m] of the path samples a band world measures its distance to.
+_BAND_SAMPLING = 0.05
 
 
-def leader_model(track: LeaderTrack) -> CarLikeModel:
-    """The leader's car model for the filter (SPEC §5.1) from its track parameters. Its input
-    check keeps the model's wide default steering bound: measured steering is the actuator's
-    (saturated at 35 deg) plus noise."""
-    p = track.params
+def leader_model(track: LeaderTrack | LeaderParams) -> CarLikeModel:
+    """The leader's car model for the filter (SPEC §5.1) from its track's (or its own)
+    parameters. Its input check keeps the model's wide default steering bound: measured
+    steering is the actuator's (saturated at 35 deg) plus noise."""
+    p = track.params if isinstance(track, LeaderTrack) else track
     return CarLikeModel(wheelbase=p.wheelbase, laser_forward=p.laser_forward,
                         laser_left=p.laser_left, encoder_offset=p.encoder_offset)
 
@@ -48,6 +76,44 @@ def landmark_world(track: LeaderTrack, settings: SlamSettings, rng: np.random.Ge
     return random_world(config, rng)
 
 
+def band_world(path: PathSpline, settings: SlamSettings, rng: np.random.Generator
+               ) -> np.ndarray:
+    """Landmarks (M, 2) in the band of half-width ``landmark_margin`` about ``path``: uniform
+    over the band (rejection from its bounding box), ``landmark_density`` per m^2 of its area
+    ``2 margin length + pi margin^2`` and at least ``landmark_spacing`` apart; a random or
+    custom path's world follows the path wherever it goes."""
+    margin = settings.landmark_margin
+    samples = path.position(np.linspace(0.0, path.length,
+                                        max(2, int(path.length / _BAND_SAMPLING) + 1)))
+    tree = cKDTree(samples)
+    count = max(1, int(round(settings.landmark_density
+                             * (2.0 * margin * path.length + math.pi * margin**2))))
+    low, high = samples.min(axis=0) - margin, samples.max(axis=0) + margin
+    out = np.empty((count, 2))
+    n, spacing2 = 0, settings.landmark_spacing**2
+    for _ in range(1000):
+        batch = rng.uniform(low, high, size=(256, 2))
+        batch = batch[tree.query(batch)[0] <= margin]
+        for c in batch:  # sequential acceptance is what rejection sampling means
+            if n == 0 or np.min(np.sum((out[:n] - c) ** 2, axis=1)) >= spacing2:
+                out[n] = c
+                n += 1
+                if n == count:
+                    return out
+    raise ValueError(f"slam.landmark_spacing {settings.landmark_spacing} m: only {n} of "
+                     f"{count} landmarks fit in the path's band")
+
+
+def episode_world(spec: TrackSpec, path: PathSpline | None, track: LeaderTrack,
+                  settings: SlamSettings, rng: np.random.Generator) -> np.ndarray:
+    """The landmark world of an episode: along the path for random and custom paths
+    (:func:`band_world`), over the (planned) ``track``'s bounding box for the thesis
+    scenarios (:func:`landmark_world`)."""
+    if spec.scenario in ("random", "custom"):
+        return band_world(path, settings, rng)
+    return landmark_world(track, settings, rng)
+
+
 def low_pass(signal: np.ndarray, dt: float, time_constant: float) -> tuple[np.ndarray, np.ndarray]:
     """First-order low-pass ``y' = (u - y)/tau`` (exact discretisation for a held input,
     y(0) = u(0)) of a signal (T,) sampled every ``dt``; returns y and its rate y'."""
@@ -58,8 +124,10 @@ def low_pass(signal: np.ndarray, dt: float, time_constant: float) -> tuple[np.nd
 
 
 def run_leader_slam(track: LeaderTrack, settings: SlamSettings, dt: float,
-                    rng: np.random.Generator) -> tuple[SlamRun, np.ndarray]:
-    """One EKF-SLAM run over the whole track: a world, odometry and laser noise from ``rng``.
+                    rng: np.random.Generator, world: np.ndarray | None = None
+                    ) -> tuple[SlamRun, np.ndarray]:
+    """One EKF-SLAM run over the whole track: a world (unless given), odometry and laser
+    noise from ``rng``.
 
     Returns the run (poses of the laser point) and the world's landmarks.
     """
@@ -67,7 +135,7 @@ def run_leader_slam(track: LeaderTrack, settings: SlamSettings, dt: float,
     axle = np.column_stack((track.position, track.heading))
     true_poses = model.laser_pose(axle)
     inputs = track.odometry
-    world = landmark_world(track, settings, rng)
+    world = landmark_world(track, settings, rng) if world is None else world
     run = run_simulated_slam(true_poses, inputs, dt, world, settings.laser, settings.odometry,
                              rng, association=settings.association, motion=model,
                              scan_every=max(1, int(round(settings.laser_period / dt))),
@@ -111,14 +179,113 @@ def estimate_from_run(track: LeaderTrack, run: SlamRun, world: np.ndarray, dt: f
 
 
 def episode_estimate(track: LeaderTrack, settings: SlamSettings, dt: float,
-                     rng: np.random.Generator) -> LeaderEstimate:
-    """A fresh SLAM estimate of the leader for one episode, drawn with ``rng``."""
-    run, world = run_leader_slam(track, settings, dt, rng)
+                     rng: np.random.Generator, world: np.ndarray | None = None
+                     ) -> LeaderEstimate:
+    """A fresh SLAM estimate of the leader for one episode (truth navigation), drawn with
+    ``rng`` (its world too, unless given)."""
+    run, world = run_leader_slam(track, settings, dt, rng, world)
     return estimate_from_run(track, run, world, dt, settings.velocity_filter_time)
+
+
+def navigated_realisation(spec: TrackSpec, path: PathSpline, settings: SlamSettings,
+                          rng: np.random.Generator, params: LeaderParams | None = None
+                          ) -> tuple[LeaderTrack, LeaderEstimate]:
+    """The leader navigating by its own SLAM (``leader_navigation="estimate"``): the true
+    track and the estimate of one closed-loop run along ``path``, drawn with ``rng``.
+
+    At every env step k the steering ``alpha_k`` (:func:`fleet_env.car.steering`: curvature
+    feedforward plus lateral and heading feedback about the reference point s(t_k)) is
+    computed from the *estimated* rear-axle pose and held over the step's RK4 substeps
+    (:func:`fleet_env.car.drive_held`); the odometer reports the step's mean speed and
+    ``alpha_k`` plus noise, the laser scans from the *true* pose every ``laser_period``, and
+    the filter predicts and updates (:func:`_slam_step`). The world is drawn first, about
+    the planned path (:func:`episode_world`, the truth-navigated track for its extent).
+    """
+    params = params or LeaderParams()
+    model = leader_model(params)
+    reference = path_reference(spec, path)
+    world = episode_world(spec, path, _planned(spec, params, path), settings, rng)
+    n_steps, substeps = reference.n_steps, spec.control_substeps
+    dt, control_dt = spec.physics_dt, spec.control_dt
+    scan_every = max(1, int(round(settings.laser_period / control_dt)))
+    noise = settings.odometry
+    sigma = np.sqrt(np.diag(noise.Q))
+    pose = reference.ref[0, :3].copy()
+    x0 = model.laser_pose(pose) + np.linalg.cholesky(INITIAL_POSE_COV) @ rng.standard_normal(3)
+    slam = EKFSLAM(motion=model, x0=x0, P0=INITIAL_POSE_COV, Q=noise.Q, R=settings.laser.R,
+                   association=settings.association, sensor=settings.laser.limits,
+                   gates=settings.gates)
+    poses = np.empty((n_steps + 1, 3))
+    steering = np.empty(n_steps + 1)
+    odometry = np.empty((n_steps, 2))
+    measured = np.empty((n_steps, 2))
+    estimates = np.empty((n_steps + 1, 3))
+    covs = np.empty((n_steps + 1, 3, 3))
+    mapped = np.zeros(n_steps + 1, dtype=np.int64)
+    poses[0], estimates[0], covs[0] = pose, slam.pose, slam.pose_cov
+    tally = _ScanTally()
+    lw, limit = params.wheelbase, params.max_steering
+    for k in range(n_steps):   # the closed loop: step k+1 depends on the estimate at k
+        nav = model.axle_pose(estimates[k])
+        j = 2 * k * substeps
+        steering[k] = car.steering(nav[0], nav[1], nav[2], *reference.ref[j], lw, limit)
+        pose, odometry[k] = car.drive_held(pose, steering[k],
+                                           reference.speed[j:j + 2 * substeps + 1], dt, lw)
+        poses[k + 1] = pose
+        measured[k] = odometry[k] + rng.standard_normal(2) * sigma
+        scan = (simulate_scan(model.laser_pose(pose), world, settings.laser, rng)
+                if (k + 1) % scan_every == 0 else None)
+        _slam_step(slam, tally, measured[k], control_dt, scan, settings.association)
+        estimates[k + 1], covs[k + 1], mapped[k + 1] = slam.pose, slam.pose_cov, slam.n_landmarks
+    nav = model.axle_pose(estimates[-1])
+    steering[-1] = car.steering(nav[0], nav[1], nav[2], *reference.ref[-1], lw, limit)
+    track = assemble_track(spec, params, reference, poses, steering, odometry)
+    ids = slam.landmark_ids
+    run = SlamRun(poses=estimates, pose_covs=covs, nees=nees(model.laser_pose(poses),
+                                                               estimates, covs),
+                  n_landmarks=mapped, landmarks=slam.landmarks, landmark_ids=ids,
+                  landmark_truth=np.array([tally.truth_of[i] for i in ids.tolist()],
+                                          dtype=np.int64),
+                  scan_steps=np.arange(scan_every, n_steps + 1, scan_every),
+                  nis=np.concatenate(tally.nis) if tally.nis else np.zeros(0),
+                  n_wrong_associations=int(tally.n_wrong), measured_inputs=measured)
+    return track, estimate_from_run(track, run, world, control_dt,
+                                    settings.velocity_filter_time)
+
+
+def _planned(spec: TrackSpec, params: LeaderParams, path: PathSpline) -> LeaderTrack | None:
+    """The truth-navigated track of a path, the plan the world is laid out about (cached
+    for a fixed path; random and custom paths use the path itself, see episode_world)."""
+    if spec.scenario in ("random", "custom"):
+        return None
+    return track_for(spec, params)
+
+
+def _slam_step(slam: EKFSLAM, tally: _ScanTally, u: np.ndarray, dt: float,
+               scan: tuple[np.ndarray, np.ndarray] | None, association: str) -> None:
+    """One env step of the leader's filter: predict over the odometry ``u`` (2,) of ``dt``
+    [s], then update with the ``scan`` (z (k, 2), true ids (k,)) if one was taken (the
+    per-step SLAM calls of the closed loop, all here)."""
+    slam.predict(u, dt)
+    if scan is not None:
+        tally.add(slam, scan[0], scan[1], association)
 
 
 @functools.lru_cache(maxsize=512)
 def pooled_estimate(spec: TrackSpec, settings: SlamSettings, k: int) -> LeaderEstimate:
-    """Realisation ``k`` of the leader's SLAM on the track of ``spec`` (memoised)."""
+    """Realisation ``k`` of the leader's SLAM on the track of ``spec`` (memoised; truth
+    navigation)."""
     rng = np.random.default_rng([settings.seed, k])
-    return episode_estimate(track_for(spec), settings, spec.control_dt, rng)
+    track = track_for(spec)
+    world = episode_world(spec, scenario_path(spec), track, settings, rng)
+    return episode_estimate(track, settings, spec.control_dt, rng, world)
+
+
+@functools.lru_cache(maxsize=64)
+def pooled_realisation(spec: TrackSpec, settings: SlamSettings, k: int
+                       ) -> tuple[LeaderTrack, LeaderEstimate]:
+    """Realisation ``k`` of the estimate-navigated leader on the fixed path of ``spec``
+    (memoised; seeded by ``(settings.seed, k)``): a pure function of (path, settings, k)."""
+    rng = np.random.default_rng([settings.seed, k])
+    track, estimate = navigated_realisation(spec, scenario_path(spec), settings, rng)
+    return readonly_track(track), estimate

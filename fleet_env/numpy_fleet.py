@@ -30,6 +30,13 @@ from fleet_env.tasks import (
 )
 
 
+def true_positions(bank: LeaderBank, rows: np.ndarray, steps: np.ndarray) -> np.ndarray:
+    """The true leader position (E, 2) [m] of envs at bank ``rows`` and ``steps``: each row's
+    own track, or the one shared track (``bank.true_position`` of one row)."""
+    own = bank.true_position.shape[0] > 1
+    return bank.true_position[rows if own else np.zeros_like(rows), steps]
+
+
 class FleetView:
     """The fleet state of the evaluated envs ``rows`` and their evaluation."""
 
@@ -65,7 +72,7 @@ class FleetView:
         error = np.where(self.slot_mode[:, None], slot_error, d_c - radius)
         gap = np.minimum(dist - cfg.formation_side, 0.0)
         share = 0.5 * cfg.center_gain * error**2 + 0.5 * (0.5 * cfg.agent_gain * gap**2).sum(-1)
-        to_leader = np.linalg.norm(p - bank.true_position[steps][:, None, :], axis=-1)
+        to_leader = np.linalg.norm(p - true_positions(bank, est, steps)[:, None, :], axis=-1)
         collisions = (dist < cfg.collision_distance).sum(-1) + (to_leader < cfg.collision_distance)
         effort = -cfg.effort_weight * np.einsum("...k,...k->...", tau, tau)
         age = (steps[:, None] - self.message) * cfg.control_dt

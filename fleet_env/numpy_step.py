@@ -35,7 +35,7 @@ from fleet_env.kernel import (
     Plant,
 )
 from fleet_env.noise import counter_normals
-from fleet_env.numpy_fleet import FleetView
+from fleet_env.numpy_fleet import FleetView, true_positions
 from fleet_env.tasks import (
     LEADER_REPORT_KEYS,
     TABLE_COLUMNS,
@@ -86,7 +86,7 @@ class NumpyStep:
 
     def episode_steps(self, bank: LeaderBank) -> int:
         """Truncation step: the track's end, or ``max_cycles`` if that comes first."""
-        track_steps = bank.true_position.shape[0] - 1
+        track_steps = bank.true_position.shape[1] - 1
         cycles = self.config.max_cycles
         return track_steps if cycles is None else min(cycles, track_steps)
 
@@ -164,7 +164,7 @@ class NumpyStep:
         p = x[..., :2]
         pairs = pair_geometry(p)
         rewards = compute_rewards(
-            p, pairs[1], bank.true_position[steps], position, tau, radius=self.radius,
+            p, pairs[1], true_positions(bank, est, steps), position, tau, radius=self.radius,
             side=cfg.formation_side, center_gain=cfg.center_gain, agent_gain=cfg.agent_gain,
             potential_weight=cfg.potential_weight, effort_weight=cfg.effort_weight,
             collision_distance=cfg.collision_distance, collision_penalty=cfg.collision_penalty)

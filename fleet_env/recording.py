@@ -37,13 +37,16 @@ REWARD_TERMS = ("reward_potential", "reward_effort", "reward_collision")
 class EpisodeRecord:
     """B episodes sampled at every env step k = 0..T (N followers, M landmarks).
 
-    The fields of :attr:`PER_ENV` have the environments first; the time axis and the leader's
-    true motion are shared (one scenario track per configuration).
+    The fields of :attr:`PER_ENV` have the environments first; the time axis is shared, and
+    so is the leader's true motion for a fixed path driven on the truth (random paths and
+    estimate navigation give every env its own: ``leader_positions``).
 
     Attributes
     ----------
     time : (T+1,) [s].
-    leader_position, leader_heading : true x_c (T+1, 2) [m] and phi (T+1,) [rad].
+    leader_position, leader_heading : true x_c (T+1, 2) [m] and phi (T+1,) [rad] of the
+        first env (of every env when the track is shared).
+    leader_positions, leader_headings : each env's own, (B, T+1, 2) and (B, T+1).
     estimate_position, estimate_velocity : (B, T+1, 2) the followers' leader estimate
         x_c_hat [m] and its velocity [m/s]; ``estimate_heading`` (B, T+1) [rad].
     follower_states : (B, T+1, N, 5) ``[x, y, theta, v, omega]`` [m, m, rad, m/s, rad/s].
@@ -77,6 +80,7 @@ class EpisodeRecord:
 
     #: The fields with the leading B axis (the others are shared by the B episodes).
     PER_ENV: ClassVar[tuple[str, ...]] = (
+        "leader_positions", "leader_headings",
         "estimate_position", "estimate_velocity", "estimate_heading", "follower_states",
         "torques", "rewards", "metrics", "step_infos", "diagnostics", "estimate_error", "nees",
         "map_size", "mapped_landmarks", "true_landmarks", "inertia", "terminated", "truncated",
@@ -85,6 +89,8 @@ class EpisodeRecord:
     time: np.ndarray
     leader_position: np.ndarray
     leader_heading: np.ndarray
+    leader_positions: np.ndarray
+    leader_headings: np.ndarray
     estimate_position: np.ndarray
     estimate_velocity: np.ndarray
     estimate_heading: np.ndarray
@@ -150,6 +156,8 @@ class EpisodeRecord:
                 continue
             changes[name] = ({k: v[index] for k, v in value.items()}
                              if isinstance(value, Mapping) else value[index])
+        changes["leader_position"] = changes["leader_positions"][0]
+        changes["leader_heading"] = changes["leader_headings"][0]
         return replace(self, **changes)
 
     def episode(self, env: int) -> "EpisodeRecord":
@@ -378,7 +386,8 @@ class EpisodeRecorder:
             raise RuntimeError("EpisodeRecorder.finish() before start()")
         sim, cfg = self._sim, self._sim.config
         k, rows = np.asarray(self._steps), np.array(sim.estimate_index)
-        bank, track = sim.estimate_bank, sim.track
+        bank, track = sim.estimate_bank, sim.track_of(0)
+        tracks = [sim.track_of(env) for env in range(sim.num_envs)]
         estimates = [sim.estimates[row] for row in rows]
         mapped = bank["map_size"][rows, k[-1]]          # the map as of the last step
 
@@ -393,7 +402,10 @@ class EpisodeRecorder:
                       np.zeros(torques.shape[:3]))
         return EpisodeRecord(
             time=k * cfg.control_dt, leader_position=track.position[k],
-            leader_heading=track.heading[k], estimate_position=bank["position"][rows][:, k],
+            leader_heading=track.heading[k],
+            leader_positions=np.stack([t.position[k] for t in tracks]),
+            leader_headings=np.stack([t.heading[k] for t in tracks]),
+            estimate_position=bank["position"][rows][:, k],
             estimate_velocity=bank["velocity"][rows][:, k],
             estimate_heading=bank["heading"][rows][:, k],
             follower_states=np.stack(self._states, axis=1), torques=torques, rewards=rewards,

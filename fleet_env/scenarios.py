@@ -12,13 +12,21 @@ import functools
 import math
 from dataclasses import dataclass
 from importlib import resources
+from typing import NamedTuple
 
 import numpy as np
-from scipy.interpolate import splev, splprep
 from scipy.ndimage import gaussian_filter1d
 
+from fleet_env import car
 from fleet_env.config import FleetConfig
 from fleet_env.geometry import wrap_angle
+from fleet_env.paths import PathSpline, RandomPaths, max_curvature, random_path
+
+__all__ = ["S1_WAYPOINTS", "S2_WAYPOINTS", "SCENARIO_SPECS", "LeaderParams", "LeaderTrack",
+           "PathSpline", "Reference", "Scenario", "TrackSpec", "assemble_track",
+           "build_leader_track", "drive", "episode_duration", "episode_steps", "path_length",
+           "path_reference", "random_track", "readonly_track", "scenario_path",
+           "speed_profile", "start_poses", "track_for"]
 
 S1_WAYPOINTS = np.array([(1.6, 1.7), (4.2, 2.7), (6.1, 4.4), (9.1, 4.8)])
 S2_WAYPOINTS = np.array([
@@ -36,6 +44,11 @@ class LeaderParams:
     laser_left: float = 0.1           # b, left of the centreline [m]
     encoder_offset: float = 0.0       # H [m]
     max_steering: float = math.radians(35.0)   # |alpha| limit [rad]
+
+    @property
+    def max_curvature(self) -> float:
+        """tan(max_steering) / wheelbase [1/m]: the tightest path the car can drive."""
+        return max_curvature(self.wheelbase, self.max_steering)
 
 
 @dataclass(frozen=True)
@@ -58,6 +71,10 @@ SCENARIO_SPECS = {
     "static": Scenario("static", None, 0.0, (-1.0, 0.0)),
     # The leader drives a scaled window of the Victoria Park EKF-SLAM trajectory.
     "victoria_park": Scenario("victoria_park", None, 0.0, None),
+    # A fresh random path per episode (fleet_env.paths.RandomPaths), from S2's start.
+    "random": Scenario("random", None, 0.0, None),
+    # The user's own waypoints (FleetConfig.leader_path, leader_path_smoothing).
+    "custom": Scenario("custom", None, 0.0, None),
 }
 
 #: Smoothing of the Victoria Park path before scaling, as a Gaussian in arc length [m of the
@@ -96,39 +113,6 @@ def victoria_park_waypoints(window: tuple[float, float], scale: float,
     if np.linalg.norm(scaled[-1] - waypoints[-1]) > 0.25 * spacing:
         waypoints = np.concatenate((waypoints, scaled[-1:]))
     return waypoints
-
-
-class PathSpline:
-    """Arc-length parametrised cubic spline through waypoints (``scipy.interpolate.splprep``)."""
-
-    def __init__(self, waypoints: np.ndarray, smoothing: float, samples: int = 20001) -> None:
-        tck, _ = splprep(np.asarray(waypoints, dtype=float).T, s=smoothing, k=3)
-        self._tck = tck
-        u = np.linspace(0.0, 1.0, samples)
-        dx, dy = splev(u, tck, der=1)
-        speed = np.hypot(dx, dy)
-        arc = np.concatenate(([0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(u))))
-        self._u, self._arc = u, arc
-        self.length = float(arc[-1])
-
-    def _param(self, s: np.ndarray) -> np.ndarray:
-        return np.interp(np.clip(s, 0.0, self.length), self._arc, self._u)
-
-    def position(self, s: np.ndarray) -> np.ndarray:
-        """Point at arc length s, shaped s.shape + (2,) [m]."""
-        x, y = splev(self._param(s), self._tck)
-        return np.stack((x, y), axis=-1)
-
-    def tangent_angle(self, s: np.ndarray) -> np.ndarray:
-        dx, dy = splev(self._param(s), self._tck, der=1)
-        return np.arctan2(dy, dx)
-
-    def curvature(self, s: np.ndarray) -> np.ndarray:
-        """Signed curvature kappa(s) [1/m]."""
-        u = self._param(s)
-        dx, dy = splev(u, self._tck, der=1)
-        ddx, ddy = splev(u, self._tck, der=2)
-        return (dx * ddy - dy * ddx) / np.power(dx * dx + dy * dy, 1.5)
 
 
 def speed_profile(t: np.ndarray, path_length: float, hold: float, ramp: float, cruise: float
@@ -176,33 +160,13 @@ class LeaderTrack:
         return len(self.time) - 1
 
 
-def _car_rate(pose: np.ndarray, speed: float, steering: float, wheelbase: float) -> np.ndarray:
-    """Rear-axle kinematic car: x_dot = V cos phi, y_dot = V sin phi, phi_dot = V tan(alpha)/L_w."""
-    return np.array([speed * math.cos(pose[2]), speed * math.sin(pose[2]),
-                     speed * math.tan(steering) / wheelbase])
-
-
-#: Path-tracking feedback of the leader's steering [1/m, 1]: with the car on the path it steers
-#: exactly the curvature feedforward; where the path is tighter than the car can turn, the
-#: steering saturates and these gains bring it back (a critically damped lateral loop).
-LATERAL_GAIN = 6.0
-HEADING_GAIN = 3.0
-
-
-def _steering(pose: np.ndarray, ref: np.ndarray, params: LeaderParams) -> float:
-    """``alpha = atan(L_w kappa) - k_psi (phi - psi) - k_e e`` about the path reference
-    ``ref = [x, y, psi, kappa]`` at the same time, saturated at ``max_steering``."""
-    dx, dy = pose[0] - ref[0], pose[1] - ref[1]
-    lateral = -math.sin(ref[2]) * dx + math.cos(ref[2]) * dy
-    heading_error = math.remainder(pose[2] - ref[2], 2.0 * math.pi)
-    alpha = (math.atan(params.wheelbase * ref[3]) - HEADING_GAIN * heading_error
-             - LATERAL_GAIN * lateral)
-    return min(max(alpha, -params.max_steering), params.max_steering)
-
-
 @dataclass(frozen=True)
 class TrackSpec:
-    """The configuration fields the leader's track depends on (the cache key of tracks)."""
+    """The configuration fields the leader's track depends on (the cache key of tracks).
+
+    ``leader_path`` (waypoints as a tuple of (x, y) [m]) and ``leader_path_smoothing`` are
+    the ``"custom"`` scenario's path; ``random_path`` the ``"random"`` scenario's
+    distribution."""
 
     scenario: str
     physics_dt: float
@@ -214,53 +178,78 @@ class TrackSpec:
     static_duration: float
     victoria_park_window: tuple[float, float]
     victoria_park_scale: float
+    leader_path: tuple[tuple[float, float], ...] | None = None
+    leader_path_smoothing: float = 0.0
+    random_path: RandomPaths = RandomPaths()
 
     @classmethod
     def of(cls, config: FleetConfig) -> "TrackSpec":
         return cls(config.scenario, config.physics_dt, config.control_substeps,
                    config.leader_speed, config.hold_time, config.ramp_time, config.tail_time,
                    config.static_duration, config.victoria_park_window,
-                   config.victoria_park_scale)
+                   config.victoria_park_scale, config.leader_path, config.leader_path_smoothing,
+                   config.random_path)
 
     @property
     def control_dt(self) -> float:
         return self.physics_dt * self.control_substeps
 
+    @property
+    def random(self) -> bool:
+        """The path is drawn per episode (``scenario="random"``)."""
+        return self.scenario == "random"
+
 
 def scenario_path(spec: TrackSpec) -> PathSpline | None:
-    """The leader's path of a scenario (None for a parked leader), cached per path."""
+    """The leader's path of a scenario (None for a parked leader), cached per path.
+    ``ValueError`` for ``"random"``, whose path is drawn per episode (:func:`random_track`)."""
+    if spec.random:
+        raise ValueError("scenario 'random' draws a path per episode: see random_track()")
     if spec.scenario == "victoria_park":
         return _path(spec.scenario, spec.victoria_park_window, spec.victoria_park_scale)
+    if spec.scenario == "custom":
+        return _path(spec.scenario, spec.leader_path, spec.leader_path_smoothing)
     return _path(spec.scenario, None, None)
 
 
 @functools.lru_cache(maxsize=16)
-def _path(scenario: str, window: tuple[float, float] | None, scale: float | None
-          ) -> PathSpline | None:
+def _path(scenario: str, window: tuple | None, scale: float | None) -> PathSpline | None:
+    """``window``/``scale``: Victoria Park's window and scale, or a custom path's waypoints
+    and smoothing."""
     if scenario == "victoria_park":
         return PathSpline(victoria_park_waypoints(window, scale), 0.0)
+    if scenario == "custom":
+        return PathSpline(np.asarray(window, dtype=float), scale)
     spec = SCENARIO_SPECS[scenario]
     if spec.waypoints is None:
         return None
     return PathSpline(spec.waypoints, spec.smoothing)
 
 
+def path_length(spec: TrackSpec) -> float | None:
+    """The path's arc length [m] (None for a parked leader); for ``"random"`` the fixed
+    ``random_path.length`` of every episode's path."""
+    if spec.random:
+        return spec.random_path.length
+    path = scenario_path(spec)
+    return None if path is None else path.length
+
+
 def episode_duration(spec: TrackSpec) -> float:
     """Length [s] of the scenario's episode: ``static_duration`` for a parked leader, else
     ``T_end + tail_time`` with SPEC §7.1's ``T_end = hold + ramp/2 + length/V_c``. Cheap: it
     builds (and caches) the path, not the track."""
-    path = scenario_path(spec)
-    if path is None:
+    length = path_length(spec)
+    if length is None:
         return spec.static_duration
-    return (spec.hold_time + 0.5 * spec.ramp_time + path.length / spec.leader_speed
-            + spec.tail_time)
+    return spec.hold_time + 0.5 * spec.ramp_time + length / spec.leader_speed + spec.tail_time
 
 
 def episode_steps(spec: TrackSpec) -> float:
     """Env steps of the scenario's track (a float: it may be too large for an int), as
     :func:`build_leader_track` makes them."""
     duration, control_dt = episode_duration(spec), spec.control_dt
-    if scenario_path(spec) is None:
+    if path_length(spec) is None:
         return float(round(duration / control_dt))
     return float(math.ceil(min(duration / control_dt - 1e-9, 1e300)))
 
@@ -270,8 +259,9 @@ def build_leader_track(config: FleetConfig, params: LeaderParams | None = None) 
 
     Steering is the path-curvature feedforward ``alpha = atan(L_w kappa(s))`` (SPEC §5.6) plus
     a lateral/heading feedback about the reference point ``s(t)``, saturated at
-    ``max_steering``; the car is integrated with RK4 at ``physics_dt``. Tracks are cached per
-    :class:`TrackSpec` and their arrays are read-only.
+    ``max_steering`` (:func:`fleet_env.car.steering`), on the car's true pose; the car is
+    integrated with RK4 at ``physics_dt``. Tracks are cached per :class:`TrackSpec` and their
+    arrays are read-only. ``"random"`` has no one track: :func:`random_track`.
     """
     return track_for(TrackSpec.of(config), params)
 
@@ -281,66 +271,85 @@ def track_for(spec: TrackSpec, params: LeaderParams | None = None) -> LeaderTrac
     return _cached_track(spec, params or LeaderParams())
 
 
+def random_track(spec: TrackSpec, rng: np.random.Generator,
+                 params: LeaderParams | None = None) -> tuple[LeaderTrack, PathSpline]:
+    """A fresh random path (:func:`fleet_env.paths.random_path`, drawn with ``rng``) and the
+    car's track along it (truth navigation), read-only like :func:`track_for`'s."""
+    params = params or LeaderParams()
+    path = random_path(spec.random_path, params.max_curvature, rng)
+    return readonly_track(drive(spec, params, path)), path
+
+
 @functools.lru_cache(maxsize=32)
 def _cached_track(spec: TrackSpec, params: LeaderParams) -> LeaderTrack:
-    track = _drive(spec, params)
+    return readonly_track(drive(spec, params, scenario_path(spec)))
+
+
+def readonly_track(track: LeaderTrack) -> LeaderTrack:
+    """``track`` with its arrays made read-only (tracks are shared between envs)."""
     for value in vars(track).values():
         if isinstance(value, np.ndarray):
             value.flags.writeable = False
     return track
 
 
-def _drive(spec: TrackSpec, params: LeaderParams) -> LeaderTrack:
-    dt, substeps, control_dt = spec.physics_dt, spec.control_substeps, spec.control_dt
-    path = scenario_path(spec)
-    if path is None:
-        total = spec.static_duration
-        n_steps = int(round(total / control_dt))
-        time = np.arange(n_steps + 1) * control_dt
-        zeros = np.zeros(n_steps + 1)
-        pose = np.asarray(SCENARIO_SPECS[spec.scenario].parked_pose, dtype=float)
-        return LeaderTrack(time, np.tile(pose[:2], (n_steps + 1, 1)), zeros + pose[2], zeros,
-                           zeros.copy(), np.zeros((n_steps + 1, 2)), np.zeros((n_steps + 1, 2)),
-                           np.zeros((n_steps, 2)), moving_start=total, moving_end=total,
-                           params=params)
+class Reference(NamedTuple):
+    """The path reference of a track at every RK4 stage time ``j dt / 2``, j = 0..2 F (F the
+    physics steps of the episode): ``ref`` (2 F + 1, 4) = [x, y, psi, kappa] at s(t), the
+    speed V(t) [m/s] and its rate [m/s^2]; ``n_steps`` env steps, ``moving_end`` T_end [s]."""
 
+    ref: np.ndarray
+    speed: np.ndarray
+    rate: np.ndarray
+    n_steps: int
+    moving_end: float
+
+
+def path_reference(spec: TrackSpec, path: PathSpline) -> Reference:
+    """SPEC §7.1's hold-ramp-cruise-stop reference along ``path`` (:func:`speed_profile`)."""
     hold, ramp, cruise = spec.hold_time, spec.ramp_time, spec.leader_speed
-    moving_end = hold + 0.5 * ramp + path.length / cruise
     n_steps = int(episode_steps(spec))
-    n_fine = n_steps * substeps
-
-    # Speed and path reference [x, y, psi, kappa] at every RK4 stage time (k, k + 1/2, k + 1).
-    t_half = np.arange(2 * n_fine + 1) * (0.5 * dt)
+    n_fine = n_steps * spec.control_substeps
+    t_half = np.arange(2 * n_fine + 1) * (0.5 * spec.physics_dt)
     s_half, v_half, rate_half = speed_profile(t_half, path.length, hold, ramp, cruise)
     ref = np.column_stack((path.position(s_half), path.tangent_angle(s_half),
                            path.curvature(s_half)))
-    pose = ref[0, :3].copy()
-    poses = np.empty((n_steps + 1, 3))
-    steering = np.zeros(n_steps + 1)
-    odometry = np.zeros((n_steps, 2))     # sums of the midpoint inputs of each substep
-    poses[0] = pose
-    lw = params.wheelbase
-    for i in range(n_fine):  # done once per track (cached), not per env step
-        a, b, c = 2 * i, 2 * i + 1, 2 * i + 2
-        alpha = _steering(pose, ref[a], params)
-        if i % substeps == 0:
-            steering[i // substeps] = alpha
-        k1 = _car_rate(pose, v_half[a], alpha, lw)
-        p2 = pose + 0.5 * dt * k1
-        alpha_mid = _steering(p2, ref[b], params)
-        odometry[i // substeps] += (v_half[b], alpha_mid)
-        k2 = _car_rate(p2, v_half[b], alpha_mid, lw)
-        p3 = pose + 0.5 * dt * k2
-        k3 = _car_rate(p3, v_half[b], _steering(p3, ref[b], params), lw)
-        p4 = pose + dt * k3
-        k4 = _car_rate(p4, v_half[c], _steering(p4, ref[c], params), lw)
-        pose = pose + (dt / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
-        if (i + 1) % substeps == 0:
-            poses[(i + 1) // substeps] = pose
-    steering[-1] = _steering(pose, ref[-1], params)
+    return Reference(ref, v_half, rate_half, n_steps, hold + 0.5 * ramp + path.length / cruise)
 
-    time = np.arange(n_steps + 1) * control_dt
-    speed, speed_rate = v_half[::2 * substeps], rate_half[::2 * substeps]
+
+def drive(spec: TrackSpec, params: LeaderParams, path: PathSpline | None) -> LeaderTrack:
+    """The car's track along ``path`` steering on its true pose
+    (:func:`fleet_env.car.drive_on_truth`), or the parked leader's for None."""
+    if path is None:
+        return _parked(spec, params)
+    reference = path_reference(spec, path)
+    poses, steering, odometry = car.drive_on_truth(
+        reference.ref, reference.speed, spec.physics_dt, spec.control_substeps,
+        params.wheelbase, params.max_steering)
+    return assemble_track(spec, params, reference, poses, steering, odometry)
+
+
+def _parked(spec: TrackSpec, params: LeaderParams) -> LeaderTrack:
+    total = spec.static_duration
+    n_steps = int(round(total / spec.control_dt))
+    time = np.arange(n_steps + 1) * spec.control_dt
+    zeros = np.zeros(n_steps + 1)
+    pose = np.asarray(SCENARIO_SPECS[spec.scenario].parked_pose, dtype=float)
+    return LeaderTrack(time, np.tile(pose[:2], (n_steps + 1, 1)), zeros + pose[2], zeros,
+                       zeros.copy(), np.zeros((n_steps + 1, 2)), np.zeros((n_steps + 1, 2)),
+                       np.zeros((n_steps, 2)), moving_start=total, moving_end=total,
+                       params=params)
+
+
+def assemble_track(spec: TrackSpec, params: LeaderParams, reference: Reference,
+                   poses: np.ndarray, steering: np.ndarray, odometry: np.ndarray
+                   ) -> LeaderTrack:
+    """A :class:`LeaderTrack` from the car's poses (T + 1, 3) and steering (T + 1,) at the
+    env steps and its true odometry (T, 2): velocity and acceleration of x_c (SPEC §5.6)."""
+    substeps, lw = spec.control_substeps, params.wheelbase
+    time = np.arange(reference.n_steps + 1) * spec.control_dt
+    speed = reference.speed[::2 * substeps]
+    speed_rate = reference.rate[::2 * substeps]
     heading = wrap_angle(poses[:, 2])
     yaw_rate = speed * np.tan(steering) / lw
     direction = np.stack((np.cos(heading), np.sin(heading)), axis=-1)
@@ -348,25 +357,32 @@ def _drive(spec: TrackSpec, params: LeaderParams) -> LeaderTrack:
     velocity = speed[:, None] * direction
     acceleration = speed_rate[:, None] * direction + (speed * yaw_rate)[:, None] * normal
     return LeaderTrack(time, poses[:, :2].copy(), heading, speed, steering, velocity,
-                       acceleration, odometry / substeps, moving_start=hold,
-                       moving_end=moving_end, params=params)
+                       acceleration, odometry, moving_start=spec.hold_time,
+                       moving_end=reference.moving_end, params=params)
 
 
 #: Rounds of redrawing the jitter of starts in collision before :func:`start_poses` gives up.
 MAX_START_REDRAWS = 1000
 
 
-def start_poses(config: FleetConfig, rng: np.random.Generator | None) -> np.ndarray:
-    """Follower starts of SPEC §7.1, (N, 3): a ring of radius ``config.start_ring_radius``
+def start_poses(config: FleetConfig, rng: np.random.Generator | None,
+                start: np.ndarray | None = None) -> np.ndarray:
+    """Follower starts of SPEC §7.1, (N, 3), about the leader's ``start`` pose (3,)
+    [x, y, phi] (by default the scenario track's first): a ring of radius
+    ``config.start_ring_radius``
     about c0 (:func:`start_center`) with phase 0.3, theta = 0, each perturbed by
     ``start_jitter`` / ``start_heading_jitter`` (uniform). A follower whose jittered start is
     closer than ``collision_distance`` to an earlier follower or to the leader gets its
     position jitter redrawn (:func:`_redraw_collisions`), so no start is a collision; starts
     drawn clear of collision use the generator exactly as without the redraw."""
     n = config.n_followers
-    leader = build_leader_track(config).position[0]
+    if start is None:
+        track = build_leader_track(config)
+        start = np.array([*track.position[0], track.heading[0]])
+    leader = np.asarray(start[:2], dtype=float)
     poses = np.zeros((n, 3))
-    poses[:, :2] = _ring(start_center(config, leader), config.start_ring_radius, n)
+    poses[:, :2] = _ring(start_center(config, leader, float(start[2])),
+                         config.start_ring_radius, n)
     if rng is not None:
         nominal = poses[:, :2].copy()
         poses[:, :2] += _disc_jitter(config.start_jitter, n, rng)
@@ -381,16 +397,15 @@ def _ring(center: np.ndarray, radius: float, n: int) -> np.ndarray:
     return center + radius * np.stack((np.cos(angles), np.sin(angles)), -1)
 
 
-def start_center(config: FleetConfig, leader: np.ndarray) -> np.ndarray:
+def start_center(config: FleetConfig, leader: np.ndarray, heading: float) -> np.ndarray:
     """c0 [m], the start ring's centre: the scenario's (1 m behind the leader's start
-    ``leader`` when it has none); if an unjittered start would then lie closer than
-    ``collision_distance`` to the leader (a ring grown past ``start_radius``, n >= 6 with the
-    defaults), c0 moves straight away from the leader until the whole ring is
+    ``leader`` [m] with ``heading`` [rad] when it has none); if an unjittered start would
+    then lie closer than ``collision_distance`` to the leader (a ring grown past
+    ``start_radius``, n >= 6 with the defaults), c0 moves straight away from the leader until the whole ring is
     ``collision_distance`` from it."""
     center = SCENARIO_SPECS[config.scenario].follower_center
     if center is None:   # 1 m behind the leader's start
-        track = build_leader_track(config)
-        center = leader - np.array([np.cos(track.heading[0]), np.sin(track.heading[0])])
+        center = leader - np.array([np.cos(heading), np.sin(heading)])
     center = np.asarray(center, dtype=float)
     rho, n = config.start_ring_radius, config.n_followers
     if np.linalg.norm(_ring(center, rho, n) - leader, axis=-1).min() >= config.collision_distance:

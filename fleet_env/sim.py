@@ -8,7 +8,11 @@ agents. ``backend="numpy"`` runs the pure-numpy step (:mod:`fleet_env.numpy_step
 
 The leader does not react to the followers, so each episode's leader estimate is computed
 ahead into a bank of ``K`` rows (:meth:`FleetSimulator.set_leader_estimates`); env ``b`` reads
-row ``estimate_index[b]`` at its ``step_index[b]``, an O(1) lookup per step.
+row ``estimate_index[b]`` at its ``step_index[b]``, an O(1) lookup per step. The leader's true
+track is shared by every row for a fixed path driven on the truth (one row of
+``bank.true_position``); a random path (``scenario="random"``) or an estimate-navigated leader
+(``leader_navigation="estimate"``) has one true track per bank row, and
+:meth:`FleetSimulator.track_of` gives an env its own.
 """
 
 from __future__ import annotations
@@ -22,12 +26,29 @@ import numpy as np
 from fleet_env import kernel
 from fleet_env.config import FleetConfig
 from fleet_env.dynamics import PlantParams, sample_plant
-from fleet_env.leader_slam import episode_estimate, pooled_estimate
+from fleet_env.leader_slam import (
+    episode_estimate,
+    episode_world,
+    navigated_realisation,
+    pooled_estimate,
+    pooled_realisation,
+)
 from fleet_env.localization import LeaderEstimate, truth_estimate
 from fleet_env.manager import FleetManager
 from fleet_env.noise import draw_key
 from fleet_env.numpy_step import NumpyStep
-from fleet_env.scenarios import LeaderTrack, TrackSpec, build_leader_track, start_poses
+from fleet_env.paths import PathSpline, random_path
+from fleet_env.scenarios import (
+    LeaderParams,
+    LeaderTrack,
+    TrackSpec,
+    drive,
+    episode_steps,
+    readonly_track,
+    scenario_path,
+    start_poses,
+    track_for,
+)
 from fleet_env.tasks import (
     METRIC_KEYS,
     TABLE_COLUMNS,
@@ -139,9 +160,12 @@ class FleetSimulator:
         self.backend = backend
         self.n = config.n_followers
         self.radius = config.circumradius
-        self.track: LeaderTrack = build_leader_track(config)
-        self.n_steps = (self.track.n_steps if config.max_cycles is None
-                        else min(config.max_cycles, self.track.n_steps))
+        self._spec = TrackSpec.of(config)
+        #: one true track per bank row (random paths, estimate navigation), else one shared
+        self.per_row_tracks = self._spec.random or config.leader_navigation == "estimate"
+        self.track_steps = int(episode_steps(self._spec))
+        self.n_steps = (self.track_steps if config.max_cycles is None
+                        else min(config.max_cycles, self.track_steps))
         self.layout = observation_layout(config)
         b, n = num_envs, self.n
         self.state = kernel.KernelState(
@@ -161,12 +185,19 @@ class FleetSimulator:
                                                          self.layout))
         # The bank's rows: "truth" localization shares the true track; "ekf_slam" has one row
         # per pooled realisation (filled when first drawn), or one per env with pool_size=None
-        # (refilled at each reset). Rows not yet filled hold the truth and are never read.
-        truth = truth_estimate(self.track)
+        # or a random path (refilled at each reset). Rows not yet filled hold the truth of a
+        # placeholder track (a random path of seed 0) and are never read.
+        nominal = (readonly_track(drive(self._spec, LeaderParams(), random_path(
+            self._spec.random_path, LeaderParams().max_curvature, np.random.default_rng(0))))
+            if self._spec.random else track_for(self._spec))
         slam = config.slam
-        rows = 1 if config.localization == "truth" else (
-            b if slam.pool_size is None else slam.pool_size)
-        self.set_leader_estimates([truth] * rows)
+        if self._spec.random:
+            rows = b
+        else:
+            rows = 1 if config.localization == "truth" else (
+                b if slam.pool_size is None else slam.pool_size)
+        self.set_leader_estimates([truth_estimate(nominal)] * rows,
+                                  tracks=[nominal] * (rows if self.per_row_tracks else 1))
         self._filled_rows: set[int] = set()
         #: envs whose fleet events were applied in the last step (0 without fleet management)
         self.events_due = 0
@@ -194,28 +225,64 @@ class FleetSimulator:
         """The true plant per robot, (B, N) arrays rewritten in place at resets."""
         return self._plant
 
+    # ------------------------------------------------------------------ leader tracks
+    @property
+    def track(self) -> LeaderTrack:
+        """Env 0's true leader track (every env's when the track is shared); see
+        :meth:`track_of`."""
+        return self.track_of(0)
+
+    def track_of(self, env: int) -> LeaderTrack:
+        """Env ``env``'s true leader track (its bank row's, or the shared one)."""
+        return self.tracks[int(self.estimate_index[env]) if self.per_row_tracks else 0]
+
+    def leader_poses(self) -> np.ndarray:
+        """Each env's true leader pose now, (B, 3) [x, y, theta] [m, m, rad]."""
+        rows = self.estimate_index if self.per_row_tracks else np.zeros_like(self.estimate_index)
+        heading = self._true_heading[rows, self.step_index]
+        return np.concatenate((self._true_position[rows, self.step_index], heading[:, None]),
+                              axis=-1)
+
+    def estimate_poses(self) -> np.ndarray:
+        """Each env's leader estimate now, (B, 3) [x, y, theta] [m, m, rad]."""
+        rows = self.estimate_index, self.step_index
+        return np.concatenate((self.estimate_bank["position"][rows],
+                               self.estimate_bank["heading"][rows][:, None]), axis=-1)
+
     # ------------------------------------------------------------------ leader estimates
     def set_leader_estimates(self, estimates: list[LeaderEstimate],
-                             index: np.ndarray | None = None) -> None:
+                             index: np.ndarray | None = None,
+                             tracks: list[LeaderTrack] | None = None) -> None:
         """Install the bank of ``K`` precomputed leader estimates (each for the whole episode,
-        length ``n_steps + 1`` of the track) and optionally every env's row ``index`` (B,).
+        length ``n_steps + 1`` of the track) and optionally every env's row ``index`` (B,)
+        and the true ``tracks``: one per row where each row has its own
+        (:attr:`per_row_tracks`), else one shared (default: the current ones).
 
         The bank (``estimate_bank``: name -> (K, T+1, ...) float64) is what every step reads;
         replace it through this method, not by assigning its arrays.
         """
-        rows = self.track.n_steps + 1
+        rows = self.track_steps + 1
         if not estimates:
             raise ValueError("the leader estimate bank needs at least one estimate")
         for k, estimate in enumerate(estimates):
             if len(estimate.position) != rows:
                 raise ValueError(f"leader estimate {k} covers {len(estimate.position)} steps; "
                                  f"the track has {rows}")
+        tracks = list(self.tracks if tracks is None else tracks)
+        wanted = len(estimates) if self.per_row_tracks else 1
+        if len(tracks) != wanted:
+            raise ValueError(f"the bank of {len(estimates)} estimates needs {wanted} true "
+                             f"track(s), got {len(tracks)}")
+        self.tracks = tracks
+        self._true_position = np.stack([t.position for t in tracks])   # (K or 1, T+1, 2)
+        self._true_heading = np.stack([t.heading for t in tracks])
+        true_position = self._true_position.view()   # the kernel's input: one read-only type
+        true_position.flags.writeable = False
         self.estimates = list(estimates)
         self.estimate_bank = _stack_estimates(self.estimates)
         bank = self.estimate_bank
         self.bank = kernel.LeaderBank(bank["position"], bank["velocity"], bank["acceleration"],
-                                      bank["reported"], bank["heading_cs"],
-                                      self.track.position)
+                                      bank["reported"], bank["heading_cs"], true_position)
         # the compiled entries' leading arguments (kernel.ENTRY_ARGUMENTS), splatted per call
         self._kernel_inputs = (*self.state, *self._plant_arrays, *self.bank, self._params)
         if index is not None:
@@ -232,8 +299,13 @@ class FleetSimulator:
     def reset_env(self, index: int, rng: np.random.Generator,
                   follower_poses: np.ndarray | None = None,
                   follower_velocities: np.ndarray | None = None) -> None:
-        """Start a new episode in sub-environment ``index`` using ``rng`` for all sampling."""
-        poses = start_poses(self.config, rng)   # drawn even if overridden: same rng stream
+        """Start a new episode in sub-environment ``index`` using ``rng`` for all sampling (a
+        random path first, then the starts, the plant, the noise key, the leader's SLAM)."""
+        path = (random_path(self._spec.random_path, LeaderParams().max_curvature, rng)
+                if self._spec.random else None)
+        start = None if path is None else np.array([*path.position(0.0),
+                                                    path.tangent_angle(0.0)])
+        poses = start_poses(self.config, rng, start)   # drawn even if overridden: same stream
         self.follower_states[index, :, :3] = poses if follower_poses is None else follower_poses
         self.follower_states[index, :, 3:] = 0.0 if follower_velocities is None \
             else follower_velocities
@@ -241,7 +313,7 @@ class FleetSimulator:
         if self.config.dynamics == "unknown":
             self.plant.write(index, sample_plant(self.config, (self.n,), rng))
         self.noise_keys[index] = draw_key(rng)
-        self.estimate_index[index] = self._leader_estimate_row(index, rng)
+        self.estimate_index[index] = self._leader_estimate_row(index, rng, path)
         if self.manager is not None:   # draws last: the rng stream above is unchanged
             self.manager.reset_env(index, rng, self._leader_pose(index))
 
@@ -250,25 +322,55 @@ class FleetSimulator:
         at = self.estimate_index[index], self.step_index[index]
         return self.estimate_bank["position"][at], self.estimate_bank["heading_cs"][at]
 
-    def _leader_estimate_row(self, index: int, rng: np.random.Generator) -> int:
-        """Bank row of the new episode's leader estimate (SPEC §5.6 EKF-SLAM, or the truth)."""
-        cfg = self.config
+    def _leader_estimate_row(self, index: int, rng: np.random.Generator,
+                             path: PathSpline | None) -> int:
+        """Bank row of the new episode's leader estimate (SPEC §5.6 EKF-SLAM, or the truth),
+        with its true track where rows have their own; ``path``: the episode's random path."""
+        cfg, spec = self.config, self._spec
+        estimate_nav = cfg.leader_navigation == "estimate"
+        if path is not None:           # a random path: a fresh track and estimate per episode
+            if estimate_nav:
+                self._write_estimate(index, *navigated_realisation(spec, path, cfg.slam, rng))
+                return index
+            track = readonly_track(drive(spec, LeaderParams(), path))
+            if cfg.localization == "truth":
+                self._write_estimate(index, track, truth_estimate(track))
+            else:
+                world = episode_world(spec, path, track, cfg.slam, rng)
+                self._write_estimate(index, track, episode_estimate(
+                    track, cfg.slam, cfg.control_dt, rng, world))
+            return index
         if cfg.localization == "truth":
             return 0
         if cfg.slam.pool_size is None:
-            self._write_estimate(index, episode_estimate(self.track, cfg.slam, cfg.control_dt,
-                                                         rng))
+            if estimate_nav:
+                self._write_estimate(index, *navigated_realisation(
+                    spec, scenario_path(spec), cfg.slam, rng))
+            else:
+                track = self.tracks[0]
+                world = episode_world(spec, scenario_path(spec), track, cfg.slam, rng)
+                self._write_estimate(index, None, episode_estimate(
+                    track, cfg.slam, cfg.control_dt, rng, world))
             return index
         row = int(rng.integers(cfg.slam.pool_size))
         if row not in self._filled_rows:
-            self._write_estimate(row, pooled_estimate(TrackSpec.of(cfg), cfg.slam, row))
+            if estimate_nav:
+                self._write_estimate(row, *pooled_realisation(spec, cfg.slam, row))
+            else:
+                self._write_estimate(row, None, pooled_estimate(spec, cfg.slam, row))
             self._filled_rows.add(row)
         return row
 
-    def _write_estimate(self, row: int, estimate: LeaderEstimate) -> None:
+    def _write_estimate(self, row: int, track: LeaderTrack | None,
+                        estimate: LeaderEstimate) -> None:
+        """Write bank row ``row``: the estimate and, where rows have their own, its track."""
         self.estimates[row] = estimate
         for name, values in _bank_row(estimate).items():
             self.estimate_bank[name][row] = values
+        if track is not None and self.per_row_tracks:
+            self.tracks[row] = track
+            self._true_position[row] = track.position
+            self._true_heading[row] = track.heading
 
     # ------------------------------------------------------------------ step
     def leader_view(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -358,7 +460,7 @@ class FleetSimulator:
             raise NonFiniteTorqueError(first, second, third, torques[first, second, third])
         if code == kernel.PAST_EPISODE_DATA:
             raise RuntimeError(f"env {first} is at step {second}, the end of its leader data "
-                               f"({self.track.n_steps} steps); reset it before stepping")
+                               f"({self.track_steps} steps); reset it before stepping")
         if code == kernel.BAD_ESTIMATE_INDEX:
             raise ValueError(f"estimate_index of env {first} is {second}, outside the bank of "
                              f"{len(self.estimates)} leader estimates")
@@ -371,7 +473,7 @@ class FleetSimulator:
         """Global state (B, 6N + 12) for centralized critics, see ``FleetParallelEnv.state``."""
         position, velocity, acceleration = self.leader_view()
         s = self.follower_states
-        true_position = self.track.position[self.step_index]
+        true_position = self.leader_poses()[:, :2]
         heading = self.estimate_bank["heading"][self.estimate_index, self.step_index]
         followers = np.concatenate((s[..., :2] - position[:, None, :], np.cos(s[..., 2:3]),
                                     np.sin(s[..., 2:3]), s[..., 3:5]), axis=-1)

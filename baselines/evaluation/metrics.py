@@ -105,9 +105,9 @@ def _accuracy(record: EpisodeRecord, p: np.ndarray) -> dict[str, np.ndarray]:
     """Items 1-4 (radius, spacing, shape RMS per window; settling time) and the phase drift."""
     if not _fixed_fleet(record):
         return _live_accuracy(record)
-    leader = record.leader_position
+    leader = record.leader_positions          # each env's own true leader (B, T+1, 2)
     radius_error, spacing_error, shape_error, phase = formation_errors(
-        p, leader[None], record.radius, record.side)
+        p, leader, record.radius, record.side)
     out: dict[str, np.ndarray] = {}
     for name in ERROR_WINDOWS:
         mask = record.window(name)
@@ -131,7 +131,7 @@ def _safety_and_effort(record: EpisodeRecord, p: np.ndarray) -> dict[str, np.nda
     out: dict[str, np.ndarray] = {}
     live = record.live()                 # absent and failed rows are no follower's distances
     pair = np.where(live, record.metrics["min_pair_distance"], np.inf)
-    to_leader = np.where(live, np.linalg.norm(p - record.leader_position[None, :, None, :],
+    to_leader = np.where(live, np.linalg.norm(p - record.leader_positions[:, :, None, :],
                                               axis=-1), np.inf)
     out["min_distance_ff"] = pair.min(axis=(1, 2))
     out["min_distance_fl"] = to_leader.min(axis=(1, 2))

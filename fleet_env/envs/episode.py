@@ -63,7 +63,8 @@ class EpisodeBatch:
         """One env's validated ``follower_poses``/``follower_velocities`` reset options
         (:func:`~fleet_env.envs.validation.reset_overrides`; positions within the observation
         position limit of the leader's start)."""
-        return reset_overrides(options, self.config.n_followers, self.sim.track.position[0],
+        return reset_overrides(options, self.config.n_followers,
+                               self.sim.track_of(0).position[0],
                                self.config.observation_position_limit)
 
 

@@ -141,6 +141,20 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
         """The batched core (B = 1) behind this view, for controllers and rendering."""
         return self._episode.sim
 
+    @property
+    def leader_pose(self) -> np.ndarray:
+        """The leader's true pose now, (3,) float64 ``[x, y, theta]`` [m, m, rad]: its
+        rear-axle centre x_c (the formation centre) and heading phi at the current step
+        (simulator truth: the followers never observe it). A copy."""
+        return self._episode.sim.leader_poses()[0]
+
+    @property
+    def leader_estimate(self) -> np.ndarray:
+        """The leader's own estimate of that pose now, (3,) float64 ``[x, y, theta]``
+        [m, m, rad] (its EKF-SLAM estimate with ``localization="ekf_slam"``, the truth with
+        ``"truth"``): the x_c_hat the followers' observations are relative to. A copy."""
+        return self._episode.sim.estimate_poses()[0]
+
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, float]]]:
         result = self._episode.reset(seed, options)

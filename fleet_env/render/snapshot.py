@@ -100,7 +100,7 @@ def snapshot_of(sim, env_index: int = 0) -> SceneSnapshot:
     row = int(sim.estimate_index[env_index])
     bank = sim.estimate_bank
     estimate = sim.estimates[row]
-    track = sim.track
+    track = sim.track_of(env_index)
     followers = np.array(sim.follower_states[env_index], dtype=float)
     center = bank["position"][row, k]
     status = np.array(sim.status[env_index])
