@@ -96,8 +96,8 @@ class RandomPaths:
     Attributes
     ----------
     length : arc length of every path [m] (S2's is 10.47 m), so every episode lasts
-        ``hold + ramp / 2 + length / V_c + tail`` (157.2 s = 3,145 steps with the defaults,
-        as S2).
+        ``hold + ramp / 2 + length / V_c + tail`` (152.5 s = 3,050 steps with the defaults;
+        S2: 157.2 s).
     spacing : waypoint spacing [m]; max_turn : largest heading change per waypoint [rad].
     smoothing : spline smoothing per waypoint [m^2] (S2: 0.1 over 18 waypoints). With the
         defaults 93 % of the draws are accepted and the median path's largest curvature is

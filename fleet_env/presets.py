@@ -71,6 +71,19 @@ TASKS: dict[str, Task] = {task.name: task for task in (
          "Formation keeping on stale leader information: the error against the current leader "
          "estimate, and how much a follower gains by extrapolating the message by its age.",
          {**_CRUISE, "broadcast_delay": 0.5, "broadcast_dropout": 0.2}),
+    Task("random_paths", "fleet_env/RandomPaths-v0",
+         "Three followers hold the thesis triangle around a leader that drives a fresh smooth "
+         "random path every episode, drawn from the reset seed (a 10 m random walk of "
+         "waypoints 1 m apart turning up to 40 deg, splined, curvature below 0.70 1/m, S2's "
+         "hold-ramp-cruise-stop timing, 152.5 s episodes), in a landmark world laid along "
+         "the path, with a fresh leader SLAM run per episode. Train here; evaluate on the "
+         "thesis paths S1 and S2, which the training never sees (held out: "
+         "`parallel_env(scenario=\"thesis_s2\")`).",
+         "Generalisation of a formation policy beyond the four fixed leader paths and the "
+         "pool of 16 SLAM noise traces: no two training episodes share a path, a world or a "
+         "noise trace; the held-out thesis paths measure what was learnt.",
+         {"n_followers": 3, "scenario": "random"},
+         (("v0", "0.1.0", "new (issue 14)."),)),
 )}
 
 
