@@ -32,6 +32,7 @@ from fleet_env.config import SlamSettings
 from fleet_env.localization import LeaderEstimate
 from fleet_env.paths import PathSpline
 from fleet_env.scenarios import (
+    PATH_SCENARIOS,
     LeaderParams,
     LeaderTrack,
     TrackSpec,
@@ -109,7 +110,7 @@ def episode_world(spec: TrackSpec, path: PathSpline | None, track: LeaderTrack,
     """The landmark world of an episode: along the path for random and custom paths
     (:func:`band_world`), over the (planned) ``track``'s bounding box for the thesis
     scenarios (:func:`landmark_world`)."""
-    if spec.scenario in ("random", "custom"):
+    if spec.scenario in PATH_SCENARIOS:
         return band_world(path, settings, rng)
     return landmark_world(track, settings, rng)
 
@@ -256,7 +257,7 @@ def navigated_realisation(spec: TrackSpec, path: PathSpline, settings: SlamSetti
 def _planned(spec: TrackSpec, params: LeaderParams, path: PathSpline) -> LeaderTrack | None:
     """The truth-navigated track of a path, the plan the world is laid out about (cached
     for a fixed path; random and custom paths use the path itself, see episode_world)."""
-    if spec.scenario in ("random", "custom"):
+    if spec.scenario in PATH_SCENARIOS:
         return None
     return track_for(spec, params)
 

@@ -153,8 +153,7 @@ def random_path(settings: RandomPaths, bound: float, rng: np.random.Generator) -
         path = PathSpline(waypoints, settings.smoothing * len(waypoints))
         if path.length < settings.length:    # a walk that curls up: too short
             continue
-        path = PathSpline(waypoints, settings.smoothing * len(waypoints),
-                          length=settings.length)
+        path.length = settings.length        # the path ends there (as length= would cut it)
         if path.max_curvature() < limit:
             return path
     raise RuntimeError(f"no random path with curvature below {limit:.3g} 1/m in "

@@ -22,8 +22,8 @@ from fleet_env.config import FleetConfig
 from fleet_env.geometry import wrap_angle
 from fleet_env.paths import PathSpline, RandomPaths, max_curvature, random_path
 
-__all__ = ["S1_WAYPOINTS", "S2_WAYPOINTS", "SCENARIO_SPECS", "LeaderParams", "LeaderTrack",
-           "PathSpline", "Reference", "Scenario", "TrackSpec", "assemble_track",
+__all__ = ["PATH_SCENARIOS", "S1_WAYPOINTS", "S2_WAYPOINTS", "SCENARIO_SPECS", "LeaderParams",
+           "LeaderTrack", "PathSpline", "Reference", "Scenario", "TrackSpec", "assemble_track",
            "build_leader_track", "drive", "episode_duration", "episode_steps", "path_length",
            "path_reference", "random_track", "readonly_track", "scenario_path",
            "speed_profile", "start_poses", "track_for"]
@@ -71,11 +71,11 @@ SCENARIO_SPECS = {
     "static": Scenario("static", None, 0.0, (-1.0, 0.0)),
     # The leader drives a scaled window of the Victoria Park EKF-SLAM trajectory.
     "victoria_park": Scenario("victoria_park", None, 0.0, None),
-    # A fresh random path per episode (fleet_env.paths.RandomPaths), from S2's start.
-    "random": Scenario("random", None, 0.0, None),
-    # The user's own waypoints (FleetConfig.leader_path, leader_path_smoothing).
-    "custom": Scenario("custom", None, 0.0, None),
 }
+#: Scenarios whose path is not fixed by the name: ``"random"`` draws one per episode
+#: (fleet_env.paths.RandomPaths, from S2's start), ``"custom"`` is the user's
+#: ``leader_path``; the followers start 1 m behind the path's start.
+PATH_SCENARIOS = ("random", "custom")
 
 #: Smoothing of the Victoria Park path before scaling, as a Gaussian in arc length [m of the
 #: real run]: it removes the filter's jitter and rounds the truck's tightest turns.
@@ -312,8 +312,11 @@ def path_reference(spec: TrackSpec, path: PathSpline) -> Reference:
     n_fine = n_steps * spec.control_substeps
     t_half = np.arange(2 * n_fine + 1) * (0.5 * spec.physics_dt)
     s_half, v_half, rate_half = speed_profile(t_half, path.length, hold, ramp, cruise)
-    ref = np.column_stack((path.position(s_half), path.tangent_angle(s_half),
-                           path.curvature(s_half)))
+    # the spline once per distinct s (the hold and the tail repeat one point), pointwise as
+    # over every stage time
+    s_unique, inverse = np.unique(s_half, return_inverse=True)
+    ref = np.column_stack((path.position(s_unique), path.tangent_angle(s_unique),
+                           path.curvature(s_unique)))[inverse]
     return Reference(ref, v_half, rate_half, n_steps, hold + 0.5 * ramp + path.length / cruise)
 
 
@@ -403,7 +406,8 @@ def start_center(config: FleetConfig, leader: np.ndarray, heading: float) -> np.
     then lie closer than ``collision_distance`` to the leader (a ring grown past
     ``start_radius``, n >= 6 with the defaults), c0 moves straight away from the leader until the whole ring is
     ``collision_distance`` from it."""
-    center = SCENARIO_SPECS[config.scenario].follower_center
+    center = (None if config.scenario in PATH_SCENARIOS
+              else SCENARIO_SPECS[config.scenario].follower_center)
     if center is None:   # 1 m behind the leader's start
         center = leader - np.array([np.cos(heading), np.sin(heading)])
     center = np.asarray(center, dtype=float)
