@@ -404,8 +404,8 @@ def start_center(config: FleetConfig, leader: np.ndarray, heading: float) -> np.
     """c0 [m], the start ring's centre: the scenario's (1 m behind the leader's start
     ``leader`` [m] with ``heading`` [rad] when it has none); if an unjittered start would
     then lie closer than ``collision_distance`` to the leader (a ring grown past
-    ``start_radius``, n >= 6 with the defaults), c0 moves straight away from the leader until the whole ring is
-    ``collision_distance`` from it."""
+    ``start_radius``, n >= 6 with the defaults), c0 moves straight away from the leader
+    until the whole ring is ``collision_distance`` from it."""
     center = (None if config.scenario in PATH_SCENARIOS
               else SCENARIO_SPECS[config.scenario].follower_center)
     if center is None:   # 1 m behind the leader's start
