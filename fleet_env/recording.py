@@ -282,6 +282,10 @@ class EpisodeRecord:
         for f in fields(cls):
             if f.type in ("float", "str"):
                 values[f.name] = (float if f.type == "float" else str)(values[f.name])
+        b = len(values["estimate_position"])
+        for name in ("leader_position", "leader_heading"):   # saved before per-env tracks
+            if f"{name}s" not in values:
+                values[f"{name}s"] = np.repeat(values[name][None], b, axis=0)
         values["agents"] = tuple(str(a) for a in values["agents"])
         values["potential_gains"] = tuple(float(g) for g in values["potential_gains"])
         return cls(**values)
