@@ -68,6 +68,27 @@ def track_costs() -> dict[str, float]:
             "episode_steps": ref.n_steps}
 
 
+def slam_costs() -> dict[str, float]:
+    """Seconds of one leader SLAM realisation on a random path: open loop on the truth-navigated
+    track (:func:`fleet_env.leader_slam.episode_estimate`, what ``"truth"`` runs per episode)
+    and the closed loop of ``"estimate"`` (:func:`fleet_env.leader_slam.navigated_realisation`,
+    one ``EKFSLAM.predict`` per step), alternated, best of 2 each."""
+    from fleet_env.config import SlamSettings
+    from fleet_env.leader_slam import band_world, episode_estimate, navigated_realisation
+    from fleet_env.scenarios import random_track
+
+    spec, settings = TrackSpec.of(FleetConfig(scenario="random")), SlamSettings()
+    track, path = random_track(spec, np.random.default_rng(0))
+    open_loop, closed_loop = [], []
+    for seed in range(2):
+        open_loop.append(_best(lambda: episode_estimate(
+            track, settings, spec.control_dt, np.random.default_rng(seed),
+            band_world(path, settings, np.random.default_rng(seed))), 1))
+        closed_loop.append(_best(lambda: navigated_realisation(
+            spec, path, settings, np.random.default_rng(seed)), 1))
+    return {"open_loop": min(open_loop), "closed_loop": min(closed_loop)}
+
+
 def vector_step_seconds(num_envs: int = 4096, n_followers: int = 5, steps: int = 40) -> float:
     """Best wall time [s] of one batched vector-env step (the thesis task, truth localization:
     the step's cost does not depend on the path)."""
@@ -111,7 +132,7 @@ def navigation_cost(seeds: int) -> tuple[str, dict[str, float]]:
     return _navigation_table(rows, deviation), deviation
 
 
-KEYS = ("radius_rms_moving", "shape_rms_moving", "radius_rms_all", "shape_rms_all",
+KEYS = ("radius_rms_moving", "shape_rms_moving", "radius_rms_tail", "shape_rms_tail",
         "min_distance_fl")
 
 
@@ -131,6 +152,7 @@ def report(seeds: int) -> str:
     step = vector_step_seconds()
     per_env_episode = step / 4096 * costs["episode_steps"]
     python_track = costs["track_total"] - costs["drive_compiled"] + costs["drive_python"]
+    slam = slam_costs()
     lines = [
         "# The leader on any path: costs (issue 14)", "",
         f"`python -m benchmarks.leader_paths`, {platform.machine()}, one run, best of "
@@ -150,10 +172,21 @@ def report(seeds: int) -> str:
         f"{costs['episode_steps']} steps; a fresh track costs "
         f"{costs['track_total'] / per_env_episode:.2f}x that (the Python drive would cost "
         f"{python_track / per_env_episode:.1f}x).",
+        "", "The track is the smaller part of a fresh episode: one leader SLAM realisation "
+        f"costs {slam['open_loop']:.2f} s on the truth-navigated track (`\"truth\"`, the "
+        f"open-loop run with preintegrated prediction) and {slam['closed_loop']:.2f} s in the "
+        "closed loop of `\"estimate\"` (one `EKFSLAM.predict` and a scan update every 4th "
+        "step, through the public API), i.e. "
+        f"{slam['open_loop'] / per_env_episode:.0f}x and "
+        f"{slam['closed_loop'] / per_env_episode:.0f}x an env-episode's step time: that is "
+        "what the compiled SLAM core (issue 14 item 3) has to cut. What is left of the track's "
+        "own cost is the spline's evaluation at every RK4 stage time (scipy `splev`); a "
+        "compiled spline evaluation inside the drive would remove most of it.",
         "", "## Estimate navigation: the cost to the thesis reproduction", "",
         f"C1-FF on S2, known dynamics, {seeds} evaluation seeds (means), pooled SLAM "
         f"(16 realisations):", "",
     ]
+    print("\n".join(lines), flush=True)
     table, _ = navigation_cost(seeds)
     lines.append(table)
     return "\n".join(lines) + "\n"

@@ -69,6 +69,17 @@ class PathSpline:
         ddx, ddy = splev(u, self._tck, der=2)
         return (dx * ddy - dy * ddx) / np.power(dx * dx + dy * dy, 1.5)
 
+    def frame(self, s: np.ndarray) -> np.ndarray:
+        """``[x, y, psi, kappa]`` at arc lengths s, shaped s.shape + (4,): position [m], tangent
+        angle [rad] and signed curvature [1/m], as :meth:`position`, :meth:`tangent_angle`
+        and :meth:`curvature` give them (one parametrisation, each derivative once)."""
+        u = self._param(s)
+        x, y = splev(u, self._tck)
+        dx, dy = splev(u, self._tck, der=1)
+        ddx, ddy = splev(u, self._tck, der=2)
+        kappa = (dx * ddy - dy * ddx) / np.power(dx * dx + dy * dy, 1.5)
+        return np.stack((x, y, np.arctan2(dy, dx), kappa), axis=-1)
+
     def max_curvature(self) -> float:
         """max |kappa| over the path [1/m] (sampled every length / 4000)."""
         return float(np.abs(self.curvature(np.linspace(0.0, self.length,

@@ -315,8 +315,7 @@ def path_reference(spec: TrackSpec, path: PathSpline) -> Reference:
     # the spline once per distinct s (the hold and the tail repeat one point), pointwise as
     # over every stage time
     s_unique, inverse = np.unique(s_half, return_inverse=True)
-    ref = np.column_stack((path.position(s_unique), path.tangent_angle(s_unique),
-                           path.curvature(s_unique)))[inverse]
+    ref = path.frame(s_unique)[inverse]
     return Reference(ref, v_half, rate_half, n_steps, hold + 0.5 * ramp + path.length / cruise)
 
 
