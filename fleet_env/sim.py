@@ -44,6 +44,7 @@ from fleet_env.scenarios import (
     TrackSpec,
     drive,
     episode_steps,
+    random_track,
     readonly_track,
     scenario_path,
     start_poses,
@@ -187,9 +188,8 @@ class FleetSimulator:
         # per pooled realisation (filled when first drawn), or one per env with pool_size=None
         # or a random path (refilled at each reset). Rows not yet filled hold the truth of a
         # placeholder track (a random path of seed 0) and are never read.
-        nominal = (readonly_track(drive(self._spec, LeaderParams(), random_path(
-            self._spec.random_path, LeaderParams().max_curvature, np.random.default_rng(0))))
-            if self._spec.random else track_for(self._spec))
+        nominal = (random_track(self._spec, np.random.default_rng(0))[0] if self._spec.random
+                   else track_for(self._spec))
         slam = config.slam
         if self._spec.random:
             rows = b
