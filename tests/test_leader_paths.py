@@ -345,3 +345,31 @@ def test_default_c1_ff_rollout_is_bit_for_bit():
 def test_path_spline_is_still_importable_from_scenarios():
     from fleet_env import scenarios
     assert scenarios.PathSpline is PathSpline
+
+
+# ---------------------------------------------------------------- the compiled car
+def test_held_steering_drives_the_exact_circle():
+    """drive_held with constant V and alpha: the kinematic car's exact solution is a circle of
+    radius L_w / tan(alpha) (SPEC §5.6); RK4 at 0.01 s stays within 1e-9 m of it."""
+    from fleet_env import car
+    wheelbase, alpha, speed, dt = 0.6, 0.3, 0.1, 0.01
+    pose = np.array([1.0, 2.0, 0.4])
+    odometry = None
+    for _ in range(400):   # 400 env steps of 5 substeps: 20 s
+        pose, odometry = car.drive_held(pose, alpha, np.full(11, speed), dt, wheelbase)
+    rate = speed * math.tan(alpha) / wheelbase
+    t, radius = 20.0, wheelbase / math.tan(alpha)
+    exact = (1.0 + radius * (math.sin(0.4 + rate * t) - math.sin(0.4)),
+             2.0 - radius * (math.cos(0.4 + rate * t) - math.cos(0.4)), 0.4 + rate * t)
+    np.testing.assert_allclose(pose, exact, atol=1e-9)
+    np.testing.assert_array_equal(odometry, [speed, alpha])
+
+
+def test_steering_wraps_the_heading_error_as_math_remainder():
+    from fleet_env import car
+    rng = np.random.default_rng(0)
+    for x in np.concatenate((rng.uniform(-20.0, 20.0, 2000), [math.pi, -math.pi, 3 * math.pi])):
+        assert car._remainder(x) == math.remainder(x, 2 * math.pi) or abs(x) % math.pi == 0
+    # on the path with the curvature feedforward only: atan(L_w kappa), then saturation
+    assert car.steering(0.0, 0.0, 0.1, 0.0, 0.0, 0.1, 0.5, 0.6, 0.61) == math.atan(0.3)
+    assert car.steering(0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.6, 0.61) == -0.61
