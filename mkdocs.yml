@@ -57,6 +57,7 @@ nav:
   - Environments: []      # filled in by docs/site_hooks.py: the thesis task, then TASKS
   - Fleet management: fleet_management.md
   - Action interfaces: action_modes.md
+  - The leader: leader.md
   - Results: []           # filled in by docs/site_hooks.py from benchmarks/results
   - API reference:
       - reference/fleet_env.md
