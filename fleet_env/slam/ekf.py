@@ -14,6 +14,11 @@ Cost per call, with ``D`` the state size and ``k`` the observations of a scan:
 The covariance buffer grows geometrically (capacity doubles), so adding a landmark copies O(D²)
 only when the capacity runs out, and deleting one (tentative-landmark pruning) swaps the last
 landmark into its place (O(D)).
+
+Two backends share the state arrays: ``backend="compiled"`` (the default) runs each call in the
+numba core :mod:`fleet_env.slam.compiled` (compiled on first use, cached on disk);
+``backend="numpy"`` is the vectorised numpy reference below, which the tests compare it with.
+They agree to rounding, not bit for bit.
 """
 
 from __future__ import annotations
@@ -27,6 +32,7 @@ import numpy as np
 from fleet_env.validation import (check_array, check_choice, check_count, check_covariance,
                                   check_instance, check_number)
 from fleet_env.slam.association import AssociationConfig, ObsStatus, mahalanobis2, nearest_neighbour
+from fleet_env.slam import compiled as _core
 from fleet_env.geometry import wrap_angle
 from fleet_env.slam.models import (
     MotionModel,
@@ -41,6 +47,7 @@ from fleet_env.slam.prediction import OdometryIncrement, apply_increment, predic
 __all__ = ["EKFSLAM", "MAX_LANDMARK_ID", "MAX_RANGE", "UpdateInfo"]
 
 Association = Literal["known", "nearest"]
+Backend = Literal["compiled", "numpy"]
 
 # plain ints of ObsStatus for the hot path (enum attribute access costs microseconds)
 _ASSOCIATED, _NEW, _AMBIGUOUS, _INVALID, _OUT_OF_VIEW = (int(s) for s in ObsStatus)
@@ -119,18 +126,28 @@ class UpdateInfo:
 
 @dataclass
 class _Landmarks:
-    """Book-keeping per landmark slot (parallel to the state), grown with the state."""
+    """Book-keeping per landmark slot (parallel to the state), grown with the state: one
+    (3, capacity) int64 table (the compiled core's ``lm``) with rows ids, hits, visits."""
 
-    ids: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    hits: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    visits: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    table: np.ndarray = field(default_factory=lambda: np.zeros((3, 0), dtype=np.int64))
+
+    @property
+    def ids(self) -> np.ndarray:
+        return self.table[_core.IDS]
+
+    @property
+    def hits(self) -> np.ndarray:
+        return self.table[_core.HITS]
+
+    @property
+    def visits(self) -> np.ndarray:
+        return self.table[_core.VISITS]
 
     def resize(self, capacity: int) -> None:
-        for name in ("ids", "hits", "visits"):
-            old = getattr(self, name)
-            new = np.zeros(capacity, dtype=np.int64)
-            new[: old.size] = old[:capacity]
-            setattr(self, name, new)
+        new = np.zeros((3, capacity), dtype=np.int64)
+        old = self.table[:, :capacity]
+        new[:, : old.shape[1]] = old
+        self.table = new
 
 
 class EKFSLAM:
@@ -167,6 +184,10 @@ class EKFSLAM:
         (status INVALID), or raise ``ValueError``.
     capacity : int
         Initial number of landmark slots to allocate.
+    backend : {"compiled", "numpy"}
+        ``"compiled"``: the numba core :mod:`fleet_env.slam.compiled` (motion models other than
+        :class:`UnicycleModel` and :class:`CarLikeModel` are predicted by numpy);
+        ``"numpy"``: the vectorised reference. Same API, validation and results to rounding.
 
     Attributes
     ----------
@@ -215,10 +236,12 @@ class EKFSLAM:
         model_noise: np.ndarray | None = None,
         invalid: Literal["drop", "raise"] = "drop",
         capacity: int = 32,
+        backend: Backend = "compiled",
     ) -> None:
         check_instance("motion", motion, MotionModel)
         check_choice("association", association, ("known", "nearest"))
         check_choice("invalid", invalid, ("drop", "raise"))
+        check_choice("backend", backend, ("compiled", "numpy"))
         if sensor is not None:
             check_instance("sensor", sensor, SensorLimits)
         if gates is not None:
@@ -238,19 +261,49 @@ class EKFSLAM:
         dim = 3 + 2 * int(capacity)
         self._x = np.zeros(dim)
         self._P = np.zeros((dim, dim))
-        self._work = np.empty(dim * dim)  # scratch for the rank-2k covariance update
-        self._n_updates = 0
+        self._work = np.empty((dim, dim))  # scratch for the rank-2k covariance update
+        self._meta = np.array([3, 0, 0], dtype=np.int64)  # n, n_updates, next_id (compiled core's meta)
         self._x[:3] = x0
         self._x[2] = wrap_angle(x0[2])
         self._P[:3, :3] = P0
-        self._n = 3
         self._lm = _Landmarks()
         self._lm.resize(int(capacity))
         self._slot: dict[int, int] = {}
-        self._next_id = 0
         self._pending = np.zeros(2)  # displacement Δp whose transform I + W(Δp) e_φᵀ P_vm still owes
         self.last_update: UpdateInfo | None = None
         self._R_cache: dict[int, np.ndarray] = {}
+        self.backend: Backend = backend
+        self._model = _core.model_params(motion) if backend == "compiled" else None
+        self._Q_f = np.zeros((3, 3)) if self.Q_f is None else self.Q_f
+        self._sensor = np.array([self.sensor.min_range, self.sensor.max_range, self.sensor.half_fov],
+                                dtype=np.float64)
+        g = self.gates
+        self._gates = np.array([g.accept_gate, g.new_gate, g.probation_scans, g.min_hits], dtype=np.float64)
+
+    # scalars kept in the int64 array ``_meta`` that the compiled core updates in place
+    @property
+    def _n(self) -> int:
+        return int(self._meta[0])
+
+    @_n.setter
+    def _n(self, value: int) -> None:
+        self._meta[0] = value
+
+    @property
+    def _n_updates(self) -> int:
+        return int(self._meta[1])
+
+    @_n_updates.setter
+    def _n_updates(self, value: int) -> None:
+        self._meta[1] = value
+
+    @property
+    def _next_id(self) -> int:
+        return int(self._meta[2])
+
+    @_next_id.setter
+    def _next_id(self, value: int) -> None:
+        self._meta[2] = value
 
     # ------------------------------------------------------------------ public state
     @property
@@ -342,6 +395,14 @@ class EKFSLAM:
         self.motion.check_input(u)
         if u.shape[0] == 0:
             return np.zeros((0, 3)), np.zeros((0, 3, 3))
+        if self._model is not None:
+            poses, covs = np.empty((u.shape[0], 3)), np.empty((u.shape[0], 3, 3))
+            k = _core.predict_steps(self._model, self._x, self._P, self._pending, np.ascontiguousarray(u),
+                                    np.ascontiguousarray(dt), self.Q, self._Q_f, poses, covs)
+            if k >= 0:
+                raise ValueError(f"predict: step {k} with u = {u[k].tolist()}, dt = {float(dt[k])!r} s makes "
+                                 f"the pose or its covariance non-finite; the filter is unchanged")
+            return poses, covs
         with np.errstate(over="ignore", invalid="ignore"):
             poses, covs, displacement = predict_steps(self.motion, self._x[:3], self._P[:3, :3], u, dt, self.Q,
                                                       self.Q_f)
@@ -366,6 +427,17 @@ class EKFSLAM:
         poses, covs : ndarray, shapes (n, 3) and (n, 3, 3)
             Pose and covariance after each step.
         """
+        if self.backend == "compiled":
+            inc_poses = np.ascontiguousarray(increment.poses, dtype=np.float64)
+            inc_covs = np.ascontiguousarray(increment.covs, dtype=np.float64)
+            if inc_poses.ndim != 2 or inc_poses.shape[1] != 3 or inc_covs.shape != inc_poses.shape[:1] + (3, 3):
+                raise ValueError(f"increment must hold poses (n, 3) and covs (n, 3, 3), got "
+                                 f"{inc_poses.shape} and {inc_covs.shape}")
+            poses, covs = np.empty_like(inc_poses), np.empty_like(inc_covs)
+            if not _core.apply_increment(self._x, self._P, self._pending, inc_poses, inc_covs, poses, covs):
+                raise ValueError("predict_increment: the increment makes the pose or its covariance non-finite; "
+                                 "the filter is unchanged")
+            return poses, covs
         with np.errstate(over="ignore", invalid="ignore"):
             poses, covs, displacement = apply_increment(self._x[:3], self._P[:3, :3], increment)
         if not _all_finite(poses, covs, displacement):
@@ -415,6 +487,8 @@ class EKFSLAM:
             raise ValueError(f"z must have shape (k, 2), got {z.shape}")
         k = z.shape[0]
         ids_arr = self._check_ids(ids, k)
+        if self.backend == "compiled":
+            return self._update_compiled(z, ids_arr)
         status, use = self._screen(z)
         self._flush()
         n_old = self.n_landmarks
@@ -450,18 +524,53 @@ class EKFSLAM:
         self.last_update = info
         return info
 
+    def _update_compiled(self, z: np.ndarray, ids: np.ndarray) -> UpdateInfo:
+        """:meth:`update` by the compiled core (same screening, association, correction, map)."""
+        k = z.shape[0]
+        if self.invalid == "raise":
+            self._refuse_invalid(z, self._valid_rows(z))
+        self._reserve(2 * k)
+        status = np.empty(k, dtype=np.int8)
+        landmark_id = np.empty(k, dtype=np.int64)
+        nis = np.empty(k)
+        code, n_nis, joint, n_pruned = _core.update(
+            self._x, self._P, self._work, self._lm.table, self._pending, self._meta, z, ids,
+            self.association == "known", self.R, self._sensor, self._gates, self.bearing_offset, False,
+            status, landmark_id, nis)
+        if code == _core.BAD_CORRECTION:
+            raise ValueError(f"update: the observations z = {z[status == _ASSOCIATED].tolist()} make the "
+                             f"state or covariance non-finite; the filter is unchanged")
+        if code == _core.BAD_LANDMARK:
+            raise ValueError(f"update: new landmarks from z = {z[status == _NEW].tolist()} would have a "
+                             f"non-finite position or covariance; none was added")
+        info = UpdateInfo(status=status, landmark_id=landmark_id, nis=nis[:n_nis].copy(), joint_nis=float(joint),
+                          n_pruned=int(n_pruned))
+        self.last_update = info
+        return info
+
+    @staticmethod
+    def _valid_rows(z: np.ndarray) -> np.ndarray:
+        """Mask (k,) of the valid rows of ``z``: finite, range in (0, MAX_RANGE]."""
+        return np.isfinite(z).all(axis=1) & (z[:, 0] > 0.0) & (z[:, 0] <= MAX_RANGE)
+
+    @staticmethod
+    def _refuse_invalid(z: np.ndarray, valid: np.ndarray) -> None:
+        """``ValueError`` naming the invalid rows of ``z`` (``invalid="raise"``), if any."""
+        if not valid.all():
+            raise ValueError(f"z has {int((~valid).sum())} rows that are not finite or have range <= 0 "
+                             f"or > MAX_RANGE = {MAX_RANGE:g} m (first: {z[~valid][0].tolist()})")
+
     def _screen(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Mark invalid and out-of-view rows of ``z`` (k, 2), wrapping the bearings in place.
 
         Returns the status array (k,) (INVALID / OUT_OF_VIEW set, the rest to be decided) and the
         indices of the usable rows.
         """
-        valid = np.isfinite(z).all(axis=1) & (z[:, 0] > 0.0) & (z[:, 0] <= MAX_RANGE)
+        valid = self._valid_rows(z)
         status = np.where(valid, _AMBIGUOUS, _INVALID).astype(np.int8)
         if not valid.all():
             if self.invalid == "raise":
-                raise ValueError(f"z has {int((~valid).sum())} rows that are not finite or have range <= 0 "
-                                 f"or > MAX_RANGE = {MAX_RANGE:g} m (first: {z[~valid][0].tolist()})")
+                self._refuse_invalid(z, valid)
             z[~valid] = 0.0  # keep the arithmetic below finite; these rows are never used
         z[:, 1] = wrap_angle(z[:, 1])
         in_view = valid & self.sensor.contains(z)
@@ -539,7 +648,7 @@ class EKFSLAM:
             dx = U @ sol[:, n]  # K ν
             V = U - 0.5 * (K @ S)
             # K Vᵀ + V Kᵀ as one GEMM into a preallocated buffer (no D × D temporaries per scan)
-            T = self._work[: n * n].reshape(n, n)
+            T = self._work.reshape(-1)[: n * n].reshape(n, n)
             np.matmul(np.concatenate([K, V], axis=1), np.concatenate([V, K], axis=1).T, out=T)
         if not _all_finite(dx, T):
             raise ValueError(f"update: the observations z = {z.tolist()} make the state or covariance "
@@ -576,7 +685,7 @@ class EKFSLAM:
         x[: self._n] = self._x[: self._n]
         P[: self._n, : self._n] = self._P[: self._n, : self._n]
         self._x, self._P = x, P
-        self._work = np.empty(new_cap * new_cap)
+        self._work = np.empty((new_cap, new_cap))
         self._lm.resize((new_cap - 3) // 2)
 
     def _augment(self, z: np.ndarray, ids: np.ndarray) -> None:
