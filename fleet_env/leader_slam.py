@@ -8,8 +8,9 @@ leader does not react to the followers, so a whole episode's estimate is compute
 Realisations are pooled: realisation ``k`` of a track is a pure function of
 ``(track, settings, k)`` (its generator is seeded by ``(settings.seed, k)``), computed once and
 memoised, so the cost is paid at most ``pool_size`` times per track however many episodes or
-sub-environments use it. With ``pool_size=None`` each episode runs its own SLAM from the
-episode's generator instead.
+sub-environments use it (with the numpy filter, which the default env's numbers come from).
+With ``pool_size=None`` each episode runs its own SLAM from the episode's generator instead,
+with the compiled filter (:mod:`fleet_env.slam.compiled`; equal to the numpy one to ~1e-14).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from fleet_env.config import SlamSettings
 from fleet_env.localization import LeaderEstimate
 from fleet_env.scenarios import LeaderTrack, TrackSpec, track_for
 from fleet_env.slam import SlamRun, WorldConfig, random_world, run_simulated_slam
+from fleet_env.slam.ekf import Backend
 from fleet_env.slam.models import CarLikeModel
 
 
@@ -58,8 +60,10 @@ def low_pass(signal: np.ndarray, dt: float, time_constant: float) -> tuple[np.nd
 
 
 def run_leader_slam(track: LeaderTrack, settings: SlamSettings, dt: float,
-                    rng: np.random.Generator) -> tuple[SlamRun, np.ndarray]:
-    """One EKF-SLAM run over the whole track: a world, odometry and laser noise from ``rng``.
+                    rng: np.random.Generator, *, backend: Backend = "compiled"
+                    ) -> tuple[SlamRun, np.ndarray]:
+    """One EKF-SLAM run over the whole track: a world, odometry and laser noise from ``rng``
+    (``backend`` of :func:`~fleet_env.slam.run_simulated_slam`).
 
     Returns the run (poses of the laser point) and the world's landmarks.
     """
@@ -71,7 +75,7 @@ def run_leader_slam(track: LeaderTrack, settings: SlamSettings, dt: float,
     run = run_simulated_slam(true_poses, inputs, dt, world, settings.laser, settings.odometry,
                              rng, association=settings.association, motion=model,
                              scan_every=max(1, int(round(settings.laser_period / dt))),
-                             gates=settings.gates)
+                             gates=settings.gates, backend=backend)
     return run, world
 
 
@@ -111,9 +115,10 @@ def estimate_from_run(track: LeaderTrack, run: SlamRun, world: np.ndarray, dt: f
 
 
 def episode_estimate(track: LeaderTrack, settings: SlamSettings, dt: float,
-                     rng: np.random.Generator) -> LeaderEstimate:
-    """A fresh SLAM estimate of the leader for one episode, drawn with ``rng``."""
-    run, world = run_leader_slam(track, settings, dt, rng)
+                     rng: np.random.Generator, *, backend: Backend = "compiled") -> LeaderEstimate:
+    """A fresh SLAM estimate of the leader for one episode, drawn with ``rng`` (the compiled
+    filter by default; ``backend="numpy"`` runs the numpy reference)."""
+    run, world = run_leader_slam(track, settings, dt, rng, backend=backend)
     return estimate_from_run(track, run, world, dt, settings.velocity_filter_time)
 
 
@@ -121,4 +126,6 @@ def episode_estimate(track: LeaderTrack, settings: SlamSettings, dt: float,
 def pooled_estimate(spec: TrackSpec, settings: SlamSettings, k: int) -> LeaderEstimate:
     """Realisation ``k`` of the leader's SLAM on the track of ``spec`` (memoised)."""
     rng = np.random.default_rng([settings.seed, k])
-    return episode_estimate(track_for(spec), settings, spec.control_dt, rng)
+    # the numpy filter: the compiled one agrees only to rounding (~1e-14 m), and the pooled
+    # realisations feed the default env, whose rollouts stay bit for bit
+    return episode_estimate(track_for(spec), settings, spec.control_dt, rng, backend="numpy")

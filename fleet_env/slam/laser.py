@@ -15,7 +15,7 @@ from fleet_env.validation import check_positive, check_probability
 from fleet_env.geometry import wrap_angle
 from fleet_env.slam.models import SensorLimits, observe
 
-__all__ = ["LaserConfig", "simulate_scan", "simulate_scans"]
+__all__ = ["LaserConfig", "simulate_scan", "simulate_scans", "simulate_scans_flat"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -93,6 +93,25 @@ def simulate_scans(
     list of (z, ids)
         Per scan: ``z`` (k, 2) = (range [m], bearing [rad]) and ``ids`` (k,) int64 (−1 = clutter).
     """
+    z, ids, offsets = simulate_scans_flat(poses, landmarks, config, rng)
+    bounds = offsets[1:-1]
+    return list(zip(np.split(z, bounds), np.split(ids, bounds)))
+
+
+def simulate_scans_flat(
+    poses: np.ndarray, landmarks: np.ndarray, config: LaserConfig, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`simulate_scans` with the scans stacked: the same draws, in the same order.
+
+    Returns
+    -------
+    z : ndarray, shape (M, 2)
+        All readings (range [m], bearing [rad]); scan s is rows ``offsets[s]:offsets[s + 1]``,
+        its true detections (by landmark id) first, then its clutter.
+    ids : ndarray of int64, shape (M,)
+        Landmark id of each reading (−1 = clutter).
+    offsets : ndarray of int64, shape (S + 1,)
+    """
     poses = np.asarray(poses, dtype=np.float64)
     landmarks = np.asarray(landmarks, dtype=np.float64).reshape(-1, 2)
     S, N = poses.shape[0], landmarks.shape[0]
@@ -101,14 +120,20 @@ def simulate_scans(
     z[..., 1] = wrap_angle(z[..., 1])
     seen = config.limits.contains(z) & (z[..., 0] > 0.0) & (rng.random((S, N)) < config.detection_prob)
     n_clutter = rng.poisson(config.clutter_rate, size=S) if config.clutter_rate > 0 else np.zeros(S, dtype=np.int64)
-    ids_all = np.arange(N, dtype=np.int64)
-    scans = []
-    for s in range(S):  # splitting the vectorised draws into the per-scan lists the filter takes
+    n_true = seen.sum(axis=1)
+    offsets = np.concatenate([[0], np.cumsum(n_true + n_clutter)]).astype(np.int64)
+    out_z = np.empty((int(offsets[-1]), 2))
+    out_ids = np.full(int(offsets[-1]), -1, dtype=np.int64)
+    scan, lm = np.nonzero(seen)  # row-major: by scan, then by id
+    rank = np.arange(scan.size) - np.concatenate([[0], np.cumsum(n_true)])[scan]
+    out_z[offsets[scan] + rank] = z[scan, lm]
+    out_ids[offsets[scan] + rank] = lm
+    for s in np.flatnonzero(n_clutter).tolist():  # per scan, as the stream has always drawn them
         rho = rng.uniform(config.min_range, config.max_range, n_clutter[s])
         beta = rng.uniform(-config.half_fov, config.half_fov, n_clutter[s])
-        z_s = np.concatenate([z[s, seen[s]], np.column_stack([rho, beta])])
-        scans.append((z_s, np.concatenate([ids_all[seen[s]], np.full(n_clutter[s], -1, dtype=np.int64)])))
-    return scans
+        start = offsets[s] + n_true[s]
+        out_z[start : start + n_clutter[s]] = np.column_stack([rho, beta])
+    return out_z, out_ids, offsets
 
 
 def simulate_scan(

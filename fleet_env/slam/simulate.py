@@ -3,6 +3,11 @@
 The episode is given as the true trajectory of the tracked point (the laser, ``a`` ahead and ``b``
 left of the rear-axle centre) sampled at the odometry rate, with the true inputs; this module
 adds odometry noise, simulates the laser every ``scan_every`` steps and runs :class:`EKFSLAM`.
+
+With ``backend="compiled"`` (the default) the whole filter loop is one numba call
+(:func:`fleet_env.slam.compiled_run.run_episode`); the noise is drawn before it exactly as on the
+numpy path (same generator calls in the same order), so both backends see the same noise and
+agree to rounding.
 """
 
 from __future__ import annotations
@@ -14,8 +19,9 @@ import numpy as np
 
 from fleet_env.slam.association import AssociationConfig, ObsStatus
 from fleet_env.slam.consistency import nees
-from fleet_env.slam.ekf import EKFSLAM, Association
-from fleet_env.slam.laser import LaserConfig, simulate_scans
+from fleet_env.slam import compiled as _core
+from fleet_env.slam.ekf import EKFSLAM, Association, Backend
+from fleet_env.slam.laser import LaserConfig, simulate_scans_flat
 from fleet_env.slam.models import CarLikeModel, MotionModel
 from fleet_env.slam.prediction import preintegrate
 from fleet_env.validation import check_count, check_covariance, check_positive
@@ -123,6 +129,7 @@ def run_simulated_slam(
     scan_every: int = 4,
     initial_cov: np.ndarray | None = None,
     gates: AssociationConfig | None = None,
+    backend: Backend = "compiled",
 ) -> SlamRun:
     """Run EKF-SLAM over one simulated episode, SPEC §5 with the constants of §5.6.
 
@@ -154,6 +161,11 @@ def run_simulated_slam(
         ``N(true_poses[0], initial_cov)``. Default ``diag(0.01², 0.01², (0.5°)²)``.
     gates : AssociationConfig, optional
         Gates for ``"nearest"``.
+    backend : {"compiled", "numpy"}
+        ``"compiled"``: one numba loop over the episode (for :class:`CarLikeModel` and
+        :class:`UnicycleModel`; other models run :class:`EKFSLAM`); ``"numpy"``: the
+        :class:`EKFSLAM` numpy reference, step by step. Same random draws; results equal to
+        rounding.
 
     Returns
     -------
@@ -161,25 +173,32 @@ def run_simulated_slam(
     """
     true_poses, true_inputs, P0 = _checked_episode(true_poses, true_inputs, dt, scan_every,
                                                    initial_cov)
+    if backend not in ("compiled", "numpy"):
+        raise ValueError(f"backend must be one of ('compiled', 'numpy'), got {backend!r}")
     T = true_inputs.shape[0]
     x0 = true_poses[0] + np.linalg.cholesky(P0) @ rng.standard_normal(3)
     u_meas = true_inputs + rng.standard_normal((T, 2)) * np.sqrt(np.diag(noise.Q))
     scan_steps = np.arange(scan_every, T + 1, scan_every)
-    scans = simulate_scans(true_poses[scan_steps], world, laser, rng)
+    z_all, id_all, offsets = simulate_scans_flat(true_poses[scan_steps], world, laser, rng)
 
     slam = EKFSLAM(
         motion=motion, x0=x0, P0=P0, Q=noise.Q, R=laser.R, association=association,
-        sensor=laser.limits, gates=gates,
+        sensor=laser.limits, gates=gates, backend=backend,
     )
-    poses, covs, n_lm, tally = _filter_episode(slam, motion, u_meas, dt, noise, scan_steps, scans,
-                                               scan_every, association)
-    landmark_ids = slam.landmark_ids
+    if backend == "compiled" and _core.model_params(motion) is not None:
+        poses, covs, n_lm, landmarks, landmark_ids, tally = _filter_episode_compiled(
+            slam, motion, u_meas, dt, noise, (z_all, id_all, offsets), scan_every, association)
+    else:
+        scans = list(zip(np.split(z_all, offsets[1:-1]), np.split(id_all, offsets[1:-1])))
+        poses, covs, n_lm, tally = _filter_episode(slam, motion, u_meas, dt, noise, scan_steps, scans,
+                                                   scan_every, association)
+        landmarks, landmark_ids = slam.landmarks, slam.landmark_ids
     return SlamRun(
         poses=poses,
         pose_covs=covs,
         nees=nees(true_poses, poses, covs),
         n_landmarks=n_lm,
-        landmarks=slam.landmarks,
+        landmarks=landmarks,
         landmark_ids=landmark_ids,
         landmark_truth=np.array([tally.truth_of[i] for i in landmark_ids.tolist()], dtype=np.int64),
         scan_steps=scan_steps,
@@ -217,6 +236,48 @@ def _filter_episode(slam: EKFSLAM, motion: MotionModel, u_meas: np.ndarray, dt: 
         poses[start + 1 :], covs[start + 1 :] = slam.predict_many(u_meas[start:], dt)
         n_lm[start + 1 :] = slam.n_landmarks
     return poses, covs, n_lm, tally
+
+
+def _filter_episode_compiled(slam: EKFSLAM, motion: MotionModel, u_meas: np.ndarray, dt: float,
+                             noise: OdometryNoise, scans: tuple[np.ndarray, np.ndarray, np.ndarray],
+                             scan_every: int, association: Association
+                             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, "_ScanTally"]:
+    """:func:`_filter_episode` as one compiled loop (:func:`~fleet_env.slam.compiled_run.run_episode`)
+    with ``slam``'s settings and start, over the stacked scans ``(z, ids, offsets)`` of
+    :func:`~fleet_env.slam.laser.simulate_scans_flat`; also returns the final map (N, 2) and its ids (N,)."""
+    from fleet_env.slam.compiled_run import BAD_PREDICTION, run_episode
+
+    z_all, true_ids, offsets = scans
+    S = offsets.size - 1
+    motion.check_input(u_meas)
+    blocks = preintegrate(
+        motion, u_meas[: S * scan_every].reshape(S, scan_every, 2), np.full((S, scan_every), float(dt)), noise.Q
+    )
+    known = association == "known"
+    if known:  # with known association clutter (id -1) is not passed to the filter
+        real = true_ids >= 0
+        offsets = np.concatenate([[0], np.cumsum(real)])[offsets]
+        z_all, true_ids = z_all[real], true_ids[real]
+    filter_ids = true_ids if known else np.zeros(true_ids.size, dtype=np.int64)
+    capacity = max(1, min(int(offsets[-1]), 64))
+    code, where, poses, covs, n_lm, status, landmark_id, nis, n_nis, x, lm, meta = run_episode(
+        slam._model, slam.pose, slam.pose_cov, slam.Q, slam.R, slam._sensor, slam._gates, known,
+        np.ascontiguousarray(blocks.poses), np.ascontiguousarray(blocks.covs),
+        np.ascontiguousarray(u_meas[S * scan_every:]), float(dt), np.ascontiguousarray(z_all, dtype=np.float64),
+        filter_ids.astype(np.int64), offsets, capacity)
+    if code == BAD_PREDICTION:
+        raise ValueError(f"predict: the odometry of step {where} makes the pose or its covariance non-finite")
+    if code != _core.OK:
+        raise ValueError(f"update: scan {where} makes the state, covariance or a new landmark non-finite")
+    tally = _ScanTally()
+    new = status == ObsStatus.NEW
+    tally.truth_of.update(zip(landmark_id[new].tolist(), true_ids[new].tolist()))
+    used = status == ObsStatus.ASSOCIATED
+    truth = np.array([tally.truth_of[i] for i in landmark_id[used].tolist()], dtype=np.int64)
+    tally.n_wrong = int(np.count_nonzero(truth != true_ids[used]))
+    tally.nis.append(nis[:n_nis])
+    N = (int(meta[0]) - 3) // 2
+    return poses, covs, n_lm, x[3: 3 + 2 * N].reshape(N, 2).copy(), lm[_core.IDS, :N].copy(), tally
 
 
 def _checked_episode(true_poses: np.ndarray, true_inputs: np.ndarray, dt: float, scan_every: int,
