@@ -35,20 +35,23 @@ def episode() -> tuple[np.ndarray, np.ndarray]:
     return wandering_episode()
 
 
-def monte_carlo(episode, association: str) -> tuple[list, list]:
+def monte_carlo(episode, association: str, backend: str = "compiled") -> tuple[list, list]:
     poses, inputs = episode
     runs, worlds = [], []
     for seed in range(N_RUNS):
         rng = np.random.default_rng(seed)
         worlds.append(random_world(WorldConfig(), rng))
-        runs.append(run_simulated_slam(poses, inputs, DT, worlds[-1], LaserConfig(), OdometryNoise(), rng, association=association))
+        runs.append(run_simulated_slam(poses, inputs, DT, worlds[-1], LaserConfig(), OdometryNoise(), rng,
+                                       association=association, backend=backend))
     return runs, worlds
 
 
+@pytest.mark.parametrize("backend", ["compiled", "numpy"])
 @pytest.mark.parametrize("association", ["known", "nearest"])
-def test_monte_carlo_consistency(episode, association: str) -> None:
-    """ANEES of 20 runs inside the χ² 95 % band [2.024, 4.165] for most steps; mean NIS ≈ 2 (SPEC §5.5, §7.4)."""
-    runs, worlds = monte_carlo(episode, association)
+def test_monte_carlo_consistency(episode, association: str, backend: str) -> None:
+    """ANEES of 20 runs inside the χ² 95 % band [2.024, 4.165] for most steps; mean NIS ≈ 2 (SPEC §5.5, §7.4);
+    on both filter backends (the compiled core and the numpy reference)."""
+    runs, worlds = monte_carlo(episode, association, backend)
     m = slam_metrics(runs, episode[0], worlds)
     assert average_nees_band(N_RUNS) == pytest.approx((2.024, 4.165), abs=1e-3)
     # SPEC §7.4 prototype: 94 % (known) and 93 % (NN) of the steps inside the band

@@ -13,8 +13,8 @@ Filter state (arrays owned by the caller, C = 3 + 2 · capacity)
 ----------------------------------------------------------------
 ``x`` float64 (C,)
     State ``[x, y, φ, m_1x, m_1y, …]``; entries ``[:n]`` are used.
-``P``, ``work`` float64 (C, C)
-    Covariance (``[:n, :n]`` used) and scratch of the same size.
+``P`` float64 (C, C), ``work`` float64 (C · C,)
+    Covariance (``[:n, :n]`` used, kept exactly symmetric) and scratch of the same size.
 ``lm`` int64 (3, capacity)
     Per landmark slot: row :data:`IDS` the id, :data:`HITS` the scans that observed it,
     :data:`VISITS` the scans in which it was predicted in view (tentative landmarks).
@@ -300,7 +300,7 @@ def reserve(x, P, work, lm, n, need):
     P2[:n, :n] = P[:n, :n]
     lm2 = np.zeros((3, (new - 3) // 2), dtype=np.int64)
     lm2[:, : lm.shape[1]] = lm
-    return x2, P2, np.empty((new, new)), lm2
+    return x2, P2, np.empty(new * new), lm2
 
 
 @_jit
@@ -480,13 +480,13 @@ def _correct(x, P, work, meta, z, rows, slots, k, R, bearing_offset, nis):
                 H5[2 * a + r, c] = Hj[r, c]
         nu[2 * a] = z[rows[a], 0] - zh0
         nu[2 * a + 1] = _wrap(z[rows[a], 1] - zh1)  # SPEC §5.2: wrap the bearing innovation
-    Ut = np.empty((m, n))  # (P Hᵀ)ᵀ
+    Ut = np.empty((m, n))  # (P Hᵀ)ᵀ = H P (P is kept exactly symmetric): rows of P
     for r in range(m):
         s = col[r // 2]
         h0, h1, h2, h3, h4 = H5[r, 0], H5[r, 1], H5[r, 2], H5[r, 3], H5[r, 4]
         for i in range(n):
-            Ut[r, i] = (P[i, 0] * h0 + P[i, 1] * h1 + P[i, 2] * h2 + P[i, s] * h3
-                        + P[i, s + 1] * h4)
+            Ut[r, i] = (P[0, i] * h0 + P[1, i] * h1 + P[2, i] * h2 + P[s, i] * h3
+                        + P[s + 1, i] * h4)
     S = np.empty((m, m))
     for r in range(m):
         s = col[r // 2]
@@ -520,21 +520,21 @@ def _correct(x, P, work, meta, z, rows, slots, k, R, bearing_offset, nis):
             f = 0.5 * S[r, c]
             for i in range(n):
                 Vt[r, i] -= f * X[c, i]
-    for i in range(n):  # T = K Vᵀ + V Kᵀ, upper triangle
-        for j in range(i, n):
-            work[i, j] = 0.0
+    KV = np.empty((2 * m, n))  # [K, V]ᵀ and [V, K]ᵀ: T = K Vᵀ + V Kᵀ is one GEMM (BLAS)
+    VK = np.empty((2 * m, n))
     for r in range(m):
         for i in range(n):
-            a_, b_ = X[r, i], Vt[r, i]
-            for j in range(i, n):
-                work[i, j] += a_ * Vt[r, j] + b_ * X[r, j]
+            KV[r, i] = X[r, i]
+            KV[m + r, i] = Vt[r, i]
+            VK[r, i] = Vt[r, i]
+            VK[m + r, i] = X[r, i]
+    T = work[: n * n].reshape((n, n))
+    np.dot(KV.T, VK, T)
     ok = True
-    for i in range(n):
-        if not math.isfinite(dx[i]):
-            ok = False
+    for i in range(n):  # the upper triangle is used (mirrored: P stays exactly symmetric)
+        ok = ok and math.isfinite(dx[i])
         for j in range(i, n):
-            if not math.isfinite(work[i, j]):
-                ok = False
+            ok = ok and math.isfinite(T[i, j])
     if not ok:
         return False, 0.0
     for i in range(n):
@@ -542,7 +542,7 @@ def _correct(x, P, work, meta, z, rows, slots, k, R, bearing_offset, nis):
     x[2] = _wrap(x[2])  # SPEC §5.2: wrap the heading after every update
     for i in range(n):
         for j in range(i, n):
-            v = P[i, j] - work[i, j]
+            v = P[i, j] - T[i, j]
             P[i, j] = v
             P[j, i] = v
     meta[1] += 1

@@ -38,7 +38,7 @@ def run_episode(model, x0, P0, Q, R, sensor, gates, known, blk_poses, blk_covs, 
     C = 3 + 2 * capacity
     x = np.zeros(C)
     P = np.zeros((C, C))
-    work = np.empty((C, C))
+    work = np.empty(C * C)
     lm = np.zeros((3, capacity), dtype=np.int64)
     pending = np.zeros(2)
     meta = np.zeros(3, dtype=np.int64)

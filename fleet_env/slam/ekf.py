@@ -24,6 +24,7 @@ They agree to rounding, not bit for bit.
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -35,6 +36,7 @@ from fleet_env.slam.association import AssociationConfig, ObsStatus, mahalanobis
 from fleet_env.slam import compiled as _core
 from fleet_env.geometry import wrap_angle
 from fleet_env.slam.models import (
+    CarLikeModel,
     MotionModel,
     SensorLimits,
     inverse_observation_jacobians,
@@ -261,7 +263,7 @@ class EKFSLAM:
         dim = 3 + 2 * int(capacity)
         self._x = np.zeros(dim)
         self._P = np.zeros((dim, dim))
-        self._work = np.empty((dim, dim))  # scratch for the rank-2k covariance update
+        self._work = np.empty(dim * dim)  # scratch for the rank-2k covariance update
         self._meta = np.array([3, 0, 0], dtype=np.int64)  # n, n_updates, next_id (compiled core's meta)
         self._x[:3] = x0
         self._x[2] = wrap_angle(x0[2])
@@ -274,6 +276,9 @@ class EKFSLAM:
         self._R_cache: dict[int, np.ndarray] = {}
         self.backend: Backend = backend
         self._model = _core.model_params(motion) if backend == "compiled" else None
+        # |u[1]| above which predict() runs the model's own input check (car: the steering bound)
+        self._max_input_1 = motion.max_steer if isinstance(motion, CarLikeModel) else math.inf
+        self._one_step = (np.zeros((1, 2)), np.zeros(1), np.zeros((1, 3)), np.zeros((1, 3, 3)))
         self._Q_f = np.zeros((3, 3)) if self.Q_f is None else self.Q_f
         self._sensor = np.array([self.sensor.min_range, self.sensor.max_range, self.sensor.half_fov],
                                 dtype=np.float64)
@@ -367,7 +372,23 @@ class EKFSLAM:
         u = np.asarray(u, dtype=np.float64)
         if u.shape != (2,):
             raise ValueError(f"u must have shape (2,), got {u.shape}")
-        self.predict_many(u[None], dt)
+        if self._model is None or np.ndim(dt) != 0:
+            self.predict_many(u[None], dt)
+            return
+        # the compiled path with scalar checks; anything suspicious goes to the full checks
+        T = float(dt)
+        if not (math.isfinite(T) and T >= 0.0):
+            raise ValueError("dt must be finite and >= 0")
+        u0, u1 = u.tolist()
+        if not (math.isfinite(u0) and math.isfinite(u1) and abs(u1) <= self._max_input_1):
+            self.motion.check_input(u)
+        buf = self._one_step
+        buf[0][0] = u
+        buf[1][0] = T
+        if _core.predict_steps(self._model, self._x, self._P, self._pending, buf[0], buf[1], self.Q, self._Q_f,
+                               buf[2], buf[3]) >= 0:
+            raise ValueError(f"predict: step 0 with u = {u.tolist()}, dt = {T!r} s makes the pose or its "
+                             f"covariance non-finite; the filter is unchanged")
 
     def predict_many(self, u: np.ndarray, dt: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Predict n odometry steps at once (same result as n calls of :meth:`predict`).
@@ -648,7 +669,7 @@ class EKFSLAM:
             dx = U @ sol[:, n]  # K ν
             V = U - 0.5 * (K @ S)
             # K Vᵀ + V Kᵀ as one GEMM into a preallocated buffer (no D × D temporaries per scan)
-            T = self._work.reshape(-1)[: n * n].reshape(n, n)
+            T = self._work[: n * n].reshape(n, n)
             np.matmul(np.concatenate([K, V], axis=1), np.concatenate([V, K], axis=1).T, out=T)
         if not _all_finite(dx, T):
             raise ValueError(f"update: the observations z = {z.tolist()} make the state or covariance "
@@ -685,7 +706,7 @@ class EKFSLAM:
         x[: self._n] = self._x[: self._n]
         P[: self._n, : self._n] = self._P[: self._n, : self._n]
         self._x, self._P = x, P
-        self._work = np.empty((new_cap, new_cap))
+        self._work = np.empty(new_cap * new_cap)
         self._lm.resize((new_cap - 3) // 2)
 
     def _augment(self, z: np.ndarray, ids: np.ndarray) -> None:

@@ -23,7 +23,7 @@ import numpy as np
 from fleet_env.datasets import dataset_dir
 from fleet_env.slam.association import AssociationConfig
 from fleet_env.slam.consistency import best_rotation, rigid_align_rms
-from fleet_env.slam.ekf import EKFSLAM
+from fleet_env.slam.ekf import EKFSLAM, Backend
 from fleet_env.slam.models import CarLikeModel, SensorLimits
 from fleet_env.slam.prediction import apply_increment, preintegrate
 from fleet_env.validation import check_instance, check_number, check_positive
@@ -258,7 +258,8 @@ def _blocks(u: np.ndarray, dt: np.ndarray, bounds: np.ndarray) -> tuple[np.ndarr
 
 
 def run_victoria_park(
-    data: VictoriaParkData, config: VictoriaParkConfig | None = None, *, use_laser: bool = True
+    data: VictoriaParkData, config: VictoriaParkConfig | None = None, *, use_laser: bool = True,
+    backend: Backend = "compiled",
 ) -> VictoriaParkRun:
     """Run EKF-SLAM (or, with ``use_laser=False``, dead reckoning) over the whole Victoria Park run.
 
@@ -273,6 +274,8 @@ def run_victoria_park(
         Filter settings (defaults as documented there).
     use_laser : bool
         False: predict only (dead reckoning with the same model).
+    backend : {"compiled", "numpy"}
+        Filter backend of :class:`~fleet_env.slam.ekf.EKFSLAM` (same associations and RMS).
     """
     config = config if config is not None else VictoriaParkConfig()
     u, dt, grid, scan_step = _timeline(data)
@@ -293,7 +296,7 @@ def run_victoria_park(
         motion=VP_CAR, x0=x0, P0=np.zeros((3, 3)), Q=Q, R=np.diag([config.sigma_range**2, config.sigma_bearing**2]),
         association="nearest", model_noise=Q_f, capacity=512,
         sensor=SensorLimits(max_range=config.max_range, min_range=config.min_range, half_fov=math.pi / 2),
-        gates=config.gates,
+        gates=config.gates, backend=backend,
     )
     counts = np.zeros(3, dtype=np.int64)
     n_scans = 0
