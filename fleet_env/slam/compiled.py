@@ -74,6 +74,9 @@ _SYMMETRISE_EVERY = 16
 _TWO_PI = 2.0 * math.pi
 
 _jit = numba.njit(cache=True, error_model="numpy")
+# private helpers are inlined into the public functions at numba-IR level: each public function
+# is then compiled once, not once on its own and once more with every helper linked in
+_inline = numba.njit(cache=True, error_model="numpy", inline="always")
 
 
 def model_params(motion: MotionModel) -> np.ndarray | None:
@@ -86,7 +89,7 @@ def model_params(motion: MotionModel) -> np.ndarray | None:
     return None
 
 
-@_jit
+@_inline
 def _wrap(a):
     """:func:`fleet_env.geometry.wrap_angle` of one angle (same operations)."""
     if -math.pi < a <= math.pi:
@@ -101,7 +104,7 @@ def _wrap(a):
     return w
 
 
-@_jit
+@_inline
 def _twist(model, u0, u1, xi, J):
     """Body twist ``ξ(u)`` (3,) and ``∂ξ/∂u`` (3, 2) into ``xi``, ``J``, SPEC §5.1 (models.py)."""
     if model[0] == UNICYCLE:
@@ -126,7 +129,7 @@ def _twist(model, u0, u1, xi, J):
     J[2, 0], J[2, 1] = dw_dve, dw_da
 
 
-@_jit
+@_inline
 def _rotation(c, s):
     """``R₃ = [[c, −s, 0], [s, c, 0], [0, 0, 1]]`` (3, 3)."""
     R3 = np.zeros((3, 3))
@@ -134,7 +137,7 @@ def _rotation(c, s):
     return R3
 
 
-@_jit
+@_inline
 def _sandwich(A, C, out):
     """``out = A C Aᵀ`` of 3 × 3 matrices (``out`` may not alias ``C``)."""
     for i in range(3):
@@ -296,14 +299,18 @@ def reserve(x, P, work, lm, n, need):
     new = max(2 * cap - 3, need)
     x2 = np.zeros(new)
     P2 = np.zeros((new, new))
-    x2[:n] = x[:n]
-    P2[:n, :n] = P[:n, :n]
+    for i in range(n):
+        x2[i] = x[i]
+        for j in range(n):
+            P2[i, j] = P[i, j]
     lm2 = np.zeros((3, (new - 3) // 2), dtype=np.int64)
-    lm2[:, : lm.shape[1]] = lm
+    for r in range(3):
+        for j in range(lm.shape[1]):
+            lm2[r, j] = lm[r, j]
     return x2, P2, np.empty(new * new), lm2
 
 
-@_jit
+@_inline
 def _observe(x, j, bearing_offset, out):
     """``ẑ = (ρ, β)`` of landmark slot j and ``H = [H_v, H_m]`` (2, 5), SPEC §5.2; ``out`` (2, 5)
     gets H, returns ``(ρ, β)``."""
@@ -323,19 +330,19 @@ def _observe(x, j, bearing_offset, out):
     return rho, beta
 
 
-@_jit
+@_inline
 def _in_view(rho, beta, sensor):
     return rho >= sensor[0] and rho <= sensor[1] and abs(beta) <= sensor[2]
 
 
-@_jit
+@_inline
 def _maha2(a, b, S00, S01, S10, S11):
     """``νᵀ S⁻¹ ν`` of a 2-vector by Cramer's rule (as :func:`~fleet_env.slam.association.mahalanobis2`)."""
     det = S00 * S11 - S01 * S10
     return (S11 * a * a - (S01 + S10) * a * b + S00 * b * b) / det
 
 
-@_jit
+@_inline
 def _screen(z, sensor, status):
     """Mark INVALID / OUT_OF_VIEW rows (others AMBIGUOUS), zero invalid rows, wrap bearings.
     Returns the number of invalid rows."""
@@ -355,7 +362,7 @@ def _screen(z, sensor, status):
     return n_bad
 
 
-@_jit
+@_inline
 def _nearest(x, P, z, use, n_use, N, R, gates, bearing_offset, slots, status):
     """χ²-gated nearest neighbour with greedy one-to-one assignment, SPEC §5.4 steps 1–5:
     ``slots[r]`` the landmark of usable row r (−1: none), ``status[r]`` ASSOCIATED/NEW/AMBIGUOUS."""
@@ -424,7 +431,7 @@ def _nearest(x, P, z, use, n_use, N, R, gates, bearing_offset, slots, status):
         status[use[a]] = st
 
 
-@_jit
+@_inline
 def _lu_solve(S, B):
     """Solve ``S X = B`` in place of ``B`` (m, c) by LU with partial pivoting (as LAPACK gesv)."""
     m = S.shape[0]
@@ -456,7 +463,7 @@ def _lu_solve(S, B):
             B[k, j] = acc / A[k, k]
 
 
-@_jit
+@_inline
 def _correct(x, P, work, meta, z, rows, slots, k, R, bearing_offset, nis):
     """Stacked EKF update with the Joseph form, SPEC §5.5 / thesis (3.28)–(3.32) corrected.
 
@@ -559,7 +566,7 @@ def _correct(x, P, work, meta, z, rows, slots, k, R, bearing_offset, nis):
     return True, joint
 
 
-@_jit
+@_inline
 def _augment(x, P, lm, meta, z, rows, q, new_ids, R, bearing_offset):
     """Append landmarks ``g(x_v, z)`` with full cross-covariance, SPEC §5.3; commits if finite."""
     n = meta[0]
@@ -615,7 +622,7 @@ def _augment(x, P, lm, meta, z, rows, q, new_ids, R, bearing_offset):
     return True
 
 
-@_jit
+@_inline
 def _remove(x, P, lm, meta, slot):
     """Delete landmark ``slot`` (marginalise it out) by moving the last landmark into its place."""
     n = meta[0]
@@ -634,7 +641,7 @@ def _remove(x, P, lm, meta, slot):
     meta[0] = n - 2
 
 
-@_jit
+@_inline
 def _manage_tentative(x, P, lm, meta, n_old, seen, n_seen, sensor, gates, bearing_offset):
     """Count visits of tentative landmarks and delete those that fail probation, SPEC §5.4 step 6."""
     min_hits = gates[3]
