@@ -611,11 +611,12 @@ class EKFSLAM:
             ids_arr = ids_arr.reshape(0).astype(np.int64)
         if ids_arr.shape != (k,) or not np.issubdtype(ids_arr.dtype, np.integer):
             raise ValueError(f"ids must be an integer array of shape ({k},), got {ids_arr.dtype} {ids_arr.shape}")
-        if k and (ids_arr.min() < 0 or ids_arr.max() > MAX_LANDMARK_ID):
-            bad = ids_arr[(ids_arr < 0) | (ids_arr > MAX_LANDMARK_ID)][0]
+        listed = ids_arr.tolist()  # Python ints: exact for any integer dtype, cheap for a scan
+        if k and (min(listed) < 0 or max(listed) > MAX_LANDMARK_ID):
+            bad = next(i for i in listed if i < 0 or i > MAX_LANDMARK_ID)
             raise ValueError(f"ids must lie in [0, MAX_LANDMARK_ID = {MAX_LANDMARK_ID}] (stored as int64, "
                              f"-1 means no landmark), got {int(bad)}")
-        if len(set(ids_arr.tolist())) != k:
+        if len(set(listed)) != k:
             raise ValueError("ids must be unique within a scan")
         return ids_arr.astype(np.int64)
 
