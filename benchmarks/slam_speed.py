@@ -3,7 +3,7 @@
     python -m benchmarks.slam_speed                          # prints the table
     python -m benchmarks.slam_speed --output benchmarks/results/slam_speed.md
     python -m benchmarks.slam_speed --victoria-park 1        # also the real data set (minutes)
-    python -m benchmarks.slam_speed --vector-steps 0         # without the vector env (no kernel compile)
+    python -m benchmarks.slam_speed --vector-steps 0         # no vector env (no kernel compile)
 
 Rows, each timed for both backends in alternating rounds (the machine is shared: compare the
 ratio of one run, best round of each):
@@ -41,7 +41,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np
 
 from baselines.jobs import int_at_least, print_written, write_text
-from fleet_env.slam import SMALL_CAR, EKFSLAM
+from fleet_env.slam import EKFSLAM, SMALL_CAR
 
 BACKENDS = ("numpy", "compiled")
 Q = np.diag([0.02**2, math.radians(2.0) ** 2])
@@ -168,9 +168,13 @@ def vector_episode_seconds(steps: int, num_envs: int = 4096) -> tuple[float, int
 
 def victoria_park_seconds(rounds: int) -> tuple[dict[str, float], dict[str, float]]:
     """Best seconds and the RMS against GPS [m] of the whole Victoria Park run per backend."""
-    from fleet_env.slam.victoria_park import (VictoriaParkConfig, initial_heading_from_gps,
-                                              load_victoria_park, run_victoria_park,
-                                              score_against_gps)
+    from fleet_env.slam.victoria_park import (
+        VictoriaParkConfig,
+        initial_heading_from_gps,
+        load_victoria_park,
+        run_victoria_park,
+        score_against_gps,
+    )
 
     data = load_victoria_park()
     config = VictoriaParkConfig(initial_heading=initial_heading_from_gps(data))
@@ -206,11 +210,13 @@ def report(calls: int, rounds: int, vector_steps: int, vp_rounds: int) -> str:
               f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}; "
               f"best of {rounds} alternating rounds, {calls} calls each; load average at the "
               f"start {os.getloadavg()[0]:.2f}"),
-             "- shared machine: other jobs run; only the ratios of one run mean much", "",
+             "- shared machine: other jobs run; only the ratios of one run mean much",
+             "",
              "| case | numpy | compiled | speed-up | target |", "|---|---:|---:|---:|---|"]
     for n in (15, 200):
         lines.append(_row(f"`predict` per call, {n} landmarks",
-                          per_call(predict_case(n), calls, rounds), 1e6, "us", ">= 20x" if n == 15 else ""))
+                          per_call(predict_case(n), calls, rounds), 1e6, "us",
+                          ">= 20x" if n == 15 else ""))
     for n in (15, 200):
         for association in ("known", "nearest"):
             target = ">= 5x" if n == 15 else ">= 1x"

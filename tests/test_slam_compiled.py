@@ -120,13 +120,25 @@ def test_every_call_matches_the_numpy_reference(association: str, motion) -> Non
         assert pruned > 0  # clutter-born landmarks failed probation on both backends alike
 
 
-def test_capacity_grows_alike_and_landmark_covs_agree() -> None:
+def test_large_maps_grow_and_correct_alike() -> None:
+    """150 landmarks (a 303-entry state: several row blocks of the covariance update), mapped
+    one by one from capacity 1, then corrected by scans of 12 of them."""
+    rng = np.random.default_rng(8)
     a, b = pair(capacity=1)
-    for i in range(60):
-        z = np.array([[1.0 + 0.03 * i, 0.01 * i - 0.5]])
+    world = np.column_stack([rng.uniform(0.5, 3.5, 150), rng.uniform(-1.4, 1.4, 150)])
+    for i in range(150):
+        z = world[i : i + 1]
         a.update(z, np.array([i])), b.update(z, np.array([i]))
     assert_same_filter(a, b, atol=1e-12)
+    for _ in range(10):
+        a.predict(np.array([0.05, 0.1]), DT), b.predict(np.array([0.05, 0.1]), DT)
+        ids = rng.choice(150, 12, replace=False)
+        z = observe(a.pose, a.landmarks[ids]) + rng.normal(size=(12, 2)) * [0.05, 0.017]
+        assert_same_info(a.update(z, ids), b.update(z, ids))
+        assert_same_filter(a, b, atol=1e-9)
     np.testing.assert_allclose(a.landmark_covs, b.landmark_covs, atol=1e-12)
+    C = a.covariance
+    np.testing.assert_array_equal(C, C.T)
 
 
 def test_compiled_covariance_is_exactly_symmetric() -> None:
@@ -258,7 +270,8 @@ def estimate_digest(estimate) -> str:
 
 def test_pooled_leader_realisations_are_todays_bit_for_bit() -> None:
     config = fleet_env.make_config(n_followers=3)
-    assert estimate_digest(pooled_estimate(TrackSpec.of(config), config.slam, 0)) == POOLED_S2_SHA256
+    estimate = pooled_estimate(TrackSpec.of(config), config.slam, 0)
+    assert estimate_digest(estimate) == POOLED_S2_SHA256
 
 
 def test_fresh_leader_realisation_matches_the_numpy_one() -> None:
@@ -274,7 +287,7 @@ def test_fresh_leader_realisation_matches_the_numpy_one() -> None:
 # ---------------------------------------------------------------- consistency, both backends
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_gates_and_pruning_follow_the_config(backend: str) -> None:
-    """A scan seen once is pruned after probation; with pruning disabled it stays (both backends)."""
+    """A landmark seen once is pruned after probation; without pruning it stays (both backends)."""
     for gates, kept in ((AssociationConfig(probation_scans=3, min_hits=2), 0),
                         (AssociationConfig(probation_scans=0), 1)):
         slam = EKFSLAM(motion=UnicycleModel(), x0=np.zeros(3), P0=np.eye(3) * 1e-6, Q=Q, R=R,
@@ -292,9 +305,13 @@ def test_victoria_park_same_associations_and_rms() -> None:
     """The real data set with nearest-neighbour association: the same association counts and
     per-landmark hits on both backends, the same RMS against GPS within 1 cm."""
     from fleet_env.datasets import dataset_dir
-    from fleet_env.slam.victoria_park import (VictoriaParkConfig, initial_heading_from_gps,
-                                              load_victoria_park, run_victoria_park,
-                                              score_against_gps)
+    from fleet_env.slam.victoria_park import (
+        VictoriaParkConfig,
+        initial_heading_from_gps,
+        load_victoria_park,
+        run_victoria_park,
+        score_against_gps,
+    )
     try:
         dataset_dir("victoria_park")
     except FileNotFoundError as exc:

@@ -23,14 +23,16 @@ odometry input sample, ``R`` of one (range, bearing) observation.
 Public API
 ----------
 ``EKFSLAM(*, motion, x0, P0, Q, R, association="known" | "nearest", bearing_offset=0.0,
-sensor=SensorLimits(), gates=AssociationConfig(), model_noise=None, invalid="drop")``
+sensor=SensorLimits(), gates=AssociationConfig(), model_noise=None, invalid="drop",
+backend="compiled" | "numpy")``
     ``.predict(u, dt)``, ``.predict_many(u (n, 2), dt) -> (poses, covs)``,
     ``.predict_increment(OdometryIncrement)``, ``.update(z (k, 2), ids=None) -> UpdateInfo``;
     ``.pose``, ``.pose_cov``, ``.landmarks``, ``.landmark_ids``, ``.landmark_covs``, ``.last_update``.
 ``UnicycleModel()``, ``CarLikeModel(*, wheelbase, laser_forward=0, laser_left=0, encoder_offset=0)``
     Motion models, input ``(v, ω)`` and ``(v_e, α)``; ``SMALL_CAR`` is the SPEC §5.6 leader.
 ``run_simulated_slam(true_poses (T+1, 3), true_inputs (T, 2), dt, world (N, 2), laser, noise, rng,
-*, association, motion=SMALL_CAR, scan_every=4, initial_cov=None, gates=None) -> SlamRun``
+*, association, motion=SMALL_CAR, scan_every=4, initial_cov=None, gates=None,
+backend="compiled") -> SlamRun``
     A whole simulated episode; ``slam_metrics(runs, true_poses, worlds)`` gives SPEC §7.3 item 9.
 ``LaserConfig``, ``simulate_scans``, ``WorldConfig``, ``random_world``, ``OdometryNoise``
     Simulation of the sensor, the landmark world and the odometry noise.
@@ -38,8 +40,20 @@ sensor=SensorLimits(), gates=AssociationConfig(), model_noise=None, invalid="dro
     ``load_victoria_park()``, ``run_victoria_park(data, config)``, ``score_against_gps(run, data)``,
     ``estimated_trajectory() -> (times, poses)`` (a real path to reuse, scaled, as a leader path).
 
+Backends: ``backend="compiled"`` (the default) runs the filter in the numba core
+:mod:`.compiled` (predict ~70x, update 5-35x at 15 landmarks and no slower at 200, a whole
+simulated episode ~8x faster: ``python -m benchmarks.slam_speed``); ``backend="numpy"`` is the
+vectorised numpy reference the tests compare it with. Both take the same input checks and give
+the same associations and numbers to rounding (about 1e-14 m over a whole episode), not bit for
+bit. The core is compiled on first use only (numba ``cache=True``: once per machine, about
+10-30 s on an empty cache depending on the load); the default env's pooled leader
+realisations run the numpy filter, so the env's results and cold start do not change. The core's
+functions take plain arrays and can be called from other njit code (signatures in
+:mod:`.compiled`; :func:`.compiled_run.run_episode` is the whole-episode loop).
+
 Modules: :mod:`.models` (process/observation models and Jacobians), :mod:`.prediction`
-(closed-form many-step prediction), :mod:`.ekf` (the filter), :mod:`.association`,
+(closed-form many-step prediction), :mod:`.ekf` (the filter), :mod:`.compiled` and
+:mod:`.compiled_run` (the numba core and its episode loop), :mod:`.association`,
 :mod:`.consistency` (NEES/NIS bands, metrics), :mod:`.laser` and :mod:`.world` (simulation),
 :mod:`.simulate` (a whole simulated episode), :mod:`.victoria_park` (real data; imported on demand).
 """

@@ -6,8 +6,10 @@ non-zero entries; :class:`~fleet_env.slam.ekf.EKFSLAM` calls it by default
 (``backend="compiled"``). The numbers agree with the numpy path to rounding (the tests hold
 them to 1e-9 over whole episodes), not bit for bit: BLAS sums in another order.
 
-Every function is ``@numba.njit(cache=True)`` and can be called from other njit code. Nothing
-is compiled before the first call (numba compiles lazily; this module only defines them).
+Every entry point is ``@numba.njit(cache=True)`` and can be called from other njit code
+(:func:`fleet_env.slam.compiled_run.run_episode` does); the private helpers are inlined into
+them. Nothing is compiled before the first call, and the default env's pooled leader
+realisations use the numpy filter, so it never compiles this module.
 
 Filter state (arrays owned by the caller, C = 3 + 2 · capacity)
 ----------------------------------------------------------------
@@ -24,18 +26,18 @@ Filter state (arrays owned by the caller, C = 3 + 2 · capacity)
     ``[n, n_updates, next_id]``: used state size, updates so far, next id of a new landmark
     (``"nearest"`` association).
 
-Parameters
-----------
+Settings arrays
+---------------
 ``model`` float64 (5,): ``[kind, L_w, a, b, H]``, kind :data:`UNICYCLE` or :data:`CAR`
 (:func:`model_params`); ``Q`` (2, 2), ``Q_f`` (3, 3) (zeros: none), ``R`` (2, 2);
 ``sensor`` float64 (3,): ``[min_range, max_range, half_fov]``; ``gates`` float64 (4,):
 ``[accept_gate, new_gate, probation_scans, min_hits]``.
 
-Functions
----------
-``predict_steps(model, x, P, pending, u (n, 2), dt (n,), Q, Q_f, poses (n, 3), covs (n, 3, 3)) -> int``
+Entry points
+------------
+``predict_steps(model, x, P, pending, u (n, 2), dt (n,), Q, Q_f, poses (n, 3), covs (n, 3, 3))``
     n Euler steps (SPEC (3.46) corrected) of the vehicle block; commits only if all are finite;
-    returns −1, or the first step that is not.
+    returns −1, or the first step that is not (int).
 ``apply_increment(x, P, pending, inc_poses (n, 3), inc_covs (n, 3, 3), poses, covs) -> bool``
     A pre-integrated block (:func:`fleet_env.slam.prediction.preintegrate`); commits if finite.
 ``flush(x, P, pending, meta)``
@@ -43,8 +45,10 @@ Functions
 ``reserve(x, P, work, lm, n, need) -> (x, P, work, lm)``
     The same arrays, or copies with capacity doubled as needed for ``need`` state entries.
 ``update(x, P, work, lm, pending, meta, z (k, 2), ids (k,), known, R, sensor, gates,
-bearing_offset, raise_invalid, status (k,) int8, landmark_id (k,) int64, nis (k,)) -> (code, n_nis, joint_nis, n_pruned)``
-    One scan (screening, association, Joseph-form correction, augmentation, tentative
+bearing_offset, raise_invalid, status (k,) int8, landmark_id (k,) int64, nis (k,))``
+    Returns ``(code, n_nis, joint_nis, n_pruned)``; ``nis[:n_nis]`` are the associated
+    observations' NIS in scan order, ``ids`` is read only with ``known``. One scan (screening,
+    association, Joseph-form correction, augmentation, tentative
     landmarks). ``z`` is overwritten (bearings wrapped). Needs capacity for ``k`` new landmarks
     (:func:`reserve` with ``need = meta[0] + 2k``). ``code``: :data:`OK`, :data:`BAD_CORRECTION`
     (nothing changed), :data:`BAD_LANDMARK` (the correction was committed, no landmark added),
@@ -60,9 +64,9 @@ import numpy as np
 
 from fleet_env.slam.models import CarLikeModel, MotionModel, UnicycleModel
 
-__all__ = ["BAD_CORRECTION", "BAD_LANDMARK", "BAD_ROWS", "CAR", "HITS", "IDS", "OK", "UNICYCLE",
-           "VISITS", "apply_increment", "flush", "model_params", "predict_steps", "reserve",
-           "update"]
+__all__ = ["BAD_CORRECTION", "BAD_LANDMARK", "BAD_ROWS", "CAR", "HITS", "IDS", "OK",
+           "UNICYCLE", "VISITS", "apply_increment", "flush", "model_params", "predict_steps",
+           "reserve", "update"]
 
 UNICYCLE, CAR = 0.0, 1.0
 IDS, HITS, VISITS = 0, 1, 2
@@ -70,7 +74,7 @@ OK, BAD_CORRECTION, BAD_LANDMARK, BAD_ROWS = 0, 1, 2, 3
 # ObsStatus codes (fleet_env.slam.association), as literals for numba
 _ASSOCIATED, _NEW, _AMBIGUOUS, _INVALID, _OUT_OF_VIEW = 0, 1, 2, 3, 4
 _MAX_RANGE = 1e6  # fleet_env.slam.ekf.MAX_RANGE
-_SYMMETRISE_EVERY = 16
+_ROW_BLOCK = 128  # rows per GEMM block of the covariance update
 _TWO_PI = 2.0 * math.pi
 
 _jit = numba.njit(cache=True, error_model="numpy")
@@ -230,7 +234,7 @@ def predict_steps(model, x, P, pending, u, dt, Q, Q_f, poses, covs):
 
 @_jit
 def apply_increment(x, P, pending, inc_poses, inc_covs, poses, covs):
-    """Apply one pre-integrated block, SPEC §5.1 (as :func:`fleet_env.slam.prediction.apply_increment`).
+    """Apply one pre-integrated block, SPEC §5.1 (``prediction.apply_increment``).
 
     ``d_j = R(φ₀) p_j``, ``P_j = A_j P_vv Aᵀ_j + R₃ C_j R₃ᵀ`` with ``A_j = I + W(d_j) e_φᵀ``;
     writes ``poses``, ``covs`` (n, ·) and commits the last (and ``pending += d_n``) if all finite.
@@ -337,7 +341,7 @@ def _in_view(rho, beta, sensor):
 
 @_inline
 def _maha2(a, b, S00, S01, S10, S11):
-    """``νᵀ S⁻¹ ν`` of a 2-vector by Cramer's rule (as :func:`~fleet_env.slam.association.mahalanobis2`)."""
+    """``νᵀ S⁻¹ ν`` of a 2-vector by Cramer's rule (``association.mahalanobis2``)."""
     det = S00 * S11 - S01 * S10
     return (S11 * a * a - (S01 + S10) * a * b + S00 * b * b) / det
 
@@ -527,36 +531,46 @@ def _correct(x, P, work, meta, z, rows, slots, k, R, bearing_offset, nis):
             f = 0.5 * S[r, c]
             for i in range(n):
                 Vt[r, i] -= f * X[c, i]
-    KV = np.empty((2 * m, n))  # [K, V]ᵀ and [V, K]ᵀ: T = K Vᵀ + V Kᵀ is one GEMM (BLAS)
-    VK = np.empty((2 * m, n))
-    for r in range(m):
-        for i in range(n):
-            KV[r, i] = X[r, i]
-            KV[m + r, i] = Vt[r, i]
-            VK[r, i] = Vt[r, i]
-            VK[m + r, i] = X[r, i]
-    T = work[: n * n].reshape((n, n))
-    np.dot(KV.T, VK, T)
+    KV = np.empty((n, 2 * m))  # [K, V] and [V, K]: T = K Vᵀ + V Kᵀ = [K, V] [V, K]ᵀ
+    VK = np.empty((n, 2 * m))
+    for i in range(n):
+        for r in range(m):
+            KV[i, r] = X[r, i]
+            KV[i, m + r] = Vt[r, i]
+            VK[i, r] = Vt[r, i]
+            VK[i, m + r] = X[r, i]
+    # Only T's upper triangle is needed: GEMMs (BLAS) of row blocks [a, b) against columns
+    # [a, n), stacked in `work` (about half the flops of the full product)
     ok = True
-    for i in range(n):  # the upper triangle is used (mirrored: P stays exactly symmetric)
+    for i in range(n):
         ok = ok and math.isfinite(dx[i])
-        for j in range(i, n):
-            ok = ok and math.isfinite(T[i, j])
+    start = 0
+    for a in range(0, n, _ROW_BLOCK):
+        b = min(a + _ROW_BLOCK, n)
+        Tb = work[start : start + (b - a) * (n - a)].reshape((b - a, n - a))
+        np.dot(KV[a:b], VK[a:].T, Tb)
+        for i in range(b - a):
+            for j in range(i, n - a):
+                ok = ok and math.isfinite(Tb[i, j])
+        start += (b - a) * (n - a)
     if not ok:
         return False, 0.0
     for i in range(n):
         x[i] += dx[i]
     x[2] = _wrap(x[2])  # SPEC §5.2: wrap the heading after every update
-    for i in range(n):
-        for j in range(i, n):
-            v = P[i, j] - T[i, j]
-            P[i, j] = v
-            P[j, i] = v
+    start = 0
+    for a in range(0, n, _ROW_BLOCK):  # P ← P − T on the upper triangle, mirrored
+        b = min(a + _ROW_BLOCK, n)
+        Tb = work[start : start + (b - a) * (n - a)].reshape((b - a, n - a))
+        for i in range(a, b):
+            for j in range(i, n):
+                P[i, j] -= Tb[i - a, j - a]
+        for j in range(a, n):  # column j of the block's rows: a few cache lines, reused over j
+            for i in range(a, min(b, j + 1)):
+                P[j, i] = P[i, j]
+        start += (b - a) * (n - a)
+    # SPEC §5.5 re-symmetrises P every few updates; here P is exactly symmetric after each one
     meta[1] += 1
-    if meta[1] % _SYMMETRISE_EVERY == 0:  # SPEC §5.5 P ← ½(P + Pᵀ) (exact here; kept for parity)
-        for i in range(n):
-            for j in range(i + 1, n):
-                P[i, j] = P[j, i] = 0.5 * (P[i, j] + P[j, i])
     joint = 0.0
     for r in range(m):
         joint += nu[r] * X[r, n]
@@ -643,7 +657,7 @@ def _remove(x, P, lm, meta, slot):
 
 @_inline
 def _manage_tentative(x, P, lm, meta, n_old, seen, n_seen, sensor, gates, bearing_offset):
-    """Count visits of tentative landmarks and delete those that fail probation, SPEC §5.4 step 6."""
+    """Count visits of tentative landmarks, delete those that fail probation, SPEC §5.4 step 6."""
     min_hits = gates[3]
     probation = gates[2]
     H = np.empty((2, 5))

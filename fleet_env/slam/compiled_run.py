@@ -1,4 +1,4 @@
-"""A whole simulated EKF-SLAM episode in one compiled loop, SPEC §5.6 (for :func:`run_simulated_slam`).
+"""A whole simulated EKF-SLAM episode in one compiled loop, SPEC §5.6 (``run_simulated_slam``).
 
 The noise is drawn by the caller with numpy before the loop (initial error, odometry, scans:
 the random stream of the numpy path, unchanged), the odometry between scans is pre-integrated
@@ -11,7 +11,8 @@ tail_u (r, 2), dt, z (M, 2), ids (M,), offsets (S + 1,), capacity)``
     Scan s is rows ``offsets[s]:offsets[s + 1]`` of ``z`` / ``ids`` and is processed after block
     s; ``tail_u`` are the odometry steps after the last scan. Returns ``(code, where, poses
     (T + 1, 3), covs (T + 1, 3, 3), n_landmarks (T + 1,), status (M,), landmark_id (M,), nis
-    (M,), n_nis, x, lm, meta)`` with T = S·L + r, ``code`` as :func:`~fleet_env.slam.compiled.update`
+    (M,), n_nis, x, lm, meta)`` with T = S·L + r, ``code`` as
+    :func:`~fleet_env.slam.compiled.update`
     (or :data:`BAD_PREDICTION`) and ``where`` the scan (or step) at fault.
 """
 
@@ -31,7 +32,7 @@ BAD_PREDICTION = 4
 @numba.njit(cache=True, error_model="numpy")
 def run_episode(model, x0, P0, Q, R, sensor, gates, known, blk_poses, blk_covs, tail_u, dt, z,
                 ids, offsets, capacity):
-    """Predict block s, update with scan s, for every scan; then the tail. See the module docstring."""
+    """Predict block s, update with scan s, for every scan; then the tail (module docstring)."""
     S, L = blk_poses.shape[0], blk_poses.shape[1]
     r = tail_u.shape[0]
     T = S * L + r
@@ -63,7 +64,8 @@ def run_episode(model, x0, P0, Q, R, sensor, gates, known, blk_poses, blk_covs, 
     bc = np.empty((L, 3, 3))
     for s in range(S):
         if not core.apply_increment(x, P, pending, blk_poses[s], blk_covs[s], bp, bc):
-            return BAD_PREDICTION, s, poses, covs, n_lm, status, landmark_id, nis, n_nis, x, lm, meta
+            return (BAD_PREDICTION, s, poses, covs, n_lm, status, landmark_id, nis, n_nis, x, lm,
+                    meta)
         base = s * L
         for t in range(L):
             n_lm[base + 1 + t] = (meta[0] - 3) // 2
@@ -104,7 +106,8 @@ def run_episode(model, x0, P0, Q, R, sensor, gates, known, blk_poses, blk_covs, 
         tc = np.empty((r, 3, 3))
         bad = core.predict_steps(model, x, P, pending, tail_u, dts, Q, np.zeros((3, 3)), tp, tc)
         if bad >= 0:
-            return BAD_PREDICTION, S * L + bad, poses, covs, n_lm, status, landmark_id, nis, n_nis, x, lm, meta
+            return (BAD_PREDICTION, S * L + bad, poses, covs, n_lm, status, landmark_id, nis,
+                    n_nis, x, lm, meta)
         for t in range(r):
             n_lm[S * L + 1 + t] = (meta[0] - 3) // 2
             for i in range(3):
