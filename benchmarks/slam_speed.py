@@ -203,7 +203,7 @@ def _row(name: str, best: dict[str, float], unit: float, unit_name: str, target:
             f"{unit_name} | {ratio:.1f}x | {target} |")
 
 
-def report(calls: int, rounds: int, vector_steps: int, vp_rounds: int) -> str:
+def report(calls: int, rounds: int, vector_steps: int, vp_rounds: int, cold: bool = True) -> str:
     lines = ["# EKF-SLAM speed: compiled core vs numpy reference (issue 14)", "",
              (f"- machine: {os.cpu_count()} CPUs, {platform.processor() or platform.machine()}, "
               f"python {platform.python_version()}, numpy {np.__version__}; "
@@ -238,6 +238,8 @@ def report(calls: int, rounds: int, vector_steps: int, vp_rounds: int) -> str:
                        f"env-episode ({steps} steps). A fresh compiled realisation costs "
                        f"{100 * share:.0f} % of that (numpy: "
                        f"{100 * real['numpy'] / per_episode:.0f} %); target <= 5 %.")]
+    if not cold:
+        return "\n".join(lines) + "\n"
     cold, warm = compile_seconds()
     lines += ["", (f"SLAM core compile on an empty numba cache: {cold:.1f} s (first predict and "
                    f"update of both associations and one simulated episode, import included); "
@@ -257,9 +259,12 @@ def main(argv: list[str] | None = None) -> int:
                         help="timed vector-env steps (0: skip)")
     parser.add_argument("--victoria-park", type=int_at_least(0), default=0, metavar="ROUNDS",
                         help="rounds of the whole Victoria Park run (0: skip; minutes each)")
+    parser.add_argument("--skip-compile", action="store_true",
+                        help="do not measure the empty-cache compile (a child process, ~30 s)")
     parser.add_argument("--output", type=Path, help="also write the table to this file")
     args = parser.parse_args(argv)
-    text = report(args.calls, args.rounds, args.vector_steps, args.victoria_park)
+    text = report(args.calls, args.rounds, args.vector_steps, args.victoria_park,
+                  not args.skip_compile)
     print(text, end="")
     if args.output is not None:
         print_written([write_text(args.output, text)])

@@ -300,6 +300,18 @@ def test_gates_and_pruning_follow_the_config(backend: str) -> None:
         assert info.status.size == 0 and slam.last_update is info
 
 
+def test_speed_benchmark_reports_every_case(tmp_path, capsys) -> None:
+    from benchmarks import slam_speed
+
+    out = tmp_path / "slam_speed.md"
+    assert slam_speed.main(["--calls", "2", "--rounds", "1", "--vector-steps", "0",
+                            "--skip-compile", "--output", str(out)]) == 0
+    rows = [line for line in out.read_text().splitlines()
+            if line.startswith("| ") and not line.startswith("| case")]
+    assert len(rows) == 7 and all(line.count("|") == 6 for line in rows)
+    assert out.read_text() in capsys.readouterr().out
+
+
 @pytest.mark.slow
 def test_victoria_park_same_associations_and_rms() -> None:
     """The real data set with nearest-neighbour association: the same association counts and

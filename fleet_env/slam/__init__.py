@@ -1,6 +1,6 @@
 """Standalone EKF-SLAM for the leader, SPEC §5 (thesis §3.3, (3.17)–(3.47), corrected).
 
-Estimation layer: imports numpy, scipy and the bottom of :mod:`fleet_env` (validation,
+Estimation layer: imports numpy, scipy, numba and the bottom of :mod:`fleet_env` (validation,
 geometry; :mod:`fleet_env.datasets` to find the Victoria Park files) only, never the simulator or
 the env adapters.
 
@@ -41,12 +41,13 @@ backend="compiled") -> SlamRun``
     ``estimated_trajectory() -> (times, poses)`` (a real path to reuse, scaled, as a leader path).
 
 Backends: ``backend="compiled"`` (the default) runs the filter in the numba core
-:mod:`.compiled` (predict ~70x, update 5-35x at 15 landmarks and no slower at 200, a whole
-simulated episode ~8x faster: ``python -m benchmarks.slam_speed``); ``backend="numpy"`` is the
+:mod:`.compiled` (here: ``predict`` 50-90x faster, ``update`` 7-12x at 15 landmarks and
+1.5-6x at 200, a whole simulated episode ~9x, Victoria Park ~2x: ``python -m
+benchmarks.slam_speed``, ``benchmarks/results/slam_speed.md``); ``backend="numpy"`` is the
 vectorised numpy reference the tests compare it with. Both take the same input checks and give
 the same associations and numbers to rounding (about 1e-14 m over a whole episode), not bit for
-bit. The core is compiled on first use only (numba ``cache=True``: once per machine, about
-10-30 s on an empty cache depending on the load); the default env's pooled leader
+bit. The core is compiled on first use only (numba ``cache=True``: once per machine, 38 s on
+an empty cache on the loaded 2-core machine of the benchmark); the default env's pooled leader
 realisations run the numpy filter, so the env's results and cold start do not change. The core's
 functions take plain arrays and can be called from other njit code (signatures in
 :mod:`.compiled`; :func:`.compiled_run.run_episode` is the whole-episode loop).
