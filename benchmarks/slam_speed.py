@@ -75,8 +75,9 @@ def mapped_filter(backend: str, n_landmarks: int, association: str) -> EKFSLAM:
     rng = np.random.default_rng(0)
     rho = rng.uniform(1.0, 3.5, n_landmarks)
     beta = rng.uniform(-1.4, 1.4, n_landmarks)
-    for chunk in np.array_split(np.arange(n_landmarks), max(1, n_landmarks // SCAN)):
-        slam.update(np.column_stack([rho[chunk], beta[chunk]]), chunk)
+    for _ in range(2):  # seen twice: confirmed, never pruned as tentative with "nearest"
+        for chunk in np.array_split(np.arange(n_landmarks), max(1, n_landmarks // SCAN)):
+            slam.update(np.column_stack([rho[chunk], beta[chunk]]), chunk)
     slam.association = association  # switch after mapping: the same map for both modes
     slam._next_id = n_landmarks
     return slam

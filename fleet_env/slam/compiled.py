@@ -74,7 +74,7 @@ OK, BAD_CORRECTION, BAD_LANDMARK, BAD_ROWS = 0, 1, 2, 3
 # ObsStatus codes (fleet_env.slam.association), as literals for numba
 _ASSOCIATED, _NEW, _AMBIGUOUS, _INVALID, _OUT_OF_VIEW = 0, 1, 2, 3, 4
 _MAX_RANGE = 1e6  # fleet_env.slam.ekf.MAX_RANGE
-_ROW_BLOCK = 128  # rows per GEMM block of the covariance update
+_ROW_BLOCK = 64  # rows per GEMM block of the covariance update (a block stays in cache)
 _TWO_PI = 2.0 * math.pi
 
 _jit = numba.njit(cache=True, error_model="numpy")
@@ -540,44 +540,104 @@ def _correct(x, P, work, meta, z, rows, slots, k, R, bearing_offset, nis):
             VK[i, r] = Vt[r, i]
             VK[i, m + r] = X[r, i]
     # Only T's upper triangle is needed: GEMMs (BLAS) of row blocks [a, b) against columns
-    # [a, n), stacked in `work` (about half the flops of the full product)
-    ok = True
+    # [a, n) (about half the flops of the full product).
+    bad = 0
     for i in range(n):
-        ok = ok and math.isfinite(dx[i])
+        bad |= dx[i] - dx[i] != 0.0  # NaN for ±inf and NaN
+    if not bad and _bounded(KV, VK, P, n):
+        # |T_ij| <= 2m max|KV| max|VK| and |P_ij| <= max P_ii are far from overflow: every new
+        # entry is finite, so each block is committed as soon as it is computed (in cache)
+        for i in range(n):
+            x[i] += dx[i]
+        x[2] = _wrap(x[2])  # SPEC §5.2: wrap the heading after every update
+        for a in range(0, n, _ROW_BLOCK):
+            b = min(a + _ROW_BLOCK, n)
+            Tb = work[: (b - a) * (n - a)].reshape((b - a, n - a))
+            np.dot(KV[a:b], VK[a:].T, Tb)
+            _commit_block(P, Tb, a, b, n)
+        meta[1] += 1
+        return True, _nis(nu, X, S, k, n, nis)
+    # otherwise (absurd but finite inputs): all blocks of the new P first, committed only if
+    # every entry is finite
     start = 0
     for a in range(0, n, _ROW_BLOCK):
         b = min(a + _ROW_BLOCK, n)
         Tb = work[start : start + (b - a) * (n - a)].reshape((b - a, n - a))
         np.dot(KV[a:b], VK[a:].T, Tb)
         for i in range(b - a):
+            Pi = P[a + i]
+            Ti = Tb[i]
             for j in range(i, n - a):
-                ok = ok and math.isfinite(Tb[i, j])
+                v = Pi[a + j] - Ti[j]
+                Ti[j] = v
+                bad |= v - v != 0.0
         start += (b - a) * (n - a)
-    if not ok:
+    if bad:
         return False, 0.0
     for i in range(n):
         x[i] += dx[i]
     x[2] = _wrap(x[2])  # SPEC §5.2: wrap the heading after every update
     start = 0
-    for a in range(0, n, _ROW_BLOCK):  # P ← P − T on the upper triangle, mirrored
+    for a in range(0, n, _ROW_BLOCK):  # the new upper triangle, mirrored
         b = min(a + _ROW_BLOCK, n)
         Tb = work[start : start + (b - a) * (n - a)].reshape((b - a, n - a))
         for i in range(a, b):
+            Pi = P[i]
+            Ti = Tb[i - a]
             for j in range(i, n):
-                P[i, j] -= Tb[i - a, j - a]
-        for j in range(a, n):  # column j of the block's rows: a few cache lines, reused over j
-            for i in range(a, min(b, j + 1)):
-                P[j, i] = P[i, j]
+                Pi[j] = Ti[j - a]
+        _mirror_block(P, a, b, n)
         start += (b - a) * (n - a)
     # SPEC §5.5 re-symmetrises P every few updates; here P is exactly symmetric after each one
     meta[1] += 1
+    return True, _nis(nu, X, S, k, n, nis)
+
+
+@_inline
+def _bounded(KV, VK, P, n):
+    """Whether ``[K, V] [V, K]ᵀ`` and ``P`` minus it certainly stay far from overflow."""
+    big_a = 0.0
+    big_b = 0.0
+    for i in range(n):
+        for r in range(KV.shape[1]):
+            big_a = max(big_a, abs(KV[i, r]))
+            big_b = max(big_b, abs(VK[i, r]))
+    big_p = 0.0
+    for i in range(n):
+        big_p = max(big_p, abs(P[i, i]))
+    return KV.shape[1] * big_a * big_b < 1e150 and big_p < 1e150
+
+
+@_inline
+def _mirror_block(P, a, b, n):
+    """``P[j, i] = P[i, j]`` for the rows ``[a, b)`` of the upper triangle."""
+    for j in range(a, n):  # column j of the block's rows: a few cache lines, reused over j
+        Pj = P[j]
+        for i in range(a, min(b, j + 1)):
+            Pj[i] = P[i, j]
+
+
+@_inline
+def _commit_block(P, Tb, a, b, n):
+    """``P ← P − T`` on rows ``[a, b)`` of the upper triangle (``Tb`` the block), mirrored."""
+    for i in range(a, b):
+        Pi = P[i]
+        Ti = Tb[i - a]
+        for j in range(i, n):
+            Pi[j] -= Ti[j - a]
+    _mirror_block(P, a, b, n)
+
+
+@_inline
+def _nis(nu, X, S, k, n, nis):
+    """The stacked NIS ``νᵀ S⁻¹ ν`` (returned) and each observation's own (into ``nis``)."""
     joint = 0.0
-    for r in range(m):
+    for r in range(2 * k):
         joint += nu[r] * X[r, n]
     for a in range(k):
         i = 2 * a
         nis[a] = _maha2(nu[i], nu[i + 1], S[i, i], S[i, i + 1], S[i + 1, i], S[i + 1, i + 1])
-    return True, joint
+    return joint
 
 
 @_inline
