@@ -337,3 +337,21 @@ def test_victoria_park_same_associations_and_rms() -> None:
     np.testing.assert_allclose(fast.landmarks, ref.landmarks, atol=1e-6)
     rms = [score_against_gps(r, data).rms for r in (fast, ref)]
     assert abs(rms[0] - rms[1]) < 0.01 and rms[0] < 3.0
+
+
+def test_the_core_refuses_an_update_without_room() -> None:
+    """njit callers must reserve room for k new landmarks; without it nothing is written."""
+    from fleet_env.slam import compiled as core
+
+    x, P, work = np.zeros(5), np.eye(5), np.empty(25)
+    lm, pending, meta = np.zeros((3, 1), dtype=np.int64), np.zeros(2), np.array([3, 0, 0])
+    z = np.array([[1.0, 0.1], [2.0, -0.1]])
+    out = core.update(x, P, work, lm, pending, meta, z, np.array([0, 1]), True, R,
+                      np.array([0.0, 4.0, 1.5]), np.array([9.21, 13.82, 5.0, 2.0]), 0.0, False,
+                      np.empty(2, np.int8), np.empty(2, np.int64), np.empty(2))
+    assert out[0] == core.NO_ROOM and meta[0] == 3 and not x.any()
+    x, P, work, lm = core.reserve(x, P, work, lm, 3, 3 + 2 * 2)
+    out = core.update(x, P, work, lm, pending, meta, z, np.array([0, 1]), True, R,
+                      np.array([0.0, 4.0, 1.5]), np.array([9.21, 13.82, 5.0, 2.0]), 0.0, False,
+                      np.empty(2, np.int8), np.empty(2, np.int64), np.empty(2))
+    assert out[0] == core.OK and meta[0] == 7 and lm[core.IDS, :2].tolist() == [0, 1]

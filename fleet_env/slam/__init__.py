@@ -41,13 +41,13 @@ backend="compiled") -> SlamRun``
     ``estimated_trajectory() -> (times, poses)`` (a real path to reuse, scaled, as a leader path).
 
 Backends: ``backend="compiled"`` (the default) runs the filter in the numba core
-:mod:`.compiled` (here: ``predict`` 50-90x faster, ``update`` 7-12x at 15 landmarks and
-1.5-6x at 200, a whole simulated episode ~9x, Victoria Park ~2x: ``python -m
+:mod:`.compiled` (here: ``predict`` 50-90x faster, ``update`` 8-11x at 15 landmarks and
+about 2x at 200, a whole simulated episode ~10x, Victoria Park ~2x: ``python -m
 benchmarks.slam_speed``, ``benchmarks/results/slam_speed.md``); ``backend="numpy"`` is the
 vectorised numpy reference the tests compare it with. Both take the same input checks and give
 the same associations and numbers to rounding (about 1e-14 m over a whole episode), not bit for
-bit. The core is compiled on first use only (numba ``cache=True``: once per machine, 38 s on
-an empty cache on the loaded 2-core machine of the benchmark); the default env's pooled leader
+bit. The core is compiled on first use only (numba ``cache=True``: once per machine, 38-45 s
+on an empty cache on the loaded 2-core machine of the benchmark); the default env's pooled leader
 realisations run the numpy filter, so the env's results and cold start do not change. The core's
 functions take plain arrays and can be called from other njit code (signatures in
 :mod:`.compiled`; :func:`.compiled_run.run_episode` is the whole-episode loop).

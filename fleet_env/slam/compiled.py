@@ -52,7 +52,8 @@ bearing_offset, raise_invalid, status (k,) int8, landmark_id (k,) int64, nis (k,
     landmarks). ``z`` is overwritten (bearings wrapped). Needs capacity for ``k`` new landmarks
     (:func:`reserve` with ``need = meta[0] + 2k``). ``code``: :data:`OK`, :data:`BAD_CORRECTION`
     (nothing changed), :data:`BAD_LANDMARK` (the correction was committed, no landmark added),
-    :data:`BAD_ROWS` (an invalid row with ``raise_invalid``; nothing changed).
+    :data:`BAD_ROWS` (an invalid row with ``raise_invalid``; nothing changed), :data:`NO_ROOM`
+    (capacity for fewer than k new landmarks; nothing changed).
 """
 
 from __future__ import annotations
@@ -64,13 +65,13 @@ import numpy as np
 
 from fleet_env.slam.models import CarLikeModel, MotionModel, UnicycleModel
 
-__all__ = ["BAD_CORRECTION", "BAD_LANDMARK", "BAD_ROWS", "CAR", "HITS", "IDS", "OK",
+__all__ = ["BAD_CORRECTION", "BAD_LANDMARK", "BAD_ROWS", "CAR", "HITS", "IDS", "NO_ROOM", "OK",
            "UNICYCLE", "VISITS", "apply_increment", "flush", "model_params", "predict_steps",
            "reserve", "update"]
 
 UNICYCLE, CAR = 0.0, 1.0
 IDS, HITS, VISITS = 0, 1, 2
-OK, BAD_CORRECTION, BAD_LANDMARK, BAD_ROWS = 0, 1, 2, 3
+OK, BAD_CORRECTION, BAD_LANDMARK, BAD_ROWS, NO_ROOM = 0, 1, 2, 3, 5
 # ObsStatus codes (fleet_env.slam.association), as literals for numba
 _ASSOCIATED, _NEW, _AMBIGUOUS, _INVALID, _OUT_OF_VIEW = 0, 1, 2, 3, 4
 _MAX_RANGE = 1e6  # fleet_env.slam.ekf.MAX_RANGE
@@ -747,6 +748,9 @@ def update(x, P, work, lm, pending, meta, z, ids, known, R, sensor, gates, beari
     """One scan: screen, associate, correct (SPEC §5.5), initialise new landmarks (SPEC §5.3),
     manage tentative landmarks (SPEC §5.4 step 6; ``"nearest"`` only). See the module docstring."""
     k = z.shape[0]
+    if (meta[0] + 2 * k > x.shape[0] or P.shape[0] < x.shape[0] or P.shape[1] < x.shape[0]
+            or work.shape[0] < x.shape[0] * x.shape[0] or 2 * lm.shape[1] + 3 < x.shape[0]):
+        return NO_ROOM, 0, 0.0, 0
     n_bad = _screen(z, sensor, status)
     if n_bad and raise_invalid:
         return BAD_ROWS, 0, 0.0, 0

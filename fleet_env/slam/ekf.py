@@ -564,6 +564,8 @@ class EKFSLAM:
         if code == _core.BAD_LANDMARK:
             raise ValueError(f"update: new landmarks from z = {z[status == _NEW].tolist()} would have a "
                              f"non-finite position or covariance; none was added")
+        if code != _core.OK:  # NO_ROOM: _reserve above makes room for every row
+            raise RuntimeError(f"compiled update refused the call (code {code})")
         info = UpdateInfo(status=status, landmark_id=landmark_id, nis=nis[:n_nis].copy(), joint_nis=float(joint),
                           n_pruned=int(n_pruned))
         self.last_update = info
