@@ -355,3 +355,20 @@ def test_the_core_refuses_an_update_without_room() -> None:
                       np.array([0.0, 4.0, 1.5]), np.array([9.21, 13.82, 5.0, 2.0]), 0.0, False,
                       np.empty(2, np.int8), np.empty(2, np.int64), np.empty(2))
     assert out[0] == core.OK and meta[0] == 7 and lm[core.IDS, :2].tolist() == [0, 1]
+
+
+def test_the_default_env_never_compiles_the_slam_core() -> None:
+    """Its pooled leader realisations run the numpy filter: no SLAM compile on a cold start."""
+    import subprocess
+    import sys
+
+    script = ("import fleet_env\n"
+              "from fleet_env.slam import compiled, compiled_run\n"
+              "env = fleet_env.parallel_env(n_followers=3, max_cycles=5)\n"
+              "env.reset(seed=0)\n"
+              "funcs = (compiled.update, compiled.predict_steps, compiled.apply_increment,\n"
+              "         compiled_run.run_episode)\n"
+              "print(sum(len(f.signatures) for f in funcs))\n")
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out[-1] == "0"
