@@ -144,12 +144,13 @@ def _rotation(c, s):
 
 @_inline
 def _sandwich(A, C, out):
-    """``out = A C Aᵀ`` of 3 × 3 matrices (``out`` may not alias ``C``)."""
-    for i in range(3):
-        for j in range(3):
+    """``out = A C Aᵀ`` of d × d matrices (``out`` may not alias ``C``)."""
+    d = A.shape[0]
+    for i in range(d):
+        for j in range(d):
             acc = 0.0
-            for p in range(3):
-                for q in range(3):
+            for p in range(d):
+                for q in range(d):
                     acc += A[i, p] * C[p, q] * A[j, q]
             out[i, j] = acc
 
@@ -648,6 +649,7 @@ def _augment(x, P, lm, meta, z, rows, q, new_ids, R, bearing_offset):
     G = np.empty((2 * q, 3))
     GRG = np.empty((2 * q, 2))  # rows 2j, 2j + 1: G_z R G_zᵀ of new landmark j
     Gz = np.empty((2, 2))
+    GzRGz = np.empty((2, 2))
     mpos = np.empty(2 * q)
     ok = True
     for j in range(q):
@@ -657,13 +659,10 @@ def _augment(x, P, lm, meta, z, rows, q, new_ids, R, bearing_offset):
         G[2 * j, 0], G[2 * j, 1], G[2 * j, 2] = 1.0, 0.0, -rho * s
         G[2 * j + 1, 0], G[2 * j + 1, 1], G[2 * j + 1, 2] = 0.0, 1.0, rho * c
         Gz[0, 0], Gz[0, 1], Gz[1, 0], Gz[1, 1] = c, -rho * s, s, rho * c
+        _sandwich(Gz, R, GzRGz)
         for r in range(2):
             for cc in range(2):
-                acc = 0.0
-                for p in range(2):
-                    for t in range(2):
-                        acc += Gz[r, p] * R[p, t] * Gz[cc, t]
-                GRG[2 * j + r, cc] = acc
+                GRG[2 * j + r, cc] = GzRGz[r, cc]
         mpos[2 * j] = x[0] + rho * c
         mpos[2 * j + 1] = x[1] + rho * s
         ok = ok and math.isfinite(mpos[2 * j]) and math.isfinite(mpos[2 * j + 1])
