@@ -8,8 +8,10 @@ leader does not react to the followers, so a whole episode's estimate is compute
 Realisations are pooled: realisation ``k`` of a track is a pure function of
 ``(track, settings, k)`` (its generator is seeded by ``(settings.seed, k)``), computed once and
 memoised, so the cost is paid at most ``pool_size`` times per track however many episodes or
-sub-environments use it. With ``pool_size=None`` each episode runs its own SLAM from the
-episode's generator instead, and so does every episode of a random path (``scenario="random"``).
+sub-environments use it (with the numpy filter, which the default env's numbers come from).
+With ``pool_size=None`` each episode runs its own SLAM from the episode's generator instead,
+with the compiled filter (:mod:`fleet_env.slam.compiled`; equal to the numpy one to ~1e-14),
+and so does every episode of a random path (``scenario="random"``).
 
 ``leader_navigation="estimate"`` closes the loop (:func:`navigated_realisation`): the leader's
 steering uses its own estimate, so the true track is made together with the estimate, step by
@@ -45,6 +47,7 @@ from fleet_env.scenarios import (
 from fleet_env.slam import EKFSLAM, SlamRun, WorldConfig, random_world, run_simulated_slam
 from fleet_env.slam.consistency import nees
 from fleet_env.slam.laser import simulate_scan
+from fleet_env.slam.ekf import Backend
 from fleet_env.slam.models import CarLikeModel
 from fleet_env.slam.simulate import _ScanTally
 
@@ -125,10 +128,10 @@ def low_pass(signal: np.ndarray, dt: float, time_constant: float) -> tuple[np.nd
 
 
 def run_leader_slam(track: LeaderTrack, settings: SlamSettings, dt: float,
-                    rng: np.random.Generator, world: np.ndarray | None = None
-                    ) -> tuple[SlamRun, np.ndarray]:
+                    rng: np.random.Generator, world: np.ndarray | None = None, *,
+                    backend: Backend = "compiled") -> tuple[SlamRun, np.ndarray]:
     """One EKF-SLAM run over the whole track: a world (unless given), odometry and laser
-    noise from ``rng``.
+    noise from ``rng`` (``backend`` of :func:`~fleet_env.slam.run_simulated_slam`).
 
     Returns the run (poses of the laser point) and the world's landmarks.
     """
@@ -140,7 +143,7 @@ def run_leader_slam(track: LeaderTrack, settings: SlamSettings, dt: float,
     run = run_simulated_slam(true_poses, inputs, dt, world, settings.laser, settings.odometry,
                              rng, association=settings.association, motion=model,
                              scan_every=max(1, int(round(settings.laser_period / dt))),
-                             gates=settings.gates)
+                             gates=settings.gates, backend=backend)
     return run, world
 
 
@@ -180,11 +183,12 @@ def estimate_from_run(track: LeaderTrack, run: SlamRun, world: np.ndarray, dt: f
 
 
 def episode_estimate(track: LeaderTrack, settings: SlamSettings, dt: float,
-                     rng: np.random.Generator, world: np.ndarray | None = None
-                     ) -> LeaderEstimate:
+                     rng: np.random.Generator, world: np.ndarray | None = None, *,
+                     backend: Backend = "compiled") -> LeaderEstimate:
     """A fresh SLAM estimate of the leader for one episode (truth navigation), drawn with
-    ``rng`` (its world too, unless given)."""
-    run, world = run_leader_slam(track, settings, dt, rng, world)
+    ``rng`` (its world too, unless given); the compiled filter by default, ``backend="numpy"``
+    runs the numpy reference."""
+    run, world = run_leader_slam(track, settings, dt, rng, world, backend=backend)
     return estimate_from_run(track, run, world, dt, settings.velocity_filter_time)
 
 
@@ -279,7 +283,9 @@ def pooled_estimate(spec: TrackSpec, settings: SlamSettings, k: int) -> LeaderEs
     rng = np.random.default_rng([settings.seed, k])
     track = track_for(spec)
     world = episode_world(spec, scenario_path(spec), track, settings, rng)
-    return episode_estimate(track, settings, spec.control_dt, rng, world)
+    # the numpy filter: the compiled one agrees only to rounding (~1e-14 m), and the pooled
+    # realisations feed the default env, whose rollouts stay bit for bit
+    return episode_estimate(track, settings, spec.control_dt, rng, world, backend="numpy")
 
 
 @functools.lru_cache(maxsize=64)

@@ -14,11 +14,17 @@ Cost per call, with ``D`` the state size and ``k`` the observations of a scan:
 The covariance buffer grows geometrically (capacity doubles), so adding a landmark copies O(D²)
 only when the capacity runs out, and deleting one (tentative-landmark pruning) swaps the last
 landmark into its place (O(D)).
+
+Two backends share the state arrays: ``backend="compiled"`` (the default) runs each call in the
+numba core :mod:`fleet_env.slam.compiled` (compiled on first use, cached on disk);
+``backend="numpy"`` is the vectorised numpy reference below, which the tests compare it with.
+They agree to rounding, not bit for bit.
 """
 
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -27,8 +33,10 @@ import numpy as np
 from fleet_env.validation import (check_array, check_choice, check_count, check_covariance,
                                   check_instance, check_number)
 from fleet_env.slam.association import AssociationConfig, ObsStatus, mahalanobis2, nearest_neighbour
+from fleet_env.slam import compiled as _core
 from fleet_env.geometry import wrap_angle
 from fleet_env.slam.models import (
+    CarLikeModel,
     MotionModel,
     SensorLimits,
     inverse_observation_jacobians,
@@ -41,6 +49,7 @@ from fleet_env.slam.prediction import OdometryIncrement, apply_increment, predic
 __all__ = ["EKFSLAM", "MAX_LANDMARK_ID", "MAX_RANGE", "UpdateInfo"]
 
 Association = Literal["known", "nearest"]
+Backend = Literal["compiled", "numpy"]
 
 # plain ints of ObsStatus for the hot path (enum attribute access costs microseconds)
 _ASSOCIATED, _NEW, _AMBIGUOUS, _INVALID, _OUT_OF_VIEW = (int(s) for s in ObsStatus)
@@ -119,18 +128,28 @@ class UpdateInfo:
 
 @dataclass
 class _Landmarks:
-    """Book-keeping per landmark slot (parallel to the state), grown with the state."""
+    """Book-keeping per landmark slot (parallel to the state), grown with the state: one
+    (3, capacity) int64 table (the compiled core's ``lm``) with rows ids, hits, visits."""
 
-    ids: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    hits: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    visits: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    table: np.ndarray = field(default_factory=lambda: np.zeros((3, 0), dtype=np.int64))
+
+    @property
+    def ids(self) -> np.ndarray:
+        return self.table[_core.IDS]
+
+    @property
+    def hits(self) -> np.ndarray:
+        return self.table[_core.HITS]
+
+    @property
+    def visits(self) -> np.ndarray:
+        return self.table[_core.VISITS]
 
     def resize(self, capacity: int) -> None:
-        for name in ("ids", "hits", "visits"):
-            old = getattr(self, name)
-            new = np.zeros(capacity, dtype=np.int64)
-            new[: old.size] = old[:capacity]
-            setattr(self, name, new)
+        new = np.zeros((3, capacity), dtype=np.int64)
+        old = self.table[:, :capacity]
+        new[:, : old.shape[1]] = old
+        self.table = new
 
 
 class EKFSLAM:
@@ -167,6 +186,10 @@ class EKFSLAM:
         (status INVALID), or raise ``ValueError``.
     capacity : int
         Initial number of landmark slots to allocate.
+    backend : {"compiled", "numpy"}
+        ``"compiled"``: the numba core :mod:`fleet_env.slam.compiled` (motion models other than
+        :class:`UnicycleModel` and :class:`CarLikeModel` are predicted by numpy);
+        ``"numpy"``: the vectorised reference. Same API, validation and results to rounding.
 
     Attributes
     ----------
@@ -215,10 +238,12 @@ class EKFSLAM:
         model_noise: np.ndarray | None = None,
         invalid: Literal["drop", "raise"] = "drop",
         capacity: int = 32,
+        backend: Backend = "compiled",
     ) -> None:
         check_instance("motion", motion, MotionModel)
         check_choice("association", association, ("known", "nearest"))
         check_choice("invalid", invalid, ("drop", "raise"))
+        check_choice("backend", backend, ("compiled", "numpy"))
         if sensor is not None:
             check_instance("sensor", sensor, SensorLimits)
         if gates is not None:
@@ -239,18 +264,51 @@ class EKFSLAM:
         self._x = np.zeros(dim)
         self._P = np.zeros((dim, dim))
         self._work = np.empty(dim * dim)  # scratch for the rank-2k covariance update
-        self._n_updates = 0
+        self._meta = np.array([3, 0, 0], dtype=np.int64)  # n, n_updates, next_id (compiled core's meta)
         self._x[:3] = x0
         self._x[2] = wrap_angle(x0[2])
         self._P[:3, :3] = P0
-        self._n = 3
         self._lm = _Landmarks()
         self._lm.resize(int(capacity))
         self._slot: dict[int, int] = {}
-        self._next_id = 0
         self._pending = np.zeros(2)  # displacement Δp whose transform I + W(Δp) e_φᵀ P_vm still owes
         self.last_update: UpdateInfo | None = None
         self._R_cache: dict[int, np.ndarray] = {}
+        self.backend: Backend = backend
+        self._model = _core.model_params(motion) if backend == "compiled" else None
+        # |u[1]| above which predict() runs the model's own input check (car: the steering bound)
+        self._max_input_1 = motion.max_steer if isinstance(motion, CarLikeModel) else math.inf
+        self._one_step = (np.zeros((1, 2)), np.zeros(1), np.zeros((1, 3)), np.zeros((1, 3, 3)))
+        self._Q_f = np.zeros((3, 3)) if self.Q_f is None else self.Q_f
+        self._sensor = np.array([self.sensor.min_range, self.sensor.max_range, self.sensor.half_fov],
+                                dtype=np.float64)
+        g = self.gates
+        self._gates = np.array([g.accept_gate, g.new_gate, g.probation_scans, g.min_hits], dtype=np.float64)
+
+    # scalars kept in the int64 array ``_meta`` that the compiled core updates in place
+    @property
+    def _n(self) -> int:
+        return int(self._meta[0])
+
+    @_n.setter
+    def _n(self, value: int) -> None:
+        self._meta[0] = value
+
+    @property
+    def _n_updates(self) -> int:
+        return int(self._meta[1])
+
+    @_n_updates.setter
+    def _n_updates(self, value: int) -> None:
+        self._meta[1] = value
+
+    @property
+    def _next_id(self) -> int:
+        return int(self._meta[2])
+
+    @_next_id.setter
+    def _next_id(self, value: int) -> None:
+        self._meta[2] = value
 
     # ------------------------------------------------------------------ public state
     @property
@@ -314,7 +372,23 @@ class EKFSLAM:
         u = np.asarray(u, dtype=np.float64)
         if u.shape != (2,):
             raise ValueError(f"u must have shape (2,), got {u.shape}")
-        self.predict_many(u[None], dt)
+        if self._model is None or np.ndim(dt) != 0:
+            self.predict_many(u[None], dt)
+            return
+        # the compiled path with scalar checks; anything suspicious goes to the full checks
+        T = float(dt)
+        if not (math.isfinite(T) and T >= 0.0):
+            raise ValueError("dt must be finite and >= 0")
+        u0, u1 = u.tolist()
+        if not (math.isfinite(u0) and math.isfinite(u1) and abs(u1) <= self._max_input_1):
+            self.motion.check_input(u)
+        buf = self._one_step
+        buf[0][0] = u
+        buf[1][0] = T
+        if _core.predict_steps(self._model, self._x, self._P, self._pending, buf[0], buf[1], self.Q, self._Q_f,
+                               buf[2], buf[3]) >= 0:
+            raise ValueError(f"predict: step 0 with u = {u.tolist()}, dt = {T!r} s makes the pose or its "
+                             f"covariance non-finite; the filter is unchanged")
 
     def predict_many(self, u: np.ndarray, dt: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Predict n odometry steps at once (same result as n calls of :meth:`predict`).
@@ -342,6 +416,14 @@ class EKFSLAM:
         self.motion.check_input(u)
         if u.shape[0] == 0:
             return np.zeros((0, 3)), np.zeros((0, 3, 3))
+        if self._model is not None:
+            poses, covs = np.empty((u.shape[0], 3)), np.empty((u.shape[0], 3, 3))
+            k = _core.predict_steps(self._model, self._x, self._P, self._pending, np.ascontiguousarray(u),
+                                    np.ascontiguousarray(dt), self.Q, self._Q_f, poses, covs)
+            if k >= 0:
+                raise ValueError(f"predict: step {k} with u = {u[k].tolist()}, dt = {float(dt[k])!r} s makes "
+                                 f"the pose or its covariance non-finite; the filter is unchanged")
+            return poses, covs
         with np.errstate(over="ignore", invalid="ignore"):
             poses, covs, displacement = predict_steps(self.motion, self._x[:3], self._P[:3, :3], u, dt, self.Q,
                                                       self.Q_f)
@@ -366,6 +448,17 @@ class EKFSLAM:
         poses, covs : ndarray, shapes (n, 3) and (n, 3, 3)
             Pose and covariance after each step.
         """
+        if self.backend == "compiled":
+            inc_poses = np.ascontiguousarray(increment.poses, dtype=np.float64)
+            inc_covs = np.ascontiguousarray(increment.covs, dtype=np.float64)
+            if inc_poses.ndim != 2 or inc_poses.shape[1] != 3 or inc_covs.shape != inc_poses.shape[:1] + (3, 3):
+                raise ValueError(f"increment must hold poses (n, 3) and covs (n, 3, 3), got "
+                                 f"{inc_poses.shape} and {inc_covs.shape}")
+            poses, covs = np.empty_like(inc_poses), np.empty_like(inc_covs)
+            if not _core.apply_increment(self._x, self._P, self._pending, inc_poses, inc_covs, poses, covs):
+                raise ValueError("predict_increment: the increment makes the pose or its covariance non-finite; "
+                                 "the filter is unchanged")
+            return poses, covs
         with np.errstate(over="ignore", invalid="ignore"):
             poses, covs, displacement = apply_increment(self._x[:3], self._P[:3, :3], increment)
         if not _all_finite(poses, covs, displacement):
@@ -415,6 +508,8 @@ class EKFSLAM:
             raise ValueError(f"z must have shape (k, 2), got {z.shape}")
         k = z.shape[0]
         ids_arr = self._check_ids(ids, k)
+        if self.backend == "compiled":
+            return self._update_compiled(z, ids_arr)
         status, use = self._screen(z)
         self._flush()
         n_old = self.n_landmarks
@@ -450,18 +545,55 @@ class EKFSLAM:
         self.last_update = info
         return info
 
+    def _update_compiled(self, z: np.ndarray, ids: np.ndarray) -> UpdateInfo:
+        """:meth:`update` by the compiled core (same screening, association, correction, map)."""
+        k = z.shape[0]
+        if self.invalid == "raise":
+            self._refuse_invalid(z, self._valid_rows(z))
+        self._reserve(2 * k)
+        status = np.empty(k, dtype=np.int8)
+        landmark_id = np.empty(k, dtype=np.int64)
+        nis = np.empty(k)
+        code, n_nis, joint, n_pruned = _core.update(
+            self._x, self._P, self._work, self._lm.table, self._pending, self._meta, z, ids,
+            self.association == "known", self.R, self._sensor, self._gates, self.bearing_offset, False,
+            status, landmark_id, nis)
+        if code == _core.BAD_CORRECTION:
+            raise ValueError(f"update: the observations z = {z[status == _ASSOCIATED].tolist()} make the "
+                             f"state or covariance non-finite; the filter is unchanged")
+        if code == _core.BAD_LANDMARK:
+            raise ValueError(f"update: new landmarks from z = {z[status == _NEW].tolist()} would have a "
+                             f"non-finite position or covariance; none was added")
+        if code != _core.OK:  # NO_ROOM: _reserve above makes room for every row
+            raise RuntimeError(f"compiled update refused the call (code {code})")
+        info = UpdateInfo(status=status, landmark_id=landmark_id, nis=nis[:n_nis].copy(), joint_nis=float(joint),
+                          n_pruned=int(n_pruned))
+        self.last_update = info
+        return info
+
+    @staticmethod
+    def _valid_rows(z: np.ndarray) -> np.ndarray:
+        """Mask (k,) of the valid rows of ``z``: finite, range in (0, MAX_RANGE]."""
+        return np.isfinite(z).all(axis=1) & (z[:, 0] > 0.0) & (z[:, 0] <= MAX_RANGE)
+
+    @staticmethod
+    def _refuse_invalid(z: np.ndarray, valid: np.ndarray) -> None:
+        """``ValueError`` naming the invalid rows of ``z`` (``invalid="raise"``), if any."""
+        if not valid.all():
+            raise ValueError(f"z has {int((~valid).sum())} rows that are not finite or have range <= 0 "
+                             f"or > MAX_RANGE = {MAX_RANGE:g} m (first: {z[~valid][0].tolist()})")
+
     def _screen(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Mark invalid and out-of-view rows of ``z`` (k, 2), wrapping the bearings in place.
 
         Returns the status array (k,) (INVALID / OUT_OF_VIEW set, the rest to be decided) and the
         indices of the usable rows.
         """
-        valid = np.isfinite(z).all(axis=1) & (z[:, 0] > 0.0) & (z[:, 0] <= MAX_RANGE)
+        valid = self._valid_rows(z)
         status = np.where(valid, _AMBIGUOUS, _INVALID).astype(np.int8)
         if not valid.all():
             if self.invalid == "raise":
-                raise ValueError(f"z has {int((~valid).sum())} rows that are not finite or have range <= 0 "
-                                 f"or > MAX_RANGE = {MAX_RANGE:g} m (first: {z[~valid][0].tolist()})")
+                self._refuse_invalid(z, valid)
             z[~valid] = 0.0  # keep the arithmetic below finite; these rows are never used
         z[:, 1] = wrap_angle(z[:, 1])
         in_view = valid & self.sensor.contains(z)
@@ -481,11 +613,12 @@ class EKFSLAM:
             ids_arr = ids_arr.reshape(0).astype(np.int64)
         if ids_arr.shape != (k,) or not np.issubdtype(ids_arr.dtype, np.integer):
             raise ValueError(f"ids must be an integer array of shape ({k},), got {ids_arr.dtype} {ids_arr.shape}")
-        if k and (ids_arr.min() < 0 or ids_arr.max() > MAX_LANDMARK_ID):
-            bad = ids_arr[(ids_arr < 0) | (ids_arr > MAX_LANDMARK_ID)][0]
+        listed = ids_arr.tolist()  # Python ints: exact for any integer dtype, cheap for a scan
+        if k and (min(listed) < 0 or max(listed) > MAX_LANDMARK_ID):
+            bad = next(i for i in listed if i < 0 or i > MAX_LANDMARK_ID)
             raise ValueError(f"ids must lie in [0, MAX_LANDMARK_ID = {MAX_LANDMARK_ID}] (stored as int64, "
                              f"-1 means no landmark), got {int(bad)}")
-        if len(set(ids_arr.tolist())) != k:
+        if len(set(listed)) != k:
             raise ValueError("ids must be unique within a scan")
         return ids_arr.astype(np.int64)
 
