@@ -39,6 +39,8 @@ SCENARIOS = ("thesis_s1", "thesis_s2", "static", "victoria_park")
 DYNAMICS = ("known", "unknown")
 LOCALIZATIONS = ("ekf_slam", "truth")
 ASSOCIATIONS = ("nearest", "known")
+#: ``leader_mode`` values (``"agent"``, a learned leader, is planned: issue 14).
+LEADER_MODES = ("scripted", "reactive")
 
 #: Largest episode a config may describe, in env steps (the leader's track is built in full
 #: at the first reset whatever ``max_cycles`` is): 100,000 steps are 5,000 s at the default
@@ -259,6 +261,22 @@ class FleetConfig:
         ``broadcast_dropout``, ``broadcast_period``, ``neighbor_noise``). Each of its fields is
         also a flat keyword (``parallel_env(formation="wedge")``). The default is the thesis
         task, unchanged.
+    leader_mode : ``"scripted"`` (default: the leader drives its track on time, whatever the
+        followers do) or ``"reactive"`` (docs/reactive_leader.md: the same planned motion
+        re-timed per env by a rate r in [0, 1] that falls when the formation error rises; the
+        leader slows, stops and waits for its fleet, and resumes when it has recovered).
+    reactive_resume_error, reactive_stop_error : the reactive leader's thresholds [m] on the
+        formation error (the largest ``formation_error`` of the live followers at the last
+        evaluation: the SPEC §7.3 shape error, or the slot error in slot mode). At or below
+        ``reactive_resume_error`` (default 0.25 m) the leader aims for full pace (r = 1); between
+        the two the target falls linearly; at or above ``reactive_stop_error`` (default 0.5 m,
+        > resume) it stops (r = 0) and stays stopped until the error is back at or below
+        ``reactive_resume_error`` (hysteresis). The rate moves towards its target by at most
+        ``control_dt / ramp_time`` per step: the leader slows down and starts again no harder
+        than its own ramp (at most V_c / ramp_time = 0.02 m/s^2 with the defaults).
+    reactive_time_limit : a reactive episode is truncated when the leader's clock reaches the
+        track's end or after ``reactive_time_limit`` times the scripted episode's steps
+        (default 2.0, >= 1), whichever comes first (and ``max_cycles``).
     """
 
     n_followers: int = 3
@@ -299,6 +317,10 @@ class FleetConfig:
     plant: UnknownPlant = field(default_factory=UnknownPlant)
     slam: SlamSettings = field(default_factory=SlamSettings)
     fleet: FleetManagement = field(default_factory=FleetManagement)
+    leader_mode: str = "scripted"
+    reactive_resume_error: float = 0.25
+    reactive_stop_error: float = 0.5
+    reactive_time_limit: float = 2.0
 
     def __post_init__(self) -> None:
         _set(self, "n_followers", check_count("n_followers", self.n_followers, 2))
@@ -340,9 +362,31 @@ class FleetConfig:
             fail("start_jitter", f"could make starts coincide: the start ring spacing is "
                  f"{spacing:.3f} m; use start_jitter < {0.4 * spacing:.3f} or a larger "
                  f"start_radius", self.start_jitter)
+        self._check_leader_mode()
         self._check_episode_size()
         self._set_position_limit()
         self._check_fleet()
+
+    def _check_leader_mode(self) -> None:
+        """``leader_mode`` and the reactive leader's thresholds and time limit."""
+        check_choice("leader_mode", self.leader_mode, LEADER_MODES)
+        _set(self, "reactive_resume_error", check_positive(
+            "reactive_resume_error", self.reactive_resume_error, allow_zero=True))
+        _set(self, "reactive_stop_error", check_positive("reactive_stop_error",
+                                                         self.reactive_stop_error))
+        if not self.reactive_stop_error > self.reactive_resume_error:
+            fail("reactive_stop_error", f"must be > reactive_resume_error "
+                 f"({self.reactive_resume_error}): the leader resumes below the error at which "
+                 f"it stops (hysteresis)", self.reactive_stop_error)
+        _set(self, "reactive_time_limit", check_positive("reactive_time_limit",
+                                                         self.reactive_time_limit))
+        if not self.reactive_time_limit >= 1.0:
+            fail("reactive_time_limit", "must be >= 1 (a factor of the scripted episode's "
+                 "duration)", self.reactive_time_limit)
+        if self.reactive and not self.fleet.perfect_link:
+            fail("leader_mode", "'reactive' needs a perfect leader broadcast (no "
+                 "broadcast_delay, broadcast_dropout or broadcast_period): the held messages "
+                 "of a re-timed leader are not implemented", self.leader_mode)
 
     def _check_fleet(self) -> None:
         """Fleet management's fields against this fleet and episode (times inside the
@@ -383,6 +427,10 @@ class FleetConfig:
         spec = TrackSpec.of(self)
         steps = episode_steps(spec)
         physics = steps * self.control_substeps
+        if self.reactive and steps * self.reactive_time_limit > MAX_EPISODE_STEPS:
+            fail("reactive_time_limit", f"makes the reactive episode {steps:.4g} x "
+                 f"{self.reactive_time_limit:g} env steps, more than MAX_EPISODE_STEPS = "
+                 f"{MAX_EPISODE_STEPS}", self.reactive_time_limit)
         if steps <= MAX_EPISODE_STEPS and physics <= MAX_EPISODE_PHYSICS_STEPS:
             return
         duration = episode_duration(spec)
@@ -445,6 +493,17 @@ class FleetConfig:
     @property
     def agents(self) -> tuple[str, ...]:
         return tuple(f"follower_{i}" for i in range(self.n_followers))
+
+    @property
+    def reactive(self) -> bool:
+        """The leader is reactive (``leader_mode="reactive"``): the step re-times it."""
+        return self.leader_mode == "reactive"
+
+    @property
+    def reactive_rate_step(self) -> float:
+        """Largest change of the reactive leader's rate r per env step, ``control_dt /
+        ramp_time``."""
+        return self.control_dt / self.ramp_time
 
     @property
     def fleet_management(self) -> bool:

@@ -59,6 +59,7 @@ import numpy as np
 from numba import njit, prange
 
 # The kernel reproduces noise.counter_normals bit for bit, so it shares that module's constants.
+from fleet_env.leader_clock import CLOCK, ERROR, RATE, RATE_CHANGE, STOPPED
 from fleet_env.noise import _COUNTER_STRIDE, _GOLDEN, _MIX1, _MIX2, _TO_UNIT
 from fleet_env.tasks import TABLE_COLUMNS
 
@@ -77,6 +78,8 @@ class KernelState(NamedTuple):
     formation: np.ndarray         # (B, 2) [slot mode (1.0) or polygon (0.0), polygon r [m]]
     message_step: np.ndarray      # (B, N) int64 step of the leader message each one holds
     next_event: np.ndarray        # (B,) int64 step of the env's next fleet event
+    # the reactive leader (read only with KernelParams.reactive; fleet_env.leader_clock)
+    leader_clock: np.ndarray      # (B, CLOCK_SIZE) clock, rate, rate change, error, stopped
 
 
 class Plant(NamedTuple):
@@ -162,6 +165,12 @@ class KernelParams(NamedTuple):
     # sizes of the tables below
     n_followers: int
     obs_size: int
+    # the reactive leader (docs/reactive_leader.md, fleet_env.leader_clock)
+    reactive: bool             # the leader is read at its clock, not at the env's step
+    resume_error: float        # formation error at or below which it aims for full pace [m]
+    stop_error: float          # at or above which it stops until back to resume_error [m]
+    rate_step: float           # largest change of its rate per env step
+    step_limit: int            # last step an env may reach (reactive; -1: the bank's)
     # tables
     rotations: np.ndarray      # (2N,) cos, sin of 2 pi k / N interleaved (shape fit, SPEC §7.3)
     low: np.ndarray            # (obs_size,) observation Box bounds, float32 values
@@ -201,7 +210,7 @@ def unpack_params(v):
         int(v[29]),
         v[30], int(v[31]), int(v[32]), int(v[33]), int(v[34]), int(v[35]), int(v[36]),
         int(v[37]), int(v[38]), int(v[39]), int(v[40]),
-        n, size,
+        n, size, v[43] != 0.0, v[44], v[45], v[46], int(v[47]),
         v[s:s + 2 * n], v[s + 2 * n:s + 2 * n + size], v[s + 2 * n + size:s + 2 * n + 2 * size])
 
 
@@ -588,6 +597,110 @@ def _advance_chunk(start, stop, st, plant, p, torques, modes, sc, env_exact):
     return bad, due
 
 
+# ---------------------------------------------------------------- the leader
+# Every read of the leader by an evaluation goes through the per-env sample ``lead``
+# (LEAD_SIZE,): :func:`_read_leader` (the bank at the env's step) or, for the reactive leader,
+# :func:`_retimed_leader` (the bank re-timed at the env's clock). Only a follower's held message
+# of a delayed or lossy link reads the bank itself (:func:`_held_leader`).
+(L_X, L_Y, L_VX, L_VY, L_AX, L_AY, L_REPORT, L_COS, L_SIN, L_TX, L_TY) = (0, 1, 2, 3, 4, 5, 6,
+                                                                          9, 10, 11, 12)
+LEAD_SIZE = 13
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _read_leader(bank, row, step, lead):
+    """The leader of bank ``row`` at ``step`` into ``lead``: estimate position, velocity,
+    acceleration, report, heading (cos, sin), true position."""
+    for k in range(2):
+        lead[L_X + k] = bank.position[row, step, k]
+        lead[L_VX + k] = bank.velocity[row, step, k]
+        lead[L_AX + k] = bank.acceleration[row, step, k]
+        lead[L_COS + k] = bank.heading[row, step, k]
+        lead[L_TX + k] = bank.true_position[step, k]
+    for k in range(3):
+        lead[L_REPORT + k] = bank.reported[row, step, k]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _lerp(a, b, w):
+    return a + w * (b - a)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _retimed_leader(bank, row, clock, b, p, lead):
+    """The leader of bank ``row`` re-timed at env ``b``'s clock into ``lead``
+    (:func:`fleet_env.leader_clock.retimed_sample`: linear interpolation between rows
+    floor(c) and floor(c) + 1, heading renormalised, velocity ``r p'``, acceleration
+    ``r^2 p'' + r' p'``)."""
+    last = bank.position.shape[1] - 1
+    c = clock[b, CLOCK]
+    low = min(int(math.floor(c)), last)
+    high = min(low + 1, last)
+    w = c - low
+    rate = clock[b, RATE]
+    rate_dot = clock[b, RATE_CHANGE] / p.control_dt
+    for k in range(2):
+        lead[L_X + k] = _lerp(bank.position[row, low, k], bank.position[row, high, k], w)
+        velocity = _lerp(bank.velocity[row, low, k], bank.velocity[row, high, k], w)
+        lead[L_VX + k] = rate * velocity
+        lead[L_AX + k] = (rate * rate * _lerp(bank.acceleration[row, low, k],
+                                              bank.acceleration[row, high, k], w)
+                          + rate_dot * velocity)
+        lead[L_COS + k] = _lerp(bank.heading[row, low, k], bank.heading[row, high, k], w)
+        lead[L_TX + k] = _lerp(bank.true_position[low, k], bank.true_position[high, k], w)
+    for k in range(3):
+        lead[L_REPORT + k] = _lerp(bank.reported[row, low, k], bank.reported[row, high, k], w)
+    norm = math.sqrt(lead[L_COS] * lead[L_COS] + lead[L_SIN] * lead[L_SIN])
+    lead[L_COS] = lead[L_COS] / norm
+    lead[L_SIN] = lead[L_SIN] / norm
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _advance_clock(clock, b, last, p):
+    """One env step of env ``b``'s leader clock (:func:`fleet_env.leader_clock.advance_clock`):
+    the rate law on the last evaluation's formation error (latched stop at ``stop_error``,
+    resume at ``resume_error``, linear between), the rate moved towards it by at most
+    ``rate_step``, the clock advanced by the new rate and clamped at the bank's ``last`` row."""
+    error = clock[b, ERROR]
+    stopped = clock[b, STOPPED] > 0.0
+    if error >= p.stop_error:
+        stopped = True
+    elif error <= p.resume_error:
+        stopped = False
+    target = 0.0
+    if not stopped:
+        target = min(max((p.stop_error - error) / (p.stop_error - p.resume_error), 0.0), 1.0)
+    change = min(max(target - clock[b, RATE], -p.rate_step), p.rate_step)
+    clock[b, RATE] = clock[b, RATE] + change
+    clock[b, RATE_CHANGE] = change
+    clock[b, STOPPED] = 1.0 if stopped else 0.0
+    clock[b, CLOCK] = min(clock[b, CLOCK] + clock[b, RATE], float(last))
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _held_leader(bank, row, msg, lead, held):
+    """The leader message a follower observes: the bank at its held message's step ``msg``
+    (``held``: a delayed or lossy link, fleet management only), else the env's sample
+    ``lead``. Returns position, velocity, acceleration and heading (cos, sin)."""
+    if held:
+        return (bank.position[row, msg, 0], bank.position[row, msg, 1],
+                bank.velocity[row, msg, 0], bank.velocity[row, msg, 1],
+                bank.acceleration[row, msg, 0], bank.acceleration[row, msg, 1],
+                bank.heading[row, msg, 0], bank.heading[row, msg, 1])
+    return (lead[L_X], lead[L_Y], lead[L_VX], lead[L_VY], lead[L_AX], lead[L_AY], lead[L_COS],
+            lead[L_SIN])
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _formation_error_max(table, b):
+    """The largest formation error of env ``b``'s followers (idle rows hold 0): the error the
+    reactive leader's rate law reads at the next step."""
+    worst = 0.0
+    for i in range(table.shape[1]):
+        worst = max(worst, table[b, i, C_FORMATION_ERROR])
+    return worst
+
+
 # ---------------------------------------------------------------- evaluation
 # Per env (:func:`_evaluate_env`): pairwise distances, then per follower (:func:`_follower_row`)
 # the potential share and reward row (SPEC §3.1), the metric row, the observation, then the
@@ -665,17 +778,17 @@ def _reward_row(table, b, i, share, hits, raw0, raw1, p):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _metric_row(table, b, i, radius_error, nearest, reported, row, step, v, w, m, inertia, p):
+def _metric_row(table, b, i, radius_error, nearest, lead, v, w, m, inertia, p):
     """Follower ``i``'s metrics of SPEC §7.3 other than the shape fit's: radius error
-    ``d_ci - r``, nearest pair distance, the leader estimate's report (bank ``reported`` at
-    ``row, step``) and the kinetic energy ``1/2 (m v^2 + (I + m d^2) omega^2)``
+    ``d_ci - r``, nearest pair distance, the leader estimate's report (of the env's leader
+    sample ``lead``) and the kinetic energy ``1/2 (m v^2 + (I + m d^2) omega^2)``
     (:func:`fleet_env.dynamics.kinetic_energy`)."""
     d = p.offset
     table[b, i, C_RADIUS_ERROR] = radius_error
     table[b, i, C_MIN_PAIR] = nearest
-    table[b, i, C_ESTIMATE_ERROR] = reported[row, step, 0]
-    table[b, i, C_LEADER_NEES] = reported[row, step, 1]
-    table[b, i, C_MAP_SIZE] = reported[row, step, 2]
+    table[b, i, C_ESTIMATE_ERROR] = lead[L_REPORT]
+    table[b, i, C_LEADER_NEES] = lead[L_REPORT + 1]
+    table[b, i, C_MAP_SIZE] = lead[L_REPORT + 2]
     table[b, i, C_KINETIC] = 0.5 * (m * (v * v) + (inertia + m * (d * d)) * (w * w))
 
 
@@ -847,36 +960,36 @@ def _rotations(count, p, rot):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _episode_ends(ends, b, step, any_collision, runaway, p):
+def _episode_ends(ends, b, step, any_collision, runaway, finished, p):
     """Terminated: a collision (with ``terminate_on_collision``) or a runaway follower
     (|v| or |omega| above ``runaway_speed``), or no live follower left; truncated:
-    ``n_steps`` reached and not terminated."""
+    ``n_steps`` reached, or the reactive leader's clock at the track's end (``finished``),
+    and not terminated."""
     ended = (p.terminate_on_collision and any_collision) or runaway
     ends[0, b] = ended
-    ends[1, b] = step >= p.n_steps and not ended
+    ends[1, b] = (step >= p.n_steps or finished) and not ended
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _slot_point(bank, row, step, ox, oy):
-    """``x_c_hat + R(theta_hat) o`` of a body-frame slot offset ``o`` at bank ``row, step``,
-    and the rotated offset ``R(theta_hat) o`` (world frame)."""
-    c = bank.heading[row, step, 0]
-    s = bank.heading[row, step, 1]
+def _slot_point(xc, yc, c, s, ox, oy):
+    """``x_c_hat + R(theta_hat) o`` of a body-frame slot offset ``o`` for the leader estimate
+    at ``(xc, yc)`` with heading ``(cos, sin) = (c, s)``, and the rotated offset
+    ``R(theta_hat) o`` (world frame)."""
     wx = c * ox - s * oy
     wy = s * ox + c * oy
-    return bank.position[row, step, 0] + wx, bank.position[row, step, 1] + wy, wx, wy
+    return xc + wx, yc + wy, wx, wy
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _centre_error(b, i, xi, yi, d_c, st, bank, row, step, p, fleet):
+def _centre_error(b, i, xi, yi, d_c, st, lead, p, fleet):
     """The centre term's error of follower ``i``: ``d_ci - r`` (the polygon, r of the env
     with fleet management) or ``||p_i - s_i||`` to its assigned slot in slot mode; and the
     radius error ``d_ci - r``. ``fleet`` is a constant of the inlined caller
     (:func:`_follower_loop`), so the thesis task's copy carries none of this."""
     radius = st.formation[b, 1] if fleet else p.radius
     if fleet and st.formation[b, 0] > 0.0:
-        sx, sy, _, _ = _slot_point(bank, row, step, st.slot_offsets[b, i, 0],
-                                   st.slot_offsets[b, i, 1])
+        sx, sy, _, _ = _slot_point(lead[L_X], lead[L_Y], lead[L_COS], lead[L_SIN],
+                                   st.slot_offsets[b, i, 0], st.slot_offsets[b, i, 1])
         ex = xi - sx
         ey = yi - sy
         return math.sqrt(ex * ex + ey * ey), d_c - radius
@@ -884,10 +997,11 @@ def _centre_error(b, i, xi, yi, d_c, st, bank, row, step, p, fleet):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _fleet_entries(obs, table, b, i, st, bank, row, step, msg, error, live, p, fleet):
+def _fleet_entries(obs, table, b, i, st, held, step, msg, error, live, p, fleet):
     """Fleet management's columns and observation blocks of follower ``i``: its formation
     error in slot mode, the live count, the message age; the slot block
-    ``[active, R(theta_hat) o_i]`` of the held message and the age entry."""
+    ``[active, R(theta_hat) o_i]`` of the held message (``held``: its position and heading,
+    :func:`_held_leader`) and the age entry."""
     slot_mode = fleet and st.formation[b, 0] > 0.0
     if slot_mode:
         table[b, i, C_FORMATION_ERROR] = error
@@ -898,8 +1012,8 @@ def _fleet_entries(obs, table, b, i, st, bank, row, step, msg, error, live, p, f
         wx = 0.0
         wy = 0.0
         if slot_mode:
-            _, _, wx, wy = _slot_point(bank, row, msg, st.slot_offsets[b, i, 0],
-                                       st.slot_offsets[b, i, 1])
+            _, _, wx, wy = _slot_point(held[0], held[1], held[6], held[7],
+                                       st.slot_offsets[b, i, 0], st.slot_offsets[b, i, 1])
         _store(obs, b, i, p.at_slot, 1.0 if slot_mode else 0.0, p)
         _store(obs, b, i, p.at_slot + 1, wx, p)
         _store(obs, b, i, p.at_slot + 2, wy, p)
@@ -908,11 +1022,12 @@ def _fleet_entries(obs, table, b, i, st, bank, row, step, msg, error, live, p, f
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _follower_row(b, i, st, plant, bank, row, step, msg, live, p, torques, out, dist, near_d,
-                  near_j, seed, fleet):
-    """Follower ``i`` of env ``b``: its reward and metric rows against the leader estimate of
-    bank ``row`` at the env's ``step``, and its observation from the leader message of step
-    ``msg`` it holds (``msg = step`` with a perfect link). Returns (collisions, runaway,
+def _follower_row(b, i, st, plant, bank, lead, row, step, msg, live, p, torques, out, dist,
+                  near_d, near_j, seed, fleet):
+    """Follower ``i`` of env ``b``: its reward and metric rows against the env's leader sample
+    ``lead`` (the estimate of bank ``row`` at the env's ``step``, or at its clock), and its
+    observation from the leader message of step ``msg`` it holds (the sample with a perfect
+    link). Returns (collisions, runaway,
     angle key about x_c_hat).
 
     hook (obstacles and sensors): an extra observation block gets its own writer called after
@@ -923,24 +1038,21 @@ def _follower_row(b, i, st, plant, bank, row, step, msg, live, p, torques, out, 
     v = x[b, i, 3]
     w = x[b, i, 4]
     runaway = (abs(v) > p.runaway_speed) or (abs(w) > p.runaway_speed)
-    dx = xi - bank.position[row, step, 0]
-    dy = yi - bank.position[row, step, 1]
+    dx = xi - lead[L_X]
+    dy = yi - lead[L_Y]
     d_c = math.sqrt(dx * dx + dy * dy)
-    error, radius_error = _centre_error(b, i, xi, yi, d_c, st, bank, row, step, p, fleet)
+    error, radius_error = _centre_error(b, i, xi, yi, d_c, st, lead, p, fleet)
     pair, nearest, hits = _pair_terms(dist, i, p)
     share = _potential_share(error, pair, p)
-    hits += _leader_contact(xi, yi, bank.true_position[step, 0], bank.true_position[step, 1],
-                            p)
+    hits += _leader_contact(xi, yi, lead[L_TX], lead[L_TY], p)
     _reward_row(out.table, b, i, share, hits, torques[b, i, 0], torques[b, i, 1], p)
-    _metric_row(out.table, b, i, radius_error, nearest, bank.reported, row, step, v, w,
-                plant.mass[b, i], plant.inertia[b, i], p)
+    _metric_row(out.table, b, i, radius_error, nearest, lead, v, w, plant.mass[b, i],
+                plant.inertia[b, i], p)
     obs = out.observations
-    _write_observation(obs, b, i, xi - bank.position[row, msg, 0],
-                       yi - bank.position[row, msg, 1], x[b, i, 2], v, w,
-                       bank.velocity[row, msg, 0], bank.velocity[row, msg, 1],
-                       bank.acceleration[row, msg, 0], bank.acceleration[row, msg, 1],
-                       st.formation[b, 1] if fleet else p.radius, p)
-    _fleet_entries(obs, out.table, b, i, st, bank, row, step, msg, error, live, p, fleet)
+    held = _held_leader(bank, row, msg, lead, fleet and not p.link_perfect)
+    _write_observation(obs, b, i, xi - held[0], yi - held[1], x[b, i, 2], v, w, held[2],
+                       held[3], held[4], held[5], st.formation[b, 1] if fleet else p.radius, p)
+    _fleet_entries(obs, out.table, b, i, st, held, step, msg, error, live, p, fleet)
     k_near = min(p.n_neighbors, x.shape[1] - 1)
     _k_nearest(dist, i, k_near, near_d, near_j)
     _write_neighbours(obs, b, i, x, near_d, near_j, k_near, seed, p, fleet)
@@ -993,8 +1105,8 @@ def _neighbour_seed(st, b, step, p):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _follower_loop(b, st, plant, bank, p, torques, out, dist, keys, near_d, order, near_j, step,
-                   row, live, seed, fleet):
+def _follower_loop(b, st, plant, bank, lead, p, torques, out, dist, keys, near_d, order, near_j,
+                   step, row, live, seed, fleet):
     """Every follower's row of env ``b`` (:func:`_follower_row`; an absent or failed one gets
     :func:`_idle_row`), the live ones' angle keys and indices into ``keys``/``order``.
     Returns (live count written, any collision, any runaway)."""
@@ -1007,7 +1119,7 @@ def _follower_loop(b, st, plant, bank, p, torques, out, dist, keys, near_d, orde
             continue
         msg = st.message_step[b, i] if fleet and not p.link_perfect else step
         hits, runs_away, keys[count] = _follower_row(
-            b, i, st, plant, bank, row, step, msg, live, p, torques, out, dist, near_d,
+            b, i, st, plant, bank, lead, row, step, msg, live, p, torques, out, dist, near_d,
             near_j, seed, fleet)
         order[count] = i
         count += 1
@@ -1017,8 +1129,11 @@ def _follower_loop(b, st, plant, bank, p, torques, out, dist, keys, near_d, orde
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _evaluate_env(b, st, plant, bank, p, torques, out, fscratch, iscratch, rot):
-    """Observations, reward terms, metrics and episode ends of env ``b``. Scratch:
+def _evaluate_env(b, advanced, st, plant, bank, p, torques, out, fscratch, iscratch, rot,
+                  lead):
+    """Observations, reward terms, metrics and episode ends of env ``b`` (``advanced``: it
+    was just advanced, so a reactive leader's clock steps first). Scratch: ``lead``
+    (LEAD_SIZE,): the env's leader sample;
     ``fscratch`` (N + 2, N): the distances ``||p_j - p_i||`` (rows 0..N-1), the angle keys
     (row N) and a follower's nearest distances (row N + 1); ``iscratch`` (2, N): the angular
     order of the live followers (row 0) and a follower's nearest indices (row 1); ``rot``
@@ -1032,6 +1147,12 @@ def _evaluate_env(b, st, plant, bank, p, torques, out, fscratch, iscratch, rot):
     near_j = iscratch[1]
     step = st.step_index[b]
     row = st.estimate_index[b]
+    if p.reactive:
+        if advanced:
+            _advance_clock(st.leader_clock, b, bank.position.shape[1] - 1, p)
+        _retimed_leader(bank, row, st.leader_clock, b, p, lead)
+    else:
+        _read_leader(bank, row, step, lead)
     _pair_distances(x, b, dist)
     _remove_absent(st, b, dist, p)
     live = _live_count(st, b, n, p)
@@ -1040,38 +1161,44 @@ def _evaluate_env(b, st, plant, bank, p, torques, out, fscratch, iscratch, rot):
     # task's copy is the plain loop, with no fleet branch left in it
     if p.fleet:
         count, any_collision, runaway = _follower_loop(
-            b, st, plant, bank, p, torques, out, dist, keys, near_d, order, near_j, step, row,
-            live, seed, True)
+            b, st, plant, bank, lead, p, torques, out, dist, keys, near_d, order, near_j, step,
+            row, live, seed, True)
     else:
         count, any_collision, runaway = _follower_loop(
-            b, st, plant, bank, p, torques, out, dist, keys, near_d, order, near_j, step, row,
-            live, seed, False)
+            b, st, plant, bank, lead, p, torques, out, dist, keys, near_d, order, near_j, step,
+            row, live, seed, False)
     runaway = runaway or (p.fleet and live == 0)
     _angular_order(keys, order, count)
-    _shape_fit(x, b, order, count, _rotations(count, p, rot), bank.position[row, step, 0],
-               bank.position[row, step, 1], st.formation[b, 1] if p.fleet else p.radius,
+    _shape_fit(x, b, order, count, _rotations(count, p, rot), lead[L_X], lead[L_Y],
+               st.formation[b, 1] if p.fleet else p.radius,
                p.fleet and st.formation[b, 0] > 0.0, p, out.table)
-    _episode_ends(out.ends, b, step, any_collision, runaway, p)
+    finished = False
+    if p.reactive:
+        st.leader_clock[b, ERROR] = _formation_error_max(out.table, b)
+        finished = st.leader_clock[b, CLOCK] >= bank.position.shape[1] - 1
+    _episode_ends(out.ends, b, step, any_collision, runaway, finished, p)
 
 
 @njit(cache=True, error_model="numpy")
 def _evaluate_chunk(start, stop, st, plant, bank, p, torques, modes, out, fscratch, iscratch,
-                    rot):
+                    rot, lead):
     """:func:`_evaluate_env` for the envs of ``[start, stop)`` that are not skipped (one call
     per chunk: the structures are many arguments to pass per env)."""
     for b in range(start, stop):
         if modes[b] != SKIP:
-            _evaluate_env(b, st, plant, bank, p, torques, out, fscratch, iscratch, rot)
+            _evaluate_env(b, modes[b] == ADVANCE, st, plant, bank, p, torques, out, fscratch,
+                          iscratch, rot, lead)
 
 
 # ---------------------------------------------------------------- drivers
 @njit(cache=True, error_model="numpy")
-def _check(st, bank, torques, modes):
-    """Inputs of advancing envs: finite torques, leader data for the next step, valid bank
+def _check(st, bank, torques, modes, step_limit=-1):
+    """Inputs of advancing envs: finite torques, leader data for the next step (up to
+    ``step_limit`` if >= 0, the reactive episode's; else the bank's last step), valid bank
     row. Returns a status tuple (see the module constants)."""
     b_count, n = st.follower_states.shape[0], st.follower_states.shape[1]
     n_rows = bank.position.shape[0]
-    last_step = bank.position.shape[1] - 1
+    last_step = bank.position.shape[1] - 1 if step_limit < 0 else step_limit
     for b in range(b_count):
         if modes[b] == SKIP:
             continue
@@ -1106,6 +1233,7 @@ def _run_span(start, stop, st, plant, bank, params, torques, modes, out):
     fscratch = np.empty((n + 2, n))
     iscratch = np.empty((2, n), dtype=np.int64)
     rot = np.empty(2 * n)
+    lead = np.empty(LEAD_SIZE)
     bad = 0
     due = 0
     for first in range(start, stop, chunk):
@@ -1115,7 +1243,7 @@ def _run_span(start, stop, st, plant, bank, params, torques, modes, out):
         bad += diverged
         due += reached
         _evaluate_chunk(first, last, st, plant, bank, p, torques, modes, out, fscratch,
-                        iscratch, rot)
+                        iscratch, rot, lead)
     return bad, due
 
 
@@ -1130,13 +1258,13 @@ def _status(bad, due):
 
 @njit(cache=True, error_model="numpy")
 def run_serial(follower_states, step_index, noise_keys, estimate_index, status, slot_offsets,
-               formation, message_step, next_event, mass, inertia, viscous, coulomb,
+               formation, message_step, next_event, leader_clock, mass, inertia, viscous, coulomb,
                disturbance_amplitude, position, velocity, acceleration, reported, heading,
                true_position, params, torques, modes, observations, table, ends, spans):
     """One fused step of every env on the calling thread; see :func:`run_parallel`
     (``spans`` is accepted for the common signature and not used)."""
     st = KernelState(follower_states, step_index, noise_keys, estimate_index, status,
-                     slot_offsets, formation, message_step, next_event)
+                     slot_offsets, formation, message_step, next_event, leader_clock)
     plant = Plant(mass, inertia, viscous, coulomb, disturbance_amplitude)
     bank = LeaderBank(position, velocity, acceleration, reported, heading, true_position)
     out = Outputs(observations, table, ends)
@@ -1146,7 +1274,7 @@ def run_serial(follower_states, step_index, noise_keys, estimate_index, status, 
 @njit(cache=True, inline="always", error_model="numpy")
 def _step_serial(st, plant, bank, params, torques, modes, out):
     """:func:`run_serial` on its structures: check, then every env in one span."""
-    status = _check(st, bank, torques, modes)
+    status = _check(st, bank, torques, modes, unpack_params(params).step_limit)
     if status[0] != OK:
         return status
     bad, due = _run_span(0, st.follower_states.shape[0], st, plant, bank, params, torques,
@@ -1156,7 +1284,7 @@ def _step_serial(st, plant, bank, params, torques, modes, out):
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def run_parallel(follower_states, step_index, noise_keys, estimate_index, status, slot_offsets,
-                 formation, message_step, next_event, mass, inertia, viscous, coulomb,
+                 formation, message_step, next_event, leader_clock, mass, inertia, viscous, coulomb,
                  disturbance_amplitude, position, velocity, acceleration, reported, heading,
                  true_position, params, torques, modes, observations, table, ends, spans):
     """One fused step of every env; the envs are split into ``spans`` contiguous spans run on
@@ -1172,11 +1300,11 @@ def run_parallel(follower_states, step_index, noise_keys, estimate_index, status
     number of envs that reached their next fleet event)``).
     """
     st = KernelState(follower_states, step_index, noise_keys, estimate_index, status,
-                     slot_offsets, formation, message_step, next_event)
+                     slot_offsets, formation, message_step, next_event, leader_clock)
     plant = Plant(mass, inertia, viscous, coulomb, disturbance_amplitude)
     bank = LeaderBank(position, velocity, acceleration, reported, heading, true_position)
     out = Outputs(observations, table, ends)
-    status = _check(st, bank, torques, modes)
+    status = _check(st, bank, torques, modes, unpack_params(params).step_limit)
     if status[0] != OK:
         return status
     b_count = follower_states.shape[0]

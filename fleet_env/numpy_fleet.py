@@ -19,6 +19,7 @@ from fleet_env.dynamics import PlantParams, kinetic_energy
 from fleet_env.formation import formation_errors
 from fleet_env.geometry import rotate_by
 from fleet_env.kernel import ABSENT, LIVE, NEIGHBOR_SALT, KernelState, LeaderBank, Outputs
+from fleet_env.leader_clock import LeaderSample
 from fleet_env.noise import counter_normals
 from fleet_env.tasks import (
     LEADER_REPORT_KEYS,
@@ -31,11 +32,13 @@ from fleet_env.tasks import (
 
 
 class FleetView:
-    """The fleet state of the evaluated envs ``rows`` and their evaluation."""
+    """The fleet state of the evaluated envs ``rows`` and their evaluation against the leader
+    ``lead`` they see now (held messages of a delayed or lossy link read ``bank``)."""
 
     def __init__(self, config: FleetConfig, layout: ObservationLayout, state: KernelState,
-                 bank: LeaderBank, rows: np.ndarray) -> None:
+                 bank: LeaderBank, rows: np.ndarray, lead: LeaderSample) -> None:
         self.config, self.layout, self.bank, self.rows = config, layout, bank, rows
+        self.lead = lead
         self.steps = state.step_index[rows]
         self.est = state.estimate_index[rows]
         self.keys = state.noise_keys[rows]
@@ -52,20 +55,21 @@ class FleetView:
                  out: Outputs, episode_steps: int) -> None:
         """Observations, table and episode ends of the rows (SPEC §3.1, §7.3 and
         docs/fleet_management.md); truncation at ``episode_steps``."""
-        cfg, bank, steps, est = self.config, self.bank, self.steps, self.est
+        cfg, steps = self.config, self.steps
         p = x[..., :2]
         offsets, dist = pair_geometry(p)
         absent = self.status == ABSENT
         dist = np.where(absent[:, None, :] | absent[:, :, None], np.inf, dist)
-        position = bank.position[est, steps]
+        lead = self.lead
+        position = lead.position
         d_c = np.linalg.norm(p - position[:, None, :], axis=-1)
         radius = self.formation[:, 1:2]
-        slot = position[:, None, :] + rotate_by(self.offsets, bank.heading[est, steps][:, None, :])
+        slot = position[:, None, :] + rotate_by(self.offsets, lead.heading[:, None, :])
         slot_error = np.linalg.norm(p - slot, axis=-1)
         error = np.where(self.slot_mode[:, None], slot_error, d_c - radius)
         gap = np.minimum(dist - cfg.formation_side, 0.0)
         share = 0.5 * cfg.center_gain * error**2 + 0.5 * (0.5 * cfg.agent_gain * gap**2).sum(-1)
-        to_leader = np.linalg.norm(p - bank.true_position[steps][:, None, :], axis=-1)
+        to_leader = np.linalg.norm(p - lead.true_position[:, None, :], axis=-1)
         collisions = (dist < cfg.collision_distance).sum(-1) + (to_leader < cfg.collision_distance)
         effort = -cfg.effort_weight * np.einsum("...k,...k->...", tau, tau)
         age = (steps[:, None] - self.message) * cfg.control_dt
@@ -73,7 +77,7 @@ class FleetView:
         columns = {
             "radius_error": d_c - radius, "spacing_error": spacing_error,
             "shape_error": shape_error, "min_pair_distance": dist.min(axis=-1),
-            **{key: np.broadcast_to(bank.reported[est, steps, j][:, None], d_c.shape)
+            **{key: np.broadcast_to(lead.reported[:, j][:, None], d_c.shape)
                for j, key in enumerate(LEADER_REPORT_KEYS)},
             "kinetic_energy": kinetic_energy(x[..., 3:5], plant),
             "potential_energy": share, "formation_error": np.where(
@@ -122,14 +126,13 @@ class FleetView:
                       age: np.ndarray) -> np.ndarray:
         """The observation of the held messages (tasks.ObservationLayout with its fleet
         blocks), clipped to the bounds."""
-        cfg, bank, layout = self.config, self.bank, self.layout
-        rows = self.est[:, None], self.message
-        obs = build_observations(layout, x, (offsets, dist), bank.position[self.est, self.steps],
-                                 bank.velocity[self.est, self.steps],
-                                 bank.acceleration[self.est, self.steps], layout.bounds())
-        obs[..., layout.relative_position] = x[..., :2] - bank.position[rows]
-        obs[..., layout.leader_velocity] = bank.velocity[rows]
-        obs[..., layout.leader_acceleration] = bank.acceleration[rows]
+        cfg, layout, lead = self.config, self.layout, self.lead
+        obs = build_observations(layout, x, (offsets, dist), lead.position, lead.velocity,
+                                 lead.acceleration, layout.bounds())
+        held = self._held()
+        obs[..., layout.relative_position] = x[..., :2] - held.position
+        obs[..., layout.leader_velocity] = held.velocity
+        obs[..., layout.leader_acceleration] = held.acceleration
         obs[..., layout.circumradius] = self.formation[:, 1:2]
         noise = cfg.fleet.neighbor_noise
         if noise > 0.0:
@@ -140,9 +143,20 @@ class FleetView:
             near = near + noise * normals * mask[..., None]
             obs[..., layout.neighbors] = near.reshape(near.shape[:-2] + (2 * k,))
         if layout.slots:
-            world = rotate_by(self.offsets, bank.heading[rows]) * self.slot_mode[:, None, None]
+            world = rotate_by(self.offsets, held.heading) * self.slot_mode[:, None, None]
             obs[..., layout.slot.start] = self.slot_mode[:, None]
             obs[..., layout.slot.start + 1:layout.slot.stop] = world
         if layout.link:
             obs[..., layout.broadcast_age] = age
         return np.clip(obs, *layout.bounds(), out=obs)
+
+    def _held(self) -> LeaderSample:
+        """The leader message each follower holds, (R, N, ...) fields: the current leader
+        with a perfect link, else the bank at the held message's step."""
+        if self.config.fleet.perfect_link:
+            return LeaderSample(*(np.broadcast_to(v[:, None], (v.shape[0], self.status.shape[1])
+                                                  + v.shape[1:]) for v in self.lead))
+        rows = self.est[:, None], self.message
+        bank = self.bank
+        return LeaderSample(bank.position[rows], bank.velocity[rows], bank.acceleration[rows],
+                            bank.reported[rows], bank.heading[rows], bank.true_position[rows[1]])

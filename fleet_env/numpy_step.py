@@ -34,6 +34,15 @@ from fleet_env.kernel import (
     Outputs,
     Plant,
 )
+from fleet_env.leader_clock import (
+    CLOCK,
+    ERROR,
+    LeaderSample,
+    advance_clock,
+    reactive_steps,
+    retimed_sample,
+    scripted_sample,
+)
 from fleet_env.noise import counter_normals
 from fleet_env.numpy_fleet import FleetView
 from fleet_env.tasks import (
@@ -49,12 +58,13 @@ Status = tuple[int, int, int, int]
 
 
 def check_inputs(state: KernelState, bank: LeaderBank, torques: np.ndarray,
-                 modes: np.ndarray) -> Status:
+                 modes: np.ndarray, step_limit: int | None = None) -> Status:
     """The first problem (in env order) with the inputs of the envs that are not skipped: a
     bank row outside the bank, a step without leader data (the next step's, for an advancing
-    env), a non-finite torque of an advancing env. ``(OK, -1, -1, -1)`` if none."""
+    env; up to ``step_limit`` for a reactive leader, else the bank's last step), a non-finite
+    torque of an advancing env. ``(OK, -1, -1, -1)`` if none."""
     n_rows, last_step = bank.position.shape[:2]
-    last_step -= 1
+    last_step = last_step - 1 if step_limit is None else step_limit
     row, step = state.estimate_index, state.step_index
     active = modes != SKIP
     advance = modes == ADVANCE
@@ -84,20 +94,36 @@ class NumpyStep:
         unknown = config.dynamics == "unknown"
         self.noise_std = np.asarray(config.plant.disturbance_noise_std if unknown else (0.0, 0.0))
 
+    def step_limit(self, bank: LeaderBank) -> int:
+        """The last step an env may reach: the track's end, or the reactive time limit."""
+        track_steps = bank.position.shape[1] - 1
+        cfg = self.config
+        return (reactive_steps(track_steps, cfg.reactive_time_limit) if cfg.reactive
+                else track_steps)
+
     def episode_steps(self, bank: LeaderBank) -> int:
-        """Truncation step: the track's end, or ``max_cycles`` if that comes first."""
-        track_steps = bank.true_position.shape[0] - 1
+        """Truncation step: :meth:`step_limit`, or ``max_cycles`` if that comes first."""
+        limit = self.step_limit(bank)
         cycles = self.config.max_cycles
-        return track_steps if cycles is None else min(cycles, track_steps)
+        return limit if cycles is None else min(cycles, limit)
+
+    def leader(self, state: KernelState, bank: LeaderBank, rows: np.ndarray) -> LeaderSample:
+        """The leader the envs ``rows`` see: the bank at their steps, or re-timed at their
+        clocks (:mod:`fleet_env.leader_clock`)."""
+        est = state.estimate_index[rows]
+        if self.config.reactive:
+            return retimed_sample(bank, est, state.leader_clock[rows], self.config.control_dt)
+        return scripted_sample(bank, est, state.step_index[rows])
 
     def __call__(self, state: KernelState, plant: Plant, bank: LeaderBank, torques: np.ndarray,
                  modes: np.ndarray, out: Outputs) -> Status:
         """Same effects and return value as :func:`fleet_env.kernel.run_serial` given the
         fields of these structures."""
-        status = check_inputs(state, bank, torques, modes)
+        cfg = self.config
+        status = check_inputs(state, bank, torques, modes,
+                              self.step_limit(bank) if cfg.reactive else None)
         if status[0] != OK:
             return status
-        cfg = self.config
         rows = np.flatnonzero(modes != SKIP)
         advance = modes[rows] == ADVANCE
         robot = cfg.robot
@@ -109,12 +135,23 @@ class NumpyStep:
         x = self._advance(state, params, tau, rows, advance)
         steps = state.step_index[rows]
         diverged = int((~np.isfinite(x).all(axis=(-2, -1)) & advance).sum())
+        if cfg.reactive:
+            clock = state.leader_clock[rows[advance]]
+            advance_clock(clock, cfg.reactive_resume_error, cfg.reactive_stop_error,
+                          cfg.reactive_rate_step, bank.position.shape[1] - 1)
+            state.leader_clock[rows[advance]] = clock
+        lead = self.leader(state, bank, rows)
         if cfg.fleet_management:
-            view = FleetView(cfg, self.layout, state, bank, rows)
+            view = FleetView(cfg, self.layout, state, bank, rows, lead)
             view.evaluate(x, params, tau, torques[rows], out, self.episode_steps(bank))
         else:
-            self._evaluate(x, steps, state.estimate_index[rows], params, bank, tau,
-                           torques[rows], rows, out)
+            self._evaluate(x, steps, lead, params, tau, torques[rows], rows, out,
+                           self.episode_steps(bank))
+        if cfg.reactive:   # the rate law's input at the next step; a finished leader truncates
+            formation = TABLE_COLUMNS.index("formation_error")
+            state.leader_clock[rows, ERROR] = out.table[rows, :, formation].max(axis=-1)
+            finished = state.leader_clock[rows, CLOCK] >= bank.position.shape[1] - 1
+            out.ends[1, rows] |= finished & ~out.ends[0, rows]
         if diverged:
             return DIVERGED, diverged, -1, -1
         due = 0
@@ -155,22 +192,22 @@ class NumpyStep:
                                                 state.message_step[rows])
         return x
 
-    def _evaluate(self, x: np.ndarray, steps: np.ndarray, est: np.ndarray, plant: PlantParams,
-                  bank: LeaderBank, tau: np.ndarray, raw: np.ndarray, rows: np.ndarray,
-                  out: Outputs) -> None:
-        """Observations, table and episode ends of the rows (SPEC §3.1, §7.3)."""
+    def _evaluate(self, x: np.ndarray, steps: np.ndarray, lead: LeaderSample,
+                  plant: PlantParams, tau: np.ndarray, raw: np.ndarray, rows: np.ndarray,
+                  out: Outputs, episode_steps: int) -> None:
+        """Observations, table and episode ends of the rows (SPEC §3.1, §7.3) against the
+        leader ``lead`` they see; truncation at ``episode_steps``."""
         cfg = self.config
-        position = bank.position[est, steps]
+        position = lead.position
         p = x[..., :2]
         pairs = pair_geometry(p)
         rewards = compute_rewards(
-            p, pairs[1], bank.true_position[steps], position, tau, radius=self.radius,
+            p, pairs[1], lead.true_position, position, tau, radius=self.radius,
             side=cfg.formation_side, center_gain=cfg.center_gain, agent_gain=cfg.agent_gain,
             potential_weight=cfg.potential_weight, effort_weight=cfg.effort_weight,
             collision_distance=cfg.collision_distance, collision_penalty=cfg.collision_penalty)
         out.observations[rows] = build_observations(
-            self.layout, x, pairs, position, bank.velocity[est, steps],
-            bank.acceleration[est, steps], self.bounds)
+            self.layout, x, pairs, position, lead.velocity, lead.acceleration, self.bounds)
         radius_error, spacing_error, shape_error, _ = formation_errors(
             p, position, self.radius, cfg.formation_side)
         columns = {
@@ -178,7 +215,7 @@ class NumpyStep:
             "spacing_error": spacing_error,
             "shape_error": shape_error,
             "min_pair_distance": pairs[1].min(axis=-1),
-            **{key: np.broadcast_to(bank.reported[est, steps, j][:, None], radius_error.shape)
+            **{key: np.broadcast_to(lead.reported[:, j][:, None], radius_error.shape)
                for j, key in enumerate(LEADER_REPORT_KEYS)},
             "kinetic_energy": kinetic_energy(x[..., 3:5], plant),
             "potential_energy": rewards.potential_energy,
@@ -197,4 +234,4 @@ class NumpyStep:
         if cfg.terminate_on_collision:
             ended |= rewards.collisions.sum(axis=-1) > 0
         out.ends[0, rows] = ended
-        out.ends[1, rows] = (steps >= self.episode_steps(bank)) & ~ended
+        out.ends[1, rows] = (steps >= episode_steps) & ~ended

@@ -71,6 +71,17 @@ TASKS: dict[str, Task] = {task.name: task for task in (
          "Formation keeping on stale leader information: the error against the current leader "
          "estimate, and how much a follower gains by extrapolating the message by its age.",
          {**_CRUISE, "broadcast_delay": 0.5, "broadcast_dropout": 0.2}),
+    Task("reactive_leader", "fleet_env/ReactiveLeader-v0",
+         "Five followers on S2 behind a reactive leader (docs/reactive_leader.md): it drives the "
+         "planned S2 motion re-timed, slowing when the largest follower formation error passes "
+         "0.25 m, stopping at 0.5 m and waiting until the error is back under 0.25 m; the "
+         "episode ends when the leader reaches the end of S2, or after twice the scripted "
+         "duration. `infos` report `leader_progress` and `leader_rate`.",
+         "A fleet that the leader waits for: the time to finish S2 (the reference controllers "
+         "take about the scripted time; zero-torque followers stop the leader at the start) and "
+         "the formation error on a leader that starts and stops with the fleet.",
+         {**_CRUISE, "leader_mode": "reactive"},
+         history=(("v0", "0.1.0", "new (issue 14)."),)),
 )}
 
 

@@ -8,7 +8,9 @@ agents. ``backend="numpy"`` runs the pure-numpy step (:mod:`fleet_env.numpy_step
 
 The leader does not react to the followers, so each episode's leader estimate is computed
 ahead into a bank of ``K`` rows (:meth:`FleetSimulator.set_leader_estimates`); env ``b`` reads
-row ``estimate_index[b]`` at its ``step_index[b]``, an O(1) lookup per step.
+row ``estimate_index[b]`` at its ``step_index[b]``, an O(1) lookup per step. A reactive leader
+(``leader_mode="reactive"``, :mod:`fleet_env.leader_clock`) is the same bank re-timed: env
+``b`` reads it at its leader clock ``leader_clock[b]``, which the step advances.
 """
 
 from __future__ import annotations
@@ -22,6 +24,16 @@ import numpy as np
 from fleet_env import kernel
 from fleet_env.config import FleetConfig
 from fleet_env.dynamics import PlantParams, sample_plant
+from fleet_env.leader_clock import (
+    CLOCK,
+    CLOCK_SIZE,
+    RATE,
+    LeaderSample,
+    reactive_steps,
+    retimed_sample,
+    scripted_sample,
+    start_clock,
+)
 from fleet_env.leader_slam import episode_estimate, pooled_estimate
 from fleet_env.localization import LeaderEstimate, truth_estimate
 from fleet_env.manager import FleetManager
@@ -140,8 +152,11 @@ class FleetSimulator:
         self.n = config.n_followers
         self.radius = config.circumradius
         self.track: LeaderTrack = build_leader_track(config)
-        self.n_steps = (self.track.n_steps if config.max_cycles is None
-                        else min(config.max_cycles, self.track.n_steps))
+        #: the last step an env may reach: the track's end, or the reactive time limit
+        self.step_limit = (reactive_steps(self.track.n_steps, config.reactive_time_limit)
+                           if config.reactive else self.track.n_steps)
+        self.n_steps = (self.step_limit if config.max_cycles is None
+                        else min(config.max_cycles, self.step_limit))
         self.layout = observation_layout(config)
         b, n = num_envs, self.n
         self.state = kernel.KernelState(
@@ -151,14 +166,15 @@ class FleetSimulator:
             slot_offsets=np.zeros((b, n, 2)),
             formation=np.tile([0.0, self.radius], (b, 1)),
             message_step=np.zeros((b, n), dtype=np.int64),
-            next_event=np.full(b, np.iinfo(np.int64).max, dtype=np.int64))
+            next_event=np.full(b, np.iinfo(np.int64).max, dtype=np.int64),
+            leader_clock=np.tile(start_clock(), (b, 1)))
         self.manager = (FleetManager(config, self.state, self.n_steps)
                         if config.fleet_management else None)
         self._plant = PlantParams.nominal(config, (b, n))
         self._plant_arrays = kernel.Plant(*(getattr(self._plant, name)
                                             for name in kernel.Plant._fields))
         self._params = kernel.pack_params(_kernel_params(config, self.radius, self.n_steps,
-                                                         self.layout))
+                                                         self.layout, self.step_limit))
         # The bank's rows: "truth" localization shares the true track; "ekf_slam" has one row
         # per pooled realisation (filled when first drawn), or one per env with pool_size=None
         # (refilled at each reset). Rows not yet filled hold the truth and are never read.
@@ -188,6 +204,29 @@ class FleetSimulator:
                                   "(B,) each env's row of the leader estimate bank.")
     status = _state_field("status", "(B, N) int8 follower statuses: kernel.ABSENT (not yet "
                           "arrived), LIVE or FAILED (docs/fleet_management.md).")
+    leader_clock = _state_field("leader_clock", f"(B, {CLOCK_SIZE}) the reactive leader's "
+                                "clock rows (fleet_env.leader_clock); r = 1 and unused when "
+                                "scripted.")
+
+    @property
+    def leader_progress(self) -> np.ndarray:
+        """(B,) how far along its planned track each env's leader is, in [0, 1] (the reactive
+        leader's clock over the track's steps; the step over them when scripted)."""
+        at = self.leader_clock[:, CLOCK] if self.config.reactive else self.step_index
+        return np.minimum(at / self.track.n_steps, 1.0)
+
+    @property
+    def leader_rate(self) -> np.ndarray:
+        """(B,) each env's leader pace r in [0, 1] (1 when scripted)."""
+        return self.leader_clock[:, RATE].copy()
+
+    def leader_sample(self) -> LeaderSample:
+        """What each env's followers see of the leader now (B rows): the bank at the env's
+        step, or re-timed at its clock (reactive)."""
+        rows = self.estimate_index
+        if self.config.reactive:
+            return retimed_sample(self.bank, rows, self.leader_clock, self.config.control_dt)
+        return scripted_sample(self.bank, rows, self.step_index)
 
     @property
     def plant(self) -> PlantParams:
@@ -241,12 +280,17 @@ class FleetSimulator:
         if self.config.dynamics == "unknown":
             self.plant.write(index, sample_plant(self.config, (self.n,), rng))
         self.noise_keys[index] = draw_key(rng)
+        self.leader_clock[index] = start_clock()
         self.estimate_index[index] = self._leader_estimate_row(index, rng)
         if self.manager is not None:   # draws last: the rng stream above is unchanged
             self.manager.reset_env(index, rng, self._leader_pose(index))
 
     def _leader_pose(self, index: int) -> tuple[np.ndarray, np.ndarray]:
         """Env ``index``'s leader estimate now: position (2,), (cos, sin) of its heading."""
+        if self.config.reactive:
+            sample = retimed_sample(self.bank, self.estimate_index[index:index + 1],
+                                    self.leader_clock[index:index + 1], self.config.control_dt)
+            return sample.position[0], sample.heading[0]
         at = self.estimate_index[index], self.step_index[index]
         return self.estimate_bank["position"][at], self.estimate_bank["heading_cs"][at]
 
@@ -272,10 +316,10 @@ class FleetSimulator:
 
     # ------------------------------------------------------------------ step
     def leader_view(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The leader estimate's position, velocity, acceleration at each env's step (B, 2)."""
-        rows = self.estimate_index, self.step_index
-        bank = self.estimate_bank
-        return bank["position"][rows], bank["velocity"][rows], bank["acceleration"][rows]
+        """The leader estimate's position, velocity, acceleration at each env's step (B, 2)
+        (re-timed at its clock for a reactive leader)."""
+        sample = self.leader_sample()
+        return sample.position, sample.velocity, sample.acceleration
 
     def step(self, torques: np.ndarray, advance: np.ndarray | None = None) -> StepResult:
         """Advance every env (or those where ``advance`` (B,) is True; the others are only
@@ -358,7 +402,7 @@ class FleetSimulator:
             raise NonFiniteTorqueError(first, second, third, torques[first, second, third])
         if code == kernel.PAST_EPISODE_DATA:
             raise RuntimeError(f"env {first} is at step {second}, the end of its leader data "
-                               f"({self.track.n_steps} steps); reset it before stepping")
+                               f"({self.step_limit} steps); reset it before stepping")
         if code == kernel.BAD_ESTIMATE_INDEX:
             raise ValueError(f"estimate_index of env {first} is {second}, outside the bank of "
                              f"{len(self.estimates)} leader estimates")
@@ -369,10 +413,12 @@ class FleetSimulator:
 
     def global_state(self) -> np.ndarray:
         """Global state (B, 6N + 12) for centralized critics, see ``FleetParallelEnv.state``."""
-        position, velocity, acceleration = self.leader_view()
+        sample = self.leader_sample()
+        position, velocity, acceleration = sample.position, sample.velocity, sample.acceleration
         s = self.follower_states
-        true_position = self.track.position[self.step_index]
-        heading = self.estimate_bank["heading"][self.estimate_index, self.step_index]
+        true_position = sample.true_position
+        heading = (np.arctan2(sample.heading[:, 1], sample.heading[:, 0]) if self.config.reactive
+                   else self.estimate_bank["heading"][self.estimate_index, self.step_index])
         followers = np.concatenate((s[..., :2] - position[:, None, :], np.cos(s[..., 2:3]),
                                     np.sin(s[..., 2:3]), s[..., 3:5]), axis=-1)
         fraction = (self.step_index / self.n_steps)[:, None]
@@ -390,9 +436,9 @@ class FleetSimulator:
 
 
 def _kernel_params(config: FleetConfig, radius: float, n_steps: int,
-                   layout: ObservationLayout) -> kernel.KernelParams:
+                   layout: ObservationLayout, step_limit: int) -> kernel.KernelParams:
     """The kernel's parameters for ``config`` (r = ``radius``, truncation at ``n_steps``,
-    observation offsets and bounds of ``layout``)."""
+    observation offsets and bounds of ``layout``, a reactive episode's ``step_limit``)."""
     unknown = config.dynamics == "unknown"
     noise = config.plant.disturbance_noise_std if unknown else (0.0, 0.0)
     robot = config.robot
@@ -426,7 +472,10 @@ def _kernel_params(config: FleetConfig, radius: float, n_steps: int,
         at_leader_acceleration=layout.leader_acceleration.start,
         at_neighbors=layout.neighbors.start, at_neighbor_mask=layout.neighbor_mask.start,
         at_circumradius=layout.circumradius, at_side=layout.side_index,
-        n_followers=n, obs_size=layout.size, rotations=rotations, low=low, high=high)
+        n_followers=n, obs_size=layout.size, reactive=config.reactive,
+        resume_error=config.reactive_resume_error, stop_error=config.reactive_stop_error,
+        rate_step=config.reactive_rate_step, step_limit=step_limit if config.reactive else -1,
+        rotations=rotations, low=low, high=high)
 
 
 _BANK_FIELDS = ("position", "heading", "velocity", "acceleration", "position_error", "nees",

@@ -30,6 +30,16 @@ def team_rewards(result: StepResult) -> np.ndarray:
     return result.table[..., _REWARD].sum(axis=-1)
 
 
+#: Extra ``infos`` keys of a reactive leader (docs/reactive_leader.md): how far along its
+#: planned track it is, in [0, 1], and its pace r in [0, 1] (the same for every follower).
+LEADER_INFO_KEYS = ("leader_progress", "leader_rate")
+
+
+def leader_infos(sim: FleetSimulator) -> dict[str, np.ndarray]:
+    """The :data:`LEADER_INFO_KEYS` of every env, (B,) float64 each."""
+    return {"leader_progress": sim.leader_progress, "leader_rate": sim.leader_rate}
+
+
 def info_keys(stepped: bool) -> tuple[str, ...]:
     """The ``infos`` keys after a step (metrics and reward terms) or after a reset (metrics)."""
     return INFO_KEYS if stepped else METRIC_KEYS
@@ -133,6 +143,9 @@ class SingleEpisode:
         columns = {key: row[:, col] for col, key in enumerate(info_keys(stepped))}
         if self.managed:
             columns["alive"] = self.sim.status[0] == LIVE
+        if self.config.reactive:
+            n = len(self.agents)
+            columns.update({k: np.full(n, v[0]) for k, v in leader_infos(self.sim).items()})
         return columns
 
     def rewards_and_infos(self, result: StepResult, stepped: bool
@@ -142,7 +155,14 @@ class SingleEpisode:
         that clients which fix their info spec at a reset (TorchRL) see one set of keys."""
         rows = result.table[0].tolist()
         if stepped:
-            return [row[_REWARD] for row in rows], [dict(zip(INFO_KEYS, row)) for row in rows]
-        unpaid = dict.fromkeys(REWARD_INFO_KEYS, 0.0)
-        return ([0.0] * len(rows),
-                [{**dict(zip(METRIC_KEYS, row)), **unpaid} for row in rows])
+            rewards, infos = ([row[_REWARD] for row in rows],
+                              [dict(zip(INFO_KEYS, row)) for row in rows])
+        else:
+            unpaid = dict.fromkeys(REWARD_INFO_KEYS, 0.0)
+            rewards, infos = ([0.0] * len(rows),
+                              [{**dict(zip(METRIC_KEYS, row)), **unpaid} for row in rows])
+        if self.config.reactive:
+            leader = {k: float(v[0]) for k, v in leader_infos(self.sim).items()}
+            for info in infos:
+                info.update(leader)
+        return rewards, infos

@@ -15,7 +15,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from fleet_env.config import FleetConfig, make_config
-from fleet_env.envs.episode import EpisodeBatch, info_keys, team_rewards
+from fleet_env.envs.episode import EpisodeBatch, info_keys, leader_infos, team_rewards
 from fleet_env.envs.validation import (
     check_option_keys,
     check_seed,
@@ -223,6 +223,10 @@ class FleetVectorEnv(VectorEnv):
         if self.config.fleet_management:    # which robots are live (docs/fleet_management.md)
             infos["alive"] = self._batch.sim.status == LIVE
             infos["_alive"] = present.copy()
+        if self.config.reactive:            # the leader's progress and pace, (B,) each
+            for key, values in leader_infos(self._batch.sim).items():
+                infos[key] = np.where(present, values, 0.0)
+                infos[f"_{key}"] = present.copy()
         return infos
 
     def _final(self, result: StepResult, done: np.ndarray) -> dict[str, Any]:
