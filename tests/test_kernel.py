@@ -12,6 +12,7 @@ import pytest
 from fleet_env import kernel, numpy_step, sim as sim_module
 from fleet_env.config import FleetConfig, make_config
 from fleet_env.envs.episode import INFO_KEYS
+from fleet_env.leader_clock import CLOCK_SIZE
 from fleet_env.sim import PARALLEL_MIN_AGENTS, FleetSimulator, NonFiniteTorqueError
 from fleet_env.tasks import TABLE_COLUMNS
 
@@ -178,7 +179,7 @@ def test_input_checks_agree_between_backends():
                                    np.zeros(b, dtype=np.uint64), rng.integers(-1, rows + 1, b),
                                    np.ones((b, n), dtype=np.int8), np.zeros((b, n, 2)),
                                    np.zeros((b, 2)), np.zeros((b, n), dtype=np.int64),
-                                   np.zeros(b, dtype=np.int64))
+                                   np.zeros(b, dtype=np.int64), np.zeros((b, CLOCK_SIZE)))
         modes = rng.integers(0, 3, b).astype(np.int8)
         torques = rng.normal(size=(b, n, 2))
         torques[rng.random((b, n, 2)) < 0.05] = rng.choice([np.nan, np.inf, -np.inf])
