@@ -436,7 +436,7 @@ class FleetSimulator:
 
 
 def _kernel_params(config: FleetConfig, radius: float, n_steps: int,
-                   layout: ObservationLayout, step_limit: int) -> kernel.KernelParams:
+                   layout: ObservationLayout, step_limit: int = -1) -> kernel.KernelParams:
     """The kernel's parameters for ``config`` (r = ``radius``, truncation at ``n_steps``,
     observation offsets and bounds of ``layout``, a reactive episode's ``step_limit``)."""
     unknown = config.dynamics == "unknown"

@@ -17,6 +17,7 @@ import numpy as np
 from fleet_env.config import FleetConfig
 from fleet_env.envs.validation import check_seed, reset_overrides
 from fleet_env.fleet import LIVE
+from fleet_env.leader_clock import CLOCK, RATE
 from fleet_env.sim import FleetSimulator, StepResult
 from fleet_env.tasks import METRIC_KEYS, REWARD_KEYS, TABLE_COLUMNS
 
@@ -162,7 +163,9 @@ class SingleEpisode:
             rewards, infos = ([0.0] * len(rows),
                               [{**dict(zip(METRIC_KEYS, row)), **unpaid} for row in rows])
         if self.config.reactive:
-            leader = {k: float(v[0]) for k, v in leader_infos(self.sim).items()}
+            clock = self.sim.leader_clock[0].tolist()    # python floats, no array work
+            leader = {"leader_progress": min(clock[CLOCK] / self.sim.track.n_steps, 1.0),
+                      "leader_rate": clock[RATE]}
             for info in infos:
                 info.update(leader)
         return rewards, infos
