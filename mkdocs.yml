@@ -56,6 +56,7 @@ nav:
       - tutorials/ray_cluster.md
   - Environments: []      # filled in by docs/site_hooks.py: the thesis task, then TASKS
   - Fleet management: fleet_management.md
+  - Reactive leader: reactive_leader.md
   - Results: []           # filled in by docs/site_hooks.py from benchmarks/results
   - API reference:
       - reference/fleet_env.md

@@ -37,6 +37,7 @@ RESULTS = (
     ("Learning", (("Learned policies", "learning/README.md"),
                   ("Policy evaluation", "learning/evaluation.md"))),
     ("Fleet management", (("Reference controllers on the tasks", "fleet_management.md"),)),
+    ("Reactive leader", (("Completion and cost", "reactive_leader.md"),)),
 )
 _ROLE = re.compile(r":(?:class|func|meth|mod|data|attr|obj|exc):`~?([^`]+)`")
 _RST_TABLE = re.compile(r"^(=+(?: +=+)+)\n(?:.*\n)*?\1\n(?:.*\n)*?\1$", re.MULTILINE)

@@ -48,6 +48,11 @@ its assigned slot (``slot_offsets`` in the leader's body frame, used in slot mod
 reward and metrics at the env's). Where the next features go: obstacles and sensors (extra
 observation blocks, contact forces) have ``hook`` comments in :func:`_resistance` and
 :func:`_follower_row`.
+
+The leader: an evaluation reads the leader only through a per-env sample (:func:`_read_leader`,
+the bank at the env's step). With ``params.reactive`` (docs/reactive_leader.md) the sample is
+the bank re-timed at the env's clock (:func:`_retimed_leader`), which an advancing env first
+steps by the rate law (:func:`_advance_clock`); both are per env, not per follower.
 """
 
 from __future__ import annotations
