@@ -320,6 +320,12 @@ class EpisodeRecorder:
                  potential_gains: tuple[float, float] | None = None) -> None:
         if not hasattr(simulator, "follower_states"):
             raise TypeError(f"expected a FleetSimulator, got {type(simulator).__name__}")
+        if simulator.config.reactive:
+            raise NotImplementedError(
+                "recording a reactive leader (leader_mode='reactive') is not supported yet: "
+                "an EpisodeRecord holds one leader track read at the env steps, and each env's "
+                "re-timed leader differs (docs/reactive_leader.md); use infos "
+                "'leader_progress' and 'leader_rate' and FleetSimulator.leader_sample()")
         self._sim = simulator
         self.label = str(label)
         self.potential_gains = (potential_gains_of(None, simulator.config)

@@ -287,3 +287,11 @@ def test_reactive_task_passes_gymnasium_check_env_and_reports_the_leader():
     assert infos["leader_rate"].shape == (3,) and (infos["leader_rate"] < 1.0).all()
     assert ((infos["leader_progress"] > 0.0) & (infos["leader_progress"] < 0.01)).all()
     vec.close()
+
+
+def test_recording_a_reactive_leader_is_refused_with_a_reason():
+    from fleet_env.recording import EpisodeRecorder
+
+    sim = FleetSimulator(make_config(leader_mode="reactive"), 1)
+    with pytest.raises(NotImplementedError, match="re-timed leader"):
+        EpisodeRecorder(sim)
