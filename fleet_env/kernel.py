@@ -49,10 +49,11 @@ reward and metrics at the env's). Where the next features go: obstacles and sens
 observation blocks, contact forces) have ``hook`` comments in :func:`_resistance` and
 :func:`_follower_row`.
 
-The leader: an evaluation reads the leader only through a per-env sample (:func:`_read_leader`,
-the bank at the env's step). With ``params.reactive`` (docs/reactive_leader.md) the sample is
-the bank re-timed at the env's clock (:func:`_retimed_leader`), which an advancing env first
-steps by the rate law (:func:`_advance_clock`); both are per env, not per follower.
+The reactive leader (``params.reactive``, docs/reactive_leader.md): an advancing env first
+steps its leader clock by the rate law (:func:`_advance_clock`); the bank re-timed at the
+clock is written into a one-row, one-step bank of the thread (:func:`_retime_into`), which the
+env's evaluation then reads at row 0, step 0 in place of the bank at its step. Both are per
+env, not per follower; the scripted evaluation reads the bank as before.
 """
 
 from __future__ import annotations
@@ -602,40 +603,17 @@ def _advance_chunk(start, stop, st, plant, p, torques, modes, sc, env_exact):
     return bad, due
 
 
-# ---------------------------------------------------------------- the leader
-# Every read of the leader by an evaluation goes through the per-env sample ``lead``
-# (LEAD_SIZE,): :func:`_read_leader` (the bank at the env's step) or, for the reactive leader,
-# :func:`_retimed_leader` (the bank re-timed at the env's clock). Only a follower's held message
-# of a delayed or lossy link reads the bank itself (:func:`_held_leader`).
-(L_X, L_Y, L_VX, L_VY, L_AX, L_AY, L_REPORT, L_COS, L_SIN, L_TX, L_TY) = (0, 1, 2, 3, 4, 5, 6,
-                                                                          9, 10, 11, 12)
-LEAD_SIZE = 13
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _read_leader(bank, row, step, lead):
-    """The leader of bank ``row`` at ``step`` into ``lead``: estimate position, velocity,
-    acceleration, report, heading (cos, sin), true position."""
-    for k in range(2):
-        lead[L_X + k] = bank.position[row, step, k]
-        lead[L_VX + k] = bank.velocity[row, step, k]
-        lead[L_AX + k] = bank.acceleration[row, step, k]
-        lead[L_COS + k] = bank.heading[row, step, k]
-        lead[L_TX + k] = bank.true_position[step, k]
-    for k in range(3):
-        lead[L_REPORT + k] = bank.reported[row, step, k]
-
-
+# ---------------------------------------------------------------- the reactive leader
 @njit(cache=True, inline="always", error_model="numpy")
 def _lerp(a, b, w):
     return a + w * (b - a)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _retimed_leader(bank, row, clock, b, p, lead):
-    """The leader of bank ``row`` re-timed at env ``b``'s clock into ``lead``
-    (:func:`fleet_env.leader_clock.retimed_sample`: linear interpolation between rows
-    floor(c) and floor(c) + 1, heading renormalised, velocity ``r p'``, acceleration
+def _retime_into(bank, row, clock, b, p, retimed):
+    """Bank ``row`` re-timed at env ``b``'s clock, into row 0, step 0 of the one-step bank
+    ``retimed`` (:func:`fleet_env.leader_clock.retimed_sample`: linear interpolation between
+    steps floor(c) and floor(c) + 1, heading renormalised, velocity ``r p'``, acceleration
     ``r^2 p'' + r' p'``)."""
     last = bank.position.shape[1] - 1
     c = clock[b, CLOCK]
@@ -645,19 +623,25 @@ def _retimed_leader(bank, row, clock, b, p, lead):
     rate = clock[b, RATE]
     rate_dot = clock[b, RATE_CHANGE] / p.control_dt
     for k in range(2):
-        lead[L_X + k] = _lerp(bank.position[row, low, k], bank.position[row, high, k], w)
+        retimed.position[0, 0, k] = _lerp(bank.position[row, low, k],
+                                          bank.position[row, high, k], w)
         velocity = _lerp(bank.velocity[row, low, k], bank.velocity[row, high, k], w)
-        lead[L_VX + k] = rate * velocity
-        lead[L_AX + k] = (rate * rate * _lerp(bank.acceleration[row, low, k],
-                                              bank.acceleration[row, high, k], w)
-                          + rate_dot * velocity)
-        lead[L_COS + k] = _lerp(bank.heading[row, low, k], bank.heading[row, high, k], w)
-        lead[L_TX + k] = _lerp(bank.true_position[low, k], bank.true_position[high, k], w)
+        retimed.velocity[0, 0, k] = rate * velocity
+        retimed.acceleration[0, 0, k] = (rate * rate * _lerp(bank.acceleration[row, low, k],
+                                                             bank.acceleration[row, high, k], w)
+                                         + rate_dot * velocity)
+        retimed.heading[0, 0, k] = _lerp(bank.heading[row, low, k], bank.heading[row, high, k],
+                                         w)
+        retimed.true_position[0, k] = _lerp(bank.true_position[low, k],
+                                            bank.true_position[high, k], w)
     for k in range(3):
-        lead[L_REPORT + k] = _lerp(bank.reported[row, low, k], bank.reported[row, high, k], w)
-    norm = math.sqrt(lead[L_COS] * lead[L_COS] + lead[L_SIN] * lead[L_SIN])
-    lead[L_COS] = lead[L_COS] / norm
-    lead[L_SIN] = lead[L_SIN] / norm
+        retimed.reported[0, 0, k] = _lerp(bank.reported[row, low, k], bank.reported[row, high, k],
+                                          w)
+    cos = retimed.heading[0, 0, 0]
+    sin = retimed.heading[0, 0, 1]
+    norm = math.sqrt(cos * cos + sin * sin)
+    retimed.heading[0, 0, 0] = cos / norm
+    retimed.heading[0, 0, 1] = sin / norm
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -665,7 +649,7 @@ def _advance_clock(clock, b, last, p):
     """One env step of env ``b``'s leader clock (:func:`fleet_env.leader_clock.advance_clock`):
     the rate law on the last evaluation's formation error (latched stop at ``stop_error``,
     resume at ``resume_error``, linear between), the rate moved towards it by at most
-    ``rate_step``, the clock advanced by the new rate and clamped at the bank's ``last`` row."""
+    ``rate_step``, the clock advanced by the new rate and clamped at the bank's ``last`` step."""
     error = clock[b, ERROR]
     stopped = clock[b, STOPPED] > 0.0
     if error >= p.stop_error:
@@ -682,28 +666,26 @@ def _advance_clock(clock, b, last, p):
     clock[b, CLOCK] = min(clock[b, CLOCK] + clock[b, RATE], float(last))
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def _held_leader(bank, row, msg, lead, held):
-    """The leader message a follower observes: the bank at its held message's step ``msg``
-    (``held``: a delayed or lossy link, fleet management only), else the env's sample
-    ``lead``. Returns position, velocity, acceleration and heading (cos, sin)."""
-    if held:
-        return (bank.position[row, msg, 0], bank.position[row, msg, 1],
-                bank.velocity[row, msg, 0], bank.velocity[row, msg, 1],
-                bank.acceleration[row, msg, 0], bank.acceleration[row, msg, 1],
-                bank.heading[row, msg, 0], bank.heading[row, msg, 1])
-    return (lead[L_X], lead[L_Y], lead[L_VX], lead[L_VY], lead[L_AX], lead[L_AY], lead[L_COS],
-            lead[L_SIN])
+@njit(cache=True, error_model="numpy")
+def _reactive_leader(b, advanced, st, bank, row, p, retimed):
+    """The reactive leader of env ``b`` before its evaluation: its clock stepped (if it was
+    ``advanced``), the bank re-timed at it into ``retimed``. Not inlined: the scripted
+    evaluation carries only the call."""
+    if advanced:
+        _advance_clock(st.leader_clock, b, bank.position.shape[1] - 1, p)
+    _retime_into(bank, row, st.leader_clock, b, p, retimed)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def _formation_error_max(table, b):
-    """The largest formation error of env ``b``'s followers (idle rows hold 0): the error the
-    reactive leader's rate law reads at the next step."""
+@njit(cache=True, error_model="numpy")
+def _reactive_record(b, st, bank, table):
+    """After env ``b``'s evaluation: its largest follower formation error (idle rows hold 0),
+    which the rate law reads at the next step; returns whether its leader is at the track's
+    end (the episode then ends)."""
     worst = 0.0
     for i in range(table.shape[1]):
         worst = max(worst, table[b, i, C_FORMATION_ERROR])
-    return worst
+    st.leader_clock[b, ERROR] = worst
+    return st.leader_clock[b, CLOCK] >= bank.position.shape[1] - 1
 
 
 # ---------------------------------------------------------------- evaluation
@@ -783,17 +765,17 @@ def _reward_row(table, b, i, share, hits, raw0, raw1, p):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _metric_row(table, b, i, radius_error, nearest, lead, v, w, m, inertia, p):
+def _metric_row(table, b, i, radius_error, nearest, reported, row, step, v, w, m, inertia, p):
     """Follower ``i``'s metrics of SPEC §7.3 other than the shape fit's: radius error
-    ``d_ci - r``, nearest pair distance, the leader estimate's report (of the env's leader
-    sample ``lead``) and the kinetic energy ``1/2 (m v^2 + (I + m d^2) omega^2)``
+    ``d_ci - r``, nearest pair distance, the leader estimate's report (bank ``reported`` at
+    ``row, step``) and the kinetic energy ``1/2 (m v^2 + (I + m d^2) omega^2)``
     (:func:`fleet_env.dynamics.kinetic_energy`)."""
     d = p.offset
     table[b, i, C_RADIUS_ERROR] = radius_error
     table[b, i, C_MIN_PAIR] = nearest
-    table[b, i, C_ESTIMATE_ERROR] = lead[L_REPORT]
-    table[b, i, C_LEADER_NEES] = lead[L_REPORT + 1]
-    table[b, i, C_MAP_SIZE] = lead[L_REPORT + 2]
+    table[b, i, C_ESTIMATE_ERROR] = reported[row, step, 0]
+    table[b, i, C_LEADER_NEES] = reported[row, step, 1]
+    table[b, i, C_MAP_SIZE] = reported[row, step, 2]
     table[b, i, C_KINETIC] = 0.5 * (m * (v * v) + (inertia + m * (d * d)) * (w * w))
 
 
@@ -968,33 +950,34 @@ def _rotations(count, p, rot):
 def _episode_ends(ends, b, step, any_collision, runaway, finished, p):
     """Terminated: a collision (with ``terminate_on_collision``) or a runaway follower
     (|v| or |omega| above ``runaway_speed``), or no live follower left; truncated:
-    ``n_steps`` reached, or the reactive leader's clock at the track's end (``finished``),
-    and not terminated."""
+    ``n_steps`` reached, or the reactive leader at the track's end (``finished``), and not
+    terminated."""
     ended = (p.terminate_on_collision and any_collision) or runaway
     ends[0, b] = ended
     ends[1, b] = (step >= p.n_steps or finished) and not ended
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _slot_point(xc, yc, c, s, ox, oy):
-    """``x_c_hat + R(theta_hat) o`` of a body-frame slot offset ``o`` for the leader estimate
-    at ``(xc, yc)`` with heading ``(cos, sin) = (c, s)``, and the rotated offset
-    ``R(theta_hat) o`` (world frame)."""
+def _slot_point(bank, row, step, ox, oy):
+    """``x_c_hat + R(theta_hat) o`` of a body-frame slot offset ``o`` at bank ``row, step``,
+    and the rotated offset ``R(theta_hat) o`` (world frame)."""
+    c = bank.heading[row, step, 0]
+    s = bank.heading[row, step, 1]
     wx = c * ox - s * oy
     wy = s * ox + c * oy
-    return xc + wx, yc + wy, wx, wy
+    return bank.position[row, step, 0] + wx, bank.position[row, step, 1] + wy, wx, wy
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _centre_error(b, i, xi, yi, d_c, st, lead, p, fleet):
+def _centre_error(b, i, xi, yi, d_c, st, bank, row, step, p, fleet):
     """The centre term's error of follower ``i``: ``d_ci - r`` (the polygon, r of the env
     with fleet management) or ``||p_i - s_i||`` to its assigned slot in slot mode; and the
     radius error ``d_ci - r``. ``fleet`` is a constant of the inlined caller
     (:func:`_follower_loop`), so the thesis task's copy carries none of this."""
     radius = st.formation[b, 1] if fleet else p.radius
     if fleet and st.formation[b, 0] > 0.0:
-        sx, sy, _, _ = _slot_point(lead[L_X], lead[L_Y], lead[L_COS], lead[L_SIN],
-                                   st.slot_offsets[b, i, 0], st.slot_offsets[b, i, 1])
+        sx, sy, _, _ = _slot_point(bank, row, step, st.slot_offsets[b, i, 0],
+                                   st.slot_offsets[b, i, 1])
         ex = xi - sx
         ey = yi - sy
         return math.sqrt(ex * ex + ey * ey), d_c - radius
@@ -1002,11 +985,10 @@ def _centre_error(b, i, xi, yi, d_c, st, lead, p, fleet):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _fleet_entries(obs, table, b, i, st, held, step, msg, error, live, p, fleet):
+def _fleet_entries(obs, table, b, i, st, bank, row, step, msg, error, live, p, fleet):
     """Fleet management's columns and observation blocks of follower ``i``: its formation
     error in slot mode, the live count, the message age; the slot block
-    ``[active, R(theta_hat) o_i]`` of the held message (``held``: its position and heading,
-    :func:`_held_leader`) and the age entry."""
+    ``[active, R(theta_hat) o_i]`` of the held message and the age entry."""
     slot_mode = fleet and st.formation[b, 0] > 0.0
     if slot_mode:
         table[b, i, C_FORMATION_ERROR] = error
@@ -1017,8 +999,8 @@ def _fleet_entries(obs, table, b, i, st, held, step, msg, error, live, p, fleet)
         wx = 0.0
         wy = 0.0
         if slot_mode:
-            _, _, wx, wy = _slot_point(held[0], held[1], held[6], held[7],
-                                       st.slot_offsets[b, i, 0], st.slot_offsets[b, i, 1])
+            _, _, wx, wy = _slot_point(bank, row, msg, st.slot_offsets[b, i, 0],
+                                       st.slot_offsets[b, i, 1])
         _store(obs, b, i, p.at_slot, 1.0 if slot_mode else 0.0, p)
         _store(obs, b, i, p.at_slot + 1, wx, p)
         _store(obs, b, i, p.at_slot + 2, wy, p)
@@ -1027,12 +1009,11 @@ def _fleet_entries(obs, table, b, i, st, held, step, msg, error, live, p, fleet)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _follower_row(b, i, st, plant, bank, lead, row, step, msg, live, p, torques, out, dist,
-                  near_d, near_j, seed, fleet):
-    """Follower ``i`` of env ``b``: its reward and metric rows against the env's leader sample
-    ``lead`` (the estimate of bank ``row`` at the env's ``step``, or at its clock), and its
-    observation from the leader message of step ``msg`` it holds (the sample with a perfect
-    link). Returns (collisions, runaway,
+def _follower_row(b, i, st, plant, bank, row, step, msg, live, p, torques, out, dist, near_d,
+                  near_j, seed, fleet):
+    """Follower ``i`` of env ``b``: its reward and metric rows against the leader estimate of
+    bank ``row`` at the env's ``step``, and its observation from the leader message of step
+    ``msg`` it holds (``msg = step`` with a perfect link). Returns (collisions, runaway,
     angle key about x_c_hat).
 
     hook (obstacles and sensors): an extra observation block gets its own writer called after
@@ -1043,21 +1024,24 @@ def _follower_row(b, i, st, plant, bank, lead, row, step, msg, live, p, torques,
     v = x[b, i, 3]
     w = x[b, i, 4]
     runaway = (abs(v) > p.runaway_speed) or (abs(w) > p.runaway_speed)
-    dx = xi - lead[L_X]
-    dy = yi - lead[L_Y]
+    dx = xi - bank.position[row, step, 0]
+    dy = yi - bank.position[row, step, 1]
     d_c = math.sqrt(dx * dx + dy * dy)
-    error, radius_error = _centre_error(b, i, xi, yi, d_c, st, lead, p, fleet)
+    error, radius_error = _centre_error(b, i, xi, yi, d_c, st, bank, row, step, p, fleet)
     pair, nearest, hits = _pair_terms(dist, i, p)
     share = _potential_share(error, pair, p)
-    hits += _leader_contact(xi, yi, lead[L_TX], lead[L_TY], p)
+    hits += _leader_contact(xi, yi, bank.true_position[step, 0], bank.true_position[step, 1],
+                            p)
     _reward_row(out.table, b, i, share, hits, torques[b, i, 0], torques[b, i, 1], p)
-    _metric_row(out.table, b, i, radius_error, nearest, lead, v, w, plant.mass[b, i],
-                plant.inertia[b, i], p)
+    _metric_row(out.table, b, i, radius_error, nearest, bank.reported, row, step, v, w,
+                plant.mass[b, i], plant.inertia[b, i], p)
     obs = out.observations
-    held = _held_leader(bank, row, msg, lead, fleet and not p.link_perfect)
-    _write_observation(obs, b, i, xi - held[0], yi - held[1], x[b, i, 2], v, w, held[2],
-                       held[3], held[4], held[5], st.formation[b, 1] if fleet else p.radius, p)
-    _fleet_entries(obs, out.table, b, i, st, held, step, msg, error, live, p, fleet)
+    _write_observation(obs, b, i, xi - bank.position[row, msg, 0],
+                       yi - bank.position[row, msg, 1], x[b, i, 2], v, w,
+                       bank.velocity[row, msg, 0], bank.velocity[row, msg, 1],
+                       bank.acceleration[row, msg, 0], bank.acceleration[row, msg, 1],
+                       st.formation[b, 1] if fleet else p.radius, p)
+    _fleet_entries(obs, out.table, b, i, st, bank, row, step, msg, error, live, p, fleet)
     k_near = min(p.n_neighbors, x.shape[1] - 1)
     _k_nearest(dist, i, k_near, near_d, near_j)
     _write_neighbours(obs, b, i, x, near_d, near_j, k_near, seed, p, fleet)
@@ -1110,8 +1094,8 @@ def _neighbour_seed(st, b, step, p):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _follower_loop(b, st, plant, bank, lead, p, torques, out, dist, keys, near_d, order, near_j,
-                   step, row, live, seed, fleet):
+def _follower_loop(b, st, plant, bank, p, torques, out, dist, keys, near_d, order, near_j, step,
+                   row, live, seed, fleet):
     """Every follower's row of env ``b`` (:func:`_follower_row`; an absent or failed one gets
     :func:`_idle_row`), the live ones' angle keys and indices into ``keys``/``order``.
     Returns (live count written, any collision, any runaway)."""
@@ -1124,7 +1108,7 @@ def _follower_loop(b, st, plant, bank, lead, p, torques, out, dist, keys, near_d
             continue
         msg = st.message_step[b, i] if fleet and not p.link_perfect else step
         hits, runs_away, keys[count] = _follower_row(
-            b, i, st, plant, bank, lead, row, step, msg, live, p, torques, out, dist, near_d,
+            b, i, st, plant, bank, row, step, msg, live, p, torques, out, dist, near_d,
             near_j, seed, fleet)
         order[count] = i
         count += 1
@@ -1135,10 +1119,10 @@ def _follower_loop(b, st, plant, bank, lead, p, torques, out, dist, keys, near_d
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _evaluate_env(b, advanced, st, plant, bank, p, torques, out, fscratch, iscratch, rot,
-                  lead):
+                  retimed):
     """Observations, reward terms, metrics and episode ends of env ``b`` (``advanced``: it
-    was just advanced, so a reactive leader's clock steps first). Scratch: ``lead``
-    (LEAD_SIZE,): the env's leader sample;
+    was just advanced, so a reactive leader's clock steps first; the evaluation then reads the
+    re-timed leader, ``retimed`` at row 0, step 0, as the bank). Scratch:
     ``fscratch`` (N + 2, N): the distances ``||p_j - p_i||`` (rows 0..N-1), the angle keys
     (row N) and a follower's nearest distances (row N + 1); ``iscratch`` (2, N): the angular
     order of the live followers (row 0) and a follower's nearest indices (row 1); ``rot``
@@ -1152,12 +1136,10 @@ def _evaluate_env(b, advanced, st, plant, bank, p, torques, out, fscratch, iscra
     near_j = iscratch[1]
     step = st.step_index[b]
     row = st.estimate_index[b]
+    leader, at = bank, step    # the leader the evaluation reads: bank, row, step
     if p.reactive:
-        if advanced:
-            _advance_clock(st.leader_clock, b, bank.position.shape[1] - 1, p)
-        _retimed_leader(bank, row, st.leader_clock, b, p, lead)
-    else:
-        _read_leader(bank, row, step, lead)
+        _reactive_leader(b, advanced, st, bank, row, p, retimed)
+        leader, row, at = retimed, 0, 0
     _pair_distances(x, b, dist)
     _remove_absent(st, b, dist, p)
     live = _live_count(st, b, n, p)
@@ -1166,33 +1148,30 @@ def _evaluate_env(b, advanced, st, plant, bank, p, torques, out, fscratch, iscra
     # task's copy is the plain loop, with no fleet branch left in it
     if p.fleet:
         count, any_collision, runaway = _follower_loop(
-            b, st, plant, bank, lead, p, torques, out, dist, keys, near_d, order, near_j, step,
-            row, live, seed, True)
+            b, st, plant, leader, p, torques, out, dist, keys, near_d, order, near_j, at, row,
+            live, seed, True)
     else:
         count, any_collision, runaway = _follower_loop(
-            b, st, plant, bank, lead, p, torques, out, dist, keys, near_d, order, near_j, step,
-            row, live, seed, False)
+            b, st, plant, leader, p, torques, out, dist, keys, near_d, order, near_j, at, row,
+            live, seed, False)
     runaway = runaway or (p.fleet and live == 0)
     _angular_order(keys, order, count)
-    _shape_fit(x, b, order, count, _rotations(count, p, rot), lead[L_X], lead[L_Y],
-               st.formation[b, 1] if p.fleet else p.radius,
+    _shape_fit(x, b, order, count, _rotations(count, p, rot), leader.position[row, at, 0],
+               leader.position[row, at, 1], st.formation[b, 1] if p.fleet else p.radius,
                p.fleet and st.formation[b, 0] > 0.0, p, out.table)
-    finished = False
-    if p.reactive:
-        st.leader_clock[b, ERROR] = _formation_error_max(out.table, b)
-        finished = st.leader_clock[b, CLOCK] >= bank.position.shape[1] - 1
+    finished = p.reactive and _reactive_record(b, st, bank, out.table)
     _episode_ends(out.ends, b, step, any_collision, runaway, finished, p)
 
 
 @njit(cache=True, error_model="numpy")
 def _evaluate_chunk(start, stop, st, plant, bank, p, torques, modes, out, fscratch, iscratch,
-                    rot, lead):
+                    rot, retimed):
     """:func:`_evaluate_env` for the envs of ``[start, stop)`` that are not skipped (one call
     per chunk: the structures are many arguments to pass per env)."""
     for b in range(start, stop):
         if modes[b] != SKIP:
             _evaluate_env(b, modes[b] == ADVANCE, st, plant, bank, p, torques, out, fscratch,
-                          iscratch, rot, lead)
+                          iscratch, rot, retimed)
 
 
 # ---------------------------------------------------------------- drivers
@@ -1238,7 +1217,9 @@ def _run_span(start, stop, st, plant, bank, params, torques, modes, out):
     fscratch = np.empty((n + 2, n))
     iscratch = np.empty((2, n), dtype=np.int64)
     rot = np.empty(2 * n)
-    lead = np.empty(LEAD_SIZE)
+    # the reactive leader's re-timed bank of one row and one step (per thread)
+    retimed = LeaderBank(np.zeros((1, 1, 2)), np.zeros((1, 1, 2)), np.zeros((1, 1, 2)),
+                         np.zeros((1, 1, 3)), np.zeros((1, 1, 2)), np.zeros((1, 2)))
     bad = 0
     due = 0
     for first in range(start, stop, chunk):
@@ -1248,7 +1229,7 @@ def _run_span(start, stop, st, plant, bank, params, torques, modes, out):
         bad += diverged
         due += reached
         _evaluate_chunk(first, last, st, plant, bank, p, torques, modes, out, fscratch,
-                        iscratch, rot, lead)
+                        iscratch, rot, retimed)
     return bad, due
 
 

@@ -254,7 +254,8 @@ class FleetSimulator:
         bank = self.estimate_bank
         self.bank = kernel.LeaderBank(bank["position"], bank["velocity"], bank["acceleration"],
                                       bank["reported"], bank["heading_cs"],
-                                      self.track.position)
+                                      # writable, the type of the kernel's re-timed bank
+                                      np.array(self.track.position))
         # the compiled entries' leading arguments (kernel.ENTRY_ARGUMENTS), splatted per call
         self._kernel_inputs = (*self.state, *self._plant_arrays, *self.bank, self._params)
         if index is not None:
