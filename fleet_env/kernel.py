@@ -48,6 +48,12 @@ its assigned slot (``slot_offsets`` in the leader's body frame, used in slot mod
 reward and metrics at the env's). Where the next features go: obstacles and sensors (extra
 observation blocks, contact forces) have ``hook`` comments in :func:`_resistance` and
 :func:`_follower_row`.
+
+The reactive leader (``params.reactive``, docs/reactive_leader.md): an advancing env first
+steps its leader clock by the rate law (:func:`_advance_clock`); the bank re-timed at the
+clock is written into a one-row, one-step bank of the thread (:func:`_retime_into`), which the
+env's evaluation then reads at row 0, step 0 in place of the bank at its step. Both are per
+env, not per follower; the scripted evaluation reads the bank as before.
 """
 
 from __future__ import annotations
@@ -59,6 +65,7 @@ import numpy as np
 from numba import njit, prange
 
 # The kernel reproduces noise.counter_normals bit for bit, so it shares that module's constants.
+from fleet_env.leader_clock import CLOCK, ERROR, RATE, RATE_CHANGE, STOPPED
 from fleet_env.noise import _COUNTER_STRIDE, _GOLDEN, _MIX1, _MIX2, _TO_UNIT
 from fleet_env.tasks import TABLE_COLUMNS
 
@@ -77,6 +84,8 @@ class KernelState(NamedTuple):
     formation: np.ndarray         # (B, 2) [slot mode (1.0) or polygon (0.0), polygon r [m]]
     message_step: np.ndarray      # (B, N) int64 step of the leader message each one holds
     next_event: np.ndarray        # (B,) int64 step of the env's next fleet event
+    # the reactive leader (read only with KernelParams.reactive; fleet_env.leader_clock)
+    leader_clock: np.ndarray      # (B, CLOCK_SIZE) clock, rate, rate change, error, stopped
 
 
 class Plant(NamedTuple):
@@ -163,6 +172,12 @@ class KernelParams(NamedTuple):
     # sizes of the tables below
     n_followers: int
     obs_size: int
+    # the reactive leader (docs/reactive_leader.md, fleet_env.leader_clock)
+    reactive: bool             # the leader is read at its clock, not at the env's step
+    resume_error: float        # formation error at or below which it aims for full pace [m]
+    stop_error: float          # at or above which it stops until back to resume_error [m]
+    rate_step: float           # largest change of its rate per env step
+    step_limit: int            # last step an env may reach (reactive; -1: the bank's)
     # tables
     rotations: np.ndarray      # (2N,) cos, sin of 2 pi k / N interleaved (shape fit, SPEC §7.3)
     low: np.ndarray            # (obs_size,) observation Box bounds, float32 values
@@ -202,7 +217,7 @@ def unpack_params(v):
         int(v[29]),
         v[30], int(v[31]), int(v[32]), int(v[33]), int(v[34]), int(v[35]), int(v[36]),
         int(v[37]), int(v[38]), int(v[39]), int(v[40]),
-        n, size,
+        n, size, v[43] != 0.0, v[44], v[45], v[46], int(v[47]),
         v[s:s + 2 * n], v[s + 2 * n:s + 2 * n + size], v[s + 2 * n + size:s + 2 * n + 2 * size])
 
 
@@ -589,6 +604,92 @@ def _advance_chunk(start, stop, st, plant, p, torques, modes, sc, env_exact):
     return bad, due
 
 
+# ---------------------------------------------------------------- the reactive leader
+@njit(cache=True, inline="always", error_model="numpy")
+def _lerp(a, b, w):
+    return a + w * (b - a)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _retime_into(bank, row, clock, b, p, retimed):
+    """Bank ``row`` re-timed at env ``b``'s clock, into row 0, step 0 of the one-step bank
+    ``retimed`` (:func:`fleet_env.leader_clock.retimed_sample`: linear interpolation between
+    steps floor(c) and floor(c) + 1, heading renormalised, velocity ``r p'``, acceleration
+    ``r^2 p'' + r' p'``)."""
+    last = bank.position.shape[1] - 1
+    c = clock[b, CLOCK]
+    low = min(int(math.floor(c)), last)
+    high = min(low + 1, last)
+    w = c - low
+    rate = clock[b, RATE]
+    rate_dot = clock[b, RATE_CHANGE] / p.control_dt
+    true_row = row if bank.true_position.shape[0] > 1 else 0   # own track, or the shared one
+    for k in range(2):
+        retimed.position[0, 0, k] = _lerp(bank.position[row, low, k],
+                                          bank.position[row, high, k], w)
+        velocity = _lerp(bank.velocity[row, low, k], bank.velocity[row, high, k], w)
+        retimed.velocity[0, 0, k] = rate * velocity
+        retimed.acceleration[0, 0, k] = (rate * rate * _lerp(bank.acceleration[row, low, k],
+                                                             bank.acceleration[row, high, k], w)
+                                         + rate_dot * velocity)
+        retimed.heading[0, 0, k] = _lerp(bank.heading[row, low, k], bank.heading[row, high, k],
+                                         w)
+        retimed.true_position[0, 0, k] = _lerp(bank.true_position[true_row, low, k],
+                                               bank.true_position[true_row, high, k], w)
+    for k in range(3):
+        retimed.reported[0, 0, k] = _lerp(bank.reported[row, low, k], bank.reported[row, high, k],
+                                          w)
+    cos = retimed.heading[0, 0, 0]
+    sin = retimed.heading[0, 0, 1]
+    norm = math.sqrt(cos * cos + sin * sin)
+    retimed.heading[0, 0, 0] = cos / norm
+    retimed.heading[0, 0, 1] = sin / norm
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _advance_clock(clock, b, last, p):
+    """One env step of env ``b``'s leader clock (:func:`fleet_env.leader_clock.advance_clock`):
+    the rate law on the last evaluation's formation error (latched stop at ``stop_error``,
+    resume at ``resume_error``, linear between), the rate moved towards it by at most
+    ``rate_step``, the clock advanced by the new rate and clamped at the bank's ``last`` step."""
+    error = clock[b, ERROR]
+    stopped = clock[b, STOPPED] > 0.0
+    if error >= p.stop_error:
+        stopped = True
+    elif error <= p.resume_error:
+        stopped = False
+    target = 0.0
+    if not stopped:
+        target = min(max((p.stop_error - error) / (p.stop_error - p.resume_error), 0.0), 1.0)
+    change = min(max(target - clock[b, RATE], -p.rate_step), p.rate_step)
+    clock[b, RATE] = clock[b, RATE] + change
+    clock[b, RATE_CHANGE] = change
+    clock[b, STOPPED] = 1.0 if stopped else 0.0
+    clock[b, CLOCK] = min(clock[b, CLOCK] + clock[b, RATE], float(last))
+
+
+@njit(cache=True, error_model="numpy")
+def _reactive_leader(b, advanced, st, bank, row, p, retimed):
+    """The reactive leader of env ``b`` before its evaluation: its clock stepped (if it was
+    ``advanced``), the bank re-timed at it into ``retimed``. Not inlined: the scripted
+    evaluation carries only the call."""
+    if advanced:
+        _advance_clock(st.leader_clock, b, bank.position.shape[1] - 1, p)
+    _retime_into(bank, row, st.leader_clock, b, p, retimed)
+
+
+@njit(cache=True, error_model="numpy")
+def _reactive_record(b, st, bank, table):
+    """After env ``b``'s evaluation: its largest follower formation error (idle rows hold 0),
+    which the rate law reads at the next step; returns whether its leader is at the track's
+    end (the episode then ends)."""
+    worst = 0.0
+    for i in range(table.shape[1]):
+        worst = max(worst, table[b, i, C_FORMATION_ERROR])
+    st.leader_clock[b, ERROR] = worst
+    return st.leader_clock[b, CLOCK] >= bank.position.shape[1] - 1
+
+
 # ---------------------------------------------------------------- evaluation
 # Per env (:func:`_evaluate_env`): pairwise distances, then per follower (:func:`_follower_row`)
 # the potential share and reward row (SPEC §3.1), the metric row, the observation, then the
@@ -848,13 +949,14 @@ def _rotations(count, p, rot):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _episode_ends(ends, b, step, any_collision, runaway, p):
+def _episode_ends(ends, b, step, any_collision, runaway, finished, p):
     """Terminated: a collision (with ``terminate_on_collision``) or a runaway follower
     (|v| or |omega| above ``runaway_speed``), or no live follower left; truncated:
-    ``n_steps`` reached and not terminated."""
+    ``n_steps`` reached, or the reactive leader at the track's end (``finished``), and not
+    terminated."""
     ended = (p.terminate_on_collision and any_collision) or runaway
     ends[0, b] = ended
-    ends[1, b] = step >= p.n_steps and not ended
+    ends[1, b] = (step >= p.n_steps or finished) and not ended
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -1019,8 +1121,11 @@ def _follower_loop(b, st, plant, bank, p, torques, out, dist, keys, near_d, orde
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _evaluate_env(b, st, plant, bank, p, torques, out, fscratch, iscratch, rot):
-    """Observations, reward terms, metrics and episode ends of env ``b``. Scratch:
+def _evaluate_env(b, advanced, st, plant, bank, p, torques, out, fscratch, iscratch, rot,
+                  retimed):
+    """Observations, reward terms, metrics and episode ends of env ``b`` (``advanced``: it
+    was just advanced, so a reactive leader's clock steps first; the evaluation then reads the
+    re-timed leader, ``retimed`` at row 0, step 0, as the bank). Scratch:
     ``fscratch`` (N + 2, N): the distances ``||p_j - p_i||`` (rows 0..N-1), the angle keys
     (row N) and a follower's nearest distances (row N + 1); ``iscratch`` (2, N): the angular
     order of the live followers (row 0) and a follower's nearest indices (row 1); ``rot``
@@ -1034,6 +1139,10 @@ def _evaluate_env(b, st, plant, bank, p, torques, out, fscratch, iscratch, rot):
     near_j = iscratch[1]
     step = st.step_index[b]
     row = st.estimate_index[b]
+    leader, at = bank, step    # the leader the evaluation reads: bank, row, step
+    if p.reactive:
+        _reactive_leader(b, advanced, st, bank, row, p, retimed)
+        leader, row, at = retimed, 0, 0
     _pair_distances(x, b, dist)
     _remove_absent(st, b, dist, p)
     live = _live_count(st, b, n, p)
@@ -1042,38 +1151,41 @@ def _evaluate_env(b, st, plant, bank, p, torques, out, fscratch, iscratch, rot):
     # task's copy is the plain loop, with no fleet branch left in it
     if p.fleet:
         count, any_collision, runaway = _follower_loop(
-            b, st, plant, bank, p, torques, out, dist, keys, near_d, order, near_j, step, row,
+            b, st, plant, leader, p, torques, out, dist, keys, near_d, order, near_j, at, row,
             live, seed, True)
     else:
         count, any_collision, runaway = _follower_loop(
-            b, st, plant, bank, p, torques, out, dist, keys, near_d, order, near_j, step, row,
+            b, st, plant, leader, p, torques, out, dist, keys, near_d, order, near_j, at, row,
             live, seed, False)
     runaway = runaway or (p.fleet and live == 0)
     _angular_order(keys, order, count)
-    _shape_fit(x, b, order, count, _rotations(count, p, rot), bank.position[row, step, 0],
-               bank.position[row, step, 1], st.formation[b, 1] if p.fleet else p.radius,
+    _shape_fit(x, b, order, count, _rotations(count, p, rot), leader.position[row, at, 0],
+               leader.position[row, at, 1], st.formation[b, 1] if p.fleet else p.radius,
                p.fleet and st.formation[b, 0] > 0.0, p, out.table)
-    _episode_ends(out.ends, b, step, any_collision, runaway, p)
+    finished = p.reactive and _reactive_record(b, st, bank, out.table)
+    _episode_ends(out.ends, b, step, any_collision, runaway, finished, p)
 
 
 @njit(cache=True, error_model="numpy")
 def _evaluate_chunk(start, stop, st, plant, bank, p, torques, modes, out, fscratch, iscratch,
-                    rot):
+                    rot, retimed):
     """:func:`_evaluate_env` for the envs of ``[start, stop)`` that are not skipped (one call
     per chunk: the structures are many arguments to pass per env)."""
     for b in range(start, stop):
         if modes[b] != SKIP:
-            _evaluate_env(b, st, plant, bank, p, torques, out, fscratch, iscratch, rot)
+            _evaluate_env(b, modes[b] == ADVANCE, st, plant, bank, p, torques, out, fscratch,
+                          iscratch, rot, retimed)
 
 
 # ---------------------------------------------------------------- drivers
 @njit(cache=True, error_model="numpy")
-def _check(st, bank, torques, modes):
-    """Inputs of advancing envs: finite torques, leader data for the next step, valid bank
+def _check(st, bank, torques, modes, step_limit=-1):
+    """Inputs of advancing envs: finite torques, leader data for the next step (up to
+    ``step_limit`` if >= 0, the reactive episode's; else the bank's last step), valid bank
     row. Returns a status tuple (see the module constants)."""
     b_count, n = st.follower_states.shape[0], st.follower_states.shape[1]
     n_rows = bank.position.shape[0]
-    last_step = bank.position.shape[1] - 1
+    last_step = bank.position.shape[1] - 1 if step_limit < 0 else step_limit
     for b in range(b_count):
         if modes[b] == SKIP:
             continue
@@ -1108,6 +1220,9 @@ def _run_span(start, stop, st, plant, bank, params, torques, modes, out):
     fscratch = np.empty((n + 2, n))
     iscratch = np.empty((2, n), dtype=np.int64)
     rot = np.empty(2 * n)
+    # the reactive leader's re-timed bank of one row and one step (per thread)
+    retimed = LeaderBank(np.zeros((1, 1, 2)), np.zeros((1, 1, 2)), np.zeros((1, 1, 2)),
+                         np.zeros((1, 1, 3)), np.zeros((1, 1, 2)), np.zeros((1, 1, 2)))
     bad = 0
     due = 0
     for first in range(start, stop, chunk):
@@ -1117,7 +1232,7 @@ def _run_span(start, stop, st, plant, bank, params, torques, modes, out):
         bad += diverged
         due += reached
         _evaluate_chunk(first, last, st, plant, bank, p, torques, modes, out, fscratch,
-                        iscratch, rot)
+                        iscratch, rot, retimed)
     return bad, due
 
 
@@ -1132,13 +1247,13 @@ def _status(bad, due):
 
 @njit(cache=True, error_model="numpy")
 def run_serial(follower_states, step_index, noise_keys, estimate_index, status, slot_offsets,
-               formation, message_step, next_event, mass, inertia, viscous, coulomb,
+               formation, message_step, next_event, leader_clock, mass, inertia, viscous, coulomb,
                disturbance_amplitude, position, velocity, acceleration, reported, heading,
                true_position, params, torques, modes, observations, table, ends, spans):
     """One fused step of every env on the calling thread; see :func:`run_parallel`
     (``spans`` is accepted for the common signature and not used)."""
     st = KernelState(follower_states, step_index, noise_keys, estimate_index, status,
-                     slot_offsets, formation, message_step, next_event)
+                     slot_offsets, formation, message_step, next_event, leader_clock)
     plant = Plant(mass, inertia, viscous, coulomb, disturbance_amplitude)
     bank = LeaderBank(position, velocity, acceleration, reported, heading, true_position)
     out = Outputs(observations, table, ends)
@@ -1148,7 +1263,7 @@ def run_serial(follower_states, step_index, noise_keys, estimate_index, status, 
 @njit(cache=True, inline="always", error_model="numpy")
 def _step_serial(st, plant, bank, params, torques, modes, out):
     """:func:`run_serial` on its structures: check, then every env in one span."""
-    status = _check(st, bank, torques, modes)
+    status = _check(st, bank, torques, modes, unpack_params(params).step_limit)
     if status[0] != OK:
         return status
     bad, due = _run_span(0, st.follower_states.shape[0], st, plant, bank, params, torques,
@@ -1158,7 +1273,7 @@ def _step_serial(st, plant, bank, params, torques, modes, out):
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def run_parallel(follower_states, step_index, noise_keys, estimate_index, status, slot_offsets,
-                 formation, message_step, next_event, mass, inertia, viscous, coulomb,
+                 formation, message_step, next_event, leader_clock, mass, inertia, viscous, coulomb,
                  disturbance_amplitude, position, velocity, acceleration, reported, heading,
                  true_position, params, torques, modes, observations, table, ends, spans):
     """One fused step of every env; the envs are split into ``spans`` contiguous spans run on
@@ -1174,11 +1289,11 @@ def run_parallel(follower_states, step_index, noise_keys, estimate_index, status
     number of envs that reached their next fleet event)``).
     """
     st = KernelState(follower_states, step_index, noise_keys, estimate_index, status,
-                     slot_offsets, formation, message_step, next_event)
+                     slot_offsets, formation, message_step, next_event, leader_clock)
     plant = Plant(mass, inertia, viscous, coulomb, disturbance_amplitude)
     bank = LeaderBank(position, velocity, acceleration, reported, heading, true_position)
     out = Outputs(observations, table, ends)
-    status = _check(st, bank, torques, modes)
+    status = _check(st, bank, torques, modes, unpack_params(params).step_limit)
     if status[0] != OK:
         return status
     b_count = follower_states.shape[0]

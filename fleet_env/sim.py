@@ -13,6 +13,9 @@ track is shared by every row for a fixed path driven on the truth (one row of
 ``bank.true_position``); a random path (``scenario="random"``) or an estimate-navigated leader
 (``leader_navigation="estimate"``) has one true track per bank row, and
 :meth:`FleetSimulator.track_of` gives an env its own.
+row ``estimate_index[b]`` at its ``step_index[b]``, an O(1) lookup per step. A reactive leader
+(``leader_mode="reactive"``, :mod:`fleet_env.leader_clock`) is the same bank re-timed: env
+``b`` reads it at its leader clock ``leader_clock[b]``, which the step advances.
 """
 
 from __future__ import annotations
@@ -26,6 +29,16 @@ import numpy as np
 from fleet_env import kernel
 from fleet_env.config import FleetConfig
 from fleet_env.dynamics import PlantParams, sample_plant
+from fleet_env.leader_clock import (
+    CLOCK,
+    CLOCK_SIZE,
+    RATE,
+    LeaderSample,
+    reactive_steps,
+    retimed_sample,
+    scripted_sample,
+    start_clock,
+)
 from fleet_env.leader_slam import (
     episode_estimate,
     episode_world,
@@ -165,8 +178,11 @@ class FleetSimulator:
         #: one true track per bank row (random paths, estimate navigation), else one shared
         self.per_row_tracks = self._spec.random or config.leader_navigation == "estimate"
         self.track_steps = int(episode_steps(self._spec))
-        self.n_steps = (self.track_steps if config.max_cycles is None
-                        else min(config.max_cycles, self.track_steps))
+        #: the last step an env may reach: the track's end, or the reactive time limit
+        self.step_limit = (reactive_steps(self.track_steps, config.reactive_time_limit)
+                           if config.reactive else self.track_steps)
+        self.n_steps = (self.step_limit if config.max_cycles is None
+                        else min(config.max_cycles, self.step_limit))
         self.layout = observation_layout(config)
         b, n = num_envs, self.n
         self.state = kernel.KernelState(
@@ -176,14 +192,15 @@ class FleetSimulator:
             slot_offsets=np.zeros((b, n, 2)),
             formation=np.tile([0.0, self.radius], (b, 1)),
             message_step=np.zeros((b, n), dtype=np.int64),
-            next_event=np.full(b, np.iinfo(np.int64).max, dtype=np.int64))
+            next_event=np.full(b, np.iinfo(np.int64).max, dtype=np.int64),
+            leader_clock=np.tile(start_clock(), (b, 1)))
         self.manager = (FleetManager(config, self.state, self.n_steps)
                         if config.fleet_management else None)
         self._plant = PlantParams.nominal(config, (b, n))
         self._plant_arrays = kernel.Plant(*(getattr(self._plant, name)
                                             for name in kernel.Plant._fields))
         self._params = kernel.pack_params(_kernel_params(config, self.radius, self.n_steps,
-                                                         self.layout))
+                                                         self.layout, self.step_limit))
         # The bank's rows: "truth" localization shares the true track; "ekf_slam" has one row
         # per pooled realisation (filled when first drawn), or one per env with pool_size=None
         # or a random path (refilled at each reset). Rows not yet filled hold the truth of a
@@ -219,6 +236,29 @@ class FleetSimulator:
                                   "(B,) each env's row of the leader estimate bank.")
     status = _state_field("status", "(B, N) int8 follower statuses: kernel.ABSENT (not yet "
                           "arrived), LIVE or FAILED (docs/fleet_management.md).")
+    leader_clock = _state_field("leader_clock", f"(B, {CLOCK_SIZE}) the reactive leader's "
+                                "clock rows (fleet_env.leader_clock); r = 1 and unused when "
+                                "scripted.")
+
+    @property
+    def leader_progress(self) -> np.ndarray:
+        """(B,) how far along its planned track each env's leader is, in [0, 1] (the reactive
+        leader's clock over the track's steps; the step over them when scripted)."""
+        at = self.leader_clock[:, CLOCK] if self.config.reactive else self.step_index
+        return np.minimum(at / self.track_steps, 1.0)
+
+    @property
+    def leader_rate(self) -> np.ndarray:
+        """(B,) each env's leader pace r in [0, 1] (1 when scripted)."""
+        return self.leader_clock[:, RATE].copy()
+
+    def leader_sample(self) -> LeaderSample:
+        """What each env's followers see of the leader now (B rows): the bank at the env's
+        step, or re-timed at its clock (reactive)."""
+        rows = self.estimate_index
+        if self.config.reactive:
+            return retimed_sample(self.bank, rows, self.leader_clock, self.config.control_dt)
+        return scripted_sample(self.bank, rows, self.step_index)
 
     @property
     def plant(self) -> PlantParams:
@@ -237,14 +277,29 @@ class FleetSimulator:
         return self.tracks[int(self.estimate_index[env]) if self.per_row_tracks else 0]
 
     def leader_poses(self) -> np.ndarray:
-        """Each env's true leader pose now, (B, 3) [x, y, theta] [m, m, rad]."""
+        """Each env's true leader pose now, (B, 3) [x, y, theta] [m, m, rad] (at its leader
+        clock for a reactive leader)."""
         rows = self.estimate_index if self.per_row_tracks else np.zeros_like(self.estimate_index)
-        heading = self._true_heading[rows, self.step_index]
-        return np.concatenate((self._true_position[rows, self.step_index], heading[:, None]),
-                              axis=-1)
+        if not self.config.reactive:
+            heading = self._true_heading[rows, self.step_index]
+            return np.concatenate((self._true_position[rows, self.step_index],
+                                   heading[:, None]), axis=-1)
+        clock = self.leader_clock[:, CLOCK]
+        low = np.minimum(np.floor(clock).astype(np.int64), self.track_steps)
+        high = np.minimum(low + 1, self.track_steps)
+        w = clock - low
+        a, b = self._true_heading[rows, low], self._true_heading[rows, high]
+        heading = np.arctan2((1 - w) * np.sin(a) + w * np.sin(b),
+                             (1 - w) * np.cos(a) + w * np.cos(b))
+        return np.concatenate((self.leader_sample().true_position, heading[:, None]), axis=-1)
 
     def estimate_poses(self) -> np.ndarray:
-        """Each env's leader estimate now, (B, 3) [x, y, theta] [m, m, rad]."""
+        """Each env's leader estimate now, (B, 3) [x, y, theta] [m, m, rad] (at its leader
+        clock for a reactive leader)."""
+        if self.config.reactive:
+            sample = self.leader_sample()
+            heading = np.arctan2(sample.heading[:, 1], sample.heading[:, 0])
+            return np.concatenate((sample.position, heading[:, None]), axis=-1)
         rows = self.estimate_index, self.step_index
         return np.concatenate((self.estimate_bank["position"][rows],
                                self.estimate_bank["heading"][rows][:, None]), axis=-1)
@@ -276,13 +331,13 @@ class FleetSimulator:
         self.tracks = tracks
         self._true_position = np.stack([t.position for t in tracks])   # (K or 1, T+1, 2)
         self._true_heading = np.stack([t.heading for t in tracks])
-        true_position = self._true_position.view()   # the kernel's input: one read-only type
-        true_position.flags.writeable = False
         self.estimates = list(estimates)
         self.estimate_bank = _stack_estimates(self.estimates)
         bank = self.estimate_bank
         self.bank = kernel.LeaderBank(bank["position"], bank["velocity"], bank["acceleration"],
-                                      bank["reported"], bank["heading_cs"], true_position)
+                                      bank["reported"], bank["heading_cs"],
+                                      # writable: the type of the kernel's re-timed bank
+                                      self._true_position)
         # the compiled entries' leading arguments (kernel.ENTRY_ARGUMENTS), splatted per call
         self._kernel_inputs = (*self.state, *self._plant_arrays, *self.bank, self._params)
         if index is not None:
@@ -313,12 +368,17 @@ class FleetSimulator:
         if self.config.dynamics == "unknown":
             self.plant.write(index, sample_plant(self.config, (self.n,), rng))
         self.noise_keys[index] = draw_key(rng)
+        self.leader_clock[index] = start_clock()
         self.estimate_index[index] = self._leader_estimate_row(index, rng, path)
         if self.manager is not None:   # draws last: the rng stream above is unchanged
             self.manager.reset_env(index, rng, self._leader_pose(index))
 
     def _leader_pose(self, index: int) -> tuple[np.ndarray, np.ndarray]:
         """Env ``index``'s leader estimate now: position (2,), (cos, sin) of its heading."""
+        if self.config.reactive:
+            sample = retimed_sample(self.bank, self.estimate_index[index:index + 1],
+                                    self.leader_clock[index:index + 1], self.config.control_dt)
+            return sample.position[0], sample.heading[0]
         at = self.estimate_index[index], self.step_index[index]
         return self.estimate_bank["position"][at], self.estimate_bank["heading_cs"][at]
 
@@ -374,10 +434,10 @@ class FleetSimulator:
 
     # ------------------------------------------------------------------ step
     def leader_view(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The leader estimate's position, velocity, acceleration at each env's step (B, 2)."""
-        rows = self.estimate_index, self.step_index
-        bank = self.estimate_bank
-        return bank["position"][rows], bank["velocity"][rows], bank["acceleration"][rows]
+        """The leader estimate's position, velocity, acceleration at each env's step (B, 2)
+        (re-timed at its clock for a reactive leader)."""
+        sample = self.leader_sample()
+        return sample.position, sample.velocity, sample.acceleration
 
     def step(self, torques: np.ndarray, advance: np.ndarray | None = None) -> StepResult:
         """Advance every env (or those where ``advance`` (B,) is True; the others are only
@@ -460,7 +520,7 @@ class FleetSimulator:
             raise NonFiniteTorqueError(first, second, third, torques[first, second, third])
         if code == kernel.PAST_EPISODE_DATA:
             raise RuntimeError(f"env {first} is at step {second}, the end of its leader data "
-                               f"({self.track_steps} steps); reset it before stepping")
+                               f"({self.step_limit} steps); reset it before stepping")
         if code == kernel.BAD_ESTIMATE_INDEX:
             raise ValueError(f"estimate_index of env {first} is {second}, outside the bank of "
                              f"{len(self.estimates)} leader estimates")
@@ -471,10 +531,12 @@ class FleetSimulator:
 
     def global_state(self) -> np.ndarray:
         """Global state (B, 6N + 12) for centralized critics, see ``FleetParallelEnv.state``."""
-        position, velocity, acceleration = self.leader_view()
+        sample = self.leader_sample()
+        position, velocity, acceleration = sample.position, sample.velocity, sample.acceleration
         s = self.follower_states
-        true_position = self.leader_poses()[:, :2]
-        heading = self.estimate_bank["heading"][self.estimate_index, self.step_index]
+        true_position = sample.true_position
+        heading = (np.arctan2(sample.heading[:, 1], sample.heading[:, 0]) if self.config.reactive
+                   else self.estimate_bank["heading"][self.estimate_index, self.step_index])
         followers = np.concatenate((s[..., :2] - position[:, None, :], np.cos(s[..., 2:3]),
                                     np.sin(s[..., 2:3]), s[..., 3:5]), axis=-1)
         fraction = (self.step_index / self.n_steps)[:, None]
@@ -492,9 +554,9 @@ class FleetSimulator:
 
 
 def _kernel_params(config: FleetConfig, radius: float, n_steps: int,
-                   layout: ObservationLayout) -> kernel.KernelParams:
+                   layout: ObservationLayout, step_limit: int = -1) -> kernel.KernelParams:
     """The kernel's parameters for ``config`` (r = ``radius``, truncation at ``n_steps``,
-    observation offsets and bounds of ``layout``)."""
+    observation offsets and bounds of ``layout``, a reactive episode's ``step_limit``)."""
     unknown = config.dynamics == "unknown"
     noise = config.plant.disturbance_noise_std if unknown else (0.0, 0.0)
     robot = config.robot
@@ -528,7 +590,10 @@ def _kernel_params(config: FleetConfig, radius: float, n_steps: int,
         at_leader_acceleration=layout.leader_acceleration.start,
         at_neighbors=layout.neighbors.start, at_neighbor_mask=layout.neighbor_mask.start,
         at_circumradius=layout.circumradius, at_side=layout.side_index,
-        n_followers=n, obs_size=layout.size, rotations=rotations, low=low, high=high)
+        n_followers=n, obs_size=layout.size, reactive=config.reactive,
+        resume_error=config.reactive_resume_error, stop_error=config.reactive_stop_error,
+        rate_step=config.reactive_rate_step, step_limit=step_limit if config.reactive else -1,
+        rotations=rotations, low=low, high=high)
 
 
 _BANK_FIELDS = ("position", "heading", "velocity", "acceleration", "position_error", "nees",

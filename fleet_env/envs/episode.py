@@ -18,6 +18,7 @@ from fleet_env.actions import ActionMap
 from fleet_env.config import FleetConfig
 from fleet_env.envs.validation import check_seed, reset_overrides
 from fleet_env.fleet import LIVE
+from fleet_env.leader_clock import CLOCK, RATE
 from fleet_env.sim import FleetSimulator, StepResult
 from fleet_env.tasks import METRIC_KEYS, REWARD_KEYS, TABLE_COLUMNS
 
@@ -29,6 +30,16 @@ _REWARD = TABLE_COLUMNS.index("reward")
 def team_rewards(result: StepResult) -> np.ndarray:
     """The sum of the followers' rewards of each env, (B,) float64 (the centralized reward)."""
     return result.table[..., _REWARD].sum(axis=-1)
+
+
+#: Extra ``infos`` keys of a reactive leader (docs/reactive_leader.md): how far along its
+#: planned track it is, in [0, 1], and its pace r in [0, 1] (the same for every follower).
+LEADER_INFO_KEYS = ("leader_progress", "leader_rate")
+
+
+def leader_infos(sim: FleetSimulator) -> dict[str, np.ndarray]:
+    """The :data:`LEADER_INFO_KEYS` of every env, (B,) float64 each."""
+    return {"leader_progress": sim.leader_progress, "leader_rate": sim.leader_rate}
 
 
 def info_keys(stepped: bool) -> tuple[str, ...]:
@@ -159,6 +170,9 @@ class SingleEpisode:
         columns = {key: row[:, col] for col, key in enumerate(info_keys(stepped))}
         if self.managed:
             columns["alive"] = self.sim.status[0] == LIVE
+        if self.config.reactive:
+            n = len(self.agents)
+            columns.update({k: np.full(n, v[0]) for k, v in leader_infos(self.sim).items()})
         return columns
 
     def rewards_and_infos(self, result: StepResult, stepped: bool
@@ -168,7 +182,16 @@ class SingleEpisode:
         that clients which fix their info spec at a reset (TorchRL) see one set of keys."""
         rows = result.table[0].tolist()
         if stepped:
-            return [row[_REWARD] for row in rows], [dict(zip(INFO_KEYS, row)) for row in rows]
-        unpaid = dict.fromkeys(REWARD_INFO_KEYS, 0.0)
-        return ([0.0] * len(rows),
-                [{**dict(zip(METRIC_KEYS, row)), **unpaid} for row in rows])
+            rewards, infos = ([row[_REWARD] for row in rows],
+                              [dict(zip(INFO_KEYS, row)) for row in rows])
+        else:
+            unpaid = dict.fromkeys(REWARD_INFO_KEYS, 0.0)
+            rewards, infos = ([0.0] * len(rows),
+                              [{**dict(zip(METRIC_KEYS, row)), **unpaid} for row in rows])
+        if self.config.reactive:
+            clock = self.sim.leader_clock[0].tolist()    # python floats, no array work
+            leader = {"leader_progress": min(clock[CLOCK] / self.sim.track_steps, 1.0),
+                      "leader_rate": clock[RATE]}
+            for info in infos:
+                info.update(leader)
+        return rewards, infos
