@@ -20,6 +20,8 @@ $(VENV)/.installed: pyproject.toml Makefile
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet "torch==$(TORCH_VERSION)" $(TORCH_INDEX)
 	$(BIN)/python -m pip install --quiet -e ".[$(EXTRAS)]"
+	# compile the step kernel into numba's cache now: a program's first reset then loads it
+	$(BIN)/fleet-env warmup
 	touch $@
 
 setup: $(VENV)/.installed

@@ -3,7 +3,8 @@
 Every subcommand is a :class:`~baselines.jobs.Job` declared beside the code it runs
 (``demo``, ``reproduce``, ``slam`` and ``slam-overhead`` in :mod:`baselines.evaluation.reports`,
 ``evaluate`` in :mod:`baselines.evaluation.harness`, ``train`` in
-:mod:`baselines.training.stable_baselines`, ``data`` in :mod:`baselines.data`); the job modules are imported only when their
+:mod:`baselines.training.stable_baselines`, ``data`` in :mod:`baselines.data`, ``warmup`` in
+:mod:`baselines.warmup`); the job modules are imported only when their
 subcommand runs, so ``fleet-env --help`` stays quick and ``fleet-env demo`` never loads
 Stable-Baselines3. ``bench`` measures the source checkout: its code lives in the repository's
 ``benchmarks/`` package (peer scenarios, throughput cases) and is not part of the installed
@@ -32,6 +33,7 @@ COMMANDS: dict[str, str] = {
     "slam": "baselines.evaluation.reports.victoria_park_report",
     "slam-overhead": "baselines.evaluation.reports.slam_overhead",
     "data": "baselines.data",
+    "warmup": "baselines.warmup",
 }
 EXAMPLES = """\
 examples:
@@ -43,6 +45,7 @@ examples:
   fleet-env bench --quick                 # step throughput against mpe2 and VMAS
   fleet-env slam --duration 120           # EKF-SLAM on the Victoria Park data set
   fleet-env data fetch victoria_park      # download it into the user cache
+  fleet-env warmup                        # compile the kernels now (make setup does)
 
 Run 'fleet-env COMMAND --help' for the options of a command."""
 CHECKOUT = Path(__file__).resolve().parents[1]   # the repository, for an editable install
