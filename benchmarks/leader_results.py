@@ -65,10 +65,11 @@ class Row:
 
 
 def base_config() -> FleetConfig:
-    """The common configuration: EKF-SLAM localization on the evaluation SLAM pool (no
-    training realisation)."""
-    return make_config(localization="ekf_slam",
-                       slam=replace(SlamSettings(), seed=EVALUATION_SLAM_SEED))
+    """The common configuration: EKF-SLAM localization with a fresh leader SLAM run (and
+    world) per episode on every path, no pool (``slam.pool_size=None``): every row has one
+    independent noise trace per seed, as a random path has anyway."""
+    return make_config(localization="ekf_slam", slam=replace(
+        SlamSettings(), seed=EVALUATION_SLAM_SEED, pool_size=None))
 
 
 def case_of(path: str, navigation: str) -> Case:
@@ -149,16 +150,22 @@ def results_table(rows: Sequence[Row]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def ratio_table(rows: Sequence[Row], key: str = "shape_rms_moving") -> str:
-    """Per path and controller: the estimate row's mean of ``key`` over the truth row's."""
-    mean = {(r.path, r.navigation, r.controller): float(np.nanmean(r.values[key]))
-            for r in rows if not r.failure}
+def ratio_table(rows: Sequence[Row]) -> str:
+    """Per path: the estimate row's mean over the truth row's of each controller's
+    ``shape_rms_moving`` and of the leader's estimate error (the first controller's rows)."""
+    def ratio(path: str, controller: str, key: str) -> str:
+        cells = {r.navigation: r for r in rows if (r.path, r.controller) == (path, controller)}
+        if any(n not in cells or cells[n].failure for n in NAVIGATIONS):
+            return "–"
+        truth, estimate = (float(np.nanmean(cells[n].values[key])) for n in NAVIGATIONS)
+        return f"{estimate / truth:.3f}"
+
     controllers = list(dict.fromkeys(r.controller for r in rows))
-    lines = ["| path | " + " | ".join(controllers) + " |", "|" + "---|" * (len(controllers) + 1)]
+    header = ["path"] + [f"E_shape mov, {c}" for c in controllers] + ["leader est. err."]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for path in dict.fromkeys(r.path for r in rows):
-        cells = [f"{mean[(path, 'estimate', c)] / mean[(path, 'truth', c)]:.3f}"
-                 if (path, "estimate", c) in mean and (path, "truth", c) in mean else "–"
-                 for c in controllers]
+        cells = [ratio(path, c, "shape_rms_moving") for c in controllers]
+        cells.append(ratio(path, controllers[0], "estimate_error_rms"))
         lines.append(f"| {path} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
@@ -200,7 +207,6 @@ def distribution_text(config: FleetConfig) -> str:
 def markdown(rows: Sequence[Row], seeds: Sequence[int], controllers: Sequence[str],
              total: float, command: str) -> str:
     labels = ", ".join(LABELS[c] for c in controllers)
-    pool = base_config().slam.pool_size
     cut = ("" if tuple(controllers) == CONTROLLERS else
            f" Only {labels} ran (the quick mode); C1 and C2-PD are left out.")
     return "\n".join([
@@ -213,8 +219,11 @@ def markdown(rows: Sequence[Row], seeds: Sequence[int], controllers: Sequence[st
         f"{labels}; {N_FOLLOWERS} followers, {DYNAMICS} dynamics, EKF-SLAM localization, "
         f"seeds {seeds[0]}-{seeds[-1]} (the evaluation seeds, {len(seeds)} episodes per row, "
         "the same seeds in every row). `random`: a fresh path, world and leader SLAM run per "
-        "episode; `thesis_s1`/`thesis_s2`: the evaluation pool of "
-        f"{pool} SLAM realisations (`slam.pool_size`). Each row is one batched rollout "
+        "episode; `thesis_s1`/`thesis_s2`: the thesis path, and a fresh world and SLAM run "
+        "per episode too (`slam.pool_size=None`, not the default pool of 16 realisations: "
+        "every row then has one independent SLAM noise trace per seed; the pooled setting "
+        "of the thesis reproduction is compared in [leader_paths.md](leader_paths.md)). "
+        "Each row is one batched rollout "
         "(`baselines.evaluation.rollout`: one simulator, one env per seed, the core the vector "
         "env wraps). `leader_navigation=\"truth\"`: the leader steers on its true "
         "pose; `\"estimate\"`: on its own EKF-SLAM estimate (docs/leader.md).", "",
@@ -225,11 +234,10 @@ def markdown(rows: Sequence[Row], seeds: Sequence[int], controllers: Sequence[st
         "over the moving window, RMS and largest per episode; leader est. err.: the RMS of "
         "its SLAM position error there. Wall: the whole row (one batched "
         "`baselines.evaluate` cell: env build, resets with their SLAM runs, stepping, "
-        "metrics; a thesis path's first row also fills the memoised pool), in brackets the "
-        "batched stepping alone.", "",
+        "metrics), in brackets the batched stepping alone.", "",
         results_table(rows),
-        "Estimate over truth navigation, the ratio of the mean E_shape mov (> 1: the "
-        "formation is worse when the leader steers on its estimate):", "",
+        "Estimate over truth navigation, the ratio of the means (> 1: larger when the "
+        "leader steers on its estimate):", "",
         ratio_table(rows),
         "## Reactive leader and SLAM speed (quoted)", "",
         "Copied from the committed pages, not re-run here.", "",

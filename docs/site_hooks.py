@@ -31,13 +31,15 @@ RESULTS = (
                       ("Metrics per cell", "metrics.md"), ("C2 variants", "variants.md"),
                       ("Bandwidth rule", "bandwidth.md"))),
     ("SLAM", (("Leader SLAM in the loop", "slam.md"), ("Simulated SLAM episode", "slam_episode.md"),
-              ("SLAM overhead", "slam_overhead.md"), ("Victoria Park", "victoria_park.md"))),
+              ("SLAM overhead", "slam_overhead.md"), ("Victoria Park", "victoria_park.md"),
+              ("SLAM speed", "slam_speed.md"))),
     ("Speed", (("Throughput", "throughput.md"), ("Cold start", "cold_start.md"),
                ("Soak", "soak.md"))),
     ("Learning", (("Learned policies", "learning/README.md"),
                   ("Policy evaluation", "learning/evaluation.md"))),
     ("Fleet management", (("Reference controllers on the tasks", "fleet_management.md"),)),
-    ("Leader", (("Leader on any path", "leader_paths.md"),)),
+    ("Leader", (("Leader on any path", "leader_paths.md"),
+                ("Reference controllers, truth vs estimate", "leader.md"))),
     ("Reactive leader", (("Completion and cost", "reactive_leader.md"),)),
 )
 _ROLE = re.compile(r":(?:class|func|meth|mod|data|attr|obj|exc):`~?([^`]+)`")
