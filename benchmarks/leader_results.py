@@ -90,7 +90,8 @@ def leader_values(record: EpisodeRecord, planned: np.ndarray) -> dict[str, np.nd
 def run_row(path: str, navigation: str, controller: str, seeds: Sequence[int],
             planned: dict[str, np.ndarray]) -> Row:
     """One batched evaluation cell; a truth row sets ``planned[path]`` (each seed's
-    truth-navigated leader, the plan the estimate rows are measured against)."""
+    truth-navigated leader, the plan the estimate rows are measured against; NaN deviations
+    if no truth row of the path ran)."""
     case, label = case_of(path, navigation), LABELS[controller]
     start = time.perf_counter()
     cell = evaluate({label: controller}, cases=[case], seeds=seeds, config=base_config(),
@@ -100,7 +101,8 @@ def run_row(path: str, navigation: str, controller: str, seeds: Sequence[int],
     if cell.record is not None:
         if navigation == "truth":
             planned.setdefault(path, cell.record.leader_positions.copy())
-        values.update(leader_values(cell.record, planned[path]))
+        plan = planned.get(path, np.full_like(cell.record.leader_positions, np.nan))
+        values.update(leader_values(cell.record, plan))
         values["return_per_follower"] = values["return"] / cell.record.n_followers
     return Row(path, navigation, label, values, wall, cell.wall_time, cell.failure)
 

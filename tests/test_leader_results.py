@@ -39,8 +39,12 @@ def test_quick_page_has_every_row_with_finite_numbers(tmp_path, capsys):
         else:                                         # the estimate moves the real leader
             assert 1.0 < dev_rms <= dev_max, row
         assert float(row[-1].split()[0]) >= 0
-    assert "## Reactive leader and SLAM speed" in text and "| C1-FF | 3326" in text
-    assert "`predict` per call, 15 landmarks" in text
+    assert "## Reactive leader and SLAM speed" in text
+    for name, row in (("reactive_leader.md", "| zero torque |"),
+                      ("slam_speed.md", "| `predict` per call, 15 landmarks |")):
+        quoted = [line for line in (leader_results.RESULTS / name).read_text().splitlines()
+                  if line.startswith(row)]
+        assert len(quoted) == 1 and quoted[0] in text, name     # copied from the page
     assert "13 waypoints 1 m apart" in text and "0.70 1/m" in text
 
 
