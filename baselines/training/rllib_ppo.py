@@ -26,6 +26,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from baselines.training.ray_cluster import local_cluster, spread_resources
 from fleet_env.config import make_config
 from fleet_env.validation import check_count, check_counts, check_probability
 
@@ -58,6 +59,9 @@ class RLlibSettings:
     iterations : training iterations (each samples ``train_batch_size`` agent steps).
     num_env_runners : remote sampling actors (0: sample in the driver);
         ``envs_per_runner`` envs each.
+    spread_nodes : 0, or spread the env runners over this many nodes, each started with one
+        unit of the custom resource ``fleet_sampler``
+        (:func:`baselines.training.ray_cluster.spread_resources`).
     train_batch_size, minibatch_size, num_epochs, lr, gamma, lambda_ : PPO (RLlib names).
     hidden : the shared module's MLP layer sizes. seed : RLlib's seed.
     """
@@ -67,6 +71,7 @@ class RLlibSettings:
     iterations: int = 20
     num_env_runners: int = 1
     envs_per_runner: int = 1
+    spread_nodes: int = 0
     train_batch_size: int = 8000
     minibatch_size: int = 512
     num_epochs: int = 10
@@ -81,6 +86,10 @@ class RLlibSettings:
                      "num_epochs"):
             check_count(name, getattr(self, name), 1)
         check_count("num_env_runners", self.num_env_runners, 0)
+        check_count("spread_nodes", self.spread_nodes, 0)
+        if self.spread_nodes and not self.num_env_runners:
+            raise ValueError("invalid field 'spread_nodes': there are no env runners to spread "
+                             "(num_env_runners is 0)")
         if self.minibatch_size > self.train_batch_size:
             raise ValueError(f"invalid field 'minibatch_size': {self.minibatch_size} is larger "
                              f"than train_batch_size {self.train_batch_size}")
@@ -88,6 +97,13 @@ class RLlibSettings:
             check_probability(name, getattr(self, name), allow_zero=False)
         check_counts("hidden", self.hidden)
         make_config(**dict(self.env))   # validates the env overrides
+
+
+def runner_resources(settings: RLlibSettings) -> dict[str, float]:
+    """The custom Ray resources each env runner asks for (none unless spread over nodes)."""
+    if not settings.spread_nodes:
+        return {}
+    return spread_resources(settings.num_env_runners, settings.spread_nodes)
 
 
 def build_config(settings: RLlibSettings):
@@ -105,6 +121,7 @@ def build_config(settings: RLlibSettings):
         .environment(ENV_NAME, env_config=dict(settings.env), normalize_actions=True)
         .env_runners(num_env_runners=settings.num_env_runners,
                      num_envs_per_env_runner=settings.envs_per_runner,
+                     custom_resources_per_env_runner=runner_resources(settings),
                      env_to_module_connector=lambda env, spaces=None, device=None:
                          MeanStdFilter(multi_agent=True))
         .multi_agent(policies={SHARED_MODULE}, policy_mapping_fn=shared_policy)
@@ -120,9 +137,11 @@ def build_config(settings: RLlibSettings):
 
 @dataclass
 class RLlibResult:
-    """Per-iteration summaries (mean episode return of all agents, timesteps, seconds)."""
+    """Per-iteration summaries (mean episode return of all agents, timesteps, seconds) and
+    the Ray node id each env runner ran on (the driver's, without remote runners)."""
 
     settings: RLlibSettings
+    env_runner_nodes: list[str] = field(default_factory=list)
     returns: list[float] = field(default_factory=list)
     timesteps: list[int] = field(default_factory=list)
     seconds: list[float] = field(default_factory=list)
@@ -133,6 +152,18 @@ def _episode_return(result: dict[str, Any]) -> float:
     runners = result.get("env_runners", {})
     value = runners.get("episode_return_mean", float("nan"))
     return float(value) if value is not None else float("nan")
+
+
+def _node_id(env_runner: Any) -> str:
+    import ray
+
+    return ray.get_runtime_context().get_node_id()
+
+
+def env_runner_nodes(algo: Any) -> list[str]:
+    """The Ray node id of each remote env runner of ``algo`` (of its local one if none)."""
+    local = algo.config.num_env_runners == 0
+    return list(algo.env_runner_group.foreach_env_runner(_node_id, local_env_runner=local))
 
 
 def train_rllib(settings: RLlibSettings, *, address: str | None = None, num_cpus: int | None = 2,
@@ -151,6 +182,10 @@ def train_rllib(settings: RLlibSettings, *, address: str | None = None, num_cpus
     algo = build_config(settings).build_algo()
     result = RLlibResult(settings)
     try:
+        result.env_runner_nodes = env_runner_nodes(algo)
+        if verbose:
+            print(f"env runners on {len(set(result.env_runner_nodes))} node(s): "
+                  f"{result.env_runner_nodes}", flush=True)
         for iteration in range(settings.iterations):
             start = time.perf_counter()
             stats = algo.train()
@@ -165,7 +200,8 @@ def train_rllib(settings: RLlibSettings, *, address: str | None = None, num_cpus
             out.mkdir(parents=True, exist_ok=True)
             result.checkpoint = Path(algo.save_to_path(str(out / "checkpoint")))
             (out / "summary.json").write_text(json.dumps(
-                {"settings": asdict(settings), "returns": result.returns,
+                {"settings": asdict(settings), "env_runner_nodes": result.env_runner_nodes,
+                 "returns": result.returns,
                  "timesteps": result.timesteps, "seconds": result.seconds}, indent=2) + "\n")
     finally:
         algo.stop()
@@ -182,7 +218,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--address", default=None,
                         help="Ray cluster address: auto, HOST:6379 or ray://HOST:10001 "
                              "(default: start Ray locally)")
-    parser.add_argument("--num-cpus", type=int, default=2, help="CPUs of a local Ray")
+    parser.add_argument("--num-cpus", type=int, default=2,
+                        help="CPUs of a local Ray (of each node with --local-nodes)")
+    parser.add_argument("--local-nodes", type=int, default=0,
+                        help="start a local Ray cluster of this many nodes and spread the env "
+                             "runners over them (ray.cluster_utils.Cluster)")
+    parser.add_argument("--spread-nodes", type=int, default=defaults.spread_nodes,
+                        help="spread the env runners over this many nodes of the cluster at "
+                             "--address, each started with --resources='{\"fleet_sampler\": 1}'")
     parser.add_argument("--iterations", type=int, default=defaults.iterations)
     parser.add_argument("--env-runners", type=int, default=defaults.num_env_runners)
     parser.add_argument("--envs-per-runner", type=int, default=defaults.envs_per_runner)
@@ -202,8 +245,15 @@ def main(argv: Sequence[str] | None = None) -> int:
              ("dynamics", args.dynamics), ("max_cycles", args.max_cycles)),
         iterations=args.iterations, num_env_runners=args.env_runners,
         envs_per_runner=args.envs_per_runner, train_batch_size=args.train_batch_size,
-        seed=args.seed)
-    result = train_rllib(settings, address=args.address, num_cpus=args.num_cpus, out=args.out)
+        spread_nodes=args.local_nodes or args.spread_nodes, seed=args.seed)
+    if args.local_nodes:
+        if args.address:
+            raise SystemExit("--local-nodes starts its own cluster: drop --address")
+        with local_cluster(cpus_per_node=[args.num_cpus] * args.local_nodes):
+            result = train_rllib(settings, out=args.out)
+    else:
+        result = train_rllib(settings, address=args.address, num_cpus=args.num_cpus,
+                             out=args.out)
     print(f"episode return per iteration: {[round(r, 1) for r in result.returns]}"
           + (f"; checkpoint {result.checkpoint}" if result.checkpoint else ""))
     return 0
