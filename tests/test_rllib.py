@@ -15,9 +15,10 @@ from baselines.training.rllib_ppo import (  # noqa: E402
 )
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def ray_session():
-    """One local Ray instance for the whole test session (starting one takes seconds)."""
+    """One local Ray instance for this module (starting one takes seconds), shut down before
+    another module starts its own (tests/test_rllib_cluster.py)."""
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     yield
     ray.shutdown()
@@ -52,4 +53,4 @@ def test_one_training_iteration_with_one_env_runner(ray_session, tmp_path):
     assert len(result.returns) == 1 and np.isfinite(result.returns[0])
     assert result.timesteps[0] >= 300 // 3     # env steps: all three followers step at once
     assert result.checkpoint is not None and result.checkpoint.is_dir()
-    assert ray.is_initialized()                # the session's instance is left running
+    assert ray.is_initialized()                # the module's instance is left running

@@ -13,6 +13,14 @@ On a cluster: start Ray there (``ray start --head`` on the head node, ``ray star
 and raise ``--env-runners`` to the number of CPUs to sample on. Every node needs this project
 installed (``pip install -e '.[rllib]'``), since env runners build the env there. Without
 ``--address``, Ray starts a local instance with ``--num-cpus`` CPUs.
+
+Spreading the env runners over the nodes: start every node with one unit of the custom
+resource ``fleet_sampler`` (``ray start ... --resources='{"fleet_sampler": 1}'``) and pass
+``--spread-nodes`` (the number of such nodes); each runner then asks for a share of it, so no
+node holds more than ``ceil(runners / nodes)`` of them. ``--local-nodes 2`` starts such a
+cluster on this machine (:func:`baselines.training.ray_cluster.local_cluster`: a head and a
+worker node, separate Ray node processes, ``--num-cpus`` CPUs each) and spreads over it. The
+result lists the Ray node id of every env runner (``RLlibResult.env_runner_nodes``).
 """
 
 from __future__ import annotations
