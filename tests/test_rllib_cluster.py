@@ -93,3 +93,27 @@ def test_one_iteration_with_env_runners_on_two_nodes():
     assert len(result.returns) == 1 and np.isfinite(result.returns[0])
     assert result.timesteps[0] >= 240 // 3 and math.isfinite(result.seconds[0])
     assert not ray.is_initialized() and alive(pids) == []
+
+
+class FakeRunnerGroup:
+    """An ``EnvRunnerGroup`` of remote runners on given nodes (``foreach`` gets node ids)."""
+
+    def __init__(self, nodes: dict[int, str]):
+        self.nodes = nodes
+
+    def healthy_worker_ids(self) -> list[int]:
+        return sorted(self.nodes)
+
+    def foreach_env_runner(self, func, *, remote_worker_ids, local_env_runner):
+        assert not local_env_runner
+        return [self.nodes[i] for i in remote_worker_ids]
+
+
+def test_the_scaling_benchmark_takes_runners_interleaved_over_nodes_head_first(monkeypatch):
+    from benchmarks import rllib_scaling
+
+    monkeypatch.setattr(rllib_scaling, "_node_id", lambda runner: "head")
+    algo = type("Algo", (), {"env_runner_group": FakeRunnerGroup(
+        {1: "worker", 2: "worker", 3: "head", 4: "head"})})()
+    order = rllib_scaling.runner_ids_spread(algo)
+    assert order == [3, 1, 4, 2]           # 1 runner: head; 2: one per node; 4: two per node
