@@ -112,8 +112,33 @@ class FakeRunnerGroup:
 def test_the_scaling_benchmark_takes_runners_interleaved_over_nodes_head_first(monkeypatch):
     from benchmarks import rllib_scaling
 
-    monkeypatch.setattr(rllib_scaling, "_node_id", lambda runner: "head")
+    monkeypatch.setattr(rllib_scaling, "runner_node_id", lambda runner=None: "head")
     algo = type("Algo", (), {"env_runner_group": FakeRunnerGroup(
         {1: "worker", 2: "worker", 3: "head", 4: "head"})})()
     order = rllib_scaling.runner_ids_spread(algo)
     assert order == [3, 1, 4, 2]           # 1 runner: head; 2: one per node; 4: two per node
+
+
+def test_the_local_nodes_option_trains_on_a_local_cluster_spread_over_it(monkeypatch):
+    from contextlib import contextmanager
+
+    from baselines.training import rllib_ppo
+
+    calls = {}
+
+    @contextmanager
+    def fake_cluster(cpus_per_node):
+        calls["cpus_per_node"] = list(cpus_per_node)
+        yield None
+
+    def fake_train(settings, **kwargs):
+        calls["settings"], calls["kwargs"] = settings, kwargs
+        return rllib_ppo.RLlibResult(settings)
+
+    monkeypatch.setattr(rllib_ppo, "local_cluster", fake_cluster)
+    monkeypatch.setattr(rllib_ppo, "train_rllib", fake_train)
+    assert rllib_ppo.main(["--local-nodes", "2", "--num-cpus", "3", "--env-runners", "4"]) == 0
+    assert calls["cpus_per_node"] == [3, 3] and "address" not in calls["kwargs"]
+    assert calls["settings"].spread_nodes == 2 and calls["settings"].num_env_runners == 4
+    with pytest.raises(SystemExit, match="drop --address"):
+        rllib_ppo.main(["--local-nodes", "2", "--address", "auto"])

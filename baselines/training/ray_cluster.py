@@ -86,6 +86,13 @@ def local_cluster(cpus_per_node: Sequence[int] = (2, 2), *, object_store_mb: int
         cluster.shutdown()
 
 
+def runner_node_id(env_runner: Any = None) -> str:
+    """The Ray node id of the process it runs in (``foreach_env_runner`` passes the runner)."""
+    import ray
+
+    return ray.get_runtime_context().get_node_id()
+
+
 def alive_node_ids() -> list[str]:
     """The ids of the alive nodes of the cluster the driver is connected to."""
     import ray

@@ -34,7 +34,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from baselines.training.ray_cluster import local_cluster, spread_resources
+from baselines.training.ray_cluster import local_cluster, runner_node_id, spread_resources
 from fleet_env.config import make_config
 from fleet_env.validation import check_count, check_counts, check_probability
 
@@ -162,16 +162,11 @@ def _episode_return(result: dict[str, Any]) -> float:
     return float(value) if value is not None else float("nan")
 
 
-def _node_id(env_runner: Any) -> str:
-    import ray
-
-    return ray.get_runtime_context().get_node_id()
-
-
 def env_runner_nodes(algo: Any) -> list[str]:
     """The Ray node id of each remote env runner of ``algo`` (of its local one if none)."""
     local = algo.config.num_env_runners == 0
-    return list(algo.env_runner_group.foreach_env_runner(_node_id, local_env_runner=local))
+    return list(algo.env_runner_group.foreach_env_runner(runner_node_id,
+                                                             local_env_runner=local))
 
 
 def train_rllib(settings: RLlibSettings, *, address: str | None = None, num_cpus: int | None = 2,
