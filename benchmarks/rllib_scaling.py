@@ -13,7 +13,12 @@ two each. Idle runners cost nothing, so a subset samples as an algorithm with th
 would. The runner counts alternate in each round (forward, then backward) since the machine is
 shared; the table gives the median and best of the rounds. Throughput counts env steps (one
 step of every follower at once) per second of wall time of the call, the driver's round trip
-included; follower steps are ``n`` times as many.
+included; follower steps are ``n`` times as many. A runner's own rate (its steps over the
+seconds inside its ``sample``) falls as runners share the cores; the call's rate also waits
+for the slowest runner, as RLlib's synchronous sampling does in ``Algorithm.train``. Its rate
+per CPU second (its process's CPU time inside ``sample``) stays put when the cores are the
+bound; "cores in use" is the runners' CPU seconds over the call's wall seconds: what the
+machine gave them.
 """
 
 from __future__ import annotations
@@ -25,21 +30,16 @@ import statistics
 import sys
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from baselines.jobs import int_at_least, print_written, write_text
-from baselines.training.ray_cluster import local_cluster
+from baselines.training.ray_cluster import local_cluster, runner_node_id
 from baselines.training.rllib_ppo import RLlibSettings, build_config
 
 RUNNER_COUNTS = (1, 2, 4)
 NODE_CPUS = (2, 2)
-
-
-def _node_id(env_runner: Any) -> str:
-    import ray
-
-    return ray.get_runtime_context().get_node_id()
 
 
 def runner_ids_spread(algo: Any) -> list[int]:
@@ -47,8 +47,9 @@ def runner_ids_spread(algo: Any) -> list[int]:
     first: a prefix of k runners is spread."""
     group = algo.env_runner_group
     ids = group.healthy_worker_ids()
-    nodes = group.foreach_env_runner(_node_id, remote_worker_ids=ids, local_env_runner=False)
-    by_node: dict[str, list[int]] = {_node_id(None): []}
+    nodes = group.foreach_env_runner(runner_node_id, remote_worker_ids=ids,
+                                     local_env_runner=False)
+    by_node: dict[str, list[int]] = {runner_node_id(): []}
     for runner_id, node in zip(ids, nodes, strict=True):
         by_node.setdefault(node, []).append(runner_id)
     columns = [column for column in by_node.values() if column]
@@ -56,46 +57,78 @@ def runner_ids_spread(algo: Any) -> list[int]:
             if i < len(column)]
 
 
-def timed_sample(algo: Any, runner_ids: list[int], steps: int) -> tuple[int, float]:
-    """Env steps sampled by ``runner_ids`` at once, ``steps`` each, and the wall seconds."""
-    def sample(env_runner: Any) -> int:
-        return sum(episode.env_steps() for episode in env_runner.sample(num_timesteps=steps))
+@dataclass(frozen=True)
+class Sample:
+    """One timed call: its wall seconds, and each runner's env steps, wall seconds and CPU
+    seconds (of its process) inside ``sample``."""
+
+    seconds: float
+    runner_steps: tuple[int, ...]
+    runner_seconds: tuple[float, ...]
+    runner_cpu: tuple[float, ...]
+
+    @property
+    def rate(self) -> float:
+        """Env steps of all runners per wall second of the call."""
+        return sum(self.runner_steps) / self.seconds
+
+    @property
+    def runner_rates(self) -> list[float]:
+        return [n / t for n, t in zip(self.runner_steps, self.runner_seconds, strict=True)]
+
+    @property
+    def runner_cpu_rates(self) -> list[float]:
+        return [n / t for n, t in zip(self.runner_steps, self.runner_cpu, strict=True)]
+
+    @property
+    def cores(self) -> float:
+        """The CPU cores the runners used together during the call."""
+        return sum(self.runner_cpu) / self.seconds
+
+
+def timed_sample(algo: Any, runner_ids: list[int], steps: int) -> Sample:
+    """``runner_ids`` sample ``steps`` env steps each, at once."""
+    def sample(env_runner: Any) -> tuple[int, float, float]:
+        start, start_cpu = time.perf_counter(), time.process_time()
+        episodes = env_runner.sample(num_timesteps=steps)
+        return (sum(episode.env_steps() for episode in episodes), time.perf_counter() - start,
+                time.process_time() - start_cpu)
 
     start = time.perf_counter()
     counts = algo.env_runner_group.foreach_env_runner(sample, remote_worker_ids=runner_ids,
                                                       local_env_runner=False)
-    return sum(counts), time.perf_counter() - start
+    seconds = time.perf_counter() - start
+    return Sample(seconds, *(tuple(column) for column in zip(*counts, strict=True)))
 
 
-def measure(steps: int, rounds: int) -> tuple[dict[int, list[float]], list[str]]:
-    """Env steps/s of each runner count per round, and the node of each runner."""
+def measure(steps: int, rounds: int) -> tuple[dict[int, list[Sample]], list[str]]:
+    """The timed calls of each runner count, one per round, and the node of each runner."""
     settings = RLlibSettings(num_env_runners=max(RUNNER_COUNTS), spread_nodes=len(NODE_CPUS))
-    rates: dict[int, list[float]] = {k: [] for k in RUNNER_COUNTS}
+    samples: dict[int, list[Sample]] = {k: [] for k in RUNNER_COUNTS}
     with local_cluster(cpus_per_node=NODE_CPUS):
         algo = build_config(settings).build_algo()
         try:
             order = runner_ids_spread(algo)
             nodes = algo.env_runner_group.foreach_env_runner(
-                _node_id, remote_worker_ids=order, local_env_runner=False)
+                runner_node_id, remote_worker_ids=order, local_env_runner=False)
             timed_sample(algo, order, steps)           # warm: first episodes, connectors
             for round_ in range(rounds):
                 counts = RUNNER_COUNTS if round_ % 2 == 0 else RUNNER_COUNTS[::-1]
                 for k in counts:
-                    sampled, seconds = timed_sample(algo, order[:k], steps)
-                    rates[k].append(sampled / seconds)
-                    print(f"round {round_ + 1}: {k} runner(s) {sampled / seconds:.0f} env "
+                    samples[k].append(timed_sample(algo, order[:k], steps))
+                    print(f"round {round_ + 1}: {k} runner(s) {samples[k][-1].rate:.0f} env "
                           f"steps/s", flush=True)
         finally:
             algo.stop()
-    return rates, nodes
+    return samples, nodes
 
 
 def report(steps: int, rounds: int) -> str:
     load = os.getloadavg()[0]
     start = time.perf_counter()
-    rates, nodes = measure(steps, rounds)
+    samples, nodes = measure(steps, rounds)
     n_followers = dict(RLlibSettings().env)["n_followers"]
-    base = statistics.median(rates[1])
+    base = statistics.median(s.rate for s in samples[1])
     lines = ["# RLlib sampling throughput against env runners, local 2-node Ray cluster "
              "(issue 15)", "",
              (f"- machine: **{os.cpu_count()} CPUs** (physical cores bound the scaling: the "
@@ -108,12 +141,22 @@ def report(steps: int, rounds: int) -> str:
               f"{', '.join(node[:8] for node in nodes)} (the first is the head node)"),
              "- shared machine: other jobs run; compare the rows of one run", "",
              "| env runners | nodes | env steps/s (median) | best | follower steps/s (median) "
-             "| vs 1 runner |", "|---:|---:|---:|---:|---:|---:|"]
+             "| vs 1 runner | one runner: env steps/s | per CPU second | cores in use |",
+             "|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for k in RUNNER_COUNTS:
-        median = statistics.median(rates[k])
-        lines.append(f"| {k} | {len(set(nodes[:k]))} | {median:.0f} | {max(rates[k]):.0f} | "
-                     f"{median * n_followers:.0f} | {median / base:.2f}x |")
-    lines += ["", (f"Wall time {time.perf_counter() - start:.0f} s (cluster start and algorithm "
+        rates = [s.rate for s in samples[k]]
+        own = statistics.median(r for s in samples[k] for r in s.runner_rates)
+        cpu = statistics.median(r for s in samples[k] for r in s.runner_cpu_rates)
+        cores = statistics.median(s.cores for s in samples[k])
+        median = statistics.median(rates)
+        lines.append(f"| {k} | {len(set(nodes[:k]))} | {median:.0f} | {max(rates):.0f} | "
+                     f"{median * n_followers:.0f} | {median / base:.2f}x | {own:.0f} | {cpu:.0f} | "
+                     f"{cores:.2f} |")
+    lines += ["", (f"This machine's {os.cpu_count()} CPUs bound the scaling: however many "
+                   "nodes and runners, at most that many runners sample at one time, and other "
+                   "jobs take their share (the load average; \"cores in use\" is what was left "
+                   "to the runners); on a real cluster each node adds its own cores."),
+              "", (f"Wall time {time.perf_counter() - start:.0f} s (cluster start and algorithm "
                    f"build included); load average at the end {os.getloadavg()[0]:.2f}.")]
     return "\n".join(lines) + "\n"
 

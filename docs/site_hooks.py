@@ -33,7 +33,7 @@ RESULTS = (
     ("SLAM", (("Leader SLAM in the loop", "slam.md"), ("Simulated SLAM episode", "slam_episode.md"),
               ("SLAM overhead", "slam_overhead.md"), ("Victoria Park", "victoria_park.md"))),
     ("Speed", (("Throughput", "throughput.md"), ("Cold start", "cold_start.md"),
-               ("Soak", "soak.md"))),
+               ("Soak", "soak.md"), ("RLlib sampling on 2 nodes", "rllib_scaling.md"))),
     ("Learning", (("Learned policies", "learning/README.md"),
                   ("Policy evaluation", "learning/evaluation.md"))),
     ("Fleet management", (("Reference controllers on the tasks", "fleet_management.md"),)),

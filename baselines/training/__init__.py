@@ -6,7 +6,8 @@
 * :mod:`~baselines.training.mixed_team`: ``baselines/MixedTeam-v0``, one learning follower
   among reference-controlled ones;
 * :mod:`~baselines.training.rllib_ppo` (Ray RLlib) and :mod:`~baselines.training.torchrl_env`
-  (TorchRL) on the PettingZoo view;
+  (TorchRL) on the PettingZoo view; :mod:`~baselines.training.ray_cluster`: a local multi-node
+  Ray cluster and env runners spread over a cluster's nodes;
 * :mod:`~baselines.training.learning_study`: the committed learning study.
 
 Imports: :mod:`fleet_env`, :mod:`baselines.policies`, :mod:`baselines.evaluation` (the study
