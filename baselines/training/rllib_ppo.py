@@ -182,9 +182,10 @@ def train_rllib(settings: RLlibSettings, *, address: str | None = None, num_cpus
         ray.init(address=address, num_cpus=None if address else num_cpus,
                  include_dashboard=False, log_to_driver=verbose)
         started = True
-    algo = build_config(settings).build_algo()
+    algo = None
     result = RLlibResult(settings)
     try:
+        algo = build_config(settings).build_algo()
         result.env_runner_nodes = env_runner_nodes(algo)
         if verbose:
             print(f"env runners on {len(set(result.env_runner_nodes))} node(s): "
@@ -207,7 +208,8 @@ def train_rllib(settings: RLlibSettings, *, address: str | None = None, num_cpus
                  "returns": result.returns,
                  "timesteps": result.timesteps, "seconds": result.seconds}, indent=2) + "\n")
     finally:
-        algo.stop()
+        if algo is not None:
+            algo.stop()
         if started:
             ray.shutdown()
     return result
