@@ -34,7 +34,7 @@ RESULTS = (
               ("SLAM overhead", "slam_overhead.md"), ("Victoria Park", "victoria_park.md"),
               ("SLAM speed", "slam_speed.md"))),
     ("Speed", (("Throughput", "throughput.md"), ("Cold start", "cold_start.md"),
-               ("Soak", "soak.md"))),
+               ("Soak", "soak.md"), ("RLlib sampling on 2 nodes", "rllib_scaling.md"))),
     ("Learning", (("Learned policies", "learning/README.md"),
                   ("Policy evaluation", "learning/evaluation.md"))),
     ("Fleet management", (("Reference controllers on the tasks", "fleet_management.md"),)),
