@@ -13,13 +13,15 @@ from __future__ import annotations
 from typing import Any
 
 
-def make_torchrl_env(seed: int | None = 0, **config: Any):
+def make_torchrl_env(seed: int | None = 0, device: str = "cpu", **config: Any):
     """``torchrl.envs.PettingZooWrapper`` over ``fleet_env.parallel_env(**config)``: one group
     ``"follower"`` (observations ``(N, 12 + 3k)``, actions ``(N, 2)``), the global state
-    (``return_state``), no agent masks (followers never leave an episode early)."""
+    (``return_state``), no agent masks (followers never leave an episode early); its tensors
+    on ``device``."""
     from torchrl.envs.libs.pettingzoo import PettingZooWrapper
 
     import fleet_env
 
     return PettingZooWrapper(env=fleet_env.parallel_env(**config), return_state=True,
-                             use_mask=False, categorical_actions=False, seed=seed)
+                             use_mask=False, categorical_actions=False, seed=seed,
+                             device=device)
