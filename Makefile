@@ -8,9 +8,11 @@ BIN := $(VENV)/bin
 # torch: the CPU build. On this machine `pip install torch==2.13.0` takes the CPU wheel from
 # disk; elsewhere set TORCH_INDEX="--index-url https://download.pytorch.org/whl/cpu".
 TORCH_VERSION ?= 2.13.0
+# torchvision (BenchMARL needs it) must be the build of the same torch: installed beside it
+TORCHVISION_VERSION ?= 0.28.0
 TORCH_INDEX ?=
 # every extra, so that CI runs the tests of the optional integrations (RLlib, TorchRL, peers)
-EXTRAS ?= viz,render,rl,rllib,torchrl,bench,test,docs
+EXTRAS ?= viz,render,rl,rllib,torchrl,bench,test,docs,benchmarl
 DEMO_OUT ?= out/demo
 
 .PHONY: setup demo test docs clean
@@ -18,7 +20,8 @@ DEMO_OUT ?= out/demo
 $(VENV)/.installed: pyproject.toml Makefile
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet "torch==$(TORCH_VERSION)" $(TORCH_INDEX)
+	$(BIN)/python -m pip install --quiet "torch==$(TORCH_VERSION)" \
+		"torchvision==$(TORCHVISION_VERSION)" $(TORCH_INDEX)
 	$(BIN)/python -m pip install --quiet -e ".[$(EXTRAS)]"
 	touch $@
 
