@@ -50,6 +50,7 @@ nav:
   - Tutorials:
       - tutorials/first_steps.md
       - tutorials/train.md
+      - tutorials/benchmarl.md
       - tutorials/evaluate.md
       - tutorials/wrappers.md
       - tutorials/formation.md

@@ -7,6 +7,8 @@
   among reference-controlled ones;
 * :mod:`~baselines.training.rllib_ppo` (Ray RLlib) and :mod:`~baselines.training.torchrl_env`
   (TorchRL) on the PettingZoo view;
+* :mod:`~baselines.training.benchmarl_task`: the fleet as a BenchMARL task, MAPPO, IPPO and
+  MASAC with a centralized critic on the global ``state()``;
 * :mod:`~baselines.training.learning_study`: the committed learning study.
 
 Imports: :mod:`fleet_env`, :mod:`baselines.policies`, :mod:`baselines.evaluation` (the study
