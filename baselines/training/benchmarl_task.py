@@ -11,7 +11,7 @@ policies act in [-1, 1] (BenchMARL's tanh-normal policies squash into the action
 velocity mode's inner loop keeps even a random policy's torques sane).
 
 >>> result = run_benchmarl("mappo", max_frames=2_000, max_cycles=100)     # doctest: +SKIP
->>> result.frames_per_second, result.losses[-1]["loss_critic"]            # doctest: +SKIP
+>>> result.frames_per_second, result.losses                            # doctest: +SKIP
 
 or ``python -m baselines.training.benchmarl_task --algorithm mappo --frames 6000``. Needs the
 ``benchmarl`` extra. One BenchMARL frame is one step of the whole fleet (N follower steps).
