@@ -91,9 +91,11 @@ def test_one_iteration_of(algorithm, loss, tmp_path):
         assert critic.in_keys == [("follower", "observation")]
 
 
-def test_an_unknown_algorithm_is_refused(tmp_path):
-    with pytest.raises(ValueError, match="algorithm must be one of"):
+def test_an_unknown_algorithm_and_no_frames_are_refused(tmp_path):
+    with pytest.raises(ValueError, match="algorithm: must be one of"):
         run_benchmarl("qmix", save_folder=tmp_path)
+    with pytest.raises(ValueError, match="max_frames: must be an integer >= 1"):
+        run_benchmarl("mappo", max_frames=0, save_folder=tmp_path)
 
 
 def test_the_command_line_rejects_an_unknown_algorithm():

@@ -40,6 +40,7 @@ from tensordict import TensorDictBase
 from torchrl.envs import EnvBase
 
 from baselines.training.torchrl_env import make_torchrl_env
+from fleet_env.validation import check_choice, check_count
 
 #: the BenchMARL algorithm configs :func:`run_benchmarl` runs, by name
 ALGORITHMS = {"mappo": MappoConfig, "ippo": IppoConfig, "masac": MasacConfig}
@@ -176,9 +177,10 @@ def run_benchmarl(algorithm: str = "mappo", task: str | None = None, max_frames:
                   experiment: dict[str, Any] | None = None,
                   **fields: Any) -> BenchmarlResult:
     """Train ``algorithm`` (:data:`ALGORITHMS`) on :func:`fleet_task` ``(task, **fields)`` for
-    ``max_frames`` fleet steps; ``experiment``: keywords of :func:`experiment_config`."""
-    if algorithm not in ALGORITHMS:
-        raise ValueError(f"algorithm must be one of {sorted(ALGORITHMS)}, got {algorithm!r}")
+    ``max_frames`` fleet steps (BenchMARL rounds them up to whole iterations);
+    ``experiment``: keywords of :func:`experiment_config`."""
+    check_choice("algorithm", algorithm, tuple(ALGORITHMS))
+    check_count("max_frames", max_frames, 1)
     recorder = LossRecorder()
     run = Experiment(task=fleet_task(task, **fields),
                      algorithm_config=ALGORITHMS[algorithm].get_from_yaml(),
@@ -196,7 +198,8 @@ def build_parser() -> argparse.ArgumentParser:
                                      description="MAPPO/IPPO/MASAC on the fleet via BenchMARL.")
     parser.add_argument("--algorithm", choices=sorted(ALGORITHMS), default="mappo")
     parser.add_argument("--task", default=None, help="a named task of fleet_env.presets")
-    parser.add_argument("--frames", type=int, default=6_000, help="fleet steps to train")
+    parser.add_argument("--frames", type=int, default=6_000,
+                        help="fleet steps to train (rounded up to iterations of 1,000)")
     parser.add_argument("--max-cycles", type=int, default=200, help="episode length [steps]")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="out/benchmarl", help="BenchMARL's save folder")
