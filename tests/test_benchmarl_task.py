@@ -1,6 +1,8 @@
 """BenchMARL on the fleet: the task's specs and global state, MAPPO, IPPO and MASAC training."""
 
 import math
+import shlex
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,10 +12,13 @@ torch = pytest.importorskip("torch", reason="needs the 'benchmarl' extra (torch)
 
 from baselines.training.benchmarl_task import (  # noqa: E402
     FleetTask,
+    build_parser,
     fleet_task,
     main,
     run_benchmarl,
 )
+
+ROOT = Path(__file__).resolve().parents[1]
 
 #: one BenchMARL iteration: 200 fleet steps from 2 fleets (two 50-step episodes each)
 SMALL = dict(frames_per_batch=200, n_envs=2, minibatch_size=100, minibatch_iters=2,
@@ -101,3 +106,13 @@ def test_an_unknown_algorithm_and_no_frames_are_refused(tmp_path):
 def test_the_command_line_rejects_an_unknown_algorithm():
     with pytest.raises(SystemExit):
         main(["--algorithm", "dqn"])
+
+
+def test_the_documented_commands_are_options_of_the_module():
+    lines = [line for path in (ROOT / "README.md", ROOT / "docs" / "tutorials" / "benchmarl.md")
+             for line in path.read_text().splitlines()
+             if line.startswith("python -m baselines.training.benchmarl_task")]
+    assert len(lines) >= 3, lines
+    for line in lines:
+        args = build_parser().parse_args(shlex.split(line)[3:])
+        assert args.frames == 6_000, line
