@@ -7,6 +7,9 @@ empty ``NUMBA_CACHE_DIR`` (a temporary folder: numba compiles the kernels and ca
 the second the cache the first one filled (what every later run on the machine costs).
 Prints a markdown table and writes ``benchmarks/results/cold_start.md``.
 
+``--after-warmup`` times ``fleet-env warmup`` (what ``make setup`` ends with) into an empty
+cache and then a fresh process's first default reset.
+
 ``--compare OLD_ROOT`` also times the default config's empty-cache first reset of another
 source tree (e.g. a checkout of the previous commit) against this one, alternating
 old, new, new, old, ... over ``--rounds`` rounds so that a drift in the machine's load hits
@@ -22,6 +25,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import time
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -72,6 +76,21 @@ def run(rounds: Sequence[str] = ("empty cache", "warm cache")) -> list[tuple[str
     return rows
 
 
+def after_warmup() -> str:
+    """Markdown table: ``fleet-env warmup`` (as ``make setup`` runs it) into an empty numba
+    cache, timed, then a fresh process's first default reset with that cache."""
+    with tempfile.TemporaryDirectory(prefix="fleet-env-numba-") as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        start = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "baselines.warmup"], env=env, check=True,
+                       cwd=ROOT, capture_output=True)
+        warmup = time.perf_counter() - start
+        t = measure({}, Path(cache))
+    return ("| warmup into an empty cache [s] | then: import fleet_env [s] | first reset [s] | "
+            "first step [s] |\n|---|---|---|---|\n"
+            f"| {warmup:.1f} | {t['import']:.1f} | {t['reset']:.1f} | {t['step']:.2f} |")
+
+
 def compare(old_root: Path, rounds: int) -> str:
     """Markdown table: median empty-cache first reset (wall, CPU) [s] of the default config
     for ``old_root`` and this tree, alternated over ``rounds`` rounds, and their ratio."""
@@ -110,7 +129,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--compare", type=Path, metavar="OLD_ROOT",
                         help="also time this source tree's default cold reset against this one")
     parser.add_argument("--rounds", type=int, default=4, help="rounds of --compare")
+    parser.add_argument("--after-warmup", action="store_true",
+                        help="only time `fleet-env warmup` into an empty cache and the first "
+                             "default reset after it (printed, nothing written)")
     args = parser.parse_args(argv)
+    if args.after_warmup:
+        print(after_warmup())
+        return 0
     table = markdown(run())
     print(table)
     if args.compare is not None:
