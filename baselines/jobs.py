@@ -223,3 +223,16 @@ def print_written(paths: Sequence[Any], title: str = "wrote") -> None:
     print(f"{title}:")
     for path in paths:
         print(f"  {path}")
+
+
+def add_output_argument(parser: argparse.ArgumentParser) -> None:
+    """``--output FILE``: a benchmark script's optional copy of its printed report."""
+    parser.add_argument("--output", type=Path, help="also write the report to this file")
+
+
+def emit_report(text: str, output: Path | None) -> int:
+    """Print a benchmark's report and write it to ``output`` if given; exit status 0."""
+    print(text, end="")
+    if output is not None:
+        print_written([write_text(output, text)])
+    return 0

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks import throughput_cases
 from benchmarks.ab_step import _fill_slam_pool
 from benchmarks.throughput_cases import alternating
 
@@ -38,19 +39,7 @@ CONTROLLERS = (("C1-FF", "pf_fbl_ff"), ("C2", "nn_adaptive"), ("zero torque", No
 
 def parallel_stepper(mode: str) -> Callable[[], None]:
     """One ParallelEnv step of the task with ``leader_mode=mode`` (reset when it ends)."""
-    import fleet_env
-
-    env = fleet_env.parallel_env(task="reactive_leader", leader_mode=mode)
-    env.reset(seed=0)
-    torques = np.random.default_rng(0).uniform(-1, 1, (N, 2)).astype(np.float32)
-    actions = alternating([{a: sign * torques[i] for i, a in enumerate(env.possible_agents)}
-                           for sign in (1, -1)])
-
-    def step() -> None:
-        if not env.agents:
-            env.reset()
-        env.step(actions())
-    return step
+    return throughput_cases.parallel_stepper(task="reactive_leader", leader_mode=mode)
 
 
 def vector_stepper(mode: str, num_envs: int) -> Callable[[], None]:

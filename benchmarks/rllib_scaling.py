@@ -31,10 +31,9 @@ import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
-from baselines.jobs import int_at_least, print_written, write_text
+from baselines.jobs import add_output_argument, emit_report, int_at_least
 from baselines.training.ray_cluster import local_cluster, runner_node_id
 from baselines.training.rllib_ppo import RLlibSettings, build_config
 
@@ -168,13 +167,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="env steps per runner per timed call")
     parser.add_argument("--rounds", type=int_at_least(1), default=4,
                         help="alternating rounds of the runner counts")
-    parser.add_argument("--output", type=Path, help="also write the table to this file")
+    add_output_argument(parser)
     args = parser.parse_args(argv)
-    text = report(args.steps, args.rounds)
-    print(text, end="")
-    if args.output is not None:
-        print_written([write_text(args.output, text)])
-    return 0
+    return emit_report(report(args.steps, args.rounds), args.output)
 
 
 if __name__ == "__main__":

@@ -6,8 +6,8 @@ data association: the figure the test suite used to assert and now leaves to thi
 
 The episode (:func:`wandering_episode`, also the one of ``tests/test_slam_simulate.py``): 157 s
 like S2 at 20 Hz odometry (a 30 s hold, a 5 s ramp to 0.1 m/s, then a weaving drive), a scan
-every 4th step, a fresh random world per seed. Each association reports its best and median over ``--seeds`` runs (the best is
-the least disturbed by other load on the machine).
+every 4th step, a fresh random world per seed. Each association reports its best and median
+over ``--seeds`` runs (the best is the least disturbed by other load on the machine).
 """
 
 from __future__ import annotations
@@ -17,7 +17,6 @@ import os
 import platform
 import sys
 import time
-from pathlib import Path
 
 # Before numpy loads OpenBLAS (as in tests/conftest.py): the SLAM's small matrices only lose
 # from BLAS threads on a shared machine.
@@ -25,7 +24,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np
 
-from baselines.jobs import int_at_least, print_written, write_text
+from baselines.jobs import add_output_argument, emit_report, int_at_least
 from fleet_env.slam import (
     SMALL_CAR,
     LaserConfig,
@@ -94,13 +93,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="episodes per association")
     parser.add_argument("--steps", type=int_at_least(8), default=3140,
                         help="odometry steps per episode (3140: SPEC §5.6)")
-    parser.add_argument("--output", type=Path, help="also write the table to this file")
+    add_output_argument(parser)
     args = parser.parse_args(argv)
-    text = report(args.seeds, args.steps)
-    print(text, end="")
-    if args.output is not None:
-        print_written([write_text(args.output, text)])
-    return 0
+    return emit_report(report(args.seeds, args.steps), args.output)
 
 
 if __name__ == "__main__":

@@ -32,7 +32,6 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable
-from pathlib import Path
 
 # As tests/conftest.py and benchmarks/slam_episode.py: the numpy reference's small matrices only
 # lose from BLAS threads on a shared machine.
@@ -40,7 +39,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np
 
-from baselines.jobs import int_at_least, print_written, write_text
+from baselines.jobs import add_output_argument, emit_report, int_at_least
 from fleet_env.slam import EKFSLAM, SMALL_CAR
 
 BACKENDS = ("numpy", "compiled")
@@ -262,14 +261,10 @@ def main(argv: list[str] | None = None) -> int:
                         help="rounds of the whole Victoria Park run (0: skip; minutes each)")
     parser.add_argument("--skip-compile", action="store_true",
                         help="do not measure the empty-cache compile (a child process, ~30 s)")
-    parser.add_argument("--output", type=Path, help="also write the table to this file")
+    add_output_argument(parser)
     args = parser.parse_args(argv)
-    text = report(args.calls, args.rounds, args.vector_steps, args.victoria_park,
-                  not args.skip_compile)
-    print(text, end="")
-    if args.output is not None:
-        print_written([write_text(args.output, text)])
-    return 0
+    return emit_report(report(args.calls, args.rounds, args.vector_steps, args.victoria_park,
+                              not args.skip_compile), args.output)
 
 
 if __name__ == "__main__":

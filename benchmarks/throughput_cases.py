@@ -19,6 +19,7 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 import numpy as np
 
@@ -42,9 +43,16 @@ def alternating(actions: list) -> Callable[[], object]:
 
 
 def build_fleet_parallel(n: int) -> Callable[[], None]:
+    return parallel_stepper(**fleet_config(n))
+
+
+def parallel_stepper(**overrides: Any) -> Callable[[], None]:
+    """One step of ``fleet_env.parallel_env(**overrides)`` with alternating torques in
+    [-1, 1] (reset when the episode ends)."""
     import fleet_env
-    env = fleet_env.parallel_env(**fleet_config(n))
+    env = fleet_env.parallel_env(**overrides)
     env.reset(seed=0)
+    n = len(env.possible_agents)
     torques = np.random.default_rng(0).uniform(-1, 1, (n, 2)).astype(np.float32)
     actions = alternating([{a: sign * torques[i] for i, a in enumerate(env.possible_agents)}
                            for sign in (1, -1)])
