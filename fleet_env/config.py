@@ -46,8 +46,11 @@ ACTION_MODES = ("torque", "velocity", "residual")
 #: The reference controllers by name (:mod:`fleet_env.control.policies`), e.g. the reference
 #: law of ``action_mode="residual"``.
 REFERENCE_POLICIES = ("pf_fbl", "pf_fbl_ff", "nn_adaptive", "nn_pd")
-#: ``leader_mode`` values (``"agent"``, a learned leader, is planned: issue 14).
-LEADER_MODES = ("scripted", "reactive")
+#: ``leader_mode`` values: the scripted track, the reactive leader (docs/reactive_leader.md)
+#: and the ``"leader"`` agent of the PettingZoo views (docs/leader.md, "The leader as an agent").
+LEADER_MODES = ("scripted", "reactive", "agent")
+#: The leader's agent name with ``leader_mode="agent"`` (last in ``possible_agents``).
+LEADER_AGENT = "leader"
 
 #: Largest episode a config may describe, in env steps (the leader's track is built in full
 #: at the first reset whatever ``max_cycles`` is): 100,000 steps are 5,000 s at the default
@@ -306,7 +309,16 @@ class FleetConfig:
     leader_mode : ``"scripted"`` (default: the leader drives its track on time, whatever the
         followers do) or ``"reactive"`` (docs/reactive_leader.md: the same planned motion
         re-timed per env by a rate r in [0, 1] that falls when the formation error rises; the
-        leader slows, stops and waits for its fleet, and resumes when it has recovered).
+        leader slows, stops and waits for its fleet, and resumes when it has recovered),
+        or ``"agent"`` (docs/leader.md: ``"leader"`` is an agent of the PettingZoo views
+        whose ``[speed, steering]`` commands drive the car, with its SLAM run online; the
+        fixed-shape views refuse it; no fleet management, ``leader_navigation="truth"``).
+    leader_max_speed : the agent leader's largest speed command [m/s] (default 0.2, twice
+        the default cruise ``leader_speed``): action ``a_0`` in [-1, 1] is the speed
+        ``(a_0 + 1) / 2 * leader_max_speed``.
+    leader_progress_weight, leader_error_weight : the agent leader's reward per step
+        ``leader_progress_weight * ds - leader_error_weight * mean formation_error`` [1/m]
+        (defaults 1.0 and 0.02: a mean error of 0.25 m costs what cruising at 0.1 m/s gains).
     reactive_resume_error, reactive_stop_error : the reactive leader's thresholds [m] on the
         formation error (the largest ``formation_error`` of the live followers at the last
         evaluation: the SPEC §7.3 shape error, or the slot error in slot mode). At or below
@@ -372,6 +384,9 @@ class FleetConfig:
     reactive_resume_error: float = 0.25
     reactive_stop_error: float = 0.5
     reactive_time_limit: float = 2.0
+    leader_max_speed: float = 0.2
+    leader_progress_weight: float = 1.0
+    leader_error_weight: float = 0.02
 
     def __post_init__(self) -> None:
         _set(self, "n_followers", check_count("n_followers", self.n_followers, 2))
@@ -476,6 +491,24 @@ class FleetConfig:
             fail("leader_mode", "'reactive' needs a perfect leader broadcast (no "
                  "broadcast_delay, broadcast_dropout or broadcast_period): the held messages "
                  "of a re-timed leader are not implemented", self.leader_mode)
+        self._check_agent_leader()
+
+    def _check_agent_leader(self) -> None:
+        """The agent leader's speed bound and reward weights, and what it cannot combine with."""
+        _set(self, "leader_max_speed", check_positive("leader_max_speed",
+                                                      self.leader_max_speed))
+        _check_fields(self, "", check_positive, ("leader_progress_weight",
+                                                 "leader_error_weight"), allow_zero=True)
+        if self.leader_mode != "agent":
+            return
+        if self.leader_navigation != "truth":
+            fail("leader_mode", "'agent' steers by its own commands: leader_navigation must "
+                 "stay 'truth' (the path-tracking steering it selects is not used)",
+                 self.leader_mode)
+        if not self.fleet.is_default:
+            fail("leader_mode", "'agent' does not support fleet management (formation, "
+                 "failures, arrivals, broadcast settings): use the default fleet",
+                 self.leader_mode)
 
     def _check_fleet(self) -> None:
         """Fleet management's fields against this fleet and episode (times inside the
@@ -590,6 +623,11 @@ class FleetConfig:
     def reactive(self) -> bool:
         """The leader is reactive (``leader_mode="reactive"``): the step re-times it."""
         return self.leader_mode == "reactive"
+
+    @property
+    def agent_leader(self) -> bool:
+        """The leader is an agent (``leader_mode="agent"``): its commands drive the car."""
+        return self.leader_mode == "agent"
 
     @property
     def reactive_rate_step(self) -> float:

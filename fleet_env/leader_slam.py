@@ -147,6 +147,18 @@ def run_leader_slam(track: LeaderTrack, settings: SlamSettings, dt: float,
     return run, world
 
 
+def axle_covariance(model: CarLikeModel, heading: np.ndarray, covs: np.ndarray) -> np.ndarray:
+    """The rear-axle pose covariance ``G P G^T`` (T, 3, 3) from the laser-pose ones ``covs``,
+    G the Jacobian of the laser-to-axle offset at the axle ``heading`` (T,) [rad]."""
+    c, s = np.cos(heading), np.sin(heading)
+    a, b = model.laser_forward, model.laser_left
+    jac = np.zeros((len(heading), 3, 3))
+    jac[:, 0, 0] = jac[:, 1, 1] = jac[:, 2, 2] = 1.0
+    jac[:, 0, 2] = a * s + b * c         # d x_c / d phi of x_c = x - a cos + b sin
+    jac[:, 1, 2] = -a * c + b * s        # d y_c / d phi of y_c = y - a sin - b cos
+    return jac @ covs @ np.swapaxes(jac, 1, 2)
+
+
 def estimate_from_run(track: LeaderTrack, run: SlamRun, world: np.ndarray, dt: float,
                       velocity_filter_time: float) -> LeaderEstimate:
     """The followers' view of the leader from a SLAM run (SPEC §5.6).
@@ -161,12 +173,7 @@ def estimate_from_run(track: LeaderTrack, run: SlamRun, world: np.ndarray, dt: f
     axle = model.axle_pose(run.poses)
     heading = axle[:, 2]
     c, s = np.cos(heading), np.sin(heading)
-    a, b = model.laser_forward, model.laser_left
-    jac = np.zeros((len(heading), 3, 3))
-    jac[:, 0, 0] = jac[:, 1, 1] = jac[:, 2, 2] = 1.0
-    jac[:, 0, 2] = a * s + b * c         # d x_c / d phi of x_c = x - a cos + b sin
-    jac[:, 1, 2] = -a * c + b * s        # d y_c / d phi of y_c = y - a sin - b cos
-    cov = jac @ run.pose_covs @ np.swapaxes(jac, 1, 2)
+    cov = axle_covariance(model, heading, run.pose_covs)
     measured = np.vstack((run.measured_inputs, run.measured_inputs[-1:]))
     speed_m = model.axle_speed(measured)
     yaw_rate_m = model.twist(measured)[:, 2]
@@ -212,14 +219,9 @@ def navigated_realisation(spec: TrackSpec, path: PathSpline, settings: SlamSetti
     world = episode_world(spec, path, _planned(spec, params, path), settings, rng)
     n_steps, substeps = reference.n_steps, spec.control_substeps
     dt, control_dt = spec.physics_dt, spec.control_dt
-    scan_every = max(1, int(round(settings.laser_period / control_dt)))
-    noise = settings.odometry
-    sigma = np.sqrt(np.diag(noise.Q))
+    scan_every = scan_period(settings, control_dt)
     pose = reference.ref[0, :3].copy()
-    x0 = model.laser_pose(pose) + np.linalg.cholesky(INITIAL_POSE_COV) @ rng.standard_normal(3)
-    slam = EKFSLAM(motion=model, x0=x0, P0=INITIAL_POSE_COV, Q=noise.Q, R=settings.laser.R,
-                   association=settings.association, sensor=settings.laser.limits,
-                   gates=settings.gates)
+    slam = start_filter(model, pose, settings, rng)
     poses = np.empty((n_steps + 1, 3))
     steering = np.empty(n_steps + 1)
     odometry = np.empty((n_steps, 2))
@@ -237,10 +239,8 @@ def navigated_realisation(spec: TrackSpec, path: PathSpline, settings: SlamSetti
         pose, odometry[k] = car.drive_held(pose, steering[k],
                                            reference.speed[j:j + 2 * substeps + 1], dt, lw)
         poses[k + 1] = pose
-        measured[k] = odometry[k] + rng.standard_normal(2) * sigma
-        scan = (simulate_scan(model.laser_pose(pose), world, settings.laser, rng)
-                if (k + 1) % scan_every == 0 else None)
-        _slam_step(slam, tally, measured[k], control_dt, scan, settings.association)
+        measured[k] = sense_and_filter(slam, tally, model, pose, odometry[k], world,
+                                       settings, rng, control_dt, (k + 1) % scan_every == 0)
         estimates[k + 1], covs[k + 1], mapped[k + 1] = slam.pose, slam.pose_cov, slam.n_landmarks
     nav = model.axle_pose(estimates[-1])
     steering[-1] = car.steering(nav[0], nav[1], nav[2], *reference.ref[-1], lw, limit)
@@ -264,6 +264,34 @@ def _planned(spec: TrackSpec, params: LeaderParams, path: PathSpline) -> LeaderT
     if spec.scenario in PATH_SCENARIOS:
         return None
     return track_for(spec, params)
+
+
+def scan_period(settings: SlamSettings, control_dt: float) -> int:
+    """Env steps between two laser scans (``laser_period`` rounded, at least 1)."""
+    return max(1, int(round(settings.laser_period / control_dt)))
+
+
+def start_filter(model: CarLikeModel, pose: np.ndarray, settings: SlamSettings,
+                 rng: np.random.Generator) -> EKFSLAM:
+    """The leader's filter at the start pose ``pose`` (3,) [x, y, phi] of its rear axle: the
+    laser pose drawn from the prior :data:`INITIAL_POSE_COV` about the truth, no map."""
+    x0 = model.laser_pose(pose) + np.linalg.cholesky(INITIAL_POSE_COV) @ rng.standard_normal(3)
+    return EKFSLAM(motion=model, x0=x0, P0=INITIAL_POSE_COV, Q=settings.odometry.Q,
+                   R=settings.laser.R, association=settings.association,
+                   sensor=settings.laser.limits, gates=settings.gates)
+
+
+def sense_and_filter(slam: EKFSLAM, tally: _ScanTally, model: CarLikeModel, pose: np.ndarray,
+                     odometry: np.ndarray, world: np.ndarray, settings: SlamSettings,
+                     rng: np.random.Generator, dt: float, scan: bool) -> np.ndarray:
+    """One env step of the leader's sensing and filter, after the car reached the true
+    ``pose`` (3,) with true odometry ``odometry`` (2,) = [V, alpha] over the step of ``dt``
+    [s]: the odometer's noisy reading, a laser scan of ``world`` from the true laser pose if
+    ``scan``, then predict and update (:func:`_slam_step`). Returns the measured odometry."""
+    measured = odometry + rng.standard_normal(2) * np.sqrt(np.diag(settings.odometry.Q))
+    z = simulate_scan(model.laser_pose(pose), world, settings.laser, rng) if scan else None
+    _slam_step(slam, tally, measured, dt, z, settings.association)
+    return measured
 
 
 def _slam_step(slam: EKFSLAM, tally: _ScanTally, u: np.ndarray, dt: float,

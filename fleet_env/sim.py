@@ -12,10 +12,12 @@ row ``estimate_index[b]`` at its ``step_index[b]``, an O(1) lookup per step. The
 track is shared by every row for a fixed path driven on the truth (one row of
 ``bank.true_position``); a random path (``scenario="random"``) or an estimate-navigated leader
 (``leader_navigation="estimate"``) has one true track per bank row, and
-:meth:`FleetSimulator.track_of` gives an env its own.
-row ``estimate_index[b]`` at its ``step_index[b]``, an O(1) lookup per step. A reactive leader
+:meth:`FleetSimulator.track_of` gives an env its own. A reactive leader
 (``leader_mode="reactive"``, :mod:`fleet_env.leader_clock`) is the same bank re-timed: env
-``b`` reads it at its leader clock ``leader_clock[b]``, which the step advances.
+``b`` reads it at its leader clock ``leader_clock[b]``, which the step advances. An agent
+leader (``leader_mode="agent"``, :mod:`fleet_env.agent_leader`, one env) is driven online:
+:meth:`FleetSimulator.drive_leader` writes the bank row of the next step before the step that
+reads it.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ import numba
 import numpy as np
 
 from fleet_env import kernel
+from fleet_env.agent_leader import AgentLeader
 from fleet_env.config import FleetConfig
 from fleet_env.dynamics import PlantParams, sample_plant
 from fleet_env.leader_clock import (
@@ -169,15 +172,23 @@ class FleetSimulator:
             raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        if config.agent_leader and num_envs != 1:
+            raise ValueError(f"leader_mode='agent' runs one env per simulator (the PettingZoo "
+                             f"ParallelEnv and AEC views), got num_envs={num_envs}")
         self.config = config
         self.num_envs = num_envs
         self.backend = backend
         self.n = config.n_followers
         self.radius = config.circumradius
         self._spec = TrackSpec.of(config)
-        #: one true track per bank row (random paths, estimate navigation), else one shared
-        self.per_row_tracks = self._spec.random or config.leader_navigation == "estimate"
+        #: one true track per bank row (random paths, estimate navigation, an agent leader),
+        #: else one shared
+        self.per_row_tracks = (self._spec.random or config.leader_navigation == "estimate"
+                               or config.agent_leader)
         self.track_steps = int(episode_steps(self._spec))
+        #: the online leader of ``leader_mode="agent"`` (None otherwise)
+        self.agent_leader = (AgentLeader(config, self._spec, self.track_steps)
+                             if config.agent_leader else None)
         #: the last step an env may reach: the track's end, or the reactive time limit
         self.step_limit = (reactive_steps(self.track_steps, config.reactive_time_limit)
                            if config.reactive else self.track_steps)
@@ -388,6 +399,10 @@ class FleetSimulator:
         with its true track where rows have their own; ``path``: the episode's random path."""
         cfg, spec = self.config, self._spec
         estimate_nav = cfg.leader_navigation == "estimate"
+        if self.agent_leader is not None:   # its row starts at rest; the steps drive it
+            planned = path if spec.random else scenario_path(spec)
+            self._write_estimate(index, *self.agent_leader.reset(rng, planned))
+            return index
         if path is not None:           # a random path: a fresh track and estimate per episode
             if estimate_nav:
                 self._write_estimate(index, *navigated_realisation(spec, path, cfg.slam, rng))
@@ -431,6 +446,24 @@ class FleetSimulator:
             self.tracks[row] = track
             self._true_position[row] = track.position
             self._true_heading[row] = track.heading
+
+    def drive_leader(self, speed: float, steering: float) -> float:
+        """Drive the agent leader one env step with ``speed`` [m/s] and ``steering`` [rad]
+        (:meth:`fleet_env.agent_leader.AgentLeader.advance`) and write its bank row at the
+        next step, which the following :meth:`step` evaluates. Returns its progress [m]."""
+        if self.agent_leader is None:
+            raise RuntimeError("drive_leader() needs leader_mode='agent'")
+        progress = self.agent_leader.advance(speed, steering)
+        self._write_step(int(self.estimate_index[0]), self.agent_leader.step)
+        return progress
+
+    def _write_step(self, row: int, k: int) -> None:
+        """Copy step ``k`` of bank row ``row``'s estimate and true track into the bank."""
+        for name, values in _bank_row(self.estimates[row], k).items():
+            self.estimate_bank[name][row, k] = values
+        track = self.tracks[row]
+        self._true_position[row, k], self._true_heading[row, k] = (track.position[k],
+                                                                   track.heading[k])
 
     # ------------------------------------------------------------------ step
     def leader_view(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -600,17 +633,20 @@ _BANK_FIELDS = ("position", "heading", "velocity", "acceleration", "position_err
                 "map_size", "pose_covariance")
 
 
-def _reported(estimate: LeaderEstimate) -> np.ndarray:
-    """(T+1, 3) [position_error, NEES (0 without SLAM), map_size]: the LEADER_REPORT_KEYS
-    columns the kernel copies into every follower's table row."""
-    return np.stack((estimate.position_error, np.nan_to_num(estimate.nees, nan=0.0),
-                     estimate.map_size), axis=-1)
+def _reported(estimate: LeaderEstimate, at: slice | int = slice(None)) -> np.ndarray:
+    """(T+1, 3) [position_error, NEES (0 without SLAM), map_size] (or the row of step
+    ``at``): the LEADER_REPORT_KEYS columns the kernel copies into every follower's table
+    row."""
+    return np.stack((estimate.position_error[at], np.nan_to_num(estimate.nees[at], nan=0.0),
+                     estimate.map_size[at]), axis=-1)
 
 
-def _bank_row(estimate: LeaderEstimate) -> dict[str, np.ndarray]:
-    row = {name: getattr(estimate, name) for name in _BANK_FIELDS}
-    row["reported"] = _reported(estimate)
-    row["heading_cs"] = np.stack((np.cos(estimate.heading), np.sin(estimate.heading)), axis=-1)
+def _bank_row(estimate: LeaderEstimate, at: slice | int = slice(None)) -> dict[str, np.ndarray]:
+    """The bank fields of an estimate, every step (or step ``at`` only)."""
+    row = {name: getattr(estimate, name)[at] for name in _BANK_FIELDS}
+    row["reported"] = _reported(estimate, at)
+    heading = estimate.heading[at]
+    row["heading_cs"] = np.stack((np.cos(heading), np.sin(heading)), axis=-1)
     return row
 
 

@@ -10,11 +10,13 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
+from fleet_env import agent_leader
 from fleet_env.actions import ACTION_FIELDS, action_bounds
-from fleet_env.config import FleetConfig, make_config
-from fleet_env.envs.episode import SingleEpisode
+from fleet_env.config import LEADER_AGENT, FleetConfig, make_config
+from fleet_env.envs.episode import INFO_KEYS, SingleEpisode
 from fleet_env.envs.rendering import RenderingMixin
 from fleet_env.envs.validation import as_torque, stack_action_dict
+from fleet_env.scenarios import TrackSpec, path_length
 
 
 class FleetParallelEnv(RenderingMixin, ParallelEnv):
@@ -98,6 +100,18 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
     the first collision, or a follower runs out of control (``|v|`` or ``|omega|`` above
     ``runaway_speed``, 25 by default), which ends it for all too.
 
+    ## The leader agent
+    With ``leader_mode="agent"`` (docs/leader.md) ``"leader"`` is the last of
+    ``possible_agents``: its action ``[speed, steering]`` in [-1, 1]^2 (finite values outside
+    clipped; NaN/inf, wrong shapes and non-numbers raise naming ``"leader"``) is the speed
+    ``(a_0 + 1)/2 * leader_max_speed`` [m/s] and the steering angle ``a_1 * max_steering``
+    [rad] of its car for the step; its observation (11,) float32 is
+    :data:`fleet_env.agent_leader.OBSERVATION_FIELDS`; its reward
+    ``leader_progress_weight * ds - leader_error_weight * mean formation_error``; its
+    ``infos``: ``progress`` (ds [m]), ``path_position`` [m], ``reward_progress``,
+    ``reward_formation``, ``leader_estimate_error`` [m] and ``map_size``. It ends with the
+    followers.
+
     ## Arguments
     Every field of :class:`fleet_env.config.FleetConfig` as a keyword argument, or
     ``config=FleetConfig(...)``; ``task``: a named task of :data:`fleet_env.presets.TASKS`
@@ -112,6 +126,8 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
     * ``fleet_env/LeaderFollower-v0`` (fleet_env 0.1.0): initial release, the thesis task.
       The fleet-management observation entries (slot block, broadcast age) are absent by
       default, so its observations are those of the thesis task.
+    * ``leader_mode="agent"`` (issue 14, docs/leader.md): ``"leader"`` joins the agents,
+      last; ParallelEnv and AEC only (the fixed-shape views refuse it).
     * The named tasks (``fleet_env/ShapeSwitching-v0``, ``FollowerFailure-v0``,
       ``FollowerArrival-v0``, ``LossyLink-v0``; :data:`fleet_env.presets.TASKS`): new in
       0.1.0, each card has its own history.
@@ -135,8 +151,37 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
                                    for a in self.possible_agents}
         self.action_spaces = {a: spaces.Box(action_low, action_high, dtype=np.float32)
                               for a in self.possible_agents}
+        self._leader = self._episode.sim.agent_leader
+        if self._leader is not None:
+            self._add_leader_agent()
         self.state_space = spaces.Box(-np.inf, np.inf, (self._episode.sim.state_size,),
                                       dtype=np.float32)
+
+    def _add_leader_agent(self) -> None:
+        """``"leader"``'s spaces (docs/leader.md), appended after the followers."""
+        self.possible_agents.append(LEADER_AGENT)
+        low, high = agent_leader.observation_bounds(
+            self.config, path_length(TrackSpec.of(self.config)))
+        self._leader_bounds = low, high
+        self.observation_spaces[LEADER_AGENT] = spaces.Box(low, high, dtype=np.float32)
+        self.action_spaces[LEADER_AGENT] = spaces.Box(*agent_leader.leader_action_bounds(),
+                                                      dtype=np.float32)
+
+    def _leader_view(self, table: np.ndarray, step: agent_leader.LeaderStep | None
+                     ) -> tuple[np.ndarray, float, dict[str, float]]:
+        """The leader's observation, reward and infos from the followers' evaluation
+        ``table`` (N, C) and the leader's step (None after a reset)."""
+        errors = table[:, INFO_KEYS.index("formation_error")]
+        leader = self._leader
+        obs = leader.observation(errors, *self._leader_bounds)
+        step = step or agent_leader.LeaderStep(0.0, 0.0)
+        weighted = self.config.leader_progress_weight * step.progress
+        k = leader.step
+        infos = {"progress": step.progress, "path_position": leader.path_position,
+                 "reward_progress": weighted, "reward_formation": step.reward - weighted,
+                 "leader_estimate_error": float(leader.estimate.position_error[k]),
+                 "map_size": float(leader.estimate.map_size[k])}
+        return obs, step.reward, infos
 
     def observation_space(self, agent: str) -> spaces.Box:
         return self.observation_spaces[self._known(agent)]
@@ -182,6 +227,12 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
         obs = result.observations[0]
         _, infos = self._episode.rewards_and_infos(result, stepped=False)
         self._render_human()
+        if self._leader is not None:
+            self.agents.append(LEADER_AGENT)
+            leader_obs, _, leader_infos = self._leader_view(result.table[0], None)
+            followers = self.agents[:-1]
+            return ({**dict(zip(followers, obs)), LEADER_AGENT: leader_obs},
+                    {**dict(zip(followers, infos)), LEADER_AGENT: leader_infos})
         if self._episode.managed:
             index = self._episode.index
             return ({a: obs[index[a]] for a in self.agents},
@@ -195,6 +246,8 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
                                "call reset() first")
         if self._episode.managed:
             return self._managed_step(actions)
+        if self._leader is not None:
+            return self._leader_step(actions)
         result = self._episode.step(stack_action_dict(actions, self.agents,
                                                       self._action_fields))
         obs = result.observations[0]
@@ -207,6 +260,40 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
         return (dict(zip(agents, obs)), dict(zip(agents, rewards)),
                 dict.fromkeys(agents, terminated), dict.fromkeys(agents, truncated),
                 dict(zip(agents, infos)))
+
+    def _leader_step(self, actions: dict[str, Any]):
+        """A step with the leader agent: every action is checked first (nothing changes on
+        a bad one), then the leader drives and its bank row is written, then the followers
+        step and are evaluated against it."""
+        if not isinstance(actions, dict) or LEADER_AGENT not in actions:
+            missing = LEADER_AGENT if isinstance(actions, dict) else "all"
+            stack_action_dict(actions, self.agents, self._action_fields)   # names the error
+            raise ValueError(f"missing actions for agent(s) [{missing!r}]; every live agent "
+                             f"must act")
+        followers = self.agents[:-1]
+        command = agent_leader.command_from_action(
+            as_torque(LEADER_AGENT, actions[LEADER_AGENT], agent_leader.ACTION_FIELDS),
+            self.config.leader_max_speed, self._leader.params)
+        torques = stack_action_dict({a: v for a, v in actions.items() if a != LEADER_AGENT},
+                                    followers, self._action_fields)
+        if not np.isfinite(torques).all():   # raise before the leader moves
+            for agent in followers:
+                as_torque(agent, actions[agent], self._action_fields)
+        progress = self._episode.sim.drive_leader(*command)
+        result = self._episode.step(torques)
+        obs, table = result.observations[0], result.table[0]
+        rewards, infos = self._episode.rewards_and_infos(result, stepped=True)
+        step = self._leader.reward(progress, table[:, INFO_KEYS.index("formation_error")])
+        leader_obs, leader_reward, leader_infos = self._leader_view(table, step)
+        terminated, truncated = result.ends[:, 0].tolist()
+        agents = self.agents
+        if terminated or truncated:
+            self.agents = []
+        self._render_human()
+        return ({**dict(zip(followers, obs)), LEADER_AGENT: leader_obs},
+                {**dict(zip(followers, rewards)), LEADER_AGENT: leader_reward},
+                dict.fromkeys(agents, terminated), dict.fromkeys(agents, truncated),
+                {**dict(zip(followers, infos)), LEADER_AGENT: leader_infos})
 
     def _managed_step(self, actions: dict[str, Any]):
         """A step with fleet management: the live agents act (actions of agents that failed
@@ -259,7 +346,9 @@ class FleetAECEnv(parallel_to_aec_wrapper):
                 raise ValueError(f"{agent!r} is done (terminated or truncated): step it with "
                                  f"None, as the AEC API requires, got {action!r}")
         else:
-            action = as_torque(agent, action, self.env._action_fields)
+            fields = (agent_leader.ACTION_FIELDS if agent == LEADER_AGENT
+                      else self.env._action_fields)
+            action = as_torque(agent, action, fields)
         super().step(action)
 
 
