@@ -242,7 +242,8 @@ def task_card(task) -> str:
         _escape(task.summary), f"**What it tests.** {task.tests}",
         f'```python\nimport gymnasium as gym\nimport fleet_env\n\n'
         f'env = fleet_env.parallel_env(task="{task.name}")   # PettingZoo ParallelEnv\n'
-        f'single = gym.make("{task.env_id}")\n```',
+        (f'single = gym.make("{task.env_id}")\n```' if task.gym else
+         "# ParallelEnv and AEC only: no Gymnasium id\n```"),
         "Agents, starting state and episode end are the thesis task's "
         f"([`LeaderFollower-v0`](leader_follower.md)); fleet events are described in "
         "[Fleet management](../fleet_management.md).")))

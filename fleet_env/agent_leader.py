@@ -137,7 +137,9 @@ class AgentLeader:
             count = int(math.ceil(path.length / PATH_SAMPLING)) + 1
             self._arc = np.minimum(np.arange(count) * PATH_SAMPLING, path.length)
             self._samples = path.position(self._arc)
-        self._at = 0                      # index of the last projection on the samples
+            tangents = np.gradient(self._samples, axis=0)
+            self._tangents = tangents / np.linalg.norm(tangents, axis=1, keepdims=True)
+        self._at, self._s = 0, 0.0        # nearest path sample, arc length of the projection
         self.pose = start.copy()
         self.track = self._start_track(start)
         self._filtered = np.zeros(2)      # low-passed measured [speed, yaw rate]
@@ -234,22 +236,28 @@ class AgentLeader:
             est.acceleration[k] = speed_rate * direction + speed * yaw_rate * normal
 
     def _progress(self, speed: float) -> float:
-        """Arc-length progress [m] of the last step: the change of the nearest path sample
-        (searched within :data:`PATH_WINDOW` of the last one), or ``speed * control_dt``."""
+        """Arc-length progress [m] of the last step: the change of the leader's projection
+        on the path (the nearest path sample within :data:`PATH_WINDOW` of the last one,
+        refined along its tangent by at most one sample spacing, within [0, length]), or
+        ``speed * control_dt`` without a path."""
         if self.path is None:
             return speed * self.config.control_dt
         window = int(PATH_WINDOW / PATH_SAMPLING)
         low, high = max(self._at - window, 0), min(self._at + window + 1, len(self._arc))
-        gaps = self._samples[low:high] - self.track.position[self.step]
+        position = self.track.position[self.step]
+        gaps = self._samples[low:high] - position
         at = low + int(np.argmin(np.einsum("ij,ij->i", gaps, gaps)))
-        before, self._at = self._arc[self._at], at
-        return float(self._arc[at] - before)
+        along = float(np.dot(position - self._samples[at], self._tangents[at]))
+        s = min(max(self._arc[at] + np.clip(along, -PATH_SAMPLING, PATH_SAMPLING), 0.0),
+                self.path.length)
+        before, self._at, self._s = self._s, at, float(s)
+        return self._s - before
 
     # ------------------------------------------------------------------ views
     @property
     def path_position(self) -> float:
         """The arc length [m] of the leader's projection on its path (0 without a path)."""
-        return 0.0 if self.path is None else float(self._arc[self._at])
+        return 0.0 if self.path is None else self._s
 
     def reward(self, progress: float, formation_error: np.ndarray) -> LeaderStep:
         """``leader_progress_weight * ds - leader_error_weight * mean(formation_error)``."""

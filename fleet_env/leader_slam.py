@@ -44,10 +44,16 @@ from fleet_env.scenarios import (
     scenario_path,
     track_for,
 )
-from fleet_env.slam import EKFSLAM, SlamRun, WorldConfig, random_world, run_simulated_slam
+from fleet_env.slam import (
+    EKFSLAM,
+    SlamRun,
+    WorldConfig,
+    random_world,
+    run_simulated_slam,
+)
 from fleet_env.slam.consistency import nees
-from fleet_env.slam.laser import simulate_scan
 from fleet_env.slam.ekf import Backend
+from fleet_env.slam.laser import simulate_scan
 from fleet_env.slam.models import CarLikeModel
 from fleet_env.slam.simulate import _ScanTally
 

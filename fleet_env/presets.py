@@ -28,6 +28,10 @@ class Task:
     #: (id version, fleet_env release, what changed), oldest first; bump the id's version
     #: when the task's dynamics, rewards or observations change
     history: tuple[tuple[str, str, str], ...] = (("v0", "0.1.0", "new (issue 12)."),)
+    #: registered as a Gymnasium id (centralized env and vector envs); False for a task with
+    #: heterogeneous agents (the leader agent), which only the PettingZoo views carry:
+    #: ``env_id`` then names its version and is not registered
+    gym: bool = True
 
     def history_entries(self) -> list[str]:
         """The version history, one line per version: ``v0 (fleet_env 0.1.0): new ...``."""
@@ -38,7 +42,8 @@ class Task:
         """The env card (markdown): what it tests, its settings and its version history."""
         settings = "\n".join(f"| `{key}` | `{value!r}` |" for key, value in self.overrides.items())
         history = "\n".join(f"* {entry}" for entry in self.history_entries())
-        return (f"### `{self.name}` (`{self.env_id}`)\n\n{self.summary}\n\n"
+        views = "" if self.gym else ", PettingZoo ParallelEnv/AEC only: no Gymnasium id"
+        return (f"### `{self.name}` (`{self.env_id}`{views})\n\n{self.summary}\n\n"
                 f"**What it tests.** {self.tests}\n\n| setting | value |\n|---|---|\n{settings}\n"
                 f"\n**Version history.**\n\n{history}\n")
 
@@ -95,6 +100,20 @@ TASKS: dict[str, Task] = {task.name: task for task in (
          "the formation error on a leader that starts and stops with the fleet.",
          {**_CRUISE, "leader_mode": "reactive"},
          history=(("v0", "0.1.0", "new (issue 14)."),)),
+    Task("learned_leader", "fleet_env/LearnedLeader-v0",
+         "Three followers on S2 behind a leader that is an agent (docs/leader.md, \"The "
+         "leader as an agent\"): `\"leader\"` joins `possible_agents` (last) and commands its "
+         "car's speed in [0, 0.2] m/s and steering in [-35, 35] deg every step; it sees its "
+         "own SLAM estimate (pose, velocity), its map size, the followers' largest and mean "
+         "formation error and its progress along S2, and is rewarded for progress along S2 "
+         "minus 0.02 x the followers' mean formation error [1/m]. Its EKF-SLAM runs online "
+         "in the step. PettingZoo ParallelEnv and AEC only (heterogeneous agents: no "
+         "Gymnasium id; the fixed-shape views refuse `leader_mode=\"agent\"`).",
+         "Learning (or scripting) a leader that drives its path while keeping its fleet "
+         "together, jointly with or against the followers' policies: progress along S2 "
+         "against the formation error it causes, on the leader's own SLAM estimate.",
+         {"n_followers": 3, "scenario": "thesis_s2", "leader_mode": "agent"},
+         history=(("v0", "0.1.0", "new (issue 14)."),), gym=False),
 )}
 
 

@@ -49,7 +49,7 @@ def test_named_tasks_pass_the_pettingzoo_api_tests_through_their_first_event(tas
     api_test(fleet_env.env(task=task, **TRUTH), num_cycles=1300)
 
 
-@pytest.mark.parametrize("task", sorted(TASKS))
+@pytest.mark.parametrize("task", sorted(t for t in TASKS if TASKS[t].gym))
 def test_named_tasks_have_gym_ids_for_make_and_make_vec(task):
     env = gym.make(TASKS[task].env_id, **TRUTH)
     assert env.unwrapped.config == make_config(task=task, **TRUTH)

@@ -268,7 +268,7 @@ def test_a_leader_that_never_slows_is_the_scripted_episode_bit_for_bit():
 
 # ---------------------------------------------------------------- config and APIs
 @pytest.mark.parametrize("overrides, field", [
-    (dict(leader_mode="agent"), "leader_mode"),
+    (dict(leader_mode="agent", failures=((60.0, 2),)), "leader_mode"),   # no fleet events
     (dict(leader_mode="Reactive"), "leader_mode"),
     (dict(reactive_resume_error=-0.1), "reactive_resume_error"),
     (dict(reactive_stop_error=0.0), "reactive_stop_error"),

@@ -12,7 +12,7 @@ from fleet_env.actions import action_bounds
 from fleet_env.config import FleetConfig, make_config
 from fleet_env.envs.episode import SingleEpisode, team_rewards
 from fleet_env.envs.rendering import RenderingMixin
-from fleet_env.envs.validation import check_seed, reshape_flat_action
+from fleet_env.envs.validation import check_seed, refuse_agent_leader, reshape_flat_action
 
 
 class CentralizedFleetEnv(RenderingMixin, gym.Env):
@@ -37,6 +37,7 @@ class CentralizedFleetEnv(RenderingMixin, gym.Env):
     def __init__(self, config: FleetConfig | None = None, render_mode: str | None = None,
                  render_config: Any = None, **kwargs: Any) -> None:
         self.config = make_config(config, **kwargs)
+        refuse_agent_leader(self.config, "centralized Gymnasium env (gym ids)")
         self._init_rendering(render_mode, render_config, self.config.control_dt)
         self._episode = SingleEpisode(self.config)
         n = self.config.n_followers

@@ -19,13 +19,13 @@ VECTOR_ENTRY_POINTS = {
 
 def register_envs() -> None:
     """Register every fleet_env id with Gymnasium (idempotent): the thesis task and each
-    named task of :data:`fleet_env.presets.TASKS` (its ``task`` keyword preset)."""
+    named task of :data:`fleet_env.presets.TASKS` (its ``task`` keyword preset) that has one."""
     for env_id, entry_point in ENV_IDS.items():
         if env_id not in gym.registry:
             gym.register(id=env_id, entry_point=entry_point,
                          vector_entry_point=VECTOR_ENTRY_POINTS.get(env_id))
-    for task in TASKS.values():
-        if task.env_id not in gym.registry:
+    for task in TASKS.values():   # a PettingZoo-only task (Task.gym False) has no id
+        if task.gym and task.env_id not in gym.registry:
             gym.register(id=task.env_id, entry_point=ENV_IDS[THESIS_ID],
                          vector_entry_point=VECTOR_ENTRY_POINTS[THESIS_ID],
                          kwargs={"task": task.name})

@@ -18,7 +18,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from fleet_env.actions import action_bounds
 from fleet_env.config import FleetConfig, make_config
 from fleet_env.envs.episode import EpisodeBatch
-from fleet_env.envs.validation import check_seed, real_batch
+from fleet_env.envs.validation import check_seed, real_batch, refuse_agent_leader
 from fleet_env.sim import NonFiniteTorqueError
 from fleet_env.tasks import TABLE_COLUMNS
 
@@ -75,6 +75,7 @@ class FleetSB3VecEnv(VecEnv):
     def __init__(self, num_envs: int = 1, config: FleetConfig | None = None, *,
                  backend: str = "numba", **kwargs: Any) -> None:
         self.config = make_config(config, **kwargs)
+        refuse_agent_leader(self.config, "SB3 VecEnv")
         self._batch = EpisodeBatch(self.config, num_envs, backend)
         self.num_fleets = num_envs
         self.n = self.config.n_followers

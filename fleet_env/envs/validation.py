@@ -265,3 +265,12 @@ def _option_array(options: Mapping, key: str, shape: tuple[int, int]) -> np.ndar
         row = int(np.argwhere(~np.isfinite(array))[0, 0])
         raise ValueError(f"reset option {key!r} has a non-finite entry for follower_{row}")
     return array
+
+
+def refuse_agent_leader(config: Any, view: str) -> None:
+    """``ValueError`` for ``leader_mode="agent"`` in a fixed-shape ``view``: the leader agent
+    has its own action and observation spaces, which only the PettingZoo views carry."""
+    if config.leader_mode == "agent":
+        raise ValueError(f"leader_mode='agent' is not available in the {view}: the 'leader' "
+                         f"agent has its own action and observation spaces; use the PettingZoo "
+                         f"views fleet_env.parallel_env(...) or fleet_env.env(...)")

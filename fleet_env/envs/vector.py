@@ -23,6 +23,7 @@ from fleet_env.envs.validation import (
     describe,
     option_values,
     real_batch,
+    refuse_agent_leader,
 )
 from fleet_env.fleet import LIVE
 from fleet_env.sim import StepResult
@@ -85,6 +86,7 @@ class FleetVectorEnv(VectorEnv):
             raise ValueError(f"the vector env does not render (render_mode={render_mode!r}); "
                              f"render a single env, e.g. fleet_env.parallel_env(render_mode=...)")
         self.config = make_config(config, **kwargs)
+        refuse_agent_leader(self.config, "vector env")
         self._batch = EpisodeBatch(self.config, num_envs, backend)
         self.num_envs = num_envs
         self.autoreset_mode = AutoresetMode(autoreset_mode)
