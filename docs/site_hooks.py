@@ -246,7 +246,9 @@ def task_card(task) -> str:
          "# ParallelEnv and AEC only: no Gymnasium id\n```"),
         "Agents, starting state and episode end are the thesis task's "
         f"([`LeaderFollower-v0`](leader_follower.md)); fleet events are described in "
-        "[Fleet management](../fleet_management.md).")))
+        "[Fleet management](../fleet_management.md)." + (
+            "" if task.gym else " This task adds the `\"leader\"` agent, last in "
+            "`possible_agents` ([The leader as an agent](../leader.md)).")))
     arguments = ("The task's settings, on top of the thesis task's defaults (keyword arguments "
                  "given alongside override them, e.g. `parallel_env(task=\"lossy_link\", "
                  "broadcast_dropout=0.5)`; every argument is listed on the "

@@ -46,7 +46,8 @@ from fleet_env.slam.consistency import nees
 from fleet_env.slam.simulate import _ScanTally
 
 __all__ = ["ACTION_FIELDS", "OBSERVATION_FIELDS", "AgentLeader", "LeaderStep",
-           "command_from_action", "leader_action_bounds", "observation_bounds"]
+           "action_from_command", "command_from_action", "leader_action_bounds",
+           "observation_bounds"]
 
 #: The leader's action, both in [-1, 1].
 ACTION_FIELDS = ("speed", "steering")
@@ -59,10 +60,11 @@ POSITION_LIMIT = 1.0e4
 #: Bound [m] of the formation errors and of the map size [landmarks] in the observation.
 ERROR_LIMIT = 1.0e3
 MAP_LIMIT = 1.0e6
-#: Spacing [m] of the path samples the progress is projected on, and the window [m] of the
-#: search about the last projection (the car moves at most ``leader_max_speed * control_dt``).
+#: Spacing [m] of the path samples the progress is projected on, and the least window [m] of
+#: the search about the last projection (at least twice ``leader_max_speed * control_dt``, the
+#: farthest the car moves in a step).
 PATH_SAMPLING = 0.01
-PATH_WINDOW = 1.0
+PATH_WINDOW = 0.1
 
 
 def leader_action_bounds() -> tuple[np.ndarray, np.ndarray]:
@@ -119,6 +121,8 @@ class AgentLeader:
         self.scan_every = scan_period(config.slam, config.control_dt)
         gain = 1.0 - math.exp(-config.control_dt / config.slam.velocity_filter_time)
         self._filter_gain = gain
+        reach = max(PATH_WINDOW, 2.0 * config.leader_max_speed * config.control_dt)
+        self._window = int(math.ceil(reach / PATH_SAMPLING))
         self.step = 0
         self.path: PathSpline | None = None
 
@@ -237,19 +241,19 @@ class AgentLeader:
 
     def _progress(self, speed: float) -> float:
         """Arc-length progress [m] of the last step: the change of the leader's projection
-        on the path (the nearest path sample within :data:`PATH_WINDOW` of the last one,
+        on the path (the nearest path sample within the search window of the last one,
         refined along its tangent by at most one sample spacing, within [0, length]), or
         ``speed * control_dt`` without a path."""
         if self.path is None:
             return speed * self.config.control_dt
-        window = int(PATH_WINDOW / PATH_SAMPLING)
+        window = self._window
         low, high = max(self._at - window, 0), min(self._at + window + 1, len(self._arc))
         position = self.track.position[self.step]
         gaps = self._samples[low:high] - position
-        at = low + int(np.argmin(np.einsum("ij,ij->i", gaps, gaps)))
+        at = low + int(np.argmin(gaps[:, 0] * gaps[:, 0] + gaps[:, 1] * gaps[:, 1]))
         along = float(np.dot(position - self._samples[at], self._tangents[at]))
-        s = min(max(self._arc[at] + np.clip(along, -PATH_SAMPLING, PATH_SAMPLING), 0.0),
-                self.path.length)
+        along = min(max(along, -PATH_SAMPLING), PATH_SAMPLING)
+        s = min(max(float(self._arc[at]) + along, 0.0), self.path.length)
         before, self._at, self._s = self._s, at, float(s)
         return self._s - before
 
@@ -262,7 +266,7 @@ class AgentLeader:
     def reward(self, progress: float, formation_error: np.ndarray) -> LeaderStep:
         """``leader_progress_weight * ds - leader_error_weight * mean(formation_error)``."""
         cfg = self.config
-        mean = float(np.mean(formation_error))
+        mean = float(formation_error.mean())
         return LeaderStep(progress, cfg.leader_progress_weight * progress
                           - cfg.leader_error_weight * mean)
 
@@ -280,10 +284,11 @@ class AgentLeader:
         else:
             s = self.path_position
             done, remaining = s / self.path.length, self.path.length - s
-        values = np.array([*est.position[k], math.cos(heading), math.sin(heading),
-                           *est.velocity[k], est.map_size[k], np.max(formation_error),
-                           np.mean(formation_error), done, remaining])
-        return np.clip(values, low, high).astype(np.float32)
+        position, velocity = est.position[k].tolist(), est.velocity[k].tolist()
+        values = np.array([*position, math.cos(heading), math.sin(heading), *velocity,
+                           est.map_size[k], formation_error.max(), formation_error.mean(),
+                           done, remaining])
+        return np.minimum(np.maximum(values, low), high).astype(np.float32)
 
 
 def _frame(heading: float) -> tuple[np.ndarray, np.ndarray]:

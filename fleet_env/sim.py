@@ -22,6 +22,7 @@ reads it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from operator import attrgetter
 
@@ -458,12 +459,22 @@ class FleetSimulator:
         return progress
 
     def _write_step(self, row: int, k: int) -> None:
-        """Copy step ``k`` of bank row ``row``'s estimate and true track into the bank."""
-        for name, values in _bank_row(self.estimates[row], k).items():
-            self.estimate_bank[name][row, k] = values
+        """Copy step ``k`` of bank row ``row``'s estimate and true track into the bank: the
+        fields of :func:`_bank_row` at one step, written value by value (a step's hot path;
+        tests/test_agent_leader.py checks the bank against ``_bank_row`` of the episode)."""
+        estimate, bank, at = self.estimates[row], self.estimate_bank, (row, k)
+        heading = float(estimate.heading[k])
+        nees = float(estimate.nees[k])
+        for name in ("position", "velocity", "acceleration", "pose_covariance"):
+            bank[name][at] = getattr(estimate, name)[k]
+        bank["heading"][at], bank["nees"][at] = heading, estimate.nees[k]
+        bank["position_error"][at], bank["map_size"][at] = (estimate.position_error[k],
+                                                            estimate.map_size[k])
+        bank["reported"][at] = (estimate.position_error[k], 0.0 if math.isnan(nees) else nees,
+                                estimate.map_size[k])
+        bank["heading_cs"][at] = math.cos(heading), math.sin(heading)
         track = self.tracks[row]
-        self._true_position[row, k], self._true_heading[row, k] = (track.position[k],
-                                                                   track.heading[k])
+        self._true_position[at], self._true_heading[at] = track.position[k], track.heading[k]
 
     # ------------------------------------------------------------------ step
     def leader_view(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -633,20 +644,18 @@ _BANK_FIELDS = ("position", "heading", "velocity", "acceleration", "position_err
                 "map_size", "pose_covariance")
 
 
-def _reported(estimate: LeaderEstimate, at: slice | int = slice(None)) -> np.ndarray:
-    """(T+1, 3) [position_error, NEES (0 without SLAM), map_size] (or the row of step
-    ``at``): the LEADER_REPORT_KEYS columns the kernel copies into every follower's table
-    row."""
-    return np.stack((estimate.position_error[at], np.nan_to_num(estimate.nees[at], nan=0.0),
-                     estimate.map_size[at]), axis=-1)
+def _reported(estimate: LeaderEstimate) -> np.ndarray:
+    """(T+1, 3) [position_error, NEES (0 without SLAM), map_size]: the LEADER_REPORT_KEYS
+    columns the kernel copies into every follower's table row."""
+    return np.stack((estimate.position_error, np.nan_to_num(estimate.nees, nan=0.0),
+                     estimate.map_size), axis=-1)
 
 
-def _bank_row(estimate: LeaderEstimate, at: slice | int = slice(None)) -> dict[str, np.ndarray]:
-    """The bank fields of an estimate, every step (or step ``at`` only)."""
-    row = {name: getattr(estimate, name)[at] for name in _BANK_FIELDS}
-    row["reported"] = _reported(estimate, at)
-    heading = estimate.heading[at]
-    row["heading_cs"] = np.stack((np.cos(heading), np.sin(heading)), axis=-1)
+def _bank_row(estimate: LeaderEstimate) -> dict[str, np.ndarray]:
+    """The bank fields of an estimate, every step (one bank row)."""
+    row = {name: getattr(estimate, name) for name in _BANK_FIELDS}
+    row["reported"] = _reported(estimate)
+    row["heading_cs"] = np.stack((np.cos(estimate.heading), np.sin(estimate.heading)), axis=-1)
     return row
 
 

@@ -196,6 +196,25 @@ def test_the_leader_observes_its_estimate_map_and_the_formation_error():
     assert own[FIELD["path_progress"]] > 0 and own[FIELD["remaining_distance"]] < S2_LENGTH
 
 
+def test_the_bank_written_step_by_step_is_the_bank_of_the_episode_estimate():
+    """The per-step bank writes equal the whole-row conversion of the episode's estimate."""
+    from fleet_env.sim import _stack_estimates
+
+    env = fleet_env.parallel_env(leader_mode="agent", max_cycles=150)   # EKF-SLAM
+    env.reset(seed=8)
+    while env.agents:
+        env.step(zero_actions(env, (0.6, -0.2)))
+    sim = env.simulator
+    k = sim.agent_leader.step
+    expected = _stack_estimates([sim.estimates[0]])
+    assert k == 150 and sim.estimates[0].map_size[k] > 0
+    for name, values in expected.items():
+        np.testing.assert_array_equal(sim.estimate_bank[name][0, :k + 1], values[0, :k + 1],
+                                      err_msg=name)
+    np.testing.assert_array_equal(sim.bank.true_position[0, :k + 1],
+                                  sim.track_of(0).position[:k + 1])
+
+
 def test_truth_localization_observes_the_true_pose_and_no_map():
     env = agent_env()
     obs, infos = env.reset(seed=4)
