@@ -237,18 +237,19 @@ def task_card(task) -> str:
     env = fleet_env.parallel_env(task=task.name)
     gif = ROOT / "docs" / f"{task.name}.gif"
     settings = "\n".join(f"| `{key}` | `{value!r}` |" for key, value in task.overrides.items())
+    single = (f'single = gym.make("{task.env_id}")\n```' if task.gym
+              else "# ParallelEnv and AEC only: no Gymnasium id\n```")
+    leader = ("" if task.gym else " This task adds the `\"leader\"` agent, last in "
+              "`possible_agents` ([The leader as an agent](../leader.md)).")
     intro = "\n\n".join(filter(None, (
         f"![{task.name}](../{gif.name})" if gif.is_file() else "",
         _escape(task.summary), f"**What it tests.** {task.tests}",
         f'```python\nimport gymnasium as gym\nimport fleet_env\n\n'
         f'env = fleet_env.parallel_env(task="{task.name}")   # PettingZoo ParallelEnv\n'
-        (f'single = gym.make("{task.env_id}")\n```' if task.gym else
-         "# ParallelEnv and AEC only: no Gymnasium id\n```"),
+        + single,
         "Agents, starting state and episode end are the thesis task's "
         f"([`LeaderFollower-v0`](leader_follower.md)); fleet events are described in "
-        "[Fleet management](../fleet_management.md)." + (
-            "" if task.gym else " This task adds the `\"leader\"` agent, last in "
-            "`possible_agents` ([The leader as an agent](../leader.md)).")))
+        "[Fleet management](../fleet_management.md)." + leader)))
     arguments = ("The task's settings, on top of the thesis task's defaults (keyword arguments "
                  "given alongside override them, e.g. `parallel_env(task=\"lossy_link\", "
                  "broadcast_dropout=0.5)`; every argument is listed on the "

@@ -153,7 +153,8 @@ class SlamSettings:
     pool_size : number of distinct SLAM realisations per track; an episode uses realisation
         ``k`` drawn from its generator, each computed once (seeded by ``(seed, k)``) and
         shared by every env with the same track. ``None``: a fresh SLAM run per episode from
-        the episode's generator (exact Monte Carlo, ~0.2-0.4 s per reset).
+        the episode's generator (exact Monte Carlo, ~0.2-0.4 s per reset). Not used by an
+        agent leader (``leader_mode="agent"``), whose SLAM runs online in every episode.
     seed : seed of the pooled realisations (landmark world, odometry and laser noise).
     landmark_density : landmarks per m^2 over the path's bounding box grown by
         ``landmark_margin`` (SPEC §5.6: 40 landmarks in 14 m x 8 m) [1/m^2].
@@ -509,6 +510,10 @@ class FleetConfig:
             fail("leader_mode", "'agent' does not support fleet management (formation, "
                  "failures, arrivals, broadcast settings): use the default fleet",
                  self.leader_mode)
+        for name in ("reactive_resume_error", "reactive_stop_error", "reactive_time_limit"):
+            if getattr(self, name) != FleetConfig.__dataclass_fields__[name].default:
+                fail(name, "is a setting of leader_mode='reactive'; the agent leader's pace "
+                     "is its own speed command", getattr(self, name))
 
     def _check_fleet(self) -> None:
         """Fleet management's fields against this fleet and episode (times inside the

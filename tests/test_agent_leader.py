@@ -280,6 +280,7 @@ def test_fixed_shape_views_refuse_the_agent_leader():
     (dict(leader_mode="agent", failures=((60.0, 2),)), "leader_mode"),
     (dict(leader_mode="agent", broadcast_delay=0.5), "leader_mode"),
     (dict(leader_mode="agent", leader_navigation="estimate"), "leader_mode"),
+    (dict(leader_mode="agent", reactive_stop_error=0.8), "reactive_stop_error"),
     (dict(leader_max_speed=0.0), "leader_max_speed"),
     (dict(leader_max_speed=float("nan")), "leader_max_speed"),
     (dict(leader_progress_weight=-1.0), "leader_progress_weight"),
