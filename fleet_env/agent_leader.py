@@ -147,6 +147,7 @@ class AgentLeader:
         self.pose = start.copy()
         self.track = self._start_track(start)
         self._filtered = np.zeros(2)      # low-passed measured [speed, yaw rate]
+        self._filter_rate = np.zeros(2)   # and its rate
         if self.slam_on:
             planned = None if self.spec.scenario in PATH_SCENARIOS else track_for(self.spec)
             self.world = episode_world(self.spec, path, planned, self.config.slam, rng)
@@ -214,7 +215,6 @@ class AgentLeader:
         :func:`fleet_env.leader_slam.low_pass`, causal: the step's own reading)."""
         u = np.array([self.model.axle_speed(measured[None])[0],
                       self.model.twist(measured[None])[0, 2]])
-        self._previous_filtered = self._filtered
         self._filtered = self._filtered + self._filter_gain * (u - self._filtered)
         self._filter_rate = (u - self._filtered) / self.config.slam.velocity_filter_time
 

@@ -296,3 +296,21 @@ def test_the_learned_leader_task_builds_the_agent_leader():
     assert env.config.leader_mode == "agent" and env.possible_agents[-1] == "leader"
     obs, _ = env.reset(seed=0)
     assert env.observation_space("leader").contains(obs["leader"])
+
+
+@pytest.mark.parametrize("scenario", ["random", "static", "victoria_park"])
+def test_other_scenarios_drive_the_agent_leader_from_their_start(scenario):
+    env = fleet_env.parallel_env(leader_mode="agent", scenario=scenario)     # EKF-SLAM
+    obs, _ = env.reset(seed=9)
+    start = env.leader_pose
+    space = env.observation_space("leader")
+    for _ in range(40):
+        obs, _, _, _, infos = env.step(zero_actions(env, (1.0, 0.0)))
+        assert space.contains(obs["leader"])
+    driven = 40 * env.config.leader_max_speed * env.config.control_dt
+    assert np.hypot(*(env.leader_pose - start)[:2]) == pytest.approx(driven)   # straight
+    if scenario == "static":        # no path: progress is the distance driven
+        assert infos["leader"]["progress"] == pytest.approx(driven / 40)
+        assert obs["leader"][FIELD["remaining_distance"]] == 0.0
+    else:
+        assert 0.0 < infos["leader"]["path_position"] <= driven + 1e-9
