@@ -12,9 +12,9 @@ episode the virtual agent starts where the robot is, with the robot's leader-rel
 velocity; ``W(0) = 0`` and ``V(0) ~ U[-a, a]`` from the episode's seed.
 
 Fleet tasks (issue 12, :mod:`~fleet_env.control.policies.targets`): the reference model's
-centre term is the slot spring for a follower with an active slot (SPEC §3.4) and the polygon spring on the
-observed r otherwise, and it feeds the slot's turn with the leader forward; a late leader
-message is brought forward by its age. An absent or failed follower (all-zero observation)
+centre term is the slot spring for a follower with an active slot (SPEC §3.4) and the polygon
+spring on the observed r otherwise, and it feeds the slot's turn with the leader forward; a late
+leader message is brought forward by its age. An absent or failed follower (all-zero observation)
 keeps its state frozen, and its virtual agent restarts at the robot when it (re)appears. The
 centralized ``"open"`` variant is refused on tasks with slots or followers that leave: it would
 need every follower's slot and would not see a failed robot, which only the sensed
@@ -41,9 +41,18 @@ from fleet_env.control import (
     tuning_rates,
     wheel_torques,
 )
+from fleet_env.control.neural_compiled import (
+    COMPILED_VARIANTS,
+    DIAGNOSTICS,
+    c2_coefficients,
+    c2_step,
+)
 from fleet_env.control.policies.base import BatchedPolicy, EnvSpec
 from fleet_env.control.policies.targets import LEADER_HORIZON, FollowerTarget, follower_target
 from fleet_env.formation import potential_gradient
+
+#: the implementations of the law: ``"auto"`` is ``"compiled"`` where it applies
+BACKENDS = ("auto", "numpy", "compiled")
 
 
 class NeuralAdaptivePolicy(BatchedPolicy):
@@ -55,12 +64,18 @@ class NeuralAdaptivePolicy(BatchedPolicy):
     check (for studies of the rule itself, e.g. ``benchmarks/reproduce_thesis.py``).
     ``leader_horizon`` and ``turn_feedforward`` are those of
     :func:`fleet_env.control.policies.targets.follower_target` (fleet tasks only).
+
+    ``backend``: ``"numpy"`` runs the law as the numpy functions of
+    :mod:`fleet_env.control` (the reference); ``"compiled"`` as the one-pass twin
+    :func:`fleet_env.control.neural_compiled.c2_step` (the same numbers to ~1e-12, for the
+    plain task: no slot block, no leader-link age, variant ``"hybrid"`` or ``"closed"``; other
+    tasks raise); ``"auto"`` (default) picks ``"compiled"`` where it applies.
     """
 
     def __init__(self, spec: EnvSpec, reference: ReferenceGains | None = None,
                  neural: NeuralGains | None = None, enforce_bandwidth: bool = True, *,
-                 leader_horizon: float = LEADER_HORIZON, turn_feedforward: bool = True
-                 ) -> None:
+                 leader_horizon: float = LEADER_HORIZON, turn_feedforward: bool = True,
+                 backend: str = "auto") -> None:
         super().__init__(spec)
         self.reference = reference or ReferenceGains()
         self.neural = neural or NeuralGains()
@@ -79,12 +94,31 @@ class NeuralAdaptivePolicy(BatchedPolicy):
                                 if enforce_bandwidth
                                 else bandwidth_ratio(self.reference, self.neural, inertia))
         self._error_gain = np.asarray(self.neural.error_gain)
+        self.backend = self._resolve_backend(backend)
+        self._coefficients = (c2_coefficients(self.reference, self.neural, spec.robot,
+                                              spec.control_dt, spec.radius, spec.side)
+                              if self.backend == "compiled" else None)
         self._allocate(0)
 
+    def _resolve_backend(self, backend: str) -> str:
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        layout = self.spec.layout
+        plain = (not layout.slots and not layout.link
+                 and self.reference.variant in COMPILED_VARIANTS)
+        if backend == "compiled" and not plain:
+            raise ValueError("backend='compiled' covers the plain task only (no slot "
+                             "formation, a perfect leader link) with ReferenceGains.variant "
+                             f"in {COMPILED_VARIANTS}; use backend='numpy' or 'auto'")
+        if backend == "auto":
+            return "compiled" if plain else "numpy"
+        return backend
+
     def law_settings(self) -> tuple:
-        """Name, gains, ``leader_horizon`` and ``turn_feedforward``."""
+        """Name, gains, ``leader_horizon``, ``turn_feedforward`` and the (resolved) backend
+        (the two backends agree to ~1e-12, not bit for bit)."""
         return (self.name, self.reference, self.neural, self.leader_horizon,
-                self.turn_feedforward)
+                self.turn_feedforward, self.backend)
 
     @property
     def potential_gains(self) -> tuple[float, float]:
@@ -99,6 +133,7 @@ class NeuralAdaptivePolicy(BatchedPolicy):
         self.V = np.zeros((num_envs, n, INPUT_SIZE, h))
         self._started = np.zeros((num_envs, n), dtype=bool)   # per follower (arrivals)
         self._last: dict[str, np.ndarray] = {}
+        self._diagnostics: np.ndarray | None = None   # (B, N, 4) of the compiled pass
 
     def _reset_env(self, index: int, rng: np.random.Generator) -> None:
         a = self.neural.initial_hidden_range
@@ -109,6 +144,8 @@ class NeuralAdaptivePolicy(BatchedPolicy):
     def diagnostics(self) -> dict[str, np.ndarray]:
         """``tracking_error`` ||p_d - p|| [m], ``filtered_error`` ||r_nu||, and the weight
         norms ``output_weight_norm`` ||W||_F and ``hidden_weight_norm`` ||V||_F, each (B, N)."""
+        if self._diagnostics is not None:
+            return {name: self._diagnostics[..., k].copy() for k, name in enumerate(DIAGNOSTICS)}
         return dict(self._last)
 
     def _reference_gradient(self, view: dict[str, np.ndarray], target: FollowerTarget,
@@ -130,6 +167,16 @@ class NeuralAdaptivePolicy(BatchedPolicy):
                                         view["neighbor_mask"], **kwargs, **slot)
 
     def _torques(self, view: dict[str, np.ndarray]) -> np.ndarray:
+        if self._coefficients is not None:
+            torques, self._diagnostics = c2_step(view, self._coefficients,
+                                                 self.reference_position,
+                                                 self.reference_velocity, self.W, self.V,
+                                                 self._started)
+            return torques
+        return self._numpy_torques(view)
+
+    def _numpy_torques(self, view: dict[str, np.ndarray]) -> np.ndarray:
+        """The law as the numpy functions of :mod:`fleet_env.control` (the reference)."""
         robot, neural, dt = self.spec.robot, self.neural, self.spec.control_dt
         d = robot.offset
         target = follower_target(view, self.spec.layout, self.spec.radius,
