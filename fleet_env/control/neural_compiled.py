@@ -26,8 +26,9 @@ from fleet_env.control.reference import ReferenceGains
 
 #: variants of the reference model the compiled pass covers
 COMPILED_VARIANTS = ("hybrid", "closed")
-#: diagnostics (B, N, 4) in this order, as ``NeuralAdaptivePolicy.diagnostics`` names them
-DIAGNOSTICS = ("tracking_error", "filtered_error", "output_weight_norm", "hidden_weight_norm")
+#: the step's diagnostics (B, N, 2) in this order, as ``NeuralAdaptivePolicy.diagnostics``
+#: names them (the weight norms are the state's, computed when asked for)
+DIAGNOSTICS = ("tracking_error", "filtered_error")
 _EPS = 1e-9   # that of fleet_env.control.potential
 
 
@@ -49,13 +50,13 @@ def c2_coefficients(reference: ReferenceGains, neural: NeuralGains, robot: Robot
 def c2_step(view: dict[str, np.ndarray], coefficients: np.ndarray,
             reference_position: np.ndarray, reference_velocity: np.ndarray, W: np.ndarray,
             V: np.ndarray, started: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Wheel torques (B, N, 2) [N m] and the diagnostics (B, N, 4) (:data:`DIAGNOSTICS`) of
+    """Wheel torques (B, N, 2) [N m] and the diagnostics (B, N, 2) (:data:`DIAGNOSTICS`) of
     one C2 step on the unpacked plain-task observations ``view`` (with ``present``),
     advancing the state arrays ``reference_position``, ``reference_velocity`` (B, N, 2),
     ``W`` (B, N, N_h + 1, 2), ``V`` (B, N, 7, N_h) and ``started`` (B, N) in place."""
     shape = view["heading"].shape
     torques = np.empty(shape + (2,))
-    diagnostics = np.empty(shape + (4,))
+    diagnostics = np.empty(shape + (2,))
     _c2_pass(view["relative_position"], view["heading"], view["body_velocity"],
              view["leader_velocity"], view["leader_acceleration"], view["neighbors"],
              view["neighbor_mask"], view["circumradius"], view["present"], coefficients,
@@ -77,6 +78,7 @@ def _c2_pass(relative, theta, nu, leader_velocity, leader_acceleration, neighbor
     x = np.empty(7)
     z = np.empty(hidden)
     sigma = np.empty(hidden)
+    back = np.empty(hidden)
     for b in range(theta.shape[0]):
         for i in range(theta.shape[1]):
             live = present[b, i]
@@ -130,44 +132,37 @@ def _c2_pass(relative, theta, nu, leader_velocity, leader_acceleration, neighbor
             r_v, r_w = nr_v - v, nr_w - w
             x[0], x[1], x[2], x[3], x[4], x[5], x[6] = 1.0, nr_v, nr_w, nrd_v, nrd_w, v, w
             # f_hat = W^T sigma_bar(V^T x)
-            f_v, f_w = W[b, i, 0, 0], W[b, i, 0, 1]
+            Vi, Wi = V[b, i], W[b, i]
+            z[:] = 0.0
+            for m in range(7):
+                for h in range(hidden):
+                    z[h] += Vi[m, h] * x[m]
+            f_v, f_w = Wi[0, 0], Wi[0, 1]
             for h in range(hidden):
-                acc = 0.0
-                for m in range(7):
-                    acc += V[b, i, m, h] * x[m]
-                z[h] = acc
-                sigma[h] = 1.0 / (1.0 + math.exp(-acc))
-                f_v += W[b, i, 1 + h, 0] * sigma[h]
-                f_w += W[b, i, 1 + h, 1] * sigma[h]
+                sigma[h] = 1.0 / (1.0 + math.exp(-z[h]))
+                f_v += Wi[1 + h, 0] * sigma[h]
+                f_w += Wi[1 + h, 1] * sigma[h]
             force, moment = f_v + kr_v * r_v, f_w + kr_w * r_w
             out[b, i, 0] = 0.5 * rw * (force + moment / half_axle)
             out[b, i, 1] = 0.5 * rw * (force - moment / half_axle)
             r_norm = math.sqrt(r_v * r_v + r_w * r_w)
             if learning and live:   # e-modification tuning, forward Euler (SPEC §6.3)
                 decay = kappa * r_norm
-                for h in range(hidden):
+                for h in range(hidden):   # the rates use W before its update
                     slope = sigma[h] * (1.0 - sigma[h])
-                    back = slope * (W[b, i, 1 + h, 0] * r_v + W[b, i, 1 + h, 1] * r_w)
-                    for m in range(7):
-                        V[b, i, m, h] += dt * (rate_v * (x[m] * back - decay * V[b, i, m, h]))
+                    back[h] = slope * (Wi[1 + h, 0] * r_v + Wi[1 + h, 1] * r_w)
                     a = sigma[h] - slope * z[h]
-                    W[b, i, 1 + h, 0] += dt * (rate_w * (a * r_v - decay * W[b, i, 1 + h, 0]))
-                    W[b, i, 1 + h, 1] += dt * (rate_w * (a * r_w - decay * W[b, i, 1 + h, 1]))
-                W[b, i, 0, 0] += dt * (rate_w * (r_v - decay * W[b, i, 0, 0]))
-                W[b, i, 0, 1] += dt * (rate_w * (r_w - decay * W[b, i, 0, 1]))
+                    Wi[1 + h, 0] += dt * (rate_w * (a * r_v - decay * Wi[1 + h, 0]))
+                    Wi[1 + h, 1] += dt * (rate_w * (a * r_w - decay * Wi[1 + h, 1]))
+                Wi[0, 0] += dt * (rate_w * (r_v - decay * Wi[0, 0]))
+                Wi[0, 1] += dt * (rate_w * (r_w - decay * Wi[0, 1]))
+                for m in range(7):
+                    for h in range(hidden):
+                        Vi[m, h] += dt * (rate_v * (x[m] * back[h] - decay * Vi[m, h]))
             if live:   # semi-implicit Euler of the reference model (SPEC §6.4)
                 v_d[b, i, 0] += dt * acc_x
                 v_d[b, i, 1] += dt * acc_y
                 p_d[b, i, 0] += dt * v_d[b, i, 0]
                 p_d[b, i, 1] += dt * v_d[b, i, 1]
-            norm_w = 0.0
-            for m in range(W.shape[2]):
-                norm_w += W[b, i, m, 0] * W[b, i, m, 0] + W[b, i, m, 1] * W[b, i, m, 1]
-            norm_v = 0.0
-            for m in range(7):
-                for h in range(hidden):
-                    norm_v += V[b, i, m, h] * V[b, i, m, h]
             diagnostics[b, i, 0] = math.sqrt(ex * ex + ey * ey)
             diagnostics[b, i, 1] = r_norm
-            diagnostics[b, i, 2] = math.sqrt(norm_w)
-            diagnostics[b, i, 3] = math.sqrt(norm_v)

@@ -144,9 +144,12 @@ class NeuralAdaptivePolicy(BatchedPolicy):
     def diagnostics(self) -> dict[str, np.ndarray]:
         """``tracking_error`` ||p_d - p|| [m], ``filtered_error`` ||r_nu||, and the weight
         norms ``output_weight_norm`` ||W||_F and ``hidden_weight_norm`` ||V||_F, each (B, N)."""
-        if self._diagnostics is not None:
-            return {name: self._diagnostics[..., k].copy() for k, name in enumerate(DIAGNOSTICS)}
-        return dict(self._last)
+        if self._diagnostics is None:
+            return dict(self._last)
+        # compiled: the weight norms of the state (that of the last step unless an env was
+        # reset since), which the step leaves out of its hot loop
+        return {**{name: self._diagnostics[..., k].copy() for k, name in enumerate(DIAGNOSTICS)},
+                **_weight_norms(self.W, self.V)}
 
     def _reference_gradient(self, view: dict[str, np.ndarray], target: FollowerTarget,
                             error: np.ndarray) -> np.ndarray:
@@ -217,10 +220,13 @@ class NeuralAdaptivePolicy(BatchedPolicy):
         # semi-implicit Euler of the reference model at the control rate (SPEC §6.4 allows ZOH)
         self.reference_velocity += (dt * live) * relative_acceleration
         self.reference_position += (dt * live) * self.reference_velocity
-        self._last = {
-            "tracking_error": np.linalg.norm(error, axis=-1),
-            "filtered_error": np.linalg.norm(r_nu, axis=-1),
-            "output_weight_norm": np.linalg.norm(self.W, axis=(-2, -1)),
-            "hidden_weight_norm": np.linalg.norm(self.V, axis=(-2, -1)),
-        }
+        self._last = {"tracking_error": np.linalg.norm(error, axis=-1),
+                      "filtered_error": np.linalg.norm(r_nu, axis=-1),
+                      **_weight_norms(self.W, self.V)}
         return torques
+
+
+def _weight_norms(W: np.ndarray, V: np.ndarray) -> dict[str, np.ndarray]:
+    """``||W||_F`` and ``||V||_F`` (B, N) of the weights (B, N, ..., ...)."""
+    return {"output_weight_norm": np.linalg.norm(W, axis=(-2, -1)),
+            "hidden_weight_norm": np.linalg.norm(V, axis=(-2, -1))}
