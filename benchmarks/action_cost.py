@@ -8,17 +8,20 @@ episodes of ``--steps`` env steps of the thesis path S2 (EKF-SLAM leader, pooled
 
 in each ``action_mode``, with the same alternating actions in [-1, 1] (torques of 1 N m at
 most in torque mode, commands or residuals in the others; the residual mode with its default
-reference C2 and with C1-FF). Rounds rotate the order of the modes so that a drift in the
-machine's load hits all alike; the table gives the median wall-clock and CPU time per step and
-each mode's ratio to torque mode (the issue's target: at most 1.2). Writes the section between
-the ``action-cost`` markers of ``benchmarks/results/throughput.md``.
+reference C2 (its compiled law), with C2 on its numpy reference law (``backend="numpy"``, the
+cost before the compiled law) and with C1-FF). Rounds rotate the order of the modes so that a
+drift in the machine's load hits all alike; the table gives the median wall-clock and CPU time
+per step and each mode's ratio to torque mode (the issue's target: at most 1.2). Writes the
+section between the ``action-cost`` markers of ``benchmarks/results/throughput.md``.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import statistics
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 
 from benchmarks.ab_step import _fill_slam_pool
@@ -31,7 +34,31 @@ N = 5
 #: the memoryless C1-FF
 MODES = {"torque": {"action_mode": "torque"}, "velocity": {"action_mode": "velocity"},
          "residual (C2)": {"action_mode": "residual"},
+         "residual (C2, numpy)": {"action_mode": "residual"},
          "residual (C1-FF)": {"action_mode": "residual", "residual_policy": "pf_fbl_ff"}}
+#: the modes whose env's reference controller runs on the numpy backend
+NUMPY_BACKEND = ("residual (C2, numpy)",)
+
+
+@contextmanager
+def reference_backend(backend: str) -> Iterator[None]:
+    """Envs made inside build their residual reference with ``make_policy(...,
+    backend=backend)`` (the config has no such field: the backend is not part of the task)."""
+    import fleet_env.actions as actions
+
+    original = actions.make_policy
+    actions.make_policy = functools.partial(original, backend=backend)
+    try:
+        yield
+    finally:
+        actions.make_policy = original
+
+
+def build_mode(build: Callable[[dict], Callable[[], int]], mode: str, steps: int
+               ) -> Callable[[], int]:
+    """The episode closure of one mode (its reference on the backend of :data:`MODES`)."""
+    with reference_backend("numpy" if mode in NUMPY_BACKEND else "auto"):
+        return build({**MODES[mode], "max_cycles": steps})
 
 
 def measure(rounds: int, num_envs: int, steps: int) -> list[dict]:
@@ -41,8 +68,7 @@ def measure(rounds: int, num_envs: int, steps: int) -> list[dict]:
              (f"vector env N=5 B={num_envs}", lambda o: vector_episode(o, num_envs))]
     rows = []
     for label, build in views:
-        episodes = {mode: build({**settings, "max_cycles": steps})
-                    for mode, settings in MODES.items()}
+        episodes = {mode: build_mode(build, mode, steps) for mode in MODES}
         for episode in episodes.values():
             episode()                              # compile and warm up, untimed
         times: dict[str, list] = {mode: [] for mode in MODES}

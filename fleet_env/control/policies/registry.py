@@ -40,7 +40,8 @@ def _split(overrides: dict[str, Any], *gain_types: type) -> list[dict[str, Any]]
     return parts
 
 
-def make_policy(name: str, env: Any, **overrides: Any) -> BatchedPolicy:
+def make_policy(name: str, env: Any, *, backend: str = "auto", **overrides: Any
+                ) -> BatchedPolicy:
     """A reference policy for ``env`` (a fleet env, a :class:`~fleet_env.config.FleetConfig`
     or an :class:`~fleet_env.control.policies.base.EnvSpec`).
 
@@ -49,7 +50,10 @@ def make_policy(name: str, env: Any, **overrides: Any) -> BatchedPolicy:
     ``overrides`` are fields of the controller's gain dataclasses
     (:class:`~fleet_env.control.FormationGains` for ``pf_*``;
     :class:`~fleet_env.control.ReferenceGains` and :class:`~fleet_env.control.NeuralGains`
-    for ``nn_*``). Call ``reset(seed)`` before acting.
+    for ``nn_*``). ``backend`` is that of
+    :class:`~fleet_env.control.policies.neural_adaptive.NeuralAdaptivePolicy` for ``nn_*``
+    (``"auto"``, ``"numpy"`` or ``"compiled"``); the ``pf_*`` laws are numpy only. Call
+    ``reset(seed)`` before acting.
     """
     if name not in POLICIES:
         raise ValueError(f"unknown policy {name!r}; available: {list(POLICIES)}")
@@ -59,8 +63,10 @@ def make_policy(name: str, env: Any, **overrides: Any) -> BatchedPolicy:
         raise TypeError(f"{name!r} fixes {clash}; choose the policy name instead")
     spec = EnvSpec.from_env(env)
     if name.startswith("pf_"):
+        if backend not in ("auto", "numpy"):
+            raise ValueError(f"{name!r} has the numpy backend only, got backend={backend!r}")
         (gains,) = _split(overrides, FormationGains)
         return PotentialFieldPolicy(spec, FormationGains(**gains, **fixed))
     reference, neural = _split(overrides, ReferenceGains, NeuralGains)
     return NeuralAdaptivePolicy(spec, ReferenceGains(**reference),
-                                replace(NeuralGains(**neural), **fixed))
+                                replace(NeuralGains(**neural), **fixed), backend=backend)
