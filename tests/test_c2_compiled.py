@@ -125,3 +125,14 @@ def test_the_backend_is_chosen_and_checked():
     numpy_law, compiled_law = (NeuralAdaptivePolicy(plain, backend=b)
                                for b in ("numpy", "compiled"))
     assert numpy_law.law_settings() != compiled_law.law_settings()
+
+
+def test_make_policy_takes_the_backend():
+    from fleet_env.control.policies import make_policy
+
+    config = fleet_env.make_config()
+    assert make_policy("nn_pd", config, backend="numpy").backend == "numpy"
+    assert make_policy("nn_adaptive", config).backend == "compiled"
+    assert make_policy("pf_fbl", config, backend="numpy").name == "pf_fbl"
+    with pytest.raises(ValueError, match="numpy backend only"):
+        make_policy("pf_fbl_ff", config, backend="compiled")
