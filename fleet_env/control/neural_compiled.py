@@ -47,26 +47,34 @@ def c2_coefficients(reference: ReferenceGains, neural: NeuralGains, robot: Robot
                      float(np.float32(radius))], dtype=np.float64)
 
 
-def c2_step(view: dict[str, np.ndarray], coefficients: np.ndarray,
+def c2_step(obs: np.ndarray, n_neighbors: int, coefficients: np.ndarray,
             reference_position: np.ndarray, reference_velocity: np.ndarray, W: np.ndarray,
-            V: np.ndarray, started: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Wheel torques (B, N, 2) [N m] and the diagnostics (B, N, 2) (:data:`DIAGNOSTICS`) of
-    one C2 step on the unpacked plain-task observations ``view`` (with ``present``),
-    advancing the state arrays ``reference_position``, ``reference_velocity`` (B, N, 2),
-    ``W`` (B, N, N_h + 1, 2), ``V`` (B, N, 7, N_h) and ``started`` (B, N) in place."""
-    shape = view["heading"].shape
-    torques = np.empty(shape + (2,))
-    diagnostics = np.empty(shape + (2,))
-    _c2_pass(view["relative_position"], view["heading"], view["body_velocity"],
-             view["leader_velocity"], view["leader_acceleration"], view["neighbors"],
-             view["neighbor_mask"], view["circumradius"], view["present"], coefficients,
-             reference_position, reference_velocity, W, V, started, torques, diagnostics)
-    return torques, diagnostics
+            V: np.ndarray, started: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One C2 step on plain-task observations ``obs`` (B, N, D) float64 (the layout of
+    :class:`~fleet_env.tasks.ObservationLayout` with ``n_neighbors``): the wheel torques
+    (B, N, 2) [N m] (zero for absent followers), the presence mask (B, N) and the diagnostics
+    (B, N, 2) (:data:`DIAGNOSTICS`), advancing the state arrays ``reference_position``,
+    ``reference_velocity`` (B, N, 2), ``W`` (B, N, N_h + 1, 2), ``V`` (B, N, 7, N_h) and
+    ``started`` (B, N) in place.
+
+    It reads what ``ObservationLayout.unpack`` and ``fleet_env.control.is_present`` give the
+    numpy law: the heading ``arctan2(sin, cos)``, presence ``cos^2 + sin^2 > 0.25``, the
+    neighbour mask ``> 0.5`` and the observed radius (:func:`fleet_env.control.observed_radius`).
+    """
+    torques = np.empty(obs.shape[:2] + (2,))
+    present = np.empty(obs.shape[:2], dtype=np.bool_)
+    diagnostics = np.empty(obs.shape[:2] + (2,))
+    # numpy's arctan2, as the numpy law's (libm's atan2 may differ in the last bit, which the
+    # weights' adaptation then carries to ~1e-12 over an episode)
+    theta = np.arctan2(obs[..., 3], obs[..., 2])
+    _c2_pass(obs, theta, n_neighbors, coefficients, reference_position, reference_velocity, W, V,
+             started, torques, present, diagnostics)
+    return torques, present, diagnostics
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _c2_pass(relative, theta, nu, leader_velocity, leader_acceleration, neighbors, mask,
-             circumradius, present, k, p_d, v_d, W, V, started, out,
+def _c2_pass(obs, heading, n_neighbors, k, p_d, v_d, W, V, started, out, present,
              diagnostics):   # pragma: no cover (compiled)
     """The compiled pass of :func:`c2_step` (``k`` from :func:`c2_coefficients`)."""
     dt, d, slope_e, kr_v, kr_w = k[0], k[1], k[2], k[3], k[4]
@@ -79,15 +87,16 @@ def _c2_pass(relative, theta, nu, leader_velocity, leader_acceleration, neighbor
     z = np.empty(hidden)
     sigma = np.empty(hidden)
     back = np.empty(hidden)
-    for b in range(theta.shape[0]):
-        for i in range(theta.shape[1]):
-            live = present[b, i]
+    mask_at, radius_at = 10 + 2 * n_neighbors, 10 + 3 * n_neighbors
+    for b in range(obs.shape[0]):
+        for i in range(obs.shape[1]):
+            o = obs[b, i]
+            live = o[2] * o[2] + o[3] * o[3] > 0.25
+            present[b, i] = live
             started[b, i] = started[b, i] and live
-            c, s = math.cos(theta[b, i]), math.sin(theta[b, i])
-            v, w = nu[b, i, 0], nu[b, i, 1]
-            px, py = relative[b, i, 0], relative[b, i, 1]
-            lvx, lvy = leader_velocity[b, i, 0], leader_velocity[b, i, 1]
-            lax, lay = leader_acceleration[b, i, 0], leader_acceleration[b, i, 1]
+            c, s = math.cos(heading[b, i]), math.sin(heading[b, i])
+            px, py, v, w = o[0], o[1], o[4], o[5]
+            lvx, lvy, lax, lay = o[6], o[7], o[8], o[9]
             jx, jy = c * v - d * s * w, s * v + d * c * w          # J(theta) nu
             if live and not started[b, i]:   # the virtual agent starts at the robot
                 p_d[b, i, 0], p_d[b, i, 1] = px, py
@@ -99,16 +108,16 @@ def _c2_pass(relative, theta, nu, leader_velocity, leader_acceleration, neighbor
                 qx, qy, ox, oy = px, py, 0.0, 0.0
             else:
                 qx, qy, ox, oy = p_d[b, i, 0], p_d[b, i, 1], ex, ey
-            radius = circumradius[b, i]
+            radius = o[radius_at]
             if radius == nominal32:
                 radius = nominal
             d_c = math.sqrt(qx * qx + qy * qy)
             scale = kc * (d_c - radius) / max(d_c, _EPS)
             sum_x = sum_y = 0.0
-            for j in range(mask.shape[2]):
-                nx, ny = neighbors[b, i, j, 0] - ox, neighbors[b, i, j, 1] - oy
+            for j in range(n_neighbors):
+                nx, ny = o[10 + 2 * j] - ox, o[11 + 2 * j] - oy
                 dist = math.sqrt(nx * nx + ny * ny)
-                gap = dist - side if mask[b, i, j] and dist < side else 0.0
+                gap = dist - side if o[mask_at + j] > 0.5 and dist < side else 0.0
                 pair = -(ka * gap / max(dist, _EPS))
                 sum_x += pair * nx
                 sum_y += pair * ny
@@ -143,8 +152,11 @@ def _c2_pass(relative, theta, nu, leader_velocity, leader_acceleration, neighbor
                 f_v += Wi[1 + h, 0] * sigma[h]
                 f_w += Wi[1 + h, 1] * sigma[h]
             force, moment = f_v + kr_v * r_v, f_w + kr_w * r_w
-            out[b, i, 0] = 0.5 * rw * (force + moment / half_axle)
-            out[b, i, 1] = 0.5 * rw * (force - moment / half_axle)
+            if live:   # absent followers get zero torques (the env ignores them)
+                out[b, i, 0] = 0.5 * rw * (force + moment / half_axle)
+                out[b, i, 1] = 0.5 * rw * (force - moment / half_axle)
+            else:
+                out[b, i, 0] = out[b, i, 1] = 0.0
             r_norm = math.sqrt(r_v * r_v + r_w * r_w)
             if learning and live:   # e-modification tuning, forward Euler (SPEC §6.3)
                 decay = kappa * r_norm

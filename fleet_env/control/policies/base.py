@@ -246,11 +246,7 @@ class BatchedPolicy:
             env, agent, index = np.argwhere(bad)[0]
             raise ValueError(f"{self.name}: non-finite observation of {self.agents[agent]!r} "
                              f"(env {env}), field {self._fields[index]}")
-        view = self.spec.layout.unpack(obs)
-        # absent or failed followers of fixed-shape views observe all zeros: they get zero
-        # torques (the env ignores them), and stateful laws keep their state frozen
-        view["present"] = is_present(obs[..., self.spec.layout.heading])
-        torques = np.where(view["present"][..., None], self._torques(view), 0.0)
+        torques, present = self._observation_torques(obs)
         broken = ~np.isfinite(torques).all(axis=-1)
         if broken.any():   # e.g. diverged adaptive weights: never hand NaN to the env
             env, agent = np.argwhere(broken)[0]
@@ -261,15 +257,24 @@ class BatchedPolicy:
         torques = np.clip(torques, -limit, limit)
         if self.spec.action_mode == "torque":
             return torques
-        return self._emit(torques, obs, view)
+        return self._emit(torques, obs, present)
 
-    def _emit(self, torques: np.ndarray, obs: np.ndarray, view: dict[str, np.ndarray]
-              ) -> np.ndarray:
+    def _observation_torques(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The law's torques (B, N, 2) [N m] on checked observations (B, N, D) float64, zero
+        for absent followers, and the presence mask (B, N) (a compiled law may read the
+        observations itself; by default :meth:`_torques` on the unpacked view)."""
+        view = self.spec.layout.unpack(obs)
+        # absent or failed followers of fixed-shape views observe all zeros: they get zero
+        # torques (the env ignores them), and stateful laws keep their state frozen
+        view["present"] = is_present(obs[..., self.spec.layout.heading])
+        return np.where(view["present"][..., None], self._torques(view), 0.0), view["present"]
+
+    def _emit(self, torques: np.ndarray, obs: np.ndarray, present: np.ndarray) -> np.ndarray:
         """The velocity or residual action (B, N, 2) in [-1, 1] that the env turns into
-        ``torques`` (module docstring); zero for absent followers."""
+        ``torques`` (module docstring); zero for absent followers (``present`` (B, N))."""
         spec = self.spec
         if spec.action_mode == "velocity":
-            command = equivalent_velocity_command(torques, view["body_velocity"],
+            command = equivalent_velocity_command(torques, obs[..., spec.layout.body_velocity],
                                                   spec.velocity_gain, spec.robot)
             action = command / np.asarray(spec.velocity_limits)
         else:
@@ -277,7 +282,7 @@ class BatchedPolicy:
             if reference is None:
                 return np.zeros_like(torques)
             action = (torques - reference.act_batch(obs)) / spec.residual_scale
-        return np.where(view["present"][..., None], np.clip(action, -1.0, 1.0), 0.0)
+        return np.where(present[..., None], np.clip(action, -1.0, 1.0), 0.0)
 
     def diagnostics(self) -> dict[str, np.ndarray]:
         """Internal per-agent quantities of the last step, each (B, N) (none by default)."""

@@ -169,16 +169,15 @@ class NeuralAdaptivePolicy(BatchedPolicy):
         return local_potential_gradient(self.reference_position, offsets,
                                         view["neighbor_mask"], **kwargs, **slot)
 
-    def _torques(self, view: dict[str, np.ndarray]) -> np.ndarray:
-        if self._coefficients is not None:
-            torques, self._diagnostics = c2_step(view, self._coefficients,
-                                                 self.reference_position,
-                                                 self.reference_velocity, self.W, self.V,
-                                                 self._started)
-            return torques
-        return self._numpy_torques(view)
+    def _observation_torques(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self._coefficients is None:
+            return super()._observation_torques(obs)
+        torques, present, self._diagnostics = c2_step(
+            obs, self.spec.layout.n_neighbors, self._coefficients, self.reference_position,
+            self.reference_velocity, self.W, self.V, self._started)
+        return torques, present
 
-    def _numpy_torques(self, view: dict[str, np.ndarray]) -> np.ndarray:
+    def _torques(self, view: dict[str, np.ndarray]) -> np.ndarray:
         """The law as the numpy functions of :mod:`fleet_env.control` (the reference)."""
         robot, neural, dt = self.spec.robot, self.neural, self.spec.control_dt
         d = robot.offset
