@@ -133,7 +133,7 @@ class NeuralAdaptivePolicy(BatchedPolicy):
         self.V = np.zeros((num_envs, n, INPUT_SIZE, h))
         self._started = np.zeros((num_envs, n), dtype=bool)   # per follower (arrivals)
         self._last: dict[str, np.ndarray] = {}
-        self._diagnostics: np.ndarray | None = None   # (B, N, 4) of the compiled pass
+        self._diagnostics: np.ndarray | None = None   # (B, N, 2) of the compiled pass
 
     def _reset_env(self, index: int, rng: np.random.Generator) -> None:
         a = self.neural.initial_hidden_range
