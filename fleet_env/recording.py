@@ -38,8 +38,9 @@ class EpisodeRecord:
     """B episodes sampled at every env step k = 0..T (N followers, M landmarks).
 
     The fields of :attr:`PER_ENV` have the environments first; the time axis is shared, and
-    so is the leader's true motion for a fixed path driven on the truth (random paths and
-    estimate navigation give every env its own: ``leader_positions``).
+    so is the leader's true motion for a fixed path driven on the truth (random paths,
+    estimate navigation and a reactive leader, sampled at each env's clock, give every env its
+    own: ``leader_positions``).
 
     Attributes
     ----------
@@ -332,13 +333,14 @@ class EpisodeRecorder:
                  potential_gains: tuple[float, float] | None = None) -> None:
         if not hasattr(simulator, "follower_states"):
             raise TypeError(f"expected a FleetSimulator, got {type(simulator).__name__}")
-        if simulator.config.reactive:
-            raise NotImplementedError(
-                "recording a reactive leader (leader_mode='reactive') is not supported yet: "
-                "an EpisodeRecord holds one leader track read at the env steps, and each env's "
-                "re-timed leader differs (docs/reactive_leader.md); use infos "
-                "'leader_progress' and 'leader_rate' and FleetSimulator.leader_sample()")
+        if getattr(simulator.config, "agent_leader", False):
+            raise ValueError("recording an agent leader (leader_mode='agent') is not "
+                             "supported: its commands come from a leader policy through the "
+                             "PettingZoo views (parallel_env(leader_mode='agent')), which a "
+                             "follower rollout does not have")
         self._sim = simulator
+        #: a reactive leader is read at each env's clock, not at the step: sampled each step
+        self._retimed = bool(simulator.config.reactive)
         self.label = str(label)
         self.potential_gains = (potential_gains_of(None, simulator.config)
                                 if potential_gains is None else potential_gains)
@@ -351,6 +353,7 @@ class EpisodeRecorder:
         self._metrics: dict[str, list] = {k: [] for k in METRIC_KEYS}
         self._step_infos: dict[str, list] = {}
         self._diagnostics: dict[str, list] = {}
+        self._leader: list[tuple[np.ndarray, ...]] = []
         b = self._sim.num_envs
         self._ended = (np.zeros(b, dtype=bool), np.zeros(b, dtype=bool))
         self._sample(columns)
@@ -388,7 +391,17 @@ class EpisodeRecorder:
         self._states.append(np.array(self._sim.follower_states, dtype=float))
         if self._sim.manager is not None:
             self._status.append(np.array(self._sim.status, dtype=np.int8))
+        if self._retimed:
+            self._leader.append(self._retimed_leader())
         return arrays
+
+    def _retimed_leader(self) -> tuple[np.ndarray, ...]:
+        """A reactive leader now, per env: true pose (B, 3), estimate position and velocity
+        (B, 2), estimate heading (B,) and its reported error, NEES and map size (B, 3)."""
+        sample = self._sim.leader_sample()
+        heading = np.arctan2(sample.heading[:, 1], sample.heading[:, 0])
+        return (self._sim.leader_poses(), sample.position.copy(), sample.velocity.copy(),
+                heading, sample.reported.copy())
 
     def finish(self, wall_time: float = 0.0) -> EpisodeRecord:
         """The record of everything added since :meth:`start`."""
@@ -396,10 +409,10 @@ class EpisodeRecorder:
             raise RuntimeError("EpisodeRecorder.finish() before start()")
         sim, cfg = self._sim, self._sim.config
         k, rows = np.asarray(self._steps), np.array(sim.estimate_index)
-        bank, track = sim.estimate_bank, sim.track_of(0)
-        tracks = [sim.track_of(env) for env in range(sim.num_envs)]
+        track = sim.track_of(0)
         estimates = [sim.estimates[row] for row in rows]
-        mapped = bank["map_size"][rows, k[-1]]          # the map as of the last step
+        leader = self._leader_fields(k, rows)
+        mapped = leader["map_size"][:, -1]              # the map as of the last step
 
         def stack(lists: dict[str, list]) -> dict[str, np.ndarray]:
             return {key: np.stack(v, axis=1) for key, v in lists.items()}
@@ -411,18 +424,10 @@ class EpisodeRecorder:
         rewards = sum((step_infos[key] for key in REWARD_TERMS if key in step_infos),
                       np.zeros(torques.shape[:3]))
         return EpisodeRecord(
-            time=k * cfg.control_dt, leader_position=track.position[k],
-            leader_heading=track.heading[k],
-            leader_positions=np.stack([t.position[k] for t in tracks]),
-            leader_headings=np.stack([t.heading[k] for t in tracks]),
-            estimate_position=bank["position"][rows][:, k],
-            estimate_velocity=bank["velocity"][rows][:, k],
-            estimate_heading=bank["heading"][rows][:, k],
+            time=k * cfg.control_dt, **leader,
             follower_states=np.stack(self._states, axis=1), torques=torques, rewards=rewards,
             metrics=stack(self._metrics), step_infos=step_infos,
             diagnostics=stack(self._diagnostics),
-            estimate_error=bank["position_error"][rows][:, k], nees=bank["nees"][rows][:, k],
-            map_size=bank["map_size"][rows][:, k],
             mapped_landmarks=_padded([np.reshape(e.map_landmarks, (-1, 2))[: int(m)]
                                       for e, m in zip(estimates, mapped)]),
             true_landmarks=_padded([np.reshape(e.true_landmarks, (-1, 2)) for e in estimates]),
@@ -435,6 +440,30 @@ class EpisodeRecorder:
             hold_time=float(track.moving_start), moving_end=float(track.moving_end),
             scenario=cfg.scenario, label=self.label, wall_time=float(wall_time),
             **self._fleet_fields())
+
+    def _leader_fields(self, k: np.ndarray, rows: np.ndarray) -> dict[str, np.ndarray]:
+        """The record's leader fields at the recorded steps ``k`` of bank ``rows``: read from
+        the bank and the true tracks, or for a reactive leader the samples taken each step
+        (each env's leader at its own clock)."""
+        sim = self._sim
+        if self._retimed:
+            pose, position, velocity, heading, reported = (np.stack(v, axis=1)
+                                                           for v in zip(*self._leader))
+            return dict(leader_position=pose[0, :, :2], leader_heading=pose[0, :, 2],
+                        leader_positions=pose[..., :2], leader_headings=pose[..., 2],
+                        estimate_position=position, estimate_velocity=velocity,
+                        estimate_heading=heading, estimate_error=reported[..., 0],
+                        nees=reported[..., 1], map_size=reported[..., 2])
+        bank, track = sim.estimate_bank, sim.track_of(0)
+        tracks = [sim.track_of(env) for env in range(sim.num_envs)]
+        return dict(leader_position=track.position[k], leader_heading=track.heading[k],
+                    leader_positions=np.stack([t.position[k] for t in tracks]),
+                    leader_headings=np.stack([t.heading[k] for t in tracks]),
+                    estimate_position=bank["position"][rows][:, k],
+                    estimate_velocity=bank["velocity"][rows][:, k],
+                    estimate_heading=bank["heading"][rows][:, k],
+                    estimate_error=bank["position_error"][rows][:, k],
+                    nees=bank["nees"][rows][:, k], map_size=bank["map_size"][rows][:, k])
 
     def _fleet_fields(self) -> dict[str, np.ndarray]:
         """``status`` and the padded event arrays of a fleet-managed simulator, else {}."""

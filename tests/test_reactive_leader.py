@@ -309,9 +309,50 @@ def test_reactive_task_passes_gymnasium_check_env_and_reports_the_leader():
     vec.close()
 
 
-def test_recording_a_reactive_leader_is_refused_with_a_reason():
+def test_recording_a_leader_that_never_slows_is_the_scripted_record():
+    """Thresholds no error reaches: the record of the reactive run (its leader sampled at
+    each env's clock) equals the scripted run's (read from the bank at the steps)."""
+    from baselines.evaluation.rollout import rollout
+
+    kwargs = dict(n_followers=3, max_cycles=400)
+    configs = (make_config(leader_mode="reactive", reactive_resume_error=1e8,
+                           reactive_stop_error=1e9, **kwargs), make_config(**kwargs))
+    records = [rollout(c, make_policy("pf_fbl_ff", c), [3, 4]) for c in configs]
+    for field in ("leader_position", "leader_heading", "leader_positions", "leader_headings",
+                  "estimate_position", "estimate_velocity", "estimate_heading",
+                  "estimate_error", "nees", "map_size", "follower_states"):
+        np.testing.assert_allclose(getattr(records[0], field), getattr(records[1], field),
+                                   rtol=0, atol=1e-12, err_msg=field)
+
+
+def test_recording_a_stopped_reactive_leader_keeps_it_near_its_start():
+    """Zero torques: the recorded leader (each env at its own clock) stops, as its infos say."""
+    config = make_config(leader_mode="reactive", localization="truth", n_followers=3,
+                         max_cycles=1500)
+    from fleet_env.recording import EpisodeRecorder
+    from fleet_env.tasks import METRIC_KEYS, TABLE_COLUMNS
+
+    sim = FleetSimulator(config, 2)
+    for b in range(2):
+        sim.reset_env(b, np.random.default_rng(b))
+
+    def columns(result):
+        return {k: result.table[..., TABLE_COLUMNS.index(k)] for k in METRIC_KEYS}
+
+    recorder = EpisodeRecorder(sim, "zero")
+    recorder.start(columns(sim.observe()))
+    for _ in range(1500):
+        recorder.add(np.zeros((2, 3, 2)), columns(sim.step(np.zeros((2, 3, 2)))))
+    record = recorder.finish()
+    travelled = np.linalg.norm(np.diff(record.leader_positions, axis=1), axis=-1).sum(axis=1)
+    planned = np.linalg.norm(np.diff(sim.track.position[:1501], axis=0), axis=-1).sum()
+    assert (travelled < 0.5 * planned).all() and (record.leader_positions[:, -1] ==
+                                                  sim.leader_poses()[:, :2]).all()
+
+
+def test_recording_an_agent_leader_is_refused_with_a_reason():
     from fleet_env.recording import EpisodeRecorder
 
-    sim = FleetSimulator(make_config(leader_mode="reactive"), 1)
-    with pytest.raises(NotImplementedError, match="re-timed leader"):
+    sim = FleetSimulator(make_config(leader_mode="agent", localization="truth"), 1)
+    with pytest.raises(ValueError, match="leader_mode='agent'"):
         EpisodeRecorder(sim)
