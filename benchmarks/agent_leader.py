@@ -14,15 +14,14 @@ ratio, and writes ``benchmarks/results/agent_leader.md`` (``--no-write``: print 
 from __future__ import annotations
 
 import argparse
-import statistics
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
 
+from benchmarks import throughput_cases
 from benchmarks.ab_step import _fill_slam_pool
-from benchmarks.reactive_leader import timed
-from benchmarks.throughput_cases import alternating
+from benchmarks.throughput_cases import alternated_medians
 
 RESULTS = Path(__file__).resolve().parent / "results" / "agent_leader.md"
 N = 3
@@ -31,41 +30,20 @@ LOCALIZATIONS = ("ekf_slam", "truth")
 
 
 def parallel_stepper(mode: str, localization: str) -> Callable[[], None]:
-    """One ParallelEnv step with ``leader_mode=mode`` (reset when the episode ends)."""
-    import fleet_env
-
-    env = fleet_env.parallel_env(task="learned_leader", leader_mode=mode,
-                                 localization=localization)
-    env.reset(seed=0)
-    torques = np.random.default_rng(0).uniform(-1, 1, (N, 2)).astype(np.float32)
-    followers = [a for a in env.possible_agents if a != "leader"]
+    """One ParallelEnv step with ``leader_mode=mode`` (reset when the episode ends); the
+    agent leader commands half speed, straight ahead."""
     leader = {"leader": np.zeros(2, np.float32)} if mode == "agent" else {}
-    actions = alternating([{**{a: sign * torques[i] for i, a in enumerate(followers)}, **leader}
-                           for sign in (1, -1)])
-
-    def step() -> None:
-        if not env.agents:
-            env.reset()
-        env.step(actions())
-    return step
+    return throughput_cases.parallel_stepper(leader, task="learned_leader", leader_mode=mode,
+                                             localization=localization)
 
 
 def measure(rounds: int, steps: int) -> list[dict]:
     """Per localization: the median (wall, CPU) per step of each mode, alternating."""
     _fill_slam_pool({"n_followers": N})
-    rows = []
-    for localization in LOCALIZATIONS:
-        steppers = {mode: parallel_stepper(mode, localization) for mode in MODES}
-        for step in steppers.values():
-            timed(step, 20)                          # compile and warm up, untimed
-        times: dict[str, list] = {mode: [] for mode in MODES}
-        for r in range(rounds):
-            for mode in (MODES if r % 2 == 0 else MODES[::-1]):
-                times[mode].append(timed(steppers[mode], steps))
-        rows.append({"localization": localization,
-                     **{mode: tuple(statistics.median(v[k] for v in values) for k in range(2))
-                        for mode, values in times.items()}})
-    return rows
+    return [{"localization": localization,
+             **alternated_medians({mode: parallel_stepper(mode, localization)
+                                   for mode in MODES}, rounds, steps)}
+            for localization in LOCALIZATIONS]
 
 
 def markdown(rows: Sequence[dict], args: argparse.Namespace) -> str:

@@ -20,8 +20,6 @@ Writes ``benchmarks/results/reactive_leader.md`` (``--no-write``: print only).
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -29,7 +27,7 @@ import numpy as np
 
 from benchmarks import throughput_cases
 from benchmarks.ab_step import _fill_slam_pool
-from benchmarks.throughput_cases import alternating
+from benchmarks.throughput_cases import alternated_medians, alternating
 
 RESULTS = Path(__file__).resolve().parent / "results" / "reactive_leader.md"
 N = 5
@@ -53,32 +51,14 @@ def vector_stepper(mode: str, num_envs: int) -> Callable[[], None]:
     return lambda: env.step(actions())
 
 
-def timed(step: Callable[[], None], steps: int) -> tuple[float, float]:
-    """(wall, CPU) seconds per step over ``steps`` steps."""
-    wall, cpu = time.perf_counter(), time.process_time()
-    for _ in range(steps):
-        step()
-    return (time.perf_counter() - wall) / steps, (time.process_time() - cpu) / steps
-
-
 def measure_cost(rounds: int, steps: int, num_envs: int) -> list[dict]:
     """Per view: the median (wall, CPU) per step of each mode, alternating."""
     _fill_slam_pool({"n_followers": N})
     views = [("ParallelEnv N=5", parallel_stepper),
              (f"vector env N=5 B={num_envs}", lambda m: vector_stepper(m, num_envs))]
-    rows = []
-    for label, build in views:
-        steppers = {mode: build(mode) for mode in MODES}
-        for step in steppers.values():
-            timed(step, 20)                          # compile and warm up, untimed
-        times: dict[str, list] = {mode: [] for mode in MODES}
-        for r in range(rounds):
-            for mode in (MODES if r % 2 == 0 else MODES[::-1]):
-                times[mode].append(timed(steppers[mode], steps))
-        rows.append({"view": label, **{mode: tuple(statistics.median(v[k] for v in values)
-                                                   for k in range(2))
-                                       for mode, values in times.items()}})
-    return rows
+    return [{"view": label, **alternated_medians({mode: build(mode) for mode in MODES},
+                                                 rounds, steps)}
+            for label, build in views]
 
 
 def completion(policy_name: str | None, seed: int) -> tuple[int, float, int]:

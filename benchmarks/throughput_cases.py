@@ -15,8 +15,10 @@ import json
 import pkgutil
 import re
 import resource
+import statistics
 import sys
-from collections.abc import Callable
+import time
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -42,19 +44,46 @@ def alternating(actions: list) -> Callable[[], object]:
     return next_action
 
 
+def timed(step: Callable[[], None], steps: int) -> tuple[float, float]:
+    """(wall, CPU) seconds per step over ``steps`` steps."""
+    wall, cpu = time.perf_counter(), time.process_time()
+    for _ in range(steps):
+        step()
+    return (time.perf_counter() - wall) / steps, (time.process_time() - cpu) / steps
+
+
+def alternated_medians(steppers: Mapping[str, Callable[[], None]], rounds: int, steps: int
+                       ) -> dict[str, tuple[float, float]]:
+    """Per stepper (a mode): the median (wall, CPU) per step over ``rounds`` slices of
+    ``steps`` steps, after 20 untimed steps each (compile, warm up); the slices alternate
+    in order, then reversed, so that a drift in the machine's load hits every mode alike."""
+    modes = list(steppers)
+    for step in steppers.values():
+        timed(step, 20)
+    times: dict[str, list] = {mode: [] for mode in modes}
+    for r in range(rounds):
+        for mode in (modes if r % 2 == 0 else modes[::-1]):
+            times[mode].append(timed(steppers[mode], steps))
+    return {mode: tuple(statistics.median(v[k] for v in values) for k in range(2))
+            for mode, values in times.items()}
+
+
 def build_fleet_parallel(n: int) -> Callable[[], None]:
     return parallel_stepper(**fleet_config(n))
 
 
-def parallel_stepper(**overrides: Any) -> Callable[[], None]:
+def parallel_stepper(fixed_actions: Mapping[str, np.ndarray] | None = None,
+                     **overrides: Any) -> Callable[[], None]:
     """One step of ``fleet_env.parallel_env(**overrides)`` with alternating torques in
-    [-1, 1] (reset when the episode ends)."""
+    [-1, 1] (reset when the episode ends); agents in ``fixed_actions`` (e.g. an agent
+    leader) take those actions every step instead."""
     import fleet_env
     env = fleet_env.parallel_env(**overrides)
     env.reset(seed=0)
-    n = len(env.possible_agents)
-    torques = np.random.default_rng(0).uniform(-1, 1, (n, 2)).astype(np.float32)
-    actions = alternating([{a: sign * torques[i] for i, a in enumerate(env.possible_agents)}
+    fixed = dict(fixed_actions or {})
+    driven = [a for a in env.possible_agents if a not in fixed]
+    torques = np.random.default_rng(0).uniform(-1, 1, (len(driven), 2)).astype(np.float32)
+    actions = alternating([{**{a: sign * torques[i] for i, a in enumerate(driven)}, **fixed}
                            for sign in (1, -1)])
 
     def step() -> None:
