@@ -43,7 +43,7 @@ from fleet_env.scenarios import (
     track_for,
 )
 from fleet_env.slam.consistency import nees
-from fleet_env.slam.simulate import _ScanTally
+from fleet_env.slam.simulate import ScanTally
 
 __all__ = ["ACTION_FIELDS", "OBSERVATION_FIELDS", "AgentLeader", "LeaderStep",
            "action_from_command", "command_from_action", "leader_action_bounds",
@@ -152,7 +152,7 @@ class AgentLeader:
             planned = None if self.spec.scenario in PATH_SCENARIOS else track_for(self.spec)
             self.world = episode_world(self.spec, path, planned, self.config.slam, rng)
             self.slam = start_filter(self.model, start, self.config.slam, rng)
-            self.tally = _ScanTally()
+            self.tally = ScanTally()
         else:
             self.world = np.zeros((0, 2))
         self.estimate = self._start_estimate()

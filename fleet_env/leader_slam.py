@@ -55,7 +55,7 @@ from fleet_env.slam.consistency import nees
 from fleet_env.slam.ekf import Backend
 from fleet_env.slam.laser import simulate_scan
 from fleet_env.slam.models import CarLikeModel
-from fleet_env.slam.simulate import _ScanTally
+from fleet_env.slam.simulate import ScanTally
 
 #: The leader's initial pose prior in the closed loop, that of
 #: :func:`fleet_env.slam.run_simulated_slam`: diag(1 cm^2, 1 cm^2, (0.5 deg)^2).
@@ -236,7 +236,7 @@ def navigated_realisation(spec: TrackSpec, path: PathSpline, settings: SlamSetti
     covs = np.empty((n_steps + 1, 3, 3))
     mapped = np.zeros(n_steps + 1, dtype=np.int64)
     poses[0], estimates[0], covs[0] = pose, slam.pose, slam.pose_cov
-    tally = _ScanTally()
+    tally = ScanTally()
     lw, limit = params.wheelbase, params.max_steering
     for k in range(n_steps):   # the closed loop: step k+1 depends on the estimate at k
         nav = model.axle_pose(estimates[k])
@@ -287,7 +287,7 @@ def start_filter(model: CarLikeModel, pose: np.ndarray, settings: SlamSettings,
                    sensor=settings.laser.limits, gates=settings.gates)
 
 
-def sense_and_filter(slam: EKFSLAM, tally: _ScanTally, model: CarLikeModel, pose: np.ndarray,
+def sense_and_filter(slam: EKFSLAM, tally: ScanTally, model: CarLikeModel, pose: np.ndarray,
                      odometry: np.ndarray, world: np.ndarray, settings: SlamSettings,
                      rng: np.random.Generator, dt: float, scan: bool) -> np.ndarray:
     """One env step of the leader's sensing and filter, after the car reached the true
@@ -300,7 +300,7 @@ def sense_and_filter(slam: EKFSLAM, tally: _ScanTally, model: CarLikeModel, pose
     return measured
 
 
-def _slam_step(slam: EKFSLAM, tally: _ScanTally, u: np.ndarray, dt: float,
+def _slam_step(slam: EKFSLAM, tally: ScanTally, u: np.ndarray, dt: float,
                scan: tuple[np.ndarray, np.ndarray] | None, association: str) -> None:
     """One env step of the leader's filter: predict over the odometry ``u`` (2,) of ``dt``
     [s], then update with the ``scan`` (z (k, 2), true ids (k,)) if one was taken (the

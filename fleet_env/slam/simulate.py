@@ -26,7 +26,8 @@ from fleet_env.slam.models import CarLikeModel, MotionModel
 from fleet_env.slam.prediction import preintegrate
 from fleet_env.validation import check_count, check_covariance, check_positive
 
-__all__ = ["SMALL_CAR", "OdometryNoise", "SlamRun", "run_simulated_slam", "simulate_trajectory"]
+__all__ = ["SMALL_CAR", "OdometryNoise", "ScanTally", "SlamRun", "run_simulated_slam",
+           "simulate_trajectory"]
 
 #: The small-scale car leader of SPEC §5.6: L_w = 0.6 m, a = 0.3 m, b = 0.1 m, H = 0.
 SMALL_CAR = CarLikeModel(wheelbase=0.6, laser_forward=0.3, laser_left=0.1, encoder_offset=0.0)
@@ -211,7 +212,7 @@ def run_simulated_slam(
 def _filter_episode(slam: EKFSLAM, motion: MotionModel, u_meas: np.ndarray, dt: float,
                     noise: OdometryNoise, scan_steps: np.ndarray, scans: list, scan_every: int,
                     association: Association
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, "_ScanTally"]:
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, "ScanTally"]:
     """Predict over the measured odometry ``u_meas`` (T, 2) (preintegrated between scans,
     SPEC §5.2) and update at every scan (SPEC §5.3-5.4): the pose estimates (T + 1, 3), their
     covariances (T + 1, 3, 3), the map size (T + 1,) at every step, and the scans' tally."""
@@ -225,7 +226,7 @@ def _filter_episode(slam: EKFSLAM, motion: MotionModel, u_meas: np.ndarray, dt: 
     blocks = preintegrate(
         motion, u_meas[: S * scan_every].reshape(S, scan_every, 2), np.full((S, scan_every), float(dt)), noise.Q
     )
-    tally = _ScanTally()
+    tally = ScanTally()
     for s, (k, (z, ids)) in enumerate(zip(scan_steps.tolist(), scans)):
         poses[k - scan_every + 1 : k + 1], covs[k - scan_every + 1 : k + 1] = slam.predict_increment(blocks[s])
         n_lm[k - scan_every + 1 : k + 1] = slam.n_landmarks
@@ -241,7 +242,7 @@ def _filter_episode(slam: EKFSLAM, motion: MotionModel, u_meas: np.ndarray, dt: 
 def _filter_episode_compiled(slam: EKFSLAM, motion: MotionModel, u_meas: np.ndarray, dt: float,
                              noise: OdometryNoise, scans: tuple[np.ndarray, np.ndarray, np.ndarray],
                              scan_every: int, association: Association
-                             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, "_ScanTally"]:
+                             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, "ScanTally"]:
     """:func:`_filter_episode` as one compiled loop (:func:`~fleet_env.slam.compiled_run.run_episode`)
     with ``slam``'s settings and start, over the stacked scans ``(z, ids, offsets)`` of
     :func:`~fleet_env.slam.laser.simulate_scans_flat`; also returns the final map (N, 2) and its ids (N,)."""
@@ -269,7 +270,7 @@ def _filter_episode_compiled(slam: EKFSLAM, motion: MotionModel, u_meas: np.ndar
         raise ValueError(f"predict: the odometry of step {where} makes the pose or its covariance non-finite")
     if code != _core.OK:
         raise ValueError(f"update: scan {where} makes the state, covariance or a new landmark non-finite")
-    tally = _ScanTally()
+    tally = ScanTally()
     new = status == ObsStatus.NEW
     tally.truth_of.update(zip(landmark_id[new].tolist(), true_ids[new].tolist()))
     used = status == ObsStatus.ASSOCIATED
@@ -301,7 +302,7 @@ def _checked_episode(true_poses: np.ndarray, true_inputs: np.ndarray, dt: float,
 
 
 @dataclass
-class _ScanTally:
+class ScanTally:
     """What the scans of a simulated run tell about association: the true landmark behind each
     map landmark, the NIS of every associated observation, and the wrong associations."""
 
