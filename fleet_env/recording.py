@@ -400,7 +400,7 @@ class EpisodeRecorder:
         (B, 2), estimate heading (B,) and its reported error, NEES and map size (B, 3)."""
         sample = self._sim.leader_sample()
         heading = np.arctan2(sample.heading[:, 1], sample.heading[:, 0])
-        return (self._sim.leader_poses(), sample.position.copy(), sample.velocity.copy(),
+        return (self._sim.leader_poses(sample), sample.position.copy(), sample.velocity.copy(),
                 heading, sample.reported.copy())
 
     def finish(self, wall_time: float = 0.0) -> EpisodeRecord:

@@ -288,9 +288,10 @@ class FleetSimulator:
         """Env ``env``'s true leader track (its bank row's, or the shared one)."""
         return self.tracks[int(self.estimate_index[env]) if self.per_row_tracks else 0]
 
-    def leader_poses(self) -> np.ndarray:
+    def leader_poses(self, sample: LeaderSample | None = None) -> np.ndarray:
         """Each env's true leader pose now, (B, 3) [x, y, theta] [m, m, rad] (at its leader
-        clock for a reactive leader)."""
+        clock for a reactive leader, whose :meth:`leader_sample` may be passed as ``sample``
+        when the caller has it)."""
         rows = self.estimate_index if self.per_row_tracks else np.zeros_like(self.estimate_index)
         if not self.config.reactive:
             heading = self._true_heading[rows, self.step_index]
@@ -303,7 +304,9 @@ class FleetSimulator:
         a, b = self._true_heading[rows, low], self._true_heading[rows, high]
         heading = np.arctan2((1 - w) * np.sin(a) + w * np.sin(b),
                              (1 - w) * np.cos(a) + w * np.cos(b))
-        return np.concatenate((self.leader_sample().true_position, heading[:, None]), axis=-1)
+        if sample is None:
+            sample = self.leader_sample()
+        return np.concatenate((sample.true_position, heading[:, None]), axis=-1)
 
     def estimate_poses(self) -> np.ndarray:
         """Each env's leader estimate now, (B, 3) [x, y, theta] [m, m, rad] (at its leader
