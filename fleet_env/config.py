@@ -25,6 +25,7 @@ from fleet_env.presets import task_overrides
 from fleet_env.slam.association import AssociationConfig
 from fleet_env.slam.laser import LaserConfig
 from fleet_env.slam.simulate import OdometryNoise
+from fleet_env.world import ObstacleWorld
 from fleet_env.validation import (
     check_choice,
     check_count,
@@ -307,6 +308,11 @@ class FleetConfig:
         ``broadcast_dropout``, ``broadcast_period``, ``neighbor_noise``). Each of its fields is
         also a flat keyword (``parallel_env(formation="wedge")``). The default is the thesis
         task, unchanged.
+    world : obstacles, contact and the followers' obstacle sensor
+        (:class:`fleet_env.world.ObstacleWorld`; docs/obstacles.md): ``obstacles``,
+        ``moving_obstacles``, ``follower_sensor``, ``lidar_beams``, ``lidar_range``, ... Each
+        of its fields is also a flat keyword (``parallel_env(obstacles="forest")``). The
+        default is an empty world, unchanged.
     leader_mode : ``"scripted"`` (default: the leader drives its track on time, whatever the
         followers do) or ``"reactive"`` (docs/reactive_leader.md: the same planned motion
         re-timed per env by a rate r in [0, 1] that falls when the formation error rises; the
@@ -381,6 +387,7 @@ class FleetConfig:
     plant: UnknownPlant = field(default_factory=UnknownPlant)
     slam: SlamSettings = field(default_factory=SlamSettings)
     fleet: FleetManagement = field(default_factory=FleetManagement)
+    world: ObstacleWorld = field(default_factory=ObstacleWorld)
     leader_mode: str = "scripted"
     reactive_resume_error: float = 0.25
     reactive_stop_error: float = 0.5
@@ -425,6 +432,7 @@ class FleetConfig:
         check_instance("slam", self.slam, SlamSettings)
         check_instance("plant", self.plant, UnknownPlant)
         check_instance("fleet", self.fleet, FleetManagement)
+        check_instance("world", self.world, ObstacleWorld)
         spacing = 2.0 * self.start_ring_radius * math.sin(math.pi / self.n_followers)
         if not 2.0 * self.start_jitter < 0.8 * spacing:
             fail("start_jitter", f"could make starts coincide: the start ring spacing is "
@@ -650,7 +658,8 @@ class FleetConfig:
 #: Flat keyword arguments of the nested blocks' fields: ``center_gain=...`` sets
 #: ``potential.center_gain``.
 NESTED_KEYWORDS = {"center_gain": "potential", "agent_gain": "potential",
-                   **{name.name: "fleet" for name in fields(FleetManagement)}}
+                   **{name.name: "fleet" for name in fields(FleetManagement)},
+                   **{name.name: "world" for name in fields(ObstacleWorld)}}
 
 
 def make_config(config: FleetConfig | None = None, task: str | None = None,
