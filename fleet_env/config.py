@@ -585,6 +585,13 @@ class FleetConfig:
             f"{MAX_EPISODE_PHYSICS_STEPS}; change {causes}")
 
     @property
+    def body_radius(self) -> float:
+        """The followers' body disc in contact and sensing [m]: ``world.body_radius``, or half
+        ``collision_distance`` (bodies touch where the thesis's collision distance is)."""
+        radius = self.world.body_radius
+        return 0.5 * self.collision_distance if radius is None else radius
+
+    @property
     def circumradius(self) -> float:
         """r = L / (2 sin(pi/n)), thesis (4.12) / SPEC §3.4 [m]."""
         return self.formation_side / (2.0 * math.sin(math.pi / self.n_followers))

@@ -15,6 +15,7 @@ batch dimensions (typically ``(n_envs, n_robots, k)``).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -153,12 +154,20 @@ def state_derivative(state: np.ndarray, forces: np.ndarray, t: float, plant: Pla
 
 
 def rk4_step(state: np.ndarray, forces: np.ndarray, t: float, dt: float, plant: PlantParams,
-             noise: np.ndarray | float = 0.0) -> np.ndarray:
-    """One classical Runge-Kutta step of :func:`state_derivative` with zero-order-hold forces."""
-    k1 = state_derivative(state, forces, t, plant, noise)
-    k2 = state_derivative(state + 0.5 * dt * k1, forces, t + 0.5 * dt, plant, noise)
-    k3 = state_derivative(state + 0.5 * dt * k2, forces, t + 0.5 * dt, plant, noise)
-    k4 = state_derivative(state + dt * k3, forces, t + dt, plant, noise)
+             noise: np.ndarray | float = 0.0,
+             external: Callable[[np.ndarray], np.ndarray] | None = None) -> np.ndarray:
+    """One classical Runge-Kutta step of :func:`state_derivative` with zero-order-hold forces.
+
+    ``external``: state-dependent generalized forces (..., N, 2) [N, N m] added to ``forces``
+    at each stage point (the contact forces of :mod:`fleet_env.world.contact`)."""
+    def derivative(x: np.ndarray, time: float | np.ndarray) -> np.ndarray:
+        total = forces if external is None else forces + external(x)
+        return state_derivative(x, total, time, plant, noise)
+
+    k1 = derivative(state, t)
+    k2 = derivative(state + 0.5 * dt * k1, t + 0.5 * dt)
+    k3 = derivative(state + 0.5 * dt * k2, t + 0.5 * dt)
+    k4 = derivative(state + dt * k3, t + dt)
     return state + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 

@@ -45,9 +45,14 @@ Fleet management (docs/fleet_management.md), read only with ``params.fleet``: a 
 its assigned slot (``slot_offsets`` in the leader's body frame, used in slot mode of
 ``formation``) and the step of the leader message it holds (``message_step``, advanced by
 :func:`_receive_messages` after each step; its observation reads the bank at that step, its
-reward and metrics at the env's). Where the next features go: obstacles and sensors (extra
-observation blocks, contact forces) have ``hook`` comments in :func:`_resistance` and
-:func:`_follower_row`.
+reward and metrics at the env's). Where the next features go: sensors (extra observation
+blocks) have a ``hook`` comment in :func:`_follower_row`.
+
+Obstacles (``params.contact``, docs/obstacles.md): ``obstacles`` (B, M, 3) discs held over
+the step. Each control period first screens which envs have a follower within reach of an
+obstacle or another follower (:func:`_screen_contacts`); in those, every RK4 stage adds the
+spring-damper contact forces at the stage point (:func:`_contact_stage`) to the resistance
+rows, and the evaluation reports each follower's obstacle contacts and clearance.
 
 The reactive leader (``params.reactive``, docs/reactive_leader.md): an advancing env first
 steps its leader clock by the rate law (:func:`_advance_clock`); the bank re-timed at the
@@ -68,6 +73,7 @@ from numba import njit, prange
 from fleet_env.leader_clock import CLOCK, ERROR, RATE, RATE_CHANGE, STOPPED
 from fleet_env.noise import _COUNTER_STRIDE, _GOLDEN, _MIX1, _MIX2, _TO_UNIT
 from fleet_env.tasks import TABLE_COLUMNS
+from fleet_env.world.contact import FAR_CLEARANCE
 
 
 # ---------------------------------------------------------------- structures
@@ -86,6 +92,8 @@ class KernelState(NamedTuple):
     next_event: np.ndarray        # (B,) int64 step of the env's next fleet event
     # the reactive leader (read only with KernelParams.reactive; fleet_env.leader_clock)
     leader_clock: np.ndarray      # (B, CLOCK_SIZE) clock, rate, rate change, error, stopped
+    # the obstacles (read only with KernelParams.contact; docs/obstacles.md)
+    obstacles: np.ndarray         # (B, M, 3) discs [x, y, radius] [m] held over the step
 
 
 class Plant(NamedTuple):
@@ -178,6 +186,12 @@ class KernelParams(NamedTuple):
     stop_error: float          # at or above which it stops until back to resume_error [m]
     rate_step: float           # largest change of its rate per env step
     step_limit: int            # last step an env may reach (reactive; -1: the bank's)
+    # obstacles and contact (docs/obstacles.md, fleet_env.world.contact)
+    contact: bool              # bodies are solid: contact forces (world.solid)
+    body_radius: float         # rho_b, the followers' body disc [m]
+    contact_stiffness: float   # k [N/m]
+    contact_damping: float     # c_d [N s/m]
+    contact_margin: float      # slack of the per-step contact screen [m]
     # tables
     rotations: np.ndarray      # (2N,) cos, sin of 2 pi k / N interleaved (shape fit, SPEC §7.3)
     low: np.ndarray            # (obs_size,) observation Box bounds, float32 values
@@ -218,6 +232,7 @@ def unpack_params(v):
         v[30], int(v[31]), int(v[32]), int(v[33]), int(v[34]), int(v[35]), int(v[36]),
         int(v[37]), int(v[38]), int(v[39]), int(v[40]),
         n, size, v[43] != 0.0, v[44], v[45], v[46], int(v[47]),
+        v[48] != 0.0, v[49], v[50], v[51], v[52],
         v[s:s + 2 * n], v[s + 2 * n:s + 2 * n + size], v[s + 2 * n + size:s + 2 * n + 2 * size])
 
 
@@ -255,6 +270,8 @@ C_REWARD = _C["reward"]
 C_FORMATION_ERROR = _C["formation_error"]
 C_LIVE = _C["live_followers"]
 C_AGE = _C["broadcast_age"]
+C_OBSTACLE_COLLISIONS = _C["obstacle_collisions"]
+C_MIN_OBSTACLE = _C["min_obstacle_distance"]
 N_COLUMNS = len(TABLE_COLUMNS)
 
 _TWO_PI = 2.0 * np.pi
@@ -332,8 +349,8 @@ def _clip(value, limit):
 
 # Rows of the per-thread physics scratch (structure of arrays over a chunk's agents).
 (S_X, S_Y, S_TH, S_V, S_W, S_F0, S_F1, S_MASS, S_INERTIA, S_THS, S_VS, S_WS, S_KT, S_KV,
- S_KW, S_AX, S_AY, S_AT, S_AV, S_AW, S_R0, S_R1, S_N0, S_N1) = range(24)
-SCRATCH_ROWS = 24
+ S_KW, S_AX, S_AY, S_AT, S_AV, S_AW, S_R0, S_R1, S_N0, S_N1, S_KX, S_KY, S_XS, S_YS) = range(28)
+SCRATCH_ROWS = 28
 # RK4 stages: offset of the stage point (x + c k_prev) and weight in the final sum.
 _STAGE_OFFSET = (0.0, 0.5, 0.5, 1.0)
 _STAGE_WEIGHT = (1.0, 2.0, 2.0, 1.0)
@@ -374,7 +391,8 @@ def _gather(start, stop, exact, st, plant, p, torques, modes, sc, env_exact):
             sc[S_F1, a] = p.half_axle * (tau0 - tau1) / p.wheel_radius
             sc[S_MASS, a] = plant.mass[b, i]
             sc[S_INERTIA, a] = plant.inertia[b, i]
-            for row in (S_N0, S_N1, S_R0, S_R1, S_KT, S_KV, S_KW, S_AX, S_AY, S_AT, S_AV, S_AW):
+            for row in (S_N0, S_N1, S_R0, S_R1, S_KT, S_KV, S_KW, S_AX, S_AY, S_AT, S_AV, S_AW,
+                        S_KX, S_KY):
                 sc[row, a] = 0.0
             a += 1
     return a
@@ -450,11 +468,8 @@ def _receive_messages(b, st, p):
 def _resistance(start, stop, exact, j, stage, st, plant, p, modes, sc, env_exact):
     """Noise (at stage 0) and F_bar(nu) + tau_d(t) + noise of SPEC §1.4 at the stage point
     (:func:`fleet_env.dynamics.friction`, :func:`~fleet_env.dynamics.disturbance`), per agent:
-    transcendental, so kept out of the vectorized loops.
-
-    hook (obstacles): a contact force of agent ``a`` joins its resistance rows S_R0, S_R1
-    here (computed by its own function from the stage point), as friction does; the RK4 stage
-    loop then needs no change."""
+    transcendental, so kept out of the vectorized loops. The contact forces of
+    :func:`_contact_stage` are added to the same rows after it."""
     n = st.follower_states.shape[1]
     dt = p.physics_dt
     eps = p.coulomb_smoothing
@@ -525,6 +540,9 @@ def _stage_loop(count, stage, exact, p, sc):
         sc[S_KT, a] = w
         sc[S_KV, a] = v_dot
         sc[S_KW, a] = w_dot
+        if p.contact:   # loop-invariant: LLVM unswitches it; contact reads the stage's p
+            sc[S_KX, a] = v * cos_t - d * w * sin_t
+            sc[S_KY, a] = v * sin_t + d * w * cos_t
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -534,6 +552,139 @@ def _stage_point(count, stage, p, sc):
     for a in range(count):
         sc[S_VS, a] = sc[S_V, a] + c * sc[S_KV, a]
         sc[S_WS, a] = sc[S_W, a] + c * sc[S_KW, a]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _stage_pose(count, stage, p, sc):
+    """The stage point's position and heading, for contact (velocities: :func:`_stage_point`)."""
+    c = _STAGE_OFFSET[stage] * p.physics_dt
+    for a in range(count):
+        sc[S_XS, a] = sc[S_X, a] + c * sc[S_KX, a]
+        sc[S_YS, a] = sc[S_Y, a] + c * sc[S_KY, a]
+        sc[S_THS, a] = sc[S_TH, a] + c * sc[S_KT, a]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _spring(ox, oy, reach, vx, vy, p):
+    """The no-tension spring-damper force (fx, fy) on a body at offset ``(ox, oy)`` from the
+    other's centre, touching closer than ``reach``, with relative velocity ``(vx, vy)``
+    (:mod:`fleet_env.world.contact`)."""
+    dist = math.sqrt(ox * ox + oy * oy)
+    if not (reach - dist > 0.0 and dist > 0.0):
+        return 0.0, 0.0
+    nx = ox / dist
+    ny = oy / dist
+    delta_dot = -(vx * nx + vy * ny)
+    f = max(p.contact_stiffness * (reach - dist) + p.contact_damping * delta_dot, 0.0)
+    return f * nx, f * ny
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _point_velocity(th, v, w, exact, p):
+    """``p_dot = S(theta) nu`` of the tracked point, thesis (3.5)."""
+    sin_t, cos_t = _sin_cos(th, exact)
+    d = p.offset
+    return v * cos_t - d * w * sin_t, v * sin_t + d * w * cos_t, sin_t, cos_t
+
+
+@njit(cache=True, error_model="numpy")
+def _contact_stage(start, stop, exact, st, p, modes, sc, env_exact, env_touch):
+    """The contact forces at the stage point of every gathered agent of the envs screened in
+    (``env_touch``), as ``S^T f`` subtracted from its resistance rows
+    (:func:`fleet_env.world.contact.contact_generalized_forces`): from the obstacle discs,
+    then from the other followers in the world (moving ones at their stage point, failed
+    ones where they stand, still)."""
+    x = st.follower_states
+    discs = st.obstacles
+    n = x.shape[1]
+    m = discs.shape[1]
+    body = p.body_radius
+    a = 0
+    for b in range(start, stop):
+        if modes[b] != ADVANCE or env_exact[b - start] != exact:
+            continue
+        first = a
+        for i in range(n):
+            if _moves(st, p, b, i):
+                a += 1
+        if not env_touch[b - start]:
+            continue
+        k = first
+        for i in range(n):
+            if not _moves(st, p, b, i):
+                continue
+            px = sc[S_XS, k]
+            py = sc[S_YS, k]
+            vx, vy, sin_t, cos_t = _point_velocity(sc[S_THS, k], sc[S_VS, k], sc[S_WS, k],
+                                                   exact, p)
+            fx = 0.0
+            fy = 0.0
+            for j in range(m):
+                gx, gy = _spring(px - discs[b, j, 0], py - discs[b, j, 1],
+                                 body + discs[b, j, 2], vx, vy, p)
+                fx += gx
+                fy += gy
+            qx = 0.0
+            qy = 0.0
+            other = first
+            for j in range(n):
+                moving = _moves(st, p, b, j)
+                if j != i and moving:
+                    ux, uy, _, _ = _point_velocity(sc[S_THS, other], sc[S_VS, other],
+                                                   sc[S_WS, other], exact, p)
+                    gx, gy = _spring(px - sc[S_XS, other], py - sc[S_YS, other], 2.0 * body,
+                                     vx - ux, vy - uy, p)
+                    qx += gx
+                    qy += gy
+                elif j != i and st.status[b, j] != ABSENT:    # failed: braked where it is
+                    gx, gy = _spring(px - x[b, j, 0], py - x[b, j, 1], 2.0 * body, vx, vy, p)
+                    qx += gx
+                    qy += gy
+                if moving:
+                    other += 1
+            fx = fx + qx
+            fy = fy + qy
+            sc[S_R0, k] = sc[S_R0, k] - (fx * cos_t + fy * sin_t)
+            sc[S_R1, k] = sc[S_R1, k] - p.offset * (fy * cos_t - fx * sin_t)
+            k += 1
+
+
+@njit(cache=True, error_model="numpy")
+def _screen_contacts(start, stop, st, p, modes, env_touch):
+    """``env_touch[b - start]``: some live follower of env ``b`` may touch an obstacle or
+    another follower within this control period: it is closer to it than it can travel,
+    ``(|v| + d |omega|) control_dt + contact_margin`` (each of a pair). Contact is computed
+    only for these envs (a robot can gain at most ~2.5 cm of travel from a standing start
+    at full torque within a period, well inside the default 0.1 m margin)."""
+    x = st.follower_states
+    discs = st.obstacles
+    n = x.shape[1]
+    body = p.body_radius
+    for b in range(start, stop):
+        touch = False
+        if modes[b] == ADVANCE:
+            for i in range(n):
+                if touch or not _moves(st, p, b, i):
+                    continue
+                reach = ((abs(x[b, i, 3]) + p.offset * abs(x[b, i, 4])) * p.control_dt
+                         + p.contact_margin)
+                for j in range(discs.shape[1]):
+                    ox = x[b, i, 0] - discs[b, j, 0]
+                    oy = x[b, i, 1] - discs[b, j, 1]
+                    limit = body + discs[b, j, 2] + reach
+                    if ox * ox + oy * oy < limit * limit:
+                        touch = True
+                for j in range(n):
+                    if j == i or (p.fleet and st.status[b, j] == ABSENT):
+                        continue
+                    other = ((abs(x[b, j, 3]) + p.offset * abs(x[b, j, 4])) * p.control_dt
+                             + p.contact_margin)
+                    ox = x[b, i, 0] - x[b, j, 0]
+                    oy = x[b, i, 1] - x[b, j, 1]
+                    limit = 2.0 * body + reach + other
+                    if ox * ox + oy * oy < limit * limit:
+                        touch = True
+        env_touch[b - start] = touch
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -554,15 +705,23 @@ def _update(count, p, sc):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _integrate(start, stop, exact, count, st, plant, p, modes, sc, env_exact):
+def _integrate(start, stop, exact, count, st, plant, p, modes, sc, env_exact, env_touch):
     """``control_substeps`` RK4 steps of the ``count`` gathered agents (SPEC §1.3,
-    zero-order-hold torques)."""
+    zero-order-hold torques; contact forces at every stage point, docs/obstacles.md)."""
     plant_terms = p.plant_active or p.noise_std_v > 0.0 or p.noise_std_w > 0.0
     for j in range(p.substeps):
         for stage in range(4):
-            if plant_terms:
+            if plant_terms or p.contact:
                 _stage_point(count, stage, p, sc)
+            if plant_terms:
                 _resistance(start, stop, exact, j, stage, st, plant, p, modes, sc, env_exact)
+            if p.contact:
+                if not plant_terms:
+                    for a in range(count):
+                        sc[S_R0, a] = 0.0
+                        sc[S_R1, a] = 0.0
+                _stage_pose(count, stage, p, sc)
+                _contact_stage(start, stop, exact, st, p, modes, sc, env_exact, env_touch)
             _stage_loop(count, stage, exact, p, sc)
         _update(count, p, sc)
 
@@ -570,17 +729,17 @@ def _integrate(start, stop, exact, count, st, plant, p, modes, sc, env_exact):
 # One compiled copy per trig path: ``exact`` is a constant inside each, so the agent loops
 # carry no branch on it and vectorize.
 @njit(cache=True, error_model="numpy")
-def _integrate_reduced(start, stop, count, st, plant, p, modes, sc, env_exact):
-    _integrate(start, stop, False, count, st, plant, p, modes, sc, env_exact)
+def _integrate_reduced(start, stop, count, st, plant, p, modes, sc, env_exact, env_touch):
+    _integrate(start, stop, False, count, st, plant, p, modes, sc, env_exact, env_touch)
 
 
 @njit(cache=True, error_model="numpy")
-def _integrate_libm(start, stop, count, st, plant, p, modes, sc, env_exact):
-    _integrate(start, stop, True, count, st, plant, p, modes, sc, env_exact)
+def _integrate_libm(start, stop, count, st, plant, p, modes, sc, env_exact, env_touch):
+    _integrate(start, stop, True, count, st, plant, p, modes, sc, env_exact, env_touch)
 
 
 @njit(cache=True, error_model="numpy")
-def _advance_chunk(start, stop, st, plant, p, torques, modes, sc, env_exact):
+def _advance_chunk(start, stop, st, plant, p, torques, modes, sc, env_exact, env_touch):
     """One control period for the advancing envs of ``[start, stop)`` (at most
     ``sc.shape[1]`` agents) with clipped torques. Returns the numbers of envs that diverged
     and of envs that reached their next fleet event.
@@ -590,14 +749,17 @@ def _advance_chunk(start, stop, st, plant, p, torques, modes, sc, env_exact):
     bad = 0
     due = 0
     _mark_exact_trig(start, stop, st.follower_states, env_exact)
+    if p.contact:
+        _screen_contacts(start, stop, st, p, modes, env_touch)
     for exact in (False, True):
         count = _gather(start, stop, exact, st, plant, p, torques, modes, sc, env_exact)
         if count == 0 and not p.fleet:      # with fleet events an env may have none live
             continue
         if count > 0 and exact:
-            _integrate_libm(start, stop, count, st, plant, p, modes, sc, env_exact)
+            _integrate_libm(start, stop, count, st, plant, p, modes, sc, env_exact, env_touch)
         elif count > 0:
-            _integrate_reduced(start, stop, count, st, plant, p, modes, sc, env_exact)
+            _integrate_reduced(start, stop, count, st, plant, p, modes, sc, env_exact,
+                               env_touch)
         diverged, reached = _scatter(start, stop, exact, st, p, modes, sc, env_exact)
         bad += diverged
         due += reached
@@ -748,15 +910,16 @@ def _leader_contact(xi, yi, lx, ly, p):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _reward_row(table, b, i, share, hits, raw0, raw1, p):
+def _reward_row(table, b, i, share, hits, touching, raw0, raw1, p):
     """Follower ``i``'s reward terms into its table row (:func:`fleet_env.tasks.compute_rewards`,
     SPEC §3.1): ``-w_U share``, ``-w_tau ||tau||^2`` of the clipped torques and
-    ``-penalty x collisions``, their sum, and the number of clipped torque components."""
+    ``-penalty x (collisions + obstacles touched)``, their sum, and the number of clipped
+    torque components."""
     tau0 = _clip(raw0, p.torque_limit)
     tau1 = _clip(raw1, p.torque_limit)
     r_potential = -p.potential_weight * share
     r_effort = -p.effort_weight * (tau0 * tau0 + tau1 * tau1)
-    r_collision = -p.collision_penalty * hits
+    r_collision = -p.collision_penalty * (hits + touching)
     table[b, i, C_POTENTIAL_ENERGY] = share
     table[b, i, C_REWARD_POTENTIAL] = r_potential
     table[b, i, C_REWARD_EFFORT] = r_effort
@@ -764,6 +927,26 @@ def _reward_row(table, b, i, share, hits, raw0, raw1, p):
     table[b, i, C_COLLISIONS] = hits
     table[b, i, C_CLIPPED] = (1.0 if tau0 != raw0 else 0.0) + (1.0 if tau1 != raw1 else 0.0)
     table[b, i, C_REWARD] = r_potential + r_effort + r_collision
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _obstacle_row(table, b, i, xi, yi, st, p):
+    """Follower ``i``'s ``obstacle_collisions`` (discs its body touches) and
+    ``min_obstacle_distance`` (smallest clearance, negative = penetration, at most
+    FAR_CLEARANCE) (:func:`fleet_env.world.contact.obstacle_contacts`); returns the former."""
+    discs = st.obstacles
+    touching = 0.0
+    nearest = FAR_CLEARANCE
+    for j in range(discs.shape[1]):
+        ox = xi - discs[b, j, 0]
+        oy = yi - discs[b, j, 1]
+        gap = math.sqrt(ox * ox + oy * oy) - discs[b, j, 2] - p.body_radius
+        nearest = min(nearest, gap)
+        if gap < 0.0:
+            touching += 1.0
+    table[b, i, C_OBSTACLE_COLLISIONS] = touching
+    table[b, i, C_MIN_OBSTACLE] = nearest
+    return touching
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -1035,7 +1218,8 @@ def _follower_row(b, i, st, plant, bank, row, step, msg, live, p, torques, out, 
     true_row = row if bank.true_position.shape[0] > 1 else 0   # own track, or the shared one
     hits += _leader_contact(xi, yi, bank.true_position[true_row, step, 0],
                             bank.true_position[true_row, step, 1], p)
-    _reward_row(out.table, b, i, share, hits, torques[b, i, 0], torques[b, i, 1], p)
+    touching = _obstacle_row(out.table, b, i, xi, yi, st, p)
+    _reward_row(out.table, b, i, share, hits, touching, torques[b, i, 0], torques[b, i, 1], p)
     _metric_row(out.table, b, i, radius_error, nearest, bank.reported, row, step, v, w,
                 plant.mass[b, i], plant.inertia[b, i], p)
     obs = out.observations
@@ -1048,7 +1232,7 @@ def _follower_row(b, i, st, plant, bank, row, step, msg, live, p, torques, out, 
     k_near = min(p.n_neighbors, x.shape[1] - 1)
     _k_nearest(dist, i, k_near, near_d, near_j)
     _write_neighbours(obs, b, i, x, near_d, near_j, k_near, seed, p, fleet)
-    return hits, runaway, _angle_key(dy, dx)
+    return hits + touching, runaway, _angle_key(dy, dx)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -1217,6 +1401,7 @@ def _run_span(start, stop, st, plant, bank, params, torques, modes, out):
     chunk = max(1, min(stop - start, AGENTS_PER_CHUNK // n))
     sc = np.empty((SCRATCH_ROWS, chunk * n))
     env_exact = np.empty(chunk, dtype=np.bool_)
+    env_touch = np.zeros(chunk, dtype=np.bool_)
     fscratch = np.empty((n + 2, n))
     iscratch = np.empty((2, n), dtype=np.int64)
     rot = np.empty(2 * n)
@@ -1228,7 +1413,7 @@ def _run_span(start, stop, st, plant, bank, params, torques, modes, out):
     for first in range(start, stop, chunk):
         last = min(first + chunk, stop)
         diverged, reached = _advance_chunk(first, last, st, plant, p, torques, modes, sc,
-                                           env_exact)
+                                           env_exact, env_touch)
         bad += diverged
         due += reached
         _evaluate_chunk(first, last, st, plant, bank, p, torques, modes, out, fscratch,
@@ -1247,13 +1432,14 @@ def _status(bad, due):
 
 @njit(cache=True, error_model="numpy")
 def run_serial(follower_states, step_index, noise_keys, estimate_index, status, slot_offsets,
-               formation, message_step, next_event, leader_clock, mass, inertia, viscous, coulomb,
-               disturbance_amplitude, position, velocity, acceleration, reported, heading,
-               true_position, params, torques, modes, observations, table, ends, spans):
+               formation, message_step, next_event, leader_clock, obstacles, mass, inertia,
+               viscous, coulomb, disturbance_amplitude, position, velocity, acceleration,
+               reported, heading, true_position, params, torques, modes, observations, table,
+               ends, spans):
     """One fused step of every env on the calling thread; see :func:`run_parallel`
     (``spans`` is accepted for the common signature and not used)."""
     st = KernelState(follower_states, step_index, noise_keys, estimate_index, status,
-                     slot_offsets, formation, message_step, next_event, leader_clock)
+                     slot_offsets, formation, message_step, next_event, leader_clock, obstacles)
     plant = Plant(mass, inertia, viscous, coulomb, disturbance_amplitude)
     bank = LeaderBank(position, velocity, acceleration, reported, heading, true_position)
     out = Outputs(observations, table, ends)
@@ -1273,9 +1459,10 @@ def _step_serial(st, plant, bank, params, torques, modes, out):
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def run_parallel(follower_states, step_index, noise_keys, estimate_index, status, slot_offsets,
-                 formation, message_step, next_event, leader_clock, mass, inertia, viscous, coulomb,
-                 disturbance_amplitude, position, velocity, acceleration, reported, heading,
-                 true_position, params, torques, modes, observations, table, ends, spans):
+                 formation, message_step, next_event, leader_clock, obstacles, mass, inertia,
+                 viscous, coulomb, disturbance_amplitude, position, velocity, acceleration,
+                 reported, heading, true_position, params, torques, modes, observations, table,
+                 ends, spans):
     """One fused step of every env; the envs are split into ``spans`` contiguous spans run on
     numba's threads (the caller passes ``numba.get_num_threads()``: reading it inside compiled
     code would keep the function from being cached).
@@ -1289,7 +1476,7 @@ def run_parallel(follower_states, step_index, noise_keys, estimate_index, status
     number of envs that reached their next fleet event)``).
     """
     st = KernelState(follower_states, step_index, noise_keys, estimate_index, status,
-                     slot_offsets, formation, message_step, next_event, leader_clock)
+                     slot_offsets, formation, message_step, next_event, leader_clock, obstacles)
     plant = Plant(mass, inertia, viscous, coulomb, disturbance_amplitude)
     bank = LeaderBank(position, velocity, acceleration, reported, heading, true_position)
     out = Outputs(observations, table, ends)

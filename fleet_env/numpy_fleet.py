@@ -28,6 +28,7 @@ from fleet_env.kernel import (
 )
 from fleet_env.leader_clock import LeaderSample, true_rows
 from fleet_env.noise import counter_normals
+from fleet_env.world.contact import obstacle_contacts
 from fleet_env.tasks import (
     LEADER_REPORT_KEYS,
     TABLE_COLUMNS,
@@ -50,6 +51,7 @@ class FleetView:
         self.est = state.estimate_index[rows]
         self.keys = state.noise_keys[rows]
         self.status = state.status[rows]
+        self.discs = state.obstacles[rows]
         self.live = self.status == LIVE
         self.n_live = self.live.sum(axis=-1)
         self.formation = state.formation[rows]
@@ -78,6 +80,7 @@ class FleetView:
         share = 0.5 * cfg.center_gain * error**2 + 0.5 * (0.5 * cfg.agent_gain * gap**2).sum(-1)
         to_leader = np.linalg.norm(p - lead.true_position[:, None, :], axis=-1)
         collisions = (dist < cfg.collision_distance).sum(-1) + (to_leader < cfg.collision_distance)
+        touching, clearance = obstacle_contacts(p, self.discs, cfg.body_radius)
         effort = -cfg.effort_weight * np.einsum("...k,...k->...", tau, tau)
         age = (steps[:, None] - self.message) * cfg.control_dt
         shape_error, spacing_error = self._shape_fit(p, position, radius[:, 0])
@@ -91,10 +94,13 @@ class FleetView:
                 self.slot_mode[:, None], slot_error, shape_error),
             "live_followers": np.broadcast_to(self.n_live[:, None], d_c.shape),
             "broadcast_age": age,
+            "obstacle_collisions": touching, "min_obstacle_distance": clearance,
             "reward_potential": -cfg.potential_weight * share, "reward_effort": effort,
-            "reward_collision": -cfg.collision_penalty * collisions, "collisions": collisions,
+            "reward_collision": -cfg.collision_penalty * (collisions + touching),
+            "collisions": collisions,
             "clipped_torques": (tau != raw).sum(axis=-1),
-            "reward": -cfg.potential_weight * share + effort - cfg.collision_penalty * collisions,
+            "reward": (-cfg.potential_weight * share + effort
+                       - cfg.collision_penalty * (collisions + touching)),
         }
         table = np.stack([np.asarray(columns[name], dtype=np.float64) for name in TABLE_COLUMNS],
                          axis=-1)
@@ -108,7 +114,7 @@ class FleetView:
         ended = ((np.abs(x[..., 3:5]) > cfg.runaway_speed).any(-1) & self.live).any(-1)
         ended |= self.n_live == 0
         if cfg.terminate_on_collision:
-            ended |= (collisions * self.live).sum(axis=-1) > 0
+            ended |= ((collisions + touching) * self.live).sum(axis=-1) > 0
         out.ends[0, self.rows] = ended
         out.ends[1, self.rows] = (steps >= episode_steps) & ~ended
 

@@ -21,6 +21,7 @@ from fleet_env.dynamics import PlantParams, generalized_forces, kinetic_energy, 
 from fleet_env.fleet.link import receive_messages
 from fleet_env.formation import formation_errors
 from fleet_env.kernel import (
+    ABSENT,
     ADVANCE,
     BAD_ESTIMATE_INDEX,
     DIVERGED,
@@ -45,6 +46,7 @@ from fleet_env.leader_clock import (
 )
 from fleet_env.noise import counter_normals
 from fleet_env.numpy_fleet import FleetView
+from fleet_env.world.contact import ContactModel, obstacle_contacts
 from fleet_env.tasks import (
     LEADER_REPORT_KEYS,
     TABLE_COLUMNS,
@@ -146,7 +148,7 @@ class NumpyStep:
             view.evaluate(x, params, tau, torques[rows], out, self.episode_steps(bank))
         else:
             self._evaluate(x, steps, lead, params, tau, torques[rows], rows, out,
-                           self.episode_steps(bank))
+                           self.episode_steps(bank), state.obstacles[rows])
         if cfg.reactive:   # the rate law's input at the next step; a finished leader truncates
             formation = TABLE_COLUMNS.index("formation_error")
             state.leader_clock[rows, ERROR] = out.table[rows, :, formation].max(axis=-1)
@@ -172,12 +174,19 @@ class NumpyStep:
         dt, substeps = cfg.physics_dt, cfg.control_substeps
         forces = generalized_forces(tau, plant.wheel_radius, plant.half_axle)
         t = (steps * cfg.control_dt)[:, None]
+        contact = None
+        if cfg.world.solid:
+            status = state.status[rows] if cfg.fleet_management else np.full(x.shape[:2], LIVE)
+            world = cfg.world
+            contact = ContactModel(state.obstacles[rows], status != ABSENT, status == LIVE, x,
+                                   cfg.body_radius, world.contact_stiffness,
+                                   world.contact_damping, plant.offset)
         for j in range(substeps):
             noise = 0.0
             if np.any(self.noise_std > 0):
                 counter = (steps * substeps + j).astype(np.uint64)
                 noise = self.noise_std * counter_normals(keys, counter, (n, 2))
-            moved = rk4_step(moved, forces, t + j * dt, dt, plant, noise)
+            moved = rk4_step(moved, forces, t + j * dt, dt, plant, noise, contact)
         if cfg.fleet_management:    # absent and failed robots stand still
             moved = np.where((state.status[rows] == LIVE)[..., None], moved, x)
         x = np.where(advance[:, None, None], moved, x)
@@ -194,18 +203,21 @@ class NumpyStep:
 
     def _evaluate(self, x: np.ndarray, steps: np.ndarray, lead: LeaderSample,
                   plant: PlantParams, tau: np.ndarray, raw: np.ndarray, rows: np.ndarray,
-                  out: Outputs, episode_steps: int) -> None:
+                  out: Outputs, episode_steps: int, discs: np.ndarray) -> None:
         """Observations, table and episode ends of the rows (SPEC §3.1, §7.3) against the
-        leader ``lead`` they see; truncation at ``episode_steps``."""
+        leader ``lead`` they see, with the obstacle ``discs`` (rows, M, 3); truncation at
+        ``episode_steps``."""
         cfg = self.config
         position = lead.position
         p = x[..., :2]
         pairs = pair_geometry(p)
+        touching, clearance = obstacle_contacts(p, discs, cfg.body_radius)
         rewards = compute_rewards(
             p, pairs[1], lead.true_position, position, tau, radius=self.radius,
             side=cfg.formation_side, center_gain=cfg.center_gain, agent_gain=cfg.agent_gain,
             potential_weight=cfg.potential_weight, effort_weight=cfg.effort_weight,
-            collision_distance=cfg.collision_distance, collision_penalty=cfg.collision_penalty)
+            collision_distance=cfg.collision_distance, collision_penalty=cfg.collision_penalty,
+            obstacle_collisions=touching)
         out.observations[rows] = build_observations(
             self.layout, x, pairs, position, lead.velocity, lead.acceleration, self.bounds)
         radius_error, spacing_error, shape_error, _ = formation_errors(
@@ -222,6 +234,8 @@ class NumpyStep:
             "formation_error": shape_error,
             "live_followers": np.full(radius_error.shape, float(cfg.n_followers)),
             "broadcast_age": np.zeros(radius_error.shape),
+            "obstacle_collisions": touching,
+            "min_obstacle_distance": clearance,
             "reward_potential": rewards.potential,
             "reward_effort": rewards.effort,
             "reward_collision": rewards.collision,
@@ -232,6 +246,6 @@ class NumpyStep:
         out.table[rows] = np.stack([columns[name] for name in TABLE_COLUMNS], axis=-1)
         ended = (np.abs(x[..., 3:5]) > cfg.runaway_speed).any(axis=(-1, -2))
         if cfg.terminate_on_collision:
-            ended |= rewards.collisions.sum(axis=-1) > 0
+            ended |= (rewards.collisions + touching).sum(axis=-1) > 0
         out.ends[0, rows] = ended
         out.ends[1, rows] = (steps >= episode_steps) & ~ended

@@ -67,6 +67,7 @@ from fleet_env.scenarios import (
     start_poses,
     track_for,
 )
+from fleet_env.world.field import ObstacleField, static_capacity
 from fleet_env.tasks import (
     METRIC_KEYS,
     TABLE_COLUMNS,
@@ -80,6 +81,8 @@ __all__ = ["BACKENDS", "METRIC_KEYS", "FleetSimulator", "NonFiniteTorqueError", 
 BACKENDS = ("numba", "numpy")
 # Batches with fewer agents run on one thread: waking numba's workers costs more than it saves.
 PARALLEL_MIN_AGENTS = 2048
+#: Slack of the kernel's per-step contact screen [m] (kernel._screen_contacts).
+CONTACT_MARGIN = 0.1
 _COLUMN = {name: i for i, name in enumerate(TABLE_COLUMNS)}
 _TORQUE_FIELDS = ("tau_right", "tau_left")
 
@@ -197,6 +200,11 @@ class FleetSimulator:
                         else min(config.max_cycles, self.step_limit))
         self.layout = observation_layout(config)
         b, n = num_envs, self.n
+        #: the obstacles (docs/obstacles.md): each env's discs, read by the step
+        nominal = (random_track(self._spec, np.random.default_rng(0))[0] if self._spec.random
+                   else track_for(self._spec))
+        self.world = ObstacleField(config.world, b, static_capacity(
+            config.world, float(np.linalg.norm(np.diff(nominal.position, axis=0), axis=-1).sum())))
         self.state = kernel.KernelState(
             follower_states=np.zeros((b, n, 5)), step_index=np.zeros(b, dtype=np.int64),
             noise_keys=np.zeros(b, dtype=np.uint64), estimate_index=np.zeros(b, dtype=np.int64),
@@ -205,7 +213,8 @@ class FleetSimulator:
             formation=np.tile([0.0, self.radius], (b, 1)),
             message_step=np.zeros((b, n), dtype=np.int64),
             next_event=np.full(b, np.iinfo(np.int64).max, dtype=np.int64),
-            leader_clock=np.tile(start_clock(), (b, 1)))
+            leader_clock=np.tile(start_clock(), (b, 1)),
+            obstacles=self.world.discs)
         self.manager = (FleetManager(config, self.state, self.n_steps)
                         if config.fleet_management else None)
         self._plant = PlantParams.nominal(config, (b, n))
@@ -217,8 +226,6 @@ class FleetSimulator:
         # per pooled realisation (filled when first drawn), or one per env with pool_size=None
         # or a random path (refilled at each reset). Rows not yet filled hold the truth of a
         # placeholder track (a random path of seed 0) and are never read.
-        nominal = (random_track(self._spec, np.random.default_rng(0))[0] if self._spec.random
-                   else track_for(self._spec))
         slam = config.slam
         if self._spec.random:
             rows = b
@@ -387,6 +394,8 @@ class FleetSimulator:
         self.estimate_index[index] = self._leader_estimate_row(index, rng, path)
         if self.manager is not None:   # draws last: the rng stream above is unchanged
             self.manager.reset_env(index, rng, self._leader_pose(index))
+        if self.world.size:            # after everything else, for the same reason
+            self.world.reset_env(index, self.track_of(index).position, rng)
 
     def _leader_pose(self, index: int) -> tuple[np.ndarray, np.ndarray]:
         """Env ``index``'s leader estimate now: position (2,), (cos, sin) of its heading."""
@@ -623,6 +632,9 @@ def _kernel_params(config: FleetConfig, radius: float, n_steps: int,
         agent_gain=config.agent_gain, potential_weight=config.potential_weight,
         effort_weight=config.effort_weight, collision_distance=config.collision_distance,
         collision_penalty=config.collision_penalty,
+        contact=config.world.solid, body_radius=config.body_radius,
+        contact_stiffness=config.world.contact_stiffness,
+        contact_damping=config.world.contact_damping, contact_margin=CONTACT_MARGIN,
         n_steps=n_steps, terminate_on_collision=config.terminate_on_collision,
         runaway_speed=config.runaway_speed,
         fleet=config.fleet_management, link_delay=fleet.delay_steps(config.control_dt),

@@ -47,10 +47,14 @@ from fleet_env.geometry import pairwise_deltas
 #: Per-agent metrics of SPEC §7.3 (reported in ``infos`` at reset and after every step), then
 #: fleet management's (docs/fleet_management.md): ``formation_error`` [m] (distance to the
 #: assigned slot; for the polygon its shape error), ``live_followers`` (the env's count) and
-#: ``broadcast_age`` [s] (age of the leader message the follower holds; 0 with a perfect link).
+#: ``broadcast_age`` [s] (age of the leader message the follower holds; 0 with a perfect link);
+#: then the obstacles' (docs/obstacles.md): ``obstacle_collisions`` (obstacles the follower's
+#: body touches after the step) and ``min_obstacle_distance`` [m] (its smallest clearance to
+#: an obstacle, negative = penetration depth; 1000 m in an empty world).
 METRIC_KEYS = ("radius_error", "spacing_error", "shape_error", "min_pair_distance",
                "leader_estimate_error", "leader_nees", "map_size", "kinetic_energy",
-               "potential_energy", "formation_error", "live_followers", "broadcast_age")
+               "potential_energy", "formation_error", "live_followers", "broadcast_age",
+               "obstacle_collisions", "min_obstacle_distance")
 #: What the leader estimate reports per step, in the columns of METRIC_KEYS (the simulator's
 #: truth: the estimate's error, its pose NEES (0 with truth localization) and the map size).
 LEADER_REPORT_KEYS = ("leader_estimate_error", "leader_nees", "map_size")
@@ -255,7 +259,7 @@ class RewardTerms:
 
     potential: np.ndarray      # -potential_weight * (share of U)
     effort: np.ndarray         # -effort_weight * ||tau||^2
-    collision: np.ndarray      # -collision_penalty * collisions
+    collision: np.ndarray      # -collision_penalty * (collisions + obstacle collisions)
     collisions: np.ndarray     # number of followers or leader closer than collision_distance
     potential_energy: np.ndarray  # the share of U itself [J]
 
@@ -268,17 +272,19 @@ def compute_rewards(p: np.ndarray, pair_distances: np.ndarray, leader_true: np.n
                     leader_estimate: np.ndarray, tau: np.ndarray, *, radius: float, side: float,
                     center_gain: float, agent_gain: float, potential_weight: float,
                     effort_weight: float, collision_distance: float,
-                    collision_penalty: float) -> RewardTerms:
+                    collision_penalty: float,
+                    obstacle_collisions: np.ndarray | float = 0.0) -> RewardTerms:
     """Per-follower reward: minus its share of the formation potential U around the leader
     *estimate*, minus control effort ``||tau||^2``, minus a penalty per collision (another
-    follower or the true leader closer than ``collision_distance``)."""
+    follower or the true leader closer than ``collision_distance``, or an obstacle its body
+    touches: ``obstacle_collisions``, docs/obstacles.md)."""
     share = potential_shares(p, leader_estimate, radius, side, center_gain, agent_gain)
     to_leader = np.linalg.norm(p - leader_true[..., None, :], axis=-1)
     collisions = (pair_distances < collision_distance).sum(axis=-1) + (to_leader < collision_distance)
     return RewardTerms(
         potential=-potential_weight * share,
         effort=-effort_weight * np.einsum("...k,...k->...", tau, tau),
-        collision=-collision_penalty * collisions,
+        collision=-collision_penalty * (collisions + obstacle_collisions),
         collisions=collisions,
         potential_energy=share,
     )

@@ -179,7 +179,8 @@ def test_input_checks_agree_between_backends():
                                    np.zeros(b, dtype=np.uint64), rng.integers(-1, rows + 1, b),
                                    np.ones((b, n), dtype=np.int8), np.zeros((b, n, 2)),
                                    np.zeros((b, 2)), np.zeros((b, n), dtype=np.int64),
-                                   np.zeros(b, dtype=np.int64), np.zeros((b, CLOCK_SIZE)))
+                                   np.zeros(b, dtype=np.int64), np.zeros((b, CLOCK_SIZE)),
+                                   np.zeros((b, 0, 3)))
         modes = rng.integers(0, 3, b).astype(np.int8)
         torques = rng.normal(size=(b, n, 2))
         torques[rng.random((b, n, 2)) < 0.05] = rng.choice([np.nan, np.inf, -np.inf])

@@ -219,6 +219,13 @@ class FleetParallelEnv(RenderingMixin, ParallelEnv):
         ``"truth"``): the x_c_hat the followers' observations are relative to. A copy."""
         return self._episode.sim.estimate_poses()[0]
 
+    @property
+    def obstacles(self) -> np.ndarray:
+        """The obstacle discs now, (M, 3) float64 ``[x, y, radius]`` [m] (docs/obstacles.md:
+        the static ones, then the moving ones at their current position; padding rows have
+        radius 0). A copy."""
+        return self._episode.sim.world.discs[0].copy()
+
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, float]]]:
         result = self._episode.reset(seed, options)

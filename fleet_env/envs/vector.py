@@ -114,6 +114,12 @@ class FleetVectorEnv(VectorEnv):
         return self._batch.sim
 
     @property
+    def obstacles(self) -> np.ndarray:
+        """Each sub-env's obstacle discs now, (num_envs, M, 3) ``[x, y, radius]`` [m]
+        (docs/obstacles.md; padding rows have radius 0). A copy."""
+        return self._batch.sim.world.discs.copy()
+
+    @property
     def np_random_generators(self) -> tuple[np.random.Generator | None, ...]:
         """Each sub-env's generator (``None`` before its first reset)."""
         return tuple(self._batch.rngs)

@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from fleet_env.validation import (check_choice, check_count, check_interval, check_positive,
-                                  fail)
+from fleet_env.validation import (check_choice, check_count, check_flag, check_interval,
+                                  check_positive, fail)
 
 __all__ = ["LAYOUTS", "SENSORS", "ObstacleWorld", "check_obstacle_array"]
 
@@ -62,6 +62,9 @@ class ObstacleWorld:
         leader's path is kept ``path_clearance`` [m] clear of the named layouts' discs.
     moving_obstacles : discs (other robots) of radius ``mover_radius`` that go back and forth
         across the leader's path at ``mover_speed`` [m/s] (count >= 0, default 0).
+    contact : whether bodies are solid (the followers to the obstacles and to each other):
+        None (default) when the world has obstacles, True also in an empty world (robots as
+        bodies to each other), False never (obstacles are then only measured: ghosts).
     contact_stiffness, contact_damping : the spring-damper of the contact model
         (docs/obstacles.md) [N/m, N s/m].
     body_radius : the followers' body disc [m]; None: half ``collision_distance``.
@@ -82,6 +85,7 @@ class ObstacleWorld:
     path_clearance: float = 0.4
     mover_radius: float = 0.25
     mover_speed: float = 0.3
+    contact: bool | None = None
     contact_stiffness: float = 2.0e4
     contact_damping: float = 400.0
     body_radius: float | None = None
@@ -109,6 +113,8 @@ class ObstacleWorld:
         for name in ("forest_radius", "forest_band"):
             low, high = check_interval(name, getattr(self, name), allow_zero=False)
             store(name, (low, high))
+        if self.contact is not None:
+            store("contact", check_flag("contact", self.contact))
         if self.body_radius is not None:
             store("body_radius", check_positive("body_radius", self.body_radius))
         check_choice("follower_sensor", self.follower_sensor, SENSORS)
@@ -125,6 +131,11 @@ class ObstacleWorld:
     def has_obstacles(self) -> bool:
         """Whether the world holds any obstacle (static or moving)."""
         return self.has_static or self.moving_obstacles > 0
+
+    @property
+    def solid(self) -> bool:
+        """Whether contact forces act (``contact``, or None and the world has obstacles)."""
+        return self.has_obstacles if self.contact is None else self.contact
 
     @property
     def is_default(self) -> bool:
