@@ -19,9 +19,19 @@ index          name                   meaning [unit]
                                       [active, s_x, s_y]: 1 while the target is a slot shape
                                       (0 for the polygon, then s = 0), and the assigned slot
                                       ``s_i - x_c_hat`` [m] (world frame)
-last           broadcast_age          only with an imperfect leader link
+then          broadcast_age          only with an imperfect leader link
                                       (``ObservationLayout.link``): age of the leader
                                       message the follower holds [s]
+end:           lidar                  only with ``follower_sensor="lidar"``
+                                      (``ObservationLayout.sensor``): ``lidar_beams``
+                                      ranges / ``lidar_range`` in [0, 1] (1: nothing in
+                                      range), beam j at body-frame angle 2 pi j / beams
+                                      (docs/obstacles.md)
+end:           obstacles,             only with ``follower_sensor="nearest"``: offsets
+               obstacle_mask          (world frame) to the nearest surface points of the
+                                      ``nearest_obstacles`` nearest discs within
+                                      ``lidar_range``, nearest first, zero where masked
+                                      [m], then their mask
 
 Observations are clipped to :meth:`ObservationLayout.bounds`.
 ============  =====================  ==================================================
@@ -43,6 +53,8 @@ import numpy as np
 from fleet_env.config import MAX_EPISODE_STEPS, FleetConfig
 from fleet_env.formation import potential_shares
 from fleet_env.geometry import pairwise_deltas
+from fleet_env.world.geometry import lidar_ranges, nearest_obstacle_points
+from fleet_env.world.layouts import max_obstacle_radius
 
 #: Per-agent metrics of SPEC §7.3 (reported in ``infos`` at reset and after every step), then
 #: fleet management's (docs/fleet_management.md): ``formation_error`` [m] (distance to the
@@ -66,8 +78,15 @@ class ObservationLayout:
     """Named slices and Box bounds of a follower observation (see the module docstring).
 
     Positions are bounded by ``position_limit`` [m]; velocities, yaw rates and accelerations
-    by ``rate_limit``; neighbour offsets by ``sensing_range``. Observations are clipped to
-    these bounds (it only bites for robots that ran away or spin fast).
+    by ``rate_limit``; neighbour offsets by ``sensing_range``; lidar ranges by [0, 1];
+    obstacle offsets by ``lidar_range + obstacle_radius`` (no more than ``position_limit``).
+    Observations are clipped to these bounds (it only bites for robots that ran away or spin
+    fast).
+
+    The obstacle sensor (``sensor``: ``"none"``, ``"lidar"`` or ``"nearest"``, the config's
+    ``follower_sensor``) is the last block, so the other indices do not depend on it;
+    ``obstacle_radius`` is the largest obstacle radius [m] and ``body_radius`` the radius of
+    the other followers' body discs the lidar sees [m].
     """
 
     n_neighbors: int
@@ -79,6 +98,12 @@ class ObservationLayout:
     slots: bool = False
     link: bool = False
     age_limit: float = 3600.0
+    sensor: str = "none"
+    lidar_beams: int = 16
+    lidar_range: float = 3.0
+    nearest_obstacles: int = 4
+    obstacle_radius: float = 0.0
+    body_radius: float = 0.25
 
     relative_position = slice(0, 2)
     heading = slice(2, 4)
@@ -114,8 +139,47 @@ class ObservationLayout:
         return self.slot.stop
 
     @property
+    def sensor_size(self) -> int:
+        """Entries of the obstacle sensor block (0 without a sensor)."""
+        if self.sensor == "lidar":
+            return self.lidar_beams
+        if self.sensor == "nearest":
+            return 3 * self.nearest_obstacles
+        return 0
+
+    @property
+    def sensor_block(self) -> slice:
+        """The whole obstacle sensor block (empty without a sensor), at the end."""
+        start = self.slot.stop + int(self.link)
+        return slice(start, start + self.sensor_size)
+
+    @property
+    def lidar(self) -> slice:
+        """The normalised lidar ranges (empty unless ``sensor == "lidar"``)."""
+        block = self.sensor_block
+        return block if self.sensor == "lidar" else slice(block.start, block.start)
+
+    @property
+    def obstacles(self) -> slice:
+        """Offsets to the nearest obstacle surface points, x y per slot (empty unless
+        ``sensor == "nearest"``)."""
+        start = self.sensor_block.start
+        return slice(start, start + 2 * self.nearest_obstacles * (self.sensor == "nearest"))
+
+    @property
+    def obstacle_mask(self) -> slice:
+        """1 where an obstacle slot is valid (empty unless ``sensor == "nearest"``)."""
+        start = self.obstacles.stop
+        return slice(start, start + self.nearest_obstacles * (self.sensor == "nearest"))
+
+    @property
+    def obstacle_limit(self) -> float:
+        """Bound of an obstacle offset component [m]."""
+        return min(self.lidar_range + self.obstacle_radius, self.position_limit)
+
+    @property
     def size(self) -> int:
-        return self.slot.stop + int(self.link)
+        return self.sensor_block.stop
 
     def fields(self) -> tuple[tuple[str, slice], ...]:
         """The blocks present in this layout, in index order, as ``(name, slice)``; the names
@@ -130,6 +194,10 @@ class ObservationLayout:
             blocks.append(("slot", self.slot))
         if self.link:
             blocks.append(("broadcast_age", slice(self.broadcast_age, self.broadcast_age + 1)))
+        if self.sensor == "lidar":
+            blocks.append(("lidar", self.lidar))
+        if self.sensor == "nearest":
+            blocks += [("obstacles", self.obstacles), ("obstacle_mask", self.obstacle_mask)]
         return tuple(blocks)
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -146,7 +214,11 @@ class ObservationLayout:
             high[self.slot.start] = 1.0
         if self.link:
             high[self.broadcast_age] = self.age_limit
+        high[self.lidar] = 1.0
+        high[self.obstacles] = self.obstacle_limit
+        high[self.obstacle_mask] = 1.0
         low = -high
+        low[self.lidar] = low[self.obstacle_mask] = 0.0
         low[self.neighbor_mask] = low[self.circumradius] = low[self.side_index] = 0.0
         if self.slots:
             low[self.slot.start] = 0.0
@@ -179,19 +251,32 @@ class ObservationLayout:
             fields["slot"] = obs[..., self.slot.start + 1:self.slot.stop]
         if self.link:
             fields["broadcast_age"] = obs[..., self.broadcast_age]
+        if self.sensor == "lidar":
+            fields["lidar"] = obs[..., self.lidar]
+        if self.sensor == "nearest":
+            fields["obstacles"] = obs[..., self.obstacles].reshape(
+                obs.shape[:-1] + (self.nearest_obstacles, 2))
+            fields["obstacle_mask"] = obs[..., self.obstacle_mask] > 0.5
         return fields
 
 
 def observation_layout(config: FleetConfig) -> ObservationLayout:
-    """The observation layout of ``config``: with the slot block for slot formations and the
+    """The observation layout of ``config``: with the slot block for slot formations, the
     message age for an imperfect leader link (bounded by the longest episode a config may
-    describe, ``MAX_EPISODE_STEPS`` steps)."""
+    describe, ``MAX_EPISODE_STEPS`` steps) and the follower's obstacle sensor of
+    ``config.world`` (its body radius: ``body_radius``, else half ``collision_distance``)."""
     fleet = config.fleet
+    world = config.world
+    body = world.body_radius if world.body_radius is not None else config.collision_distance / 2
     return ObservationLayout(config.n_neighbors, config.observation_position_limit,
                              config.observation_rate_limit, config.sensing_range,
                              config.circumradius, config.formation_side,
                              slots=fleet.uses_slots, link=not fleet.perfect_link,
-                             age_limit=MAX_EPISODE_STEPS * config.control_dt)
+                             age_limit=MAX_EPISODE_STEPS * config.control_dt,
+                             sensor=world.follower_sensor, lidar_beams=world.lidar_beams,
+                             lidar_range=world.lidar_range,
+                             nearest_obstacles=world.nearest_obstacles,
+                             obstacle_radius=max_obstacle_radius(world), body_radius=body)
 
 
 def pair_geometry(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -227,10 +312,13 @@ def nearest_neighbors(offsets: np.ndarray, dist: np.ndarray, k: int, sensing_ran
 def build_observations(layout: ObservationLayout, follower_states: np.ndarray,
                        pairs: tuple[np.ndarray, np.ndarray], leader_position: np.ndarray,
                        leader_velocity: np.ndarray, leader_acceleration: np.ndarray,
-                       bounds: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+                       bounds: tuple[np.ndarray, np.ndarray], discs: np.ndarray | None = None
+                       ) -> np.ndarray:
     """Observations (..., N, size) float32 from follower states (..., N, 5), their
     :func:`pair_geometry` and the leader estimate (..., 2) (position, velocity, acceleration),
-    clipped to ``bounds`` (from :meth:`ObservationLayout.bounds`)."""
+    clipped to ``bounds`` (from :meth:`ObservationLayout.bounds`). With a sensor in the
+    layout, ``discs`` (..., M, 3) are the obstacles where they are now (padding rows
+    included; None: no obstacle) and the sensor block is written by :func:`write_sensor`."""
     p = follower_states[..., :2]
     theta = follower_states[..., 2]
     shape = p.shape[:-1]
@@ -246,7 +334,33 @@ def build_observations(layout: ObservationLayout, follower_states: np.ndarray,
     obs[..., layout.neighbor_mask] = mask
     obs[..., layout.circumradius] = layout.radius
     obs[..., layout.side_index] = layout.side
+    if layout.sensor != "none":
+        write_sensor(layout, obs, follower_states, pairs[1], discs)
     return np.clip(obs, *bounds, out=obs)
+
+
+def write_sensor(layout: ObservationLayout, obs: np.ndarray, follower_states: np.ndarray,
+                 pair_distances: np.ndarray, discs: np.ndarray | None) -> None:
+    """The obstacle sensor block of ``obs`` (..., N, size) in place (unclipped), from the
+    follower states (..., N, 5), the pair distances (..., N, N) of :func:`pair_geometry`
+    (infinite for robots that are not in the world, who the lidar does not see) and the
+    discs (..., M, 3) (docs/obstacles.md): the lidar's ranges / ``lidar_range``
+    (:func:`fleet_env.world.geometry.lidar_ranges`, the other followers' bodies included),
+    or the nearest obstacles' offsets and mask
+    (:func:`fleet_env.world.geometry.nearest_obstacle_points`, obstacles only)."""
+    p = follower_states[..., :2]
+    if discs is None:
+        discs = np.zeros(p.shape[:-2] + (0, 3))
+    if layout.sensor == "lidar":
+        ranges = lidar_ranges(p, follower_states[..., 2], layout.lidar_beams, discs,
+                              layout.lidar_range, robots=True, robot_radius=layout.body_radius,
+                              visible=np.isfinite(pair_distances))
+        obs[..., layout.lidar] = ranges / layout.lidar_range
+    elif layout.sensor == "nearest":
+        offsets, mask = nearest_obstacle_points(p, discs, layout.nearest_obstacles,
+                                                layout.lidar_range)
+        obs[..., layout.obstacles] = offsets.reshape(p.shape[:-1] + (-1,))
+        obs[..., layout.obstacle_mask] = mask
 
 
 @dataclass(frozen=True)
