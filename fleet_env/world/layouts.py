@@ -174,31 +174,31 @@ def static_obstacles(world: ObstacleWorld, track: np.ndarray, rng: np.random.Gen
 
 def _forest(world: ObstacleWorld, path: _Path, count: int, rng: np.random.Generator
             ) -> np.ndarray:
-    """Rejection-sampled forest discs (module docstring), at most ``count``."""
-    placed: list[np.ndarray] = []
+    """Rejection-sampled forest discs (module docstring), at most ``count``: candidates are
+    drawn in batches, tested against the path and the placed discs at once, and the
+    survivors taken in draw order (each against the earlier survivors of its batch)."""
+    placed = np.zeros((0, 3))
     batch = 64
-    attempts = 0
-    while len(placed) < count and attempts < FOREST_ATTEMPTS * count:
-        s = rng.uniform(0.0, path.length, batch)
-        radius = rng.uniform(*world.forest_radius, batch)
-        offset = rng.uniform(*world.forest_band, batch) * rng.choice((-1.0, 1.0), batch)
+    budget = FOREST_ATTEMPTS * count
+    while len(placed) < count and budget > 0:
+        size = min(batch, budget)
+        budget -= size
+        s = rng.uniform(0.0, path.length, size)
+        radius = rng.uniform(*world.forest_radius, size)
+        offset = rng.uniform(*world.forest_band, size) * rng.choice((-1.0, 1.0), size)
         base, normal = path.at(s)
         centres = base + offset[:, None] * normal
-        clear = path.distances(centres) >= world.path_clearance + radius
-        for j in range(batch):
-            attempts += 1
-            if len(placed) == count or attempts > FOREST_ATTEMPTS * count:
+        ok = path.distances(centres) >= world.path_clearance + radius
+        gap = (np.linalg.norm(centres[:, None] - placed[None, :, :2], axis=-1)
+               - radius[:, None] - placed[None, :, 2])
+        ok &= (gap >= 0.0).all(axis=1)
+        for j in np.flatnonzero(ok):
+            if len(placed) == count:
                 break
-            if not clear[j]:
-                continue
-            disc = np.array((centres[j, 0], centres[j, 1], radius[j]))
-            if placed:
-                others = np.asarray(placed)
-                gap = np.hypot(*(others[:, :2] - disc[:2]).T) - others[:, 2] - disc[2]
-                if (gap < 0.0).any():
-                    continue
-            placed.append(disc)
-    return np.asarray(placed).reshape(-1, 3)
+            others = placed[:, :2] - centres[j]
+            if np.all(np.hypot(others[:, 0], others[:, 1]) - placed[:, 2] - radius[j] >= 0.0):
+                placed = np.concatenate((placed, [(centres[j, 0], centres[j, 1], radius[j])]))
+    return placed
 
 
 def _corridor(world: ObstacleWorld, path: _Path, per_wall: int) -> np.ndarray:
