@@ -19,19 +19,20 @@ index          name                   meaning [unit]
                                       [active, s_x, s_y]: 1 while the target is a slot shape
                                       (0 for the polygon, then s = 0), and the assigned slot
                                       ``s_i - x_c_hat`` [m] (world frame)
-then          broadcast_age          only with an imperfect leader link
+then           broadcast_age          only with an imperfect leader link
                                       (``ObservationLayout.link``): age of the leader
                                       message the follower holds [s]
-end:           lidar                  only with ``follower_sensor="lidar"``
-                                      (``ObservationLayout.sensor``): ``lidar_beams``
+end            lidar                  only with ``follower_sensor="lidar"`` (the last
+                                      block, ``ObservationLayout.sensor``): ``lidar_beams``
                                       ranges / ``lidar_range`` in [0, 1] (1: nothing in
-                                      range), beam j at body-frame angle 2 pi j / beams
-                                      (docs/obstacles.md)
-end:           obstacles,             only with ``follower_sensor="nearest"``: offsets
-               obstacle_mask          (world frame) to the nearest surface points of the
-                                      ``nearest_obstacles`` nearest discs within
-                                      ``lidar_range``, nearest first, zero where masked
-                                      [m], then their mask
+                                      range), beam j at body-frame angle 2 pi j / beams,
+                                      the other followers' bodies seen (docs/obstacles.md)
+end            obstacles              only with ``follower_sensor="nearest"`` (the last
+                                      blocks): offsets (world frame) to the nearest surface
+                                      points of the ``nearest_obstacles`` nearest obstacles
+                                      within ``lidar_range``, nearest first, zero where
+                                      masked [m]
+end            obstacle_mask          1 where the obstacle slot is valid, else 0
 
 Observations are clipped to :meth:`ObservationLayout.bounds`.
 ============  =====================  ==================================================

@@ -119,6 +119,12 @@ def _field_names(layout: ObservationLayout) -> list[str]:
         names += ["slot.active", "slot.x", "slot.y"]
     if layout.link:
         names += ["broadcast_age"]
+    if layout.sensor == "lidar":
+        names += [f"lidar[{j}]" for j in range(layout.lidar_beams)]
+    if layout.sensor == "nearest":
+        for k in range(layout.nearest_obstacles):
+            names += [f"obstacles[{k}].x", f"obstacles[{k}].y"]
+        names += [f"obstacle_mask[{k}]" for k in range(layout.nearest_obstacles)]
     return names
 
 
