@@ -19,7 +19,7 @@ PACKAGES = ("fleet_env", "baselines")
 #: physics, sensing, estimation and control: pure numerics below the simulator
 PHYSICS = ("fleet_env.dynamics", "fleet_env.formation", "fleet_env.geometry",
            "fleet_env.validation", "fleet_env.noise", "fleet_env.slam", "fleet_env.control",
-           "fleet_env.kernel", "fleet_env.fleet")
+           "fleet_env.kernel", "fleet_env.fleet", "fleet_env.world")
 #: what the fleet-management building blocks may import (issue 12): numpy, scipy and the
 #: bottom and models layers of fleet_env, nothing of the simulator
 FLEET_ALLOWED = ("numpy", "scipy", "math", "collections", "dataclasses", "typing",

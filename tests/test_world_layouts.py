@@ -200,3 +200,17 @@ def test_mover_discs_batched_per_env_and_appended_to_the_static_rows():
     world = current_discs(static, stacked, t)
     assert world.shape == (2, 3, 3) and np.array_equal(world[:, 0], static[:, 0])
     np.testing.assert_array_equal(current_discs(static, None, t), static)
+
+
+def test_layouts_pad_to_the_rows_of_a_vector_env():
+    world = ObstacleWorld(obstacles="corridor")
+    track = straight_track(30.0)
+    natural = static_obstacles(world, track, None)
+    padded = static_obstacles(world, track, None, rows=len(natural) + 5)
+    assert np.array_equal(padded[:len(natural)], natural)
+    assert np.all(padded[len(natural):] == PADDING)
+    # the count follows the planned length given, not the sampled track's
+    assert len(static_obstacles(world, track, None, path_length=45.0)) == layout_capacity(
+        world, 45.0) > len(natural)
+    with pytest.raises(ValueError, match="rows"):
+        static_obstacles(world, track, None, rows=len(natural) - 1)

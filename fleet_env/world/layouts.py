@@ -19,9 +19,9 @@ polyline that may repeat points where the leader holds still:
   centres offset along the path's normals by ``+-(corridor_width / 2 + wall_radius)``, so the
   inner surfaces are ``corridor_width`` apart at the disc centres (the scallops between discs
   widen it by at most ``(2 - sqrt 3) wall_radius``). The walls follow the path's curvature;
-  the centres are spaced one ``wall_radius`` along the path, so on the outside of a bend of
-  radius R the spacing grows by ``1 + h / R`` (h the offset) and the wall stays closed while
-  ``h / R < 1``.
+  the centres are evenly spaced along the path, at most one ``wall_radius`` apart, so on the
+  outside of a bend of radius R the spacing grows by ``1 + h / R`` (h the offset) and the
+  wall stays closed while ``h / R < 1``.
 * ``"gate"``: a straight wall across the path at the middle of its arc length, perpendicular
   to the path's local direction, reaching :data:`GATE_ARM` [m] to each side, with a gap of
   ``gate_width`` [m] (surface to surface) centred on the path.
@@ -147,29 +147,35 @@ def pad_discs(discs: np.ndarray, rows: int) -> np.ndarray:
     """``discs`` (m, 3) followed by :data:`PADDING` rows up to ``rows``."""
     discs = np.asarray(discs, dtype=float).reshape(-1, 3)
     if len(discs) > rows:
-        raise ValueError(f"{len(discs)} discs do not fit in {rows} rows")
+        raise ValueError(f"rows: {len(discs)} discs do not fit in {rows} rows")
     return np.concatenate((discs, np.tile(PADDING, (rows - len(discs), 1))), axis=0)
 
 
-def static_obstacles(world: ObstacleWorld, track: np.ndarray, rng: np.random.Generator
-                     ) -> np.ndarray:
-    """The static discs (m, 3) of one episode, m = :func:`layout_capacity` of the track's arc
-    length, for the leader's planned true track (T, 2) [m] (module docstring); ``rng``
-    draws the forest."""
+def static_obstacles(world: ObstacleWorld, track: np.ndarray, rng: np.random.Generator | None,
+                     path_length: float | None = None, rows: int | None = None) -> np.ndarray:
+    """The static discs of one episode for the leader's planned true track (T, 2) [m]
+    (module docstring); ``rng`` draws the forest (unused by the other layouts).
+
+    The layout has :func:`layout_capacity` rows for ``path_length`` [m] (default: the track's
+    arc length; pass the planned path's, e.g. :func:`fleet_env.scenarios.path_length`, so that
+    the count does not depend on how densely the track is sampled), padded with
+    :data:`PADDING` to ``rows`` if given (a vector env whose envs drive paths of different
+    lengths pads every env to the capacity of the longest); ``ValueError`` if ``rows`` is
+    smaller than the layout."""
     path = _Path.of(track)
-    rows = layout_capacity(world, path.length)
+    count = layout_capacity(world, path.length if path_length is None else path_length)
     layout = world.obstacles
     if not isinstance(layout, str):
         discs = np.asarray(layout, dtype=float).reshape(-1, 3)
     elif layout == "forest":
-        discs = _forest(world, path, rows, rng)
+        discs = _forest(world, path, count, rng)
     elif layout == "corridor":
-        discs = _corridor(world, path, rows // 2)
+        discs = _corridor(world, path, count // 2)
     elif layout == "gate":
         discs = _gate(world, path)
     else:
         discs = np.zeros((0, 3))
-    return pad_discs(discs, rows)
+    return pad_discs(discs, count if rows is None else rows)
 
 
 def _forest(world: ObstacleWorld, path: _Path, count: int, rng: np.random.Generator
@@ -204,8 +210,7 @@ def _forest(world: ObstacleWorld, path: _Path, count: int, rng: np.random.Genera
 def _corridor(world: ObstacleWorld, path: _Path, per_wall: int) -> np.ndarray:
     """Two walls along the middle third of the path, offset by the normals."""
     length = path.length
-    s = length / 3.0 + WALL_SPACING * world.wall_radius * np.arange(per_wall)
-    s = np.minimum(s, 2.0 * length / 3.0)
+    s = np.linspace(length / 3.0, 2.0 * length / 3.0, per_wall)   # at most WALL_SPACING r apart
     base, normal = path.at(s)
     h = world.corridor_width / 2 + world.wall_radius
     walls = [base + side * h * normal for side in (1.0, -1.0)]
