@@ -18,6 +18,8 @@ def _rotate_world(obs: np.ndarray, layout: ObservationLayout, angle: float) -> n
              layout.leader_acceleration]
     parts += [slice(layout.neighbors.start + 2 * k, layout.neighbors.start + 2 * k + 2)
               for k in range(layout.n_neighbors)]
+    parts += [slice(start, start + 2)
+              for start in range(layout.obstacles.start, layout.obstacles.stop, 2)]
     for part in parts:
         out[..., part] = obs[..., part] @ rot.T
     return out
@@ -35,6 +37,21 @@ def test_body_frame_is_invariant_to_world_rotations():
         rotated = to_body_frame(_rotate_world(stacked, layout, angle), layout)
         keep = np.r_[0:2, 4:layout.size]          # all but the (world) heading itself
         np.testing.assert_allclose(rotated[:, keep], body[:, keep], atol=1e-5)
+
+
+@pytest.mark.parametrize("sensor", ["nearest", "lidar"])
+def test_body_frame_rotates_obstacle_offsets_and_keeps_the_lidar(sensor):
+    layout = ObservationLayout(2, sensor=sensor, nearest_obstacles=3, lidar_beams=5)
+    rng = np.random.default_rng(1)
+    obs = rng.normal(size=(4, layout.size)).astype(np.float32)
+    obs[:, layout.heading] /= np.linalg.norm(obs[:, layout.heading], axis=-1, keepdims=True)
+    body = to_body_frame(obs, layout)
+    keep = np.r_[0:2, 4:layout.size]
+    for angle in (0.7, -2.5):
+        rotated = to_body_frame(_rotate_world(obs, layout, angle), layout)
+        np.testing.assert_allclose(rotated[:, keep], body[:, keep], atol=1e-5)
+    np.testing.assert_array_equal(body[:, layout.lidar], obs[:, layout.lidar])
+    np.testing.assert_array_equal(body[:, layout.obstacle_mask], obs[:, layout.obstacle_mask])
 
 
 def test_body_frame_components_point_forward_and_left():

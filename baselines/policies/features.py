@@ -8,7 +8,9 @@ world-frame vector of an observation (position relative to the leader estimate, 
 estimate's velocity and acceleration, the neighbour offsets) by ``-theta``; the heading
 ``(cos theta, sin theta)``, the body velocities, the neighbour mask, ``r`` and ``L`` are kept.
 With the fleet blocks of issue 12 the assigned slot ``s_i - x_c_hat`` is rotated too (its
-``active`` flag and the message age are kept).
+``active`` flag and the message age are kept); with the obstacle sensor of issue 13 the
+nearest obstacles' offsets are rotated (their mask kept), the lidar is in the body frame
+already and kept.
 The result has the same layout and size, so a network sees the same kind of input, but no
 longer has to learn the rotation itself. It uses nothing but the follower's own observation.
 """
@@ -38,6 +40,8 @@ def to_body_frame(observations: np.ndarray, layout: ObservationLayout) -> np.nda
         vectors.append(slice(start, start + 2))
     if layout.slots:   # [active, s_x, s_y]: the slot vector
         vectors.append(slice(layout.slot.start + 1, layout.slot.stop))
+    vectors += [slice(start, start + 2)
+                for start in range(layout.obstacles.start, layout.obstacles.stop, 2)]
     for part in vectors:
         x = obs[..., part.start, None].astype(np.float64)
         y = obs[..., part.start + 1, None].astype(np.float64)
