@@ -12,6 +12,9 @@ is beyond ``max_range`` is skipped after one distance test, and a disc in range 
 the beams inside its angular interval ``bearing +- asin(r / D)`` (widened by
 :data:`ANGLE_SLACK`; each visited beam is then tested exactly, so the slack only costs a
 test). The floating-point operations follow the numpy reference's order.
+
+:func:`place_movers` writes an env's moving obstacles at the current time into its disc rows
+(the triangle wave of :func:`fleet_env.world.layouts.mover_positions`).
 """
 
 from __future__ import annotations
@@ -21,8 +24,8 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["ANGLE_SLACK", "lidar_batch", "lidar_scan", "nearest_batch", "write_lidar",
-           "write_nearest"]
+__all__ = ["ANGLE_SLACK", "lidar_batch", "lidar_scan", "nearest_batch", "place_movers",
+           "write_lidar", "write_nearest"]
 
 #: Widening of a disc's angular interval [rad] so that rounding never drops a grazing beam.
 ANGLE_SLACK = 1e-9
@@ -144,6 +147,21 @@ def write_nearest(obs, b, i, start, discs, x, k, max_range, near_d, near_m, low,
         _put(obs, b, i, start + 2 * slot, ox, low, high)
         _put(obs, b, i, start + 2 * slot + 1, oy, low, high)
         _put(obs, b, i, start + 2 * k + slot, 1.0 if valid else 0.0, low, high)
+
+
+@njit(cache=True, error_model="numpy")
+def place_movers(discs, b, start, centre, direction, half_length, speed, phase, radius, t):
+    """The K movers of env ``b`` at time ``t`` [s] into ``discs[b, start:start + K]``, from
+    the env's beat arrays (``centre``/``direction`` (K, 2), the rest (K,); the fields of
+    :class:`fleet_env.world.layouts.MoverPaths`): the triangle wave of
+    :func:`fleet_env.world.layouts.mover_positions`."""
+    for k in range(half_length.shape[0]):
+        h = half_length[k]
+        u = (phase[k] + speed[k] * t) % (4.0 * h)
+        q = abs(u - 2.0 * h) - h
+        discs[b, start + k, 0] = centre[k, 0] + q * direction[k, 0]
+        discs[b, start + k, 1] = centre[k, 1] + q * direction[k, 1]
+        discs[b, start + k, 2] = radius[k]
 
 
 @njit(cache=True, error_model="numpy")
