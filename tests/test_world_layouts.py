@@ -67,6 +67,15 @@ def test_forest_is_reproducible_from_the_seed():
     assert not np.array_equal(one, static_obstacles(world, track, np.random.default_rng(8)))
 
 
+def test_a_band_inside_the_clearance_is_refused():
+    with pytest.raises(ValueError, match="forest_band"):
+        ObstacleWorld(obstacles="forest", forest_band=(0.3, 0.6), path_clearance=0.5,
+                      forest_radius=(0.1, 0.2))
+    ObstacleWorld(obstacles="forest", forest_band=(0.3, 0.7), path_clearance=0.5,
+                  forest_radius=(0.1, 0.2))
+    ObstacleWorld(obstacles="gate", forest_band=(0.3, 0.6), path_clearance=0.5)   # no forest
+
+
 def test_a_forest_too_dense_for_its_band_is_padded():
     world = ObstacleWorld(obstacles="forest", forest_density=10.0, forest_band=(0.8, 0.9),
                           forest_radius=(0.25, 0.3))

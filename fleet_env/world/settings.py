@@ -59,7 +59,8 @@ class ObstacleWorld:
         along the middle third of the path), ``"gate"`` (a wall across the path with a gap
         of ``gate_width`` [m] centred on it, at the path's middle) or an (m, 3) array of
         ``[x, y, radius]`` [m] in the world frame (stored as a tuple of triples). The
-        leader's path is kept ``path_clearance`` [m] clear of the named layouts' discs.
+        leader's path is kept ``path_clearance`` [m] clear of the forest's discs (so
+        ``forest_band`` must reach beyond ``path_clearance`` + the smallest radius).
     moving_obstacles : discs (other robots) of radius ``mover_radius`` that go back and forth
         across the leader's path at ``mover_speed`` [m/s] (count >= 0, default 0).
     contact_stiffness, contact_damping : the spring-damper of the contact model
@@ -109,6 +110,11 @@ class ObstacleWorld:
         for name in ("forest_radius", "forest_band"):
             low, high = check_interval(name, getattr(self, name), allow_zero=False)
             store(name, (low, high))
+        if (self.obstacles == "forest"
+                and self.forest_band[1] <= self.path_clearance + self.forest_radius[0]):
+            fail("forest_band", f"must reach beyond path_clearance + the smallest forest "
+                 f"radius ({self.path_clearance + self.forest_radius[0]:g} m), or no tree keeps "
+                 f"the leader's path clear", self.forest_band)
         if self.body_radius is not None:
             store("body_radius", check_positive("body_radius", self.body_radius))
         check_choice("follower_sensor", self.follower_sensor, SENSORS)
