@@ -69,6 +69,7 @@ nav:
       - reference/fleet_env.tasks.md
       - reference/fleet_env.presets.md
       - reference/fleet_env.fleet.md
+      - reference/fleet_env.world.md
       - reference/fleet_env.slam.md
       - reference/fleet_env.control.md
       - reference/fleet_env.actions.md

@@ -90,8 +90,8 @@ def ray_disc_distances(origins: np.ndarray, directions: np.ndarray, discs: np.nd
 def lidar_ranges(origins: np.ndarray, headings: np.ndarray, beams: int, discs: np.ndarray,
                  max_range: float, robots: bool = True, robot_radius: float = 0.25,
                  visible: np.ndarray | None = None) -> np.ndarray:
-    """Lidar ranges (..., N, beams) in [0, max_range] [m] of robots at ``origins`` (..., N, 2)
-    with ``headings`` (..., N) [rad] among ``discs`` (..., M, 3).
+    """Lidar ranges [m] (..., N, beams), from 0 to ``max_range``, of robots at ``origins``
+    (..., N, 2) with ``headings`` (..., N) [rad] among ``discs`` (..., M, 3).
 
     Beam j points at body-frame angle ``2 pi j / beams`` (:func:`beam_angles`), i.e. at world
     angle ``heading + 2 pi j / beams``; its range is the first intersection with any disc
