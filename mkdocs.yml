@@ -60,6 +60,7 @@ nav:
   - Action interfaces: action_modes.md
   - The leader: leader.md
   - Reactive leader: reactive_leader.md
+  - Obstacles: obstacles.md
   - Results: []           # filled in by docs/site_hooks.py from benchmarks/results
   - API reference:
       - reference/fleet_env.md
@@ -68,6 +69,7 @@ nav:
       - reference/fleet_env.tasks.md
       - reference/fleet_env.presets.md
       - reference/fleet_env.fleet.md
+      - reference/fleet_env.world.md
       - reference/fleet_env.slam.md
       - reference/fleet_env.control.md
       - reference/fleet_env.actions.md
