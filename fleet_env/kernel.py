@@ -45,8 +45,8 @@ Fleet management (docs/fleet_management.md), read only with ``params.fleet``: a 
 its assigned slot (``slot_offsets`` in the leader's body frame, used in slot mode of
 ``formation``) and the step of the leader message it holds (``message_step``, advanced by
 :func:`_receive_messages` after each step; its observation reads the bank at that step, its
-reward and metrics at the env's). Where the next features go: sensors (extra observation
-blocks) have a ``hook`` comment in :func:`_follower_row`.
+reward and metrics at the env's). The followers' obstacle sensor (``params.sensor``) is the
+last observation block, written by :mod:`fleet_env.world.kernel_sensor`.
 
 Obstacles (``params.contact``, docs/obstacles.md): ``obstacles`` (B, M, 3) discs held over
 the step. Each control period first screens which envs have a follower within reach of an
@@ -74,6 +74,7 @@ from fleet_env.leader_clock import CLOCK, ERROR, RATE, RATE_CHANGE, STOPPED
 from fleet_env.noise import _COUNTER_STRIDE, _GOLDEN, _MIX1, _MIX2, _TO_UNIT
 from fleet_env.tasks import TABLE_COLUMNS
 from fleet_env.world.contact import FAR_CLEARANCE
+from fleet_env.world.kernel_sensor import write_lidar, write_nearest
 
 
 # ---------------------------------------------------------------- structures
@@ -192,6 +193,11 @@ class KernelParams(NamedTuple):
     contact_stiffness: float   # k [N/m]
     contact_damping: float     # c_d [N s/m]
     contact_margin: float      # slack of the per-step contact screen [m]
+    sensor: int                # follower sensor: SENSOR_NONE / SENSOR_LIDAR / SENSOR_NEAREST
+    at_sensor: int             # first index of its observation block (-1: none)
+    lidar_beams: int
+    lidar_range: float         # also the nearest sensor's range [m]
+    nearest_obstacles: int     # k of the nearest sensor
     # tables
     rotations: np.ndarray      # (2N,) cos, sin of 2 pi k / N interleaved (shape fit, SPEC §7.3)
     low: np.ndarray            # (obs_size,) observation Box bounds, float32 values
@@ -232,7 +238,8 @@ def unpack_params(v):
         v[30], int(v[31]), int(v[32]), int(v[33]), int(v[34]), int(v[35]), int(v[36]),
         int(v[37]), int(v[38]), int(v[39]), int(v[40]),
         n, size, v[43] != 0.0, v[44], v[45], v[46], int(v[47]),
-        v[48] != 0.0, v[49], v[50], v[51], v[52],
+        v[48] != 0.0, v[49], v[50], v[51], v[52], int(v[53]), int(v[54]), int(v[55]), v[56],
+        int(v[57]),
         v[s:s + 2 * n], v[s + 2 * n:s + 2 * n + size], v[s + 2 * n + size:s + 2 * n + 2 * size])
 
 
@@ -245,6 +252,8 @@ DIVERGED = 4             # (number of envs with a non-finite state, -1, -1)
 
 # env modes
 SKIP, EVALUATE, ADVANCE = 0, 1, 2
+# follower sensors (KernelParams.sensor), fleet_env.world.SENSORS in order
+SENSOR_NONE, SENSOR_LIDAR, SENSOR_NEAREST = 0, 1, 2
 # follower statuses (KernelState.status), as fleet_env.fleet.events
 ABSENT, LIVE, FAILED = 0, 1, 2
 # salts of the counter-based streams derived from an env's noise key (fleet_env.noise)
@@ -1195,14 +1204,12 @@ def _fleet_entries(obs, table, b, i, st, bank, row, step, msg, error, live, p, f
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _follower_row(b, i, st, plant, bank, row, step, msg, live, p, torques, out, dist, near_d,
-                  near_j, seed, fleet):
+                  near_j, seed, fleet, sensor_f, sensor_i):
     """Follower ``i`` of env ``b``: its reward and metric rows against the leader estimate of
     bank ``row`` at the env's ``step``, and its observation from the leader message of step
     ``msg`` it holds (``msg = step`` with a perfect link). Returns (collisions, runaway,
-    angle key about x_c_hat).
-
-    hook (obstacles and sensors): an extra observation block gets its own writer called after
-    :func:`_write_neighbours`, at an offset ``p.at_<block>`` from ObservationLayout."""
+    angle key about x_c_hat). ``sensor_f``/``sensor_i``: the obstacle sensor's scratch
+    (:mod:`fleet_env.world.kernel_sensor`, whose block is written last)."""
     x = st.follower_states
     xi = x[b, i, 0]
     yi = x[b, i, 1]
@@ -1232,6 +1239,12 @@ def _follower_row(b, i, st, plant, bank, row, step, msg, live, p, torques, out, 
     k_near = min(p.n_neighbors, x.shape[1] - 1)
     _k_nearest(dist, i, k_near, near_d, near_j)
     _write_neighbours(obs, b, i, x, near_d, near_j, k_near, seed, p, fleet)
+    if p.sensor == SENSOR_LIDAR:
+        write_lidar(obs, b, i, p.at_sensor, st.obstacles, x, dist, p.lidar_beams, p.lidar_range,
+                    p.body_radius, sensor_f, p.low, p.high)
+    elif p.sensor == SENSOR_NEAREST:
+        write_nearest(obs, b, i, p.at_sensor, st.obstacles, x, p.nearest_obstacles,
+                      p.lidar_range, sensor_f, sensor_i, p.low, p.high)
     return hits + touching, runaway, _angle_key(dy, dx)
 
 
@@ -1282,7 +1295,7 @@ def _neighbour_seed(st, b, step, p):
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _follower_loop(b, st, plant, bank, p, torques, out, dist, keys, near_d, order, near_j, step,
-                   row, live, seed, fleet):
+                   row, live, seed, fleet, sensor_f, sensor_i):
     """Every follower's row of env ``b`` (:func:`_follower_row`; an absent or failed one gets
     :func:`_idle_row`), the live ones' angle keys and indices into ``keys``/``order``.
     Returns (live count written, any collision, any runaway)."""
@@ -1296,7 +1309,7 @@ def _follower_loop(b, st, plant, bank, p, torques, out, dist, keys, near_d, orde
         msg = st.message_step[b, i] if fleet and not p.link_perfect else step
         hits, runs_away, keys[count] = _follower_row(
             b, i, st, plant, bank, row, step, msg, live, p, torques, out, dist, near_d,
-            near_j, seed, fleet)
+            near_j, seed, fleet, sensor_f, sensor_i)
         order[count] = i
         count += 1
         any_collision = any_collision or hits > 0.0
@@ -1306,7 +1319,7 @@ def _follower_loop(b, st, plant, bank, p, torques, out, dist, keys, near_d, orde
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _evaluate_env(b, advanced, st, plant, bank, p, torques, out, fscratch, iscratch, rot,
-                  retimed):
+                  retimed, sensor_f, sensor_i):
     """Observations, reward terms, metrics and episode ends of env ``b`` (``advanced``: it
     was just advanced, so a reactive leader's clock steps first; the evaluation then reads the
     re-timed leader, ``retimed`` at row 0, step 0, as the bank). Scratch:
@@ -1336,11 +1349,11 @@ def _evaluate_env(b, advanced, st, plant, bank, p, torques, out, fscratch, iscra
     if p.fleet:
         count, any_collision, runaway = _follower_loop(
             b, st, plant, leader, p, torques, out, dist, keys, near_d, order, near_j, at, row,
-            live, seed, True)
+            live, seed, True, sensor_f, sensor_i)
     else:
         count, any_collision, runaway = _follower_loop(
             b, st, plant, leader, p, torques, out, dist, keys, near_d, order, near_j, at, row,
-            live, seed, False)
+            live, seed, False, sensor_f, sensor_i)
     runaway = runaway or (p.fleet and live == 0)
     _angular_order(keys, order, count)
     _shape_fit(x, b, order, count, _rotations(count, p, rot), leader.position[row, at, 0],
@@ -1352,13 +1365,13 @@ def _evaluate_env(b, advanced, st, plant, bank, p, torques, out, fscratch, iscra
 
 @njit(cache=True, error_model="numpy")
 def _evaluate_chunk(start, stop, st, plant, bank, p, torques, modes, out, fscratch, iscratch,
-                    rot, retimed):
+                    rot, retimed, sensor_f, sensor_i):
     """:func:`_evaluate_env` for the envs of ``[start, stop)`` that are not skipped (one call
     per chunk: the structures are many arguments to pass per env)."""
     for b in range(start, stop):
         if modes[b] != SKIP:
             _evaluate_env(b, modes[b] == ADVANCE, st, plant, bank, p, torques, out, fscratch,
-                          iscratch, rot, retimed)
+                          iscratch, rot, retimed, sensor_f, sensor_i)
 
 
 # ---------------------------------------------------------------- drivers
@@ -1405,6 +1418,8 @@ def _run_span(start, stop, st, plant, bank, params, torques, modes, out):
     fscratch = np.empty((n + 2, n))
     iscratch = np.empty((2, n), dtype=np.int64)
     rot = np.empty(2 * n)
+    sensor_f = np.empty(max(p.lidar_beams, p.nearest_obstacles))   # the sensor's scratch
+    sensor_i = np.empty(p.nearest_obstacles, dtype=np.int64)
     # the reactive leader's re-timed bank of one row and one step (per thread)
     retimed = LeaderBank(np.zeros((1, 1, 2)), np.zeros((1, 1, 2)), np.zeros((1, 1, 2)),
                          np.zeros((1, 1, 3)), np.zeros((1, 1, 2)), np.zeros((1, 1, 2)))
@@ -1417,7 +1432,7 @@ def _run_span(start, stop, st, plant, bank, params, torques, modes, out):
         bad += diverged
         due += reached
         _evaluate_chunk(first, last, st, plant, bank, p, torques, modes, out, fscratch,
-                        iscratch, rot, retimed)
+                        iscratch, rot, retimed, sensor_f, sensor_i)
     return bad, due
 
 

@@ -141,7 +141,7 @@ class FleetView:
         blocks), clipped to the bounds."""
         cfg, layout, lead = self.config, self.layout, self.lead
         obs = build_observations(layout, x, (offsets, dist), lead.position, lead.velocity,
-                                 lead.acceleration, layout.bounds())
+                                 lead.acceleration, layout.bounds(), self.discs)
         held = self._held()
         obs[..., layout.relative_position] = x[..., :2] - held.position
         obs[..., layout.leader_velocity] = held.velocity

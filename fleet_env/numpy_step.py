@@ -219,7 +219,8 @@ class NumpyStep:
             collision_distance=cfg.collision_distance, collision_penalty=cfg.collision_penalty,
             obstacle_collisions=touching)
         out.observations[rows] = build_observations(
-            self.layout, x, pairs, position, lead.velocity, lead.acceleration, self.bounds)
+            self.layout, x, pairs, position, lead.velocity, lead.acceleration, self.bounds,
+            discs)
         radius_error, spacing_error, shape_error, _ = formation_errors(
             p, position, self.radius, cfg.formation_side)
         columns = {

@@ -67,7 +67,9 @@ from fleet_env.scenarios import (
     start_poses,
     track_for,
 )
-from fleet_env.world.field import ObstacleField, static_capacity
+from fleet_env.world import SENSORS
+from fleet_env.world.field import ObstacleField
+from fleet_env.world.geometry import nearest_obstacle_points
 from fleet_env.tasks import (
     METRIC_KEYS,
     TABLE_COLUMNS,
@@ -203,8 +205,8 @@ class FleetSimulator:
         #: the obstacles (docs/obstacles.md): each env's discs, read by the step
         nominal = (random_track(self._spec, np.random.default_rng(0))[0] if self._spec.random
                    else track_for(self._spec))
-        self.world = ObstacleField(config.world, b, static_capacity(
-            config.world, float(np.linalg.norm(np.diff(nominal.position, axis=0), axis=-1).sum())))
+        planned_length = float(np.linalg.norm(np.diff(nominal.position, axis=0), axis=-1).sum())
+        self.world = ObstacleField(config.world, b, planned_length, config.control_dt)
         self.state = kernel.KernelState(
             follower_states=np.zeros((b, n, 5)), step_index=np.zeros(b, dtype=np.int64),
             noise_keys=np.zeros(b, dtype=np.uint64), estimate_index=np.zeros(b, dtype=np.int64),
@@ -557,6 +559,7 @@ class FleetSimulator:
             result = StepResult(np.empty((b, n, self.layout.size), dtype=np.float32),
                                 np.empty((b, n, len(TABLE_COLUMNS))),
                                 np.empty((2, b), dtype=bool))
+        self.world.update(self.step_index)     # the movers now, held over the step
         if self._numpy_step is not None:
             code, first, second, third = self._numpy_step(
                 self.state, self._plant_arrays, self.bank, torques, modes,
@@ -584,6 +587,17 @@ class FleetSimulator:
         raise FloatingPointError(
             f"physics diverged in env {env}, follower_{robot}: non-finite state "
             f"{self.follower_states[env, robot]}")
+
+    def known_obstacles(self, k: int = 8, max_range: float = 3.0
+                        ) -> tuple[np.ndarray, np.ndarray]:
+        """The obstacle map as a follower that knows it and its own position sees it
+        (``obstacle_knowledge="map"`` of the reference controllers, docs/obstacles.md):
+        world-frame offsets (B, N, k, 2) [m] from each follower to the nearest surface points
+        of its ``k`` nearest discs within ``max_range`` [m], and their mask (B, N, k)
+        (:func:`fleet_env.world.geometry.nearest_obstacle_points`; the format of the
+        ``"nearest"`` sensor)."""
+        return nearest_obstacle_points(self.follower_states[..., :2], self.world.discs, k,
+                                       max_range)
 
     def global_state(self) -> np.ndarray:
         """Global state (B, 6N + 12) for centralized critics, see ``FleetParallelEnv.state``."""
@@ -635,6 +649,10 @@ def _kernel_params(config: FleetConfig, radius: float, n_steps: int,
         contact=config.world.solid, body_radius=config.body_radius,
         contact_stiffness=config.world.contact_stiffness,
         contact_damping=config.world.contact_damping, contact_margin=CONTACT_MARGIN,
+        sensor=SENSORS.index(config.world.follower_sensor),
+        at_sensor=layout.sensor_block.start if layout.sensor != "none" else -1,
+        lidar_beams=config.world.lidar_beams, lidar_range=config.world.lidar_range,
+        nearest_obstacles=config.world.nearest_obstacles,
         n_steps=n_steps, terminate_on_collision=config.terminate_on_collision,
         runaway_speed=config.runaway_speed,
         fleet=config.fleet_management, link_delay=fleet.delay_steps(config.control_dt),

@@ -141,3 +141,15 @@ def test_contact_force_is_the_virtual_work_of_the_point_force():
 def test_kernel_matches_numpy_with_contact(overrides):
     """Discs on the start ring, so the followers touch them and each other."""
     compare_backends(make_config(max_cycles=40, **overrides))
+
+
+@pytest.mark.parametrize("overrides", [
+    dict(n_followers=3, obstacles="forest", follower_sensor="lidar", lidar_beams=12,
+         scenario="thesis_s1"),
+    dict(n_followers=4, obstacles="gate", follower_sensor="nearest", moving_obstacles=2,
+         failures=((0.5, 1),)),
+    dict(n_followers=3, obstacles="corridor", moving_obstacles=3, follower_sensor="lidar",
+         leader_mode="reactive"),
+])
+def test_kernel_matches_numpy_with_layouts_movers_and_sensors(overrides):
+    compare_backends(make_config(max_cycles=40, **overrides))

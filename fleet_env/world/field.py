@@ -1,55 +1,75 @@
 """The obstacle discs of a batch of episodes: drawn at each reset, moved at each step.
 
 :class:`ObstacleField` owns the (B, M, 3) array the step reads (``KernelState.obstacles``):
-rows ``[0, static)`` hold each env's static discs (:mod:`fleet_env.world.layouts`), rows
-``[static, M)`` its moving obstacles at the env's current time. Every env has the same
-``M``; a layout with fewer discs is padded with :data:`PADDING` rows.
+rows ``[0, static)`` hold each env's static discs (:func:`fleet_env.world.layouts.static_obstacles`,
+padded to the same count in every env), rows ``[static, M)`` its moving obstacles at the env's
+current time (:func:`fleet_env.world.layouts.mover_positions`, written by :meth:`update`
+before each step; they are held over the step).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from fleet_env.world.layouts import (
+    PADDING,
+    MoverPaths,
+    layout_capacity,
+    mover_paths,
+    mover_positions,
+    static_obstacles,
+)
 from fleet_env.world.settings import ObstacleWorld
 
-__all__ = ["PADDING", "ObstacleField", "static_capacity"]
-
-#: A padding row: radius 0, far away; never touched, seen or sensed.
-PADDING = (1.0e6, 1.0e6, 0.0)
+__all__ = ["ObstacleField"]
 
 
 class ObstacleField:
     """The obstacles of ``num_envs`` episodes of one configuration's world.
 
-    ``static_capacity``: the number of static rows (the layout's, for the planned path).
+    ``path_length``: the planned path's arc length [m], from which the layout's size is taken
+    (:func:`~fleet_env.world.layouts.layout_capacity`, so that it does not depend on each
+    episode's track sampling); ``control_dt``: the env step [s] (the movers' clock).
     """
 
-    def __init__(self, world: ObstacleWorld, num_envs: int, static_capacity: int) -> None:
+    def __init__(self, world: ObstacleWorld, num_envs: int, path_length: float,
+                 control_dt: float) -> None:
         self.world = world
-        self.static = int(static_capacity)
-        self.movers = world.moving_obstacles
-        self.discs = np.tile(np.asarray(PADDING), (num_envs, self.static + self.movers, 1))
-        self._user = world.static_array()
-        if self._user is not None:
-            self.discs[:, :self.static] = self._user
+        self.static = layout_capacity(world, path_length)
+        self.path_length = path_length
+        self.control_dt = control_dt
+        self.discs = np.tile(np.asarray(PADDING), (num_envs, self.static + world.moving_obstacles,
+                                                   1))
+        k = world.moving_obstacles
+        self.movers = MoverPaths(np.zeros((num_envs, k, 2)), np.zeros((num_envs, k, 2)),
+                                 np.ones((num_envs, k)), np.zeros((num_envs, k)),
+                                 np.zeros((num_envs, k)), np.zeros((num_envs, k)))
 
     @property
     def size(self) -> int:
         """M, the rows per env."""
         return self.discs.shape[1]
 
-    def reset_env(self, index: int, track: np.ndarray, rng: np.random.Generator) -> None:
-        """Env ``index``'s discs for a new episode along the leader's true track (T+1, 2)."""
-        if self._user is not None:
-            self.discs[index, :self.static] = self._user
+    def reset_env(self, index: int, track: np.ndarray, rng: np.random.Generator,
+                  step: int = 0) -> None:
+        """Env ``index``'s discs for a new episode along the leader's true track (T+1, 2) [m]
+        (one point per env step), drawn from ``rng``; movers placed at ``step``."""
+        if self.static:
+            self.discs[index, :self.static] = static_obstacles(
+                self.world, track, rng, path_length=self.path_length, rows=self.static)
+        if self.world.moving_obstacles:
+            times = np.arange(len(track)) * self.control_dt
+            beat = mover_paths(self.world, track, times, rng)
+            for name in ("centre", "direction", "half_length", "speed", "phase", "radius"):
+                getattr(self.movers, name)[index] = getattr(beat, name)
+            self.discs[index, self.static:, 2] = beat.radius
+            self.update(np.full(1, step), np.array([index]))
 
-
-def static_capacity(world: ObstacleWorld, path_length: float) -> int:
-    """The static rows of ``world`` for a planned leader path of arc length ``path_length``
-    [m]: the user's array's length, 0 for ``"none"``."""
-    user = world.static_array()
-    if user is not None:
-        return len(user)
-    if world.obstacles == "none":
-        return 0
-    raise NotImplementedError(f"obstacles={world.obstacles!r}")
+    def update(self, steps: np.ndarray, envs: np.ndarray | None = None) -> None:
+        """The movers of the envs ``envs`` (all: None) at their env steps ``steps``."""
+        if not self.world.moving_obstacles:
+            return
+        rows = slice(None) if envs is None else envs
+        beat = MoverPaths(*(getattr(self.movers, name)[rows] for name in
+                            ("centre", "direction", "half_length", "speed", "phase", "radius")))
+        self.discs[rows, self.static:, :2] = mover_positions(beat, steps * self.control_dt)
