@@ -49,6 +49,46 @@ class Task:
 
 
 _CRUISE = dict(n_followers=5, scenario="thesis_s2")
+_ISSUE_13 = (("v0", "0.1.0", "new (issue 13)."),)
+#: every obstacle task gives the followers the 16-beam lidar, so that sensor-based policies
+#: (learned, or the reference controllers with ``obstacle_knowledge="sensor"``) can run
+_LIDAR = dict(scenario="thesis_s2", follower_sensor="lidar")
+
+
+def _obstacle_tasks(n: int) -> tuple[Task, ...]:
+    """The obstacle tasks of issue 13 (docs/obstacles.md) at ``n`` followers."""
+    fleet = f"{'Three' if n == 3 else 'Five'} followers on S2"
+    return (
+        Task(f"forest{n}", f"fleet_env/Forest{n}-v0",
+             f"{fleet} through a forest: 16 random discs (1.5 per metre of path) (radii "
+             "0.1-0.3 m, centres 0.5-2.5 m to either side of the path, none within 0.4 m + "
+             "its radius of the leader's path), drawn per episode from the reset seed. Bodies "
+             "are solid (spring-damper contact); each follower has a 16-beam lidar.",
+             "Formation keeping while avoiding obstacles the formation's polygon sweeps "
+             "through: obstacle collisions, minimum clearance and the formation error.",
+             {**_LIDAR, "n_followers": n, "obstacles": "forest"}, _ISSUE_13),
+        Task(f"corridor{n}", f"fleet_env/Corridor{n}-v0",
+             f"{fleet}; over the middle third of the path two walls (chains of 0.15 m discs) "
+             "run 1.8 m apart, narrower than the formation with its bodies (for five "
+             "followers by about 1 m), so it must narrow to pass and re-form after.",
+             "Squeezing a formation through a passage and recovering its shape: collisions, "
+             "the deformation inside and the recovery time after.",
+             {**_LIDAR, "n_followers": n, "obstacles": "corridor"}, _ISSUE_13),
+        Task(f"gate{n}", f"fleet_env/Gate{n}-v0",
+             f"{fleet}; at the middle of the path a wall crosses it with a 1.0 m gap centred "
+             "on the path, so the followers pass it one at a time.",
+             "Passing a gap narrower than the formation (two bodies do not fit side by side): "
+             "ordering through the gate without collisions, then re-forming.",
+             {**_LIDAR, "n_followers": n, "obstacles": "gate"}, _ISSUE_13),
+        Task(f"traffic{n}", f"fleet_env/Traffic{n}-v0",
+             f"{fleet} crossed by 5 moving discs (radius 0.25 m, other robots) that go back "
+             "and forth at 0.3 m/s on 6 m beats across the path, each at the far end of its "
+             "beat when the leader passes its crossing, so they cut through the formation "
+             "behind or ahead of it.",
+             "Avoiding moving obstacles that do not yield: collisions with movers and the "
+             "formation error while dodging.",
+             {**_LIDAR, "n_followers": n, "moving_obstacles": 5}, _ISSUE_13),
+    )
 TASKS: dict[str, Task] = {task.name: task for task in (
     Task("shape_switching", "fleet_env/ShapeSwitching-v0",
          "Five followers on the thesis path S2 start in the thesis polygon, switch to a line "
@@ -114,6 +154,7 @@ TASKS: dict[str, Task] = {task.name: task for task in (
          "against the formation error it causes, on the leader's own SLAM estimate.",
          {"n_followers": 3, "scenario": "thesis_s2", "leader_mode": "agent"},
          history=(("v0", "0.1.0", "new (issue 14)."),), gym=False),
+    *(task for n in (3, 5) for task in _obstacle_tasks(n)),
 )}
 
 

@@ -46,6 +46,10 @@ class Palette:
     mapped_landmark: Color = (148, 103, 189)
     wheel: Color = (40, 40, 40)
     failed: Color = (170, 170, 170)     # a follower whose robot failed (an obstacle)
+    obstacle: Color = (120, 112, 100)   # a static obstacle disc (docs/obstacles.md)
+    mover: Color = (196, 120, 60)       # a moving obstacle
+    contact: Color = (214, 39, 40)      # the body outline of a follower touching an obstacle
+    lidar: Color = (180, 200, 160)      # lidar rays
     followers: tuple[Color, ...] = ((31, 119, 180), (255, 127, 14), (23, 190, 207),
                                     (188, 189, 34), (227, 119, 194), (140, 86, 75))
 
@@ -106,6 +110,8 @@ class RenderConfig:
     show_paths: bool = True
     show_grid: bool = True
     show_text: bool = True
+    show_obstacles: bool = True
+    show_lidar: bool = True
     trail_length: int = 600
     body_scale: float | None = None
     covariance_sigma: float = 3.0
@@ -138,7 +144,8 @@ class RenderConfig:
         if self.body_scale is not None:
             check_positive("body_scale", self.body_scale)
         for name in ("show_sensing", "show_trails", "show_landmarks", "show_covariance",
-                     "show_formation", "show_paths", "show_grid", "show_text"):
+                     "show_formation", "show_paths", "show_grid", "show_text",
+                     "show_obstacles", "show_lidar"):
             check_flag(name, getattr(self, name))
         check_choice("text_corner", self.text_corner, CORNERS)
         if not (self.controller_name is None or isinstance(self.controller_name, str)):

@@ -96,6 +96,14 @@ class _Painter:
         if 0 < r < _PIXEL_LIMIT:
             self.pg.gfxdraw.aacircle(self.surface, int(x), int(y), r, color)
 
+    def disc(self, center: np.ndarray, radius: float, color) -> None:
+        """A filled circle of ``radius`` [m]."""
+        x, y = np.rint(self.pixels(center)).astype(int)
+        r = int(round(radius * self.transform.scale))
+        if 0 < r < _PIXEL_LIMIT:
+            self.pg.gfxdraw.filled_circle(self.surface, int(x), int(y), r, color)
+            self.pg.gfxdraw.aacircle(self.surface, int(x), int(y), r, color)
+
     def dot(self, center: np.ndarray, pixels: int, color) -> None:
         x, y = np.rint(self.pixels(center)).astype(int)
         self.pg.gfxdraw.filled_circle(self.surface, int(x), int(y), pixels, color)
@@ -160,6 +168,10 @@ class FrameRenderer:
             paint.polyline(scene.route, colors.route, width=3)
             paint.polyline(scene.leader_path, colors.leader_path)
             paint.polyline(scene.estimate_path, colors.estimate_path)
+        if cfg.show_obstacles:
+            self._draw_obstacles(paint, scene)
+        if cfg.show_lidar:
+            self._draw_lidar(paint, scene, present)
         if cfg.show_formation:
             self._draw_formation(paint, scene)
         if cfg.show_trails:
@@ -175,6 +187,8 @@ class FrameRenderer:
             if present[i]:
                 color = colors.follower(i) if live[i] else colors.failed
                 self._draw_follower(paint, scene, state, color)
+                if cfg.show_obstacles and i < len(scene.touching) and scene.touching[i]:
+                    paint.circle(state[:2], scene.body_radius, colors.contact)
         if cfg.show_text:
             self._draw_panel(scene)
         frame = pygame.surfarray.array3d(self._surface)        # (width, height, 3)
@@ -191,6 +205,27 @@ class FrameRenderer:
         self._last_step = scene.step
         for trail, p in zip(self._trails, scene.followers[:, :2]):
             trail.append(p.copy())
+
+    def _draw_obstacles(self, paint: _Painter, scene: SceneSnapshot) -> None:
+        """The obstacle discs (docs/obstacles.md): static ones, then the movers."""
+        colors = self.config.palette
+        static = len(scene.obstacles) - scene.movers
+        for j, (x, y, r) in enumerate(scene.obstacles):
+            paint.disc(np.array([x, y]), r, colors.obstacle if j < static else colors.mover)
+
+    def _draw_lidar(self, paint: _Painter, scene: SceneSnapshot, present: np.ndarray) -> None:
+        """Each present follower's lidar rays to where they stop."""
+        if scene.lidar.shape[-1] == 0:
+            return
+        beams = scene.lidar.shape[-1]
+        angles = 2.0 * np.pi * np.arange(beams) / beams
+        color = self.config.palette.lidar
+        for i in np.flatnonzero(present):
+            x, y, theta = scene.followers[i, :3]
+            ends = np.stack((x + scene.lidar[i] * np.cos(theta + angles),
+                             y + scene.lidar[i] * np.sin(theta + angles)), axis=-1)
+            for end in ends:
+                paint.polyline(np.array([[x, y], end]), color)
 
     def _draw_grid(self, paint: _Painter) -> None:
         x_min, x_max, y_min, y_max = self.transform.visible_box()

@@ -7,13 +7,15 @@ from the public arrays of :class:`fleet_env.sim.FleetSimulator`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from fleet_env.fleet import LIVE
+from fleet_env.fleet import ABSENT, LIVE
 from fleet_env.formation import angular_order, formation_errors, polygon_offsets
 from fleet_env.geometry import rotate_by
+from fleet_env.world.contact import clearances
+from fleet_env.world.geometry import lidar_ranges
 
 
 @dataclass(frozen=True)
@@ -43,6 +45,11 @@ class SceneSnapshot:
         and of the polygon-fit error (in slot mode: of the distance to the slot) [m];
         ``estimate_error`` : ``||x_c - x_c_hat||`` [m].
     mapped_landmarks : (m_k, 2) landmarks mapped by this step; ``true_landmarks`` (M, 2).
+    obstacles : (m, 3) the obstacle discs now ``[x, y, radius]`` (no padding rows), the last
+        ``movers`` of them moving (docs/obstacles.md); ``body_radius`` : the followers' body
+        disc [m]; ``touching`` : (N,) the followers whose body touches an obstacle;
+        ``lidar`` : (N, beams) each follower's lidar ranges [m] (beam j at body angle
+        2 pi j / beams; (N, 0) without the lidar).
     """
 
     time: float
@@ -69,6 +76,11 @@ class SceneSnapshot:
     true_landmarks: np.ndarray
     status: np.ndarray
     slot_mode: bool
+    obstacles: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    movers: int = 0
+    body_radius: float = 0.25
+    touching: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    lidar: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
 
 
 def _readonly(array: np.ndarray) -> np.ndarray:
@@ -144,7 +156,29 @@ def snapshot_of(sim, env_index: int = 0) -> SceneSnapshot:
         true_landmarks=_readonly(estimate.true_landmarks),
         status=_readonly(status),
         slot_mode=slot_mode,
+        **_world_of(sim, env_index, followers, status),
     )
+
+
+def _world_of(sim, env_index: int, followers: np.ndarray, status: np.ndarray) -> dict:
+    """The snapshot's obstacle fields of env ``env_index``: its real discs, the followers
+    touching one and, with the lidar, each follower's ranges."""
+    cfg = sim.config
+    world = cfg.world
+    discs = np.asarray(sim.world.discs[env_index])
+    real = discs[:, 2] > 0.0
+    body = cfg.body_radius
+    touching = (clearances(followers[:, :2], discs[real], body) < 0.0).any(axis=-1)
+    lidar = np.zeros((len(followers), 0))
+    if world.follower_sensor == "lidar":
+        present = status != ABSENT
+        visible = present[:, None] & present[None, :]
+        lidar = lidar_ranges(followers[:, :2], followers[:, 2], world.lidar_beams, discs,
+                             world.lidar_range, robots=True, robot_radius=body, visible=visible)
+    return dict(obstacles=_readonly(discs[real]),
+                movers=int(real[sim.world.static:].sum()), body_radius=float(body),
+                touching=np.array(touching & (status != ABSENT)),
+                lidar=_readonly(lidar))
 
 
 def _slot_targets(sim, env_index: int, row: int, step: int) -> np.ndarray:

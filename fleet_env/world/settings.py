@@ -77,7 +77,7 @@ class ObstacleWorld:
 
     obstacles: str | tuple = "none"
     moving_obstacles: int = 0
-    forest_density: float = 0.6
+    forest_density: float = 1.5
     forest_radius: tuple[float, float] = (0.1, 0.3)
     forest_band: tuple[float, float] = (0.5, 2.5)
     corridor_width: float = 1.8
