@@ -35,6 +35,7 @@ import numpy as np
 
 from fleet_env.config import FleetConfig
 from fleet_env.control.policies import BatchedPolicy, EnvSpec, make_policy
+from fleet_env.control.policies.obstacles import reference_knowledge
 from fleet_env.control.velocity import VelocityLoop
 from fleet_env.sim import NonFiniteTorqueError
 
@@ -77,8 +78,10 @@ class ActionMap:
         self.last_torques: np.ndarray | None = None
         self.reference: BatchedPolicy | None = None
         if self.mode == "residual":
+            # it acts on observations: it knows the obstacles its follower senses, no map
             self.reference = make_policy(config.residual_policy,
-                                         EnvSpec.from_env(config).for_torques())
+                                         EnvSpec.from_env(config).for_torques(),
+                                         obstacle_knowledge=reference_knowledge(config.world))
             self.reference.reset([None] * num_envs)
             self._seed_sources: list[np.random.Generator | None] = [None] * num_envs
 

@@ -29,7 +29,9 @@ import numpy as np
 
 from fleet_env.config import FleetConfig, RobotParams
 from fleet_env.control import equivalent_velocity_command, is_present
+from fleet_env.control.avoidance import AvoidanceGains, repulsion_force
 from fleet_env.tasks import ObservationLayout, observation_layout
+from fleet_env.world import ObstacleWorld
 
 
 @dataclass(frozen=True)
@@ -49,6 +51,10 @@ class EnvSpec:
         ``env.agents``) and acts for those only
     action_mode, velocity_limits, velocity_gain, residual_policy, residual_scale : the env's
         action interface (the :class:`~fleet_env.config.FleetConfig` fields of those names)
+    world : the obstacle block of the config (:class:`~fleet_env.world.ObstacleWorld`: whether
+        there are obstacles, the follower sensor and its block)
+    body_radius : the followers' body disc [m] (``world.body_radius``, else half
+        ``collision_distance``), the clearance's offset in the obstacle repulsion
     """
 
     agents: tuple[str, ...]
@@ -64,6 +70,8 @@ class EnvSpec:
     velocity_gain: float = 20.0
     residual_policy: str = "nn_adaptive"
     residual_scale: float = 1.0
+    world: ObstacleWorld = ObstacleWorld()
+    body_radius: float = 0.25
 
     def for_torques(self) -> "EnvSpec":
         """This spec with ``action_mode="torque"`` (a policy that emits wheel torques)."""
@@ -93,7 +101,10 @@ class EnvSpec:
                    agents_may_leave=may_leave, action_mode=config.action_mode,
                    velocity_limits=config.velocity_limits, velocity_gain=config.velocity_gain,
                    residual_policy=config.residual_policy,
-                   residual_scale=config.residual_scale)
+                   residual_scale=config.residual_scale, world=config.world,
+                   body_radius=(config.collision_distance / 2.0
+                                if config.world.body_radius is None
+                                else config.world.body_radius))
 
 
 def _config_of(env: Any) -> FleetConfig:
@@ -140,13 +151,22 @@ class BatchedPolicy:
     absent or failed follower, whose torque is then replaced by zero). Actions are
     saturated to the torque limit (the actuator bound is part of the controller, so actions
     always lie in the action space).
+
+    Obstacle avoidance (issue 13, docs/obstacles.md): with an ``obstacles`` source
+    (:mod:`fleet_env.control.policies.obstacles`, called as ``obstacles(obs, view)``) the
+    view gains ``obstacle_offsets`` (B, N, P, 2) and ``obstacle_mask`` (B, N, P), and
+    :meth:`_obstacle_force` gives the FIRAS repulsion of ``avoidance`` that the laws add to
+    ``-grad U``; without a source nothing changes.
     """
 
     name = "policy"
     decentralized = True   # each follower acts from its own observation only
 
-    def __init__(self, spec: EnvSpec) -> None:
+    def __init__(self, spec: EnvSpec, *, obstacles: Any = None,
+                 avoidance: AvoidanceGains | None = None) -> None:
         self.spec = spec
+        self.obstacles = obstacles
+        self.avoidance = (avoidance or AvoidanceGains()) if obstacles is not None else None
         self.agents = spec.agents
         self.num_envs = 0
         self._fields = _field_names(spec.layout)
@@ -157,7 +177,29 @@ class BatchedPolicy:
     def law_settings(self) -> tuple:
         """What fixes the law (name, gains, options): two policies with equal settings act
         alike on the same observations and seeds."""
-        return (self.name,)
+        return (self.name, *self.avoidance_settings())
+
+    @property
+    def obstacle_knowledge(self) -> str:
+        """Where the law learns the obstacles: ``"map"``, ``"sensor"`` or ``"none"``."""
+        return "none" if self.obstacles is None else self.obstacles.knowledge
+
+    def avoidance_settings(self) -> tuple:
+        """``()`` without avoidance, else ``(obstacle_knowledge, AvoidanceGains)`` (a part of
+        :meth:`law_settings`)."""
+        return () if self.obstacles is None else (self.obstacle_knowledge, self.avoidance)
+
+    def _obstacle_force(self, view: dict[str, np.ndarray], shift: np.ndarray | None = None
+                        ) -> np.ndarray | None:
+        """The repulsion (B, N, 2) [N] on each follower, or at the point ``p + shift``
+        (``shift`` (B, N, 2) [m], e.g. a virtual agent's ``p_d - p``); None without avoidance."""
+        if self.obstacles is None:
+            return None
+        offsets = view["obstacle_offsets"]
+        if shift is not None:   # o - (p + shift)
+            offsets = offsets - shift[..., None, :]
+        return repulsion_force(offsets, view["obstacle_mask"], self.spec.body_radius,
+                               self.avoidance)
 
     def _residual_reference(self) -> BatchedPolicy | None:
         """The env's residual reference controller, when this policy is another law (built
@@ -165,9 +207,12 @@ class BatchedPolicy:
         if self.spec.action_mode != "residual" or self._same_as_reference:
             return None
         if self._reference is None:
+            from fleet_env.control.policies.obstacles import reference_knowledge
             from fleet_env.control.policies.registry import make_policy  # it imports this
 
-            reference = make_policy(self.spec.residual_policy, self.spec.for_torques())
+            # the env's reference (fleet_env.actions), which knows what its follower senses
+            reference = make_policy(self.spec.residual_policy, self.spec.for_torques(),
+                                    obstacle_knowledge=reference_knowledge(self.spec.world))
             if reference.law_settings() == self.law_settings():
                 self._same_as_reference = True
                 return None
@@ -267,6 +312,8 @@ class BatchedPolicy:
         # absent or failed followers of fixed-shape views observe all zeros: they get zero
         # torques (the env ignores them), and stateful laws keep their state frozen
         view["present"] = is_present(obs[..., self.spec.layout.heading])
+        if self.obstacles is not None:
+            view["obstacle_offsets"], view["obstacle_mask"] = self.obstacles(obs, view)
         return np.where(view["present"][..., None], self._torques(view), 0.0), view["present"]
 
     def _emit(self, torques: np.ndarray, obs: np.ndarray, present: np.ndarray) -> np.ndarray:

@@ -19,9 +19,18 @@ keeps its state frozen, and its virtual agent restarts at the robot when it (re)
 centralized ``"open"`` variant is refused on tasks with slots or followers that leave: it would
 need every follower's slot and would not see a failed robot, which only the sensed
 neighbours show.
+
+Obstacles [BEYOND THESIS] (issue 13, :mod:`fleet_env.control.avoidance`): the FIRAS repulsion
+adds to ``-grad U`` in the reference model, evaluated where the variant evaluates U (the
+virtual point ``p_d`` for ``"hybrid"``/``"open"``, the obstacle points seen from ``p_d`` as
+``(o - p) - e``; the robot for ``"closed"``), so the virtual agent goes round the obstacles and
+the tracking loop follows it. The compiled pass has no repulsion: ``backend="auto"`` runs the
+numpy law when avoidance is on, and ``"compiled"`` refuses it.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 
@@ -41,6 +50,7 @@ from fleet_env.control import (
     tuning_rates,
     wheel_torques,
 )
+from fleet_env.control.avoidance import AvoidanceGains
 from fleet_env.control.neural_compiled import (
     COMPILED_VARIANTS,
     DIAGNOSTICS,
@@ -69,14 +79,16 @@ class NeuralAdaptivePolicy(BatchedPolicy):
     :mod:`fleet_env.control` (the reference); ``"compiled"`` as the one-pass twin
     :func:`fleet_env.control.neural_compiled.c2_step` (the same numbers to ~1e-12, for the
     plain task: no slot block, no leader-link age, variant ``"hybrid"`` or ``"closed"``; other
-    tasks raise); ``"auto"`` (default) picks ``"compiled"`` where it applies.
+    tasks raise); ``"auto"`` (default) picks ``"compiled"`` where it applies. ``obstacles``
+    and ``avoidance`` add the obstacle repulsion (module docstring; numpy backend only).
     """
 
     def __init__(self, spec: EnvSpec, reference: ReferenceGains | None = None,
                  neural: NeuralGains | None = None, enforce_bandwidth: bool = True, *,
                  leader_horizon: float = LEADER_HORIZON, turn_feedforward: bool = True,
-                 backend: str = "auto") -> None:
-        super().__init__(spec)
+                 backend: str = "auto", obstacles: Any = None,
+                 avoidance: AvoidanceGains | None = None) -> None:
+        super().__init__(spec, obstacles=obstacles, avoidance=avoidance)
         self.reference = reference or ReferenceGains()
         self.neural = neural or NeuralGains()
         self.name = "nn_adaptive" if self.neural.learning else "nn_pd"
@@ -104,12 +116,13 @@ class NeuralAdaptivePolicy(BatchedPolicy):
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         layout = self.spec.layout
-        plain = (not layout.slots and not layout.link
+        plain = (not layout.slots and not layout.link and self.obstacles is None
                  and self.reference.variant in COMPILED_VARIANTS)
         if backend == "compiled" and not plain:
             raise ValueError("backend='compiled' covers the plain task only (no slot "
-                             "formation, a perfect leader link) with ReferenceGains.variant "
-                             f"in {COMPILED_VARIANTS}; use backend='numpy' or 'auto'")
+                             "formation, a perfect leader link, no obstacle avoidance) with "
+                             f"ReferenceGains.variant in {COMPILED_VARIANTS}; use "
+                             "backend='numpy' or 'auto'")
         if backend == "auto":
             return "compiled" if plain else "numpy"
         return backend
@@ -118,7 +131,7 @@ class NeuralAdaptivePolicy(BatchedPolicy):
         """Name, gains, ``leader_horizon``, ``turn_feedforward`` and the (resolved) backend
         (the two backends agree to ~1e-12, not bit for bit)."""
         return (self.name, self.reference, self.neural, self.leader_horizon,
-                self.turn_feedforward, self.backend)
+                self.turn_feedforward, self.backend, *self.avoidance_settings())
 
     @property
     def potential_gains(self) -> tuple[float, float]:
@@ -156,18 +169,22 @@ class NeuralAdaptivePolicy(BatchedPolicy):
         gains, spec = self.reference, self.spec
         kwargs = dict(radius=target.radius, side=spec.side, center_gain=gains.center_gain,
                       agent_gain=gains.agent_gain)
+        # grad (U + U_rep) = grad U - F_rep, F_rep where the variant evaluates U
+        repulsion = self._obstacle_force(view, None if gains.variant == "closed" else error)
         if gains.variant == "open":   # every follower's virtual point (centralized, no slots)
             origin = np.zeros(error.shape[:1] + (2,))
-            return potential_gradient(self.reference_position, origin, **kwargs)
-        slot = dict(slot=target.slot, slot_active=target.slot_active)
-        if gains.variant == "closed":
-            return local_potential_gradient(target.relative_position, view["neighbors"],
-                                            view["neighbor_mask"], **kwargs, **slot)
-        # hybrid: own virtual point, neighbours' observed actual positions:
-        # p_j - p_d_i = (p_j - p_i) - e_i
-        offsets = view["neighbors"] - error[..., None, :]
-        return local_potential_gradient(self.reference_position, offsets,
-                                        view["neighbor_mask"], **kwargs, **slot)
+            gradient = potential_gradient(self.reference_position, origin, **kwargs)
+        elif gains.variant == "closed":
+            gradient = local_potential_gradient(
+                target.relative_position, view["neighbors"], view["neighbor_mask"], **kwargs,
+                slot=target.slot, slot_active=target.slot_active)
+        else:   # hybrid: own virtual point, neighbours' observed actual positions:
+            # p_j - p_d_i = (p_j - p_i) - e_i
+            offsets = view["neighbors"] - error[..., None, :]
+            gradient = local_potential_gradient(
+                self.reference_position, offsets, view["neighbor_mask"], **kwargs,
+                slot=target.slot, slot_active=target.slot_active)
+        return gradient if repulsion is None else gradient - repulsion
 
     def _observation_torques(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if self._coefficients is None:

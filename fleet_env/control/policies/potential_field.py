@@ -12,9 +12,17 @@ replaces the centre spring by the slot spring ``1/2 K_c ||p_i - s_i||^2`` (SPEC 
 tracks the slot's own velocity and acceleration (the leader's, plus the slot's turn with the
 leader): the argument of SPEC §4.3 holds for any target point whose velocity and acceleration
 are fed forward (``e~ = nu - J^-1 s_dot``, ``W = V_s + sum 1/2 e~^T M_bar e~``).
+
+Obstacles [BEYOND THESIS] (issue 13, :mod:`fleet_env.control.avoidance`): the FIRAS repulsion
+``F_rep = -grad_p U_rep`` adds to ``-grad_p U``, i.e. the law runs on ``U + U_rep`` and
+``J^T`` maps the force at the controlled point to the body force and yaw moment (the moment
+``d e_perp . F_rep`` is what turns the robot away). For static obstacles the (capped) repulsion
+is a gradient, so V~ (and W) stay non-increasing with ``U + U_rep`` in place of U.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 
@@ -25,6 +33,7 @@ from fleet_env.control import (
     local_potential_gradient,
     nominal_inertia,
 )
+from fleet_env.control.avoidance import AvoidanceGains
 from fleet_env.control.policies.base import BatchedPolicy, EnvSpec
 from fleet_env.control.policies.targets import LEADER_HORIZON, follower_target
 
@@ -35,13 +44,15 @@ class PotentialFieldPolicy(BatchedPolicy):
     Uses the nominal Table 3.1 parameters for ``M_bar``, ``V_bar`` and ``B_bar``.
     ``leader_horizon`` [s] bounds the trust in a late leader message's acceleration and
     ``turn_feedforward`` feeds forward a slot's turn with the leader (fleet tasks only, see
-    :func:`fleet_env.control.policies.targets.follower_target`).
+    :func:`fleet_env.control.policies.targets.follower_target`). ``obstacles`` (a source of
+    :mod:`fleet_env.control.policies.obstacles`) and ``avoidance`` add the obstacle
+    repulsion (module docstring); without them the law is exactly the empty world's.
     """
 
     def __init__(self, spec: EnvSpec, gains: FormationGains | None = None, *,
-                 leader_horizon: float = LEADER_HORIZON, turn_feedforward: bool = True
-                 ) -> None:
-        super().__init__(spec)
+                 leader_horizon: float = LEADER_HORIZON, turn_feedforward: bool = True,
+                 obstacles: Any = None, avoidance: AvoidanceGains | None = None) -> None:
+        super().__init__(spec, obstacles=obstacles, avoidance=avoidance)
         self.gains = gains or FormationGains()
         self.leader_horizon = leader_horizon
         self.turn_feedforward = turn_feedforward
@@ -51,7 +62,8 @@ class PotentialFieldPolicy(BatchedPolicy):
 
     def law_settings(self) -> tuple:
         """Name, gains, ``leader_horizon`` and ``turn_feedforward``."""
-        return self.name, self.gains, self.leader_horizon, self.turn_feedforward
+        return (self.name, self.gains, self.leader_horizon, self.turn_feedforward,
+                *self.avoidance_settings())
 
     @property
     def potential_gains(self) -> tuple[float, float]:
@@ -67,6 +79,9 @@ class PotentialFieldPolicy(BatchedPolicy):
             target.relative_position, view["neighbors"], view["neighbor_mask"],
             radius=target.radius, side=self.spec.side, center_gain=gains.center_gain,
             agent_gain=gains.agent_gain, slot=target.slot, slot_active=target.slot_active)
+        repulsion = self._obstacle_force(view)
+        if repulsion is not None:   # grad (U + U_rep) = grad U - F_rep
+            gradient = gradient - repulsion
         nu, theta = view["body_velocity"], view["heading"]
         leader = ((target.target_velocity, target.target_acceleration) if gains.feedforward
                   else (None, None))

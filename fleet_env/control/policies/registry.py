@@ -6,9 +6,13 @@ from dataclasses import fields, replace
 from typing import Any
 
 from fleet_env.config import REFERENCE_POLICIES
+from fleet_env.validation import check_choice
 from fleet_env.control import FormationGains, NeuralGains, ReferenceGains
+from fleet_env.control.avoidance import AvoidanceGains
 from fleet_env.control.policies.base import BatchedPolicy, EnvSpec
 from fleet_env.control.policies.neural_adaptive import NeuralAdaptivePolicy
+from fleet_env.control.policies.obstacles import (KNOWLEDGE, MapObstacles, SensorObstacles,
+                                                  default_knowledge, map_provider)
 from fleet_env.control.policies.potential_field import PotentialFieldPolicy
 
 POLICIES = REFERENCE_POLICIES
@@ -40,8 +44,8 @@ def _split(overrides: dict[str, Any], *gain_types: type) -> list[dict[str, Any]]
     return parts
 
 
-def make_policy(name: str, env: Any, *, backend: str = "auto", **overrides: Any
-                ) -> BatchedPolicy:
+def make_policy(name: str, env: Any, *, backend: str = "auto",
+                obstacle_knowledge: str | None = None, **overrides: Any) -> BatchedPolicy:
     """A reference policy for ``env`` (a fleet env, a :class:`~fleet_env.config.FleetConfig`
     or an :class:`~fleet_env.control.policies.base.EnvSpec`).
 
@@ -54,6 +58,16 @@ def make_policy(name: str, env: Any, *, backend: str = "auto", **overrides: Any
     :class:`~fleet_env.control.policies.neural_adaptive.NeuralAdaptivePolicy` for ``nn_*``
     (``"auto"``, ``"numpy"`` or ``"compiled"``); the ``pf_*`` laws are numpy only. Call
     ``reset(seed)`` before acting.
+
+    Obstacles (issue 13, docs/obstacles.md "Avoidance"): ``obstacle_knowledge`` is where the
+    law's FIRAS repulsion learns the obstacles: ``"map"`` (the env's true map through its
+    ``known_obstacles()``; the default when the config has obstacles, and it needs the env
+    itself, not a config), ``"sensor"`` (the follower's own sensor block; needs
+    ``follower_sensor != "none"``) or ``"none"`` (the default without obstacles: exactly the
+    empty world's law). The repulsion's gains are overrides too (the fields of
+    :class:`~fleet_env.control.avoidance.AvoidanceGains`: ``repulsion_gain``,
+    ``influence_distance``, ``max_repulsion``). With avoidance on, ``backend="auto"`` runs the
+    ``nn_*`` laws in numpy (the compiled pass has no repulsion).
     """
     if name not in POLICIES:
         raise ValueError(f"unknown policy {name!r}; available: {list(POLICIES)}")
@@ -62,11 +76,35 @@ def make_policy(name: str, env: Any, *, backend: str = "auto", **overrides: Any
     if clash:
         raise TypeError(f"{name!r} fixes {clash}; choose the policy name instead")
     spec = EnvSpec.from_env(env)
+    knowledge = (default_knowledge(spec.world) if obstacle_knowledge is None
+                 else check_choice("obstacle_knowledge", obstacle_knowledge, KNOWLEDGE))
     if name.startswith("pf_"):
         if backend not in ("auto", "numpy"):
             raise ValueError(f"{name!r} has the numpy backend only, got backend={backend!r}")
-        (gains,) = _split(overrides, FormationGains)
-        return PotentialFieldPolicy(spec, FormationGains(**gains, **fixed))
-    reference, neural = _split(overrides, ReferenceGains, NeuralGains)
+        gains, avoidance = _split(overrides, FormationGains, AvoidanceGains)
+        return PotentialFieldPolicy(spec, FormationGains(**gains, **fixed),
+                                    **_avoidance(knowledge, env, spec, avoidance))
+    reference, neural, avoidance = _split(overrides, ReferenceGains, NeuralGains,
+                                          AvoidanceGains)
     return NeuralAdaptivePolicy(spec, ReferenceGains(**reference),
-                                replace(NeuralGains(**neural), **fixed), backend=backend)
+                                replace(NeuralGains(**neural), **fixed), backend=backend,
+                                **_avoidance(knowledge, env, spec, avoidance))
+
+
+def _avoidance(knowledge: str, env: Any, spec: EnvSpec, gains: dict[str, Any]
+               ) -> dict[str, Any]:
+    """The ``obstacles``/``avoidance`` keywords of a policy for ``obstacle_knowledge``."""
+    if knowledge == "none":
+        if gains:
+            raise TypeError(f"the avoidance overrides {sorted(gains)} need "
+                            f"obstacle_knowledge='map' or 'sensor', not 'none'")
+        return {}
+    if knowledge == "sensor":
+        if spec.world.follower_sensor == "none":
+            raise ValueError("invalid obstacle_knowledge: 'sensor' needs a follower sensor "
+                             "(follower_sensor='lidar' or 'nearest'), got "
+                             "follower_sensor='none'")
+        source: Any = SensorObstacles(spec.layout, spec.world)
+    else:
+        source = MapObstacles(map_provider(env))
+    return {"obstacles": source, "avoidance": AvoidanceGains(**gains)}
