@@ -60,6 +60,7 @@ nav:
   - Action interfaces: action_modes.md
   - The leader: leader.md
   - Reactive leader: reactive_leader.md
+  - Obstacles: obstacles.md
   - Results: []           # filled in by docs/site_hooks.py from benchmarks/results
   - API reference:
       - reference/fleet_env.md

@@ -9,13 +9,22 @@
 * :mod:`~fleet_env.control.bandwidth`: the inner/outer time-scale rule of SPEC §6.4;
 * :mod:`~fleet_env.control.velocity`: body-velocity tracking through (4.5) (action modes);
 * :mod:`~fleet_env.control.fleet`: a late leader message brought forward, and slots turning
-  with the leader (issue 12).
+  with the leader (issue 12);
+* :mod:`~fleet_env.control.avoidance`: Khatib's FIRAS obstacle repulsion that the reference
+  controllers add to ``-grad U`` (issue 13, docs/obstacles.md).
 
 The thesis's controllers as batched policies over observations are the subpackage
 :mod:`fleet_env.control.policies` (imported on demand); ``baselines`` re-exports them. Nothing
 here imports the env layer.
 """
 
+from fleet_env.control.avoidance import (
+                                         AvoidanceGains,
+                                         lidar_points,
+                                         point_forces,
+                                         repulsion_force,
+                                         repulsion_potential,
+)
 from fleet_env.control.bandwidth import (
                                          MINIMUM_RATIO,
                                          RECOMMENDED_RATIO,
@@ -73,6 +82,7 @@ from fleet_env.control.reference import (
 from fleet_env.control.velocity import equivalent_velocity_command, velocity_loop_torques
 
 __all__ = [
+    "AvoidanceGains", "lidar_points", "point_forces", "repulsion_force", "repulsion_potential",
     "INPUT_SIZE", "MINIMUM_RATIO", "RECOMMENDED_RATIO", "REFERENCE_VARIANTS", "FormationGains",
     "NeuralGains", "ReferenceGains", "apply_filter", "apply_filter_inverse",
     "apply_filter_inverse_derivative", "apply_filter_transpose", "bandwidth_ratio",

@@ -6,12 +6,15 @@
   observation (fleet tasks, issue 12);
 * :mod:`~fleet_env.control.policies.potential_field` (C1, C1-FF) and
   :mod:`~fleet_env.control.policies.neural_adaptive` (C2, C2-PD), by name in
-  :mod:`~fleet_env.control.policies.registry`.
+  :mod:`~fleet_env.control.policies.registry`;
+* :mod:`~fleet_env.control.policies.obstacles`: where a policy learns the obstacles it avoids
+  (``obstacle_knowledge``: the env's map, the follower's sensor, or none; issue 13).
 
 They live in ``fleet_env`` (not only in ``baselines``, which re-exports them) because the env's
 ``action_mode="residual"`` adds the policy's action to one of them (:mod:`fleet_env.actions`),
 and ``fleet_env`` never imports ``baselines``. Imports: config, the control laws, the
-observation layout; nothing of the simulator or the adapters.
+observation layout; nothing of the simulator or the adapters (the ``"map"`` knowledge holds
+the env's ``known_obstacles`` method, found on the env given to ``make_policy``).
 """
 
 from fleet_env.control.policies.base import BatchedPolicy, EnvSpec

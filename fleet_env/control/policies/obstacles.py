@@ -110,7 +110,8 @@ class MapObstacles:
         offsets, mask = self.provider()
         offsets, mask = np.asarray(offsets, dtype=np.float64), np.asarray(mask, dtype=bool)
         batch = obs.shape[:-1]
-        if offsets.shape[:-2] != batch or offsets.shape[-1] != 2 or mask.shape != offsets.shape[:-1]:
+        if (offsets.shape[:-2] != batch or offsets.shape[-1:] != (2,)
+                or mask.shape != offsets.shape[:-1]):
             raise ValueError(f"known_obstacles() must give offsets {batch + ('k', 2)} and a "
                              f"mask {batch + ('k',)} for the observations {obs.shape}, got "
                              f"{offsets.shape} and {mask.shape}")
