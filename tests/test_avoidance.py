@@ -127,13 +127,15 @@ def test_lidar_weighting_does_not_grow_with_the_beam_count():
 
 
 # ------------------------------------------------------------------ one follower, one disc
-def _single_follower(disc, avoid, sensor=False, steps=7000):
-    """C1-FF drives one follower behind a goal moving at the 0.1 m/s cruise past a disc;
-    returns the clearances and the final position."""
+def _single_follower(disc, avoid, sensor=None, steps=7000):
+    """C1-FF drives one follower behind a goal moving at the 0.1 m/s cruise past a disc
+    (known from the map, or the ``sensor`` "nearest" or "lidar" (64 beams) block); returns
+    the clearances and the final position."""
     robot, b = RobotParams(), BODY
-    world = ObstacleWorld(follower_sensor="nearest", nearest_obstacles=1) if sensor else \
-        ObstacleWorld()
-    layout = _SensorLayout(0, radius=0.01, width=3 if sensor else 0)
+    world = ObstacleWorld(follower_sensor=sensor or "none", nearest_obstacles=1,
+                          lidar_beams=64)
+    width = {None: 0, "nearest": 3, "lidar": 64}[sensor]
+    layout = _SensorLayout(0, radius=0.01, width=width)
     spec = EnvSpec(agents=("f0",), control_dt=0.01, torque_limit=5.0, radius=0.01, side=1.5,
                    layout=layout, robot=robot, world=world, body_radius=b)
     state = np.zeros((1, 1, 5))
@@ -156,9 +158,11 @@ def _single_follower(disc, avoid, sensor=False, steps=7000):
         obs[:6] = [*(x[:2] - goal), np.cos(x[2]), np.sin(x[2]), *x[3:5]]
         obs[6] = 0.1 * (t < 45.0)
         obs[10:12] = 0.01, 1.5
-        if sensor:
+        if sensor == "nearest":
             offsets, mask = known()
             obs[12:] = [*offsets[0, 0, 0], float(mask[0, 0, 0])]
+        elif sensor == "lidar":
+            obs[12:] = disc_scan(x[:2], x[2], disc, 64, world.lidar_range)
         tau = policy.act_batch(obs[None, None])
         forces = np.stack(((tau[..., 0] + tau[..., 1]) / robot.wheel_radius,
                            robot.half_axle * (tau[..., 0] - tau[..., 1]) / robot.wheel_radius),
@@ -190,10 +194,16 @@ def test_a_follower_goes_round_a_disc_and_reaches_the_goal_side(lateral):
     np.testing.assert_allclose(final, [4.0, 0.0], atol=0.05)   # past the disc, at the goal
 
 
+def test_a_follower_with_a_lidar_goes_round_a_disc():
+    clearance, final = _single_follower(np.array([2.0, 0.1, 0.4]), avoid=True, sensor="lidar")
+    assert clearance.min() > 0.1
+    np.testing.assert_allclose(final, [4.0, 0.0], atol=0.05)
+
+
 def test_the_nearest_sensor_block_gives_the_map_law():
     disc = np.array([2.0, 0.1, 0.4])
     via_map = _single_follower(disc, avoid=True, steps=2500)
-    via_sensor = _single_follower(disc, avoid=True, sensor=True, steps=2500)
+    via_sensor = _single_follower(disc, avoid=True, sensor="nearest", steps=2500)
     np.testing.assert_array_equal(via_map[0], via_sensor[0])
     block = np.array([[0.3, 0.4, 0.0, 0.0, 1.0, 0.0]])
     world = ObstacleWorld(follower_sensor="nearest", nearest_obstacles=2)
@@ -298,3 +308,16 @@ def test_make_policy_defaults_and_errors():
     obs[..., 2] = 1.0   # present followers
     with pytest.raises(ValueError, match="known_obstacles"):   # shapes checked
         wrong.act_batch(obs)
+
+
+def test_a_non_finite_sensor_value_is_named():
+    spec = EnvSpec(agents=("f0",), control_dt=0.01, torque_limit=5.0, radius=0.5, side=1.5,
+                   layout=_SensorLayout(0, width=3), robot=RobotParams(),
+                   world=ObstacleWorld(follower_sensor="nearest", nearest_obstacles=1))
+    policy = PotentialFieldPolicy(spec, obstacles=SensorObstacles(spec.layout, spec.world))
+    policy.reset(0)
+    obs = np.zeros((1, 1, spec.layout.size))
+    obs[..., 2] = 1.0
+    obs[..., 13] = np.nan
+    with pytest.raises(ValueError, match=r"field obstacle_sensor\[1\]"):
+        policy.act_batch(obs)

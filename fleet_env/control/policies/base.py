@@ -130,6 +130,8 @@ def _field_names(layout: ObservationLayout) -> list[str]:
         names += ["slot.active", "slot.x", "slot.y"]
     if layout.link:
         names += ["broadcast_age"]
+    # the follower-sensor block of issue 13, appended after every other block
+    names += [f"obstacle_sensor[{j}]" for j in range(layout.size - len(names))]
     return names
 
 
