@@ -2,7 +2,6 @@
 Khatib's FIRAS force, the lidar's one point per obstacle, a follower going round a disc, the
 empty-world law unchanged, and ``make_policy``'s ``obstacle_knowledge``."""
 
-from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -134,8 +133,8 @@ def _single_follower(disc, avoid, sensor=None, steps=7000):
     robot, b = RobotParams(), BODY
     world = ObstacleWorld(follower_sensor=sensor or "none", nearest_obstacles=1,
                           lidar_beams=64)
-    width = {None: 0, "nearest": 3, "lidar": 64}[sensor]
-    layout = _SensorLayout(0, radius=0.01, width=width)
+    layout = ObservationLayout(0, radius=0.01, sensor=sensor or "none", lidar_beams=64,
+                               lidar_range=world.lidar_range, nearest_obstacles=1)
     spec = EnvSpec(agents=("f0",), control_dt=0.01, torque_limit=5.0, radius=0.01, side=1.5,
                    layout=layout, robot=robot, world=world, body_radius=b)
     state = np.zeros((1, 1, 5))
@@ -170,18 +169,6 @@ def _single_follower(disc, avoid, sensor=None, steps=7000):
         state = rk4_step(state, forces, t, 0.01, plant)
         clearance[step] = np.linalg.norm(state[0, 0, :2] - disc[:2]) - disc[2] - b
     return clearance, state[0, 0, :2]
-
-
-@dataclass(frozen=True)
-class _SensorLayout(ObservationLayout):
-    """A layout that ends with a sensor block of ``width`` columns (the contract of issue 13,
-    until :class:`ObservationLayout` carries it)."""
-
-    width: int = 0
-
-    @property
-    def size(self) -> int:
-        return super().size + self.width
 
 
 @pytest.mark.parametrize("lateral", [0.1, -0.3])
@@ -289,9 +276,8 @@ def test_make_policy_defaults_and_errors():
         with pytest.raises(TypeError, match="obstacle_knowledge='map' or 'sensor'"):
             make_policy(name, plain, influence_distance=0.6)
         assert make_policy(name, forest, obstacle_knowledge="none").obstacle_knowledge == "none"
-        # the sensor block is not in today's layout: refused rather than misread
-        with pytest.raises(ValueError, match="does not end with the 'lidar' sensor block"):
-            make_policy(name, lidar, obstacle_knowledge="sensor")
+        assert make_policy(name, lidar, obstacle_knowledge="sensor").obstacle_knowledge == \
+            "sensor"
     offsets, mask = np.zeros((1, 3, 4, 2)), np.zeros((1, 3, 4), bool)
     env = _EnvWithMap(forest, offsets, mask)
     policy = make_policy("pf_fbl", env, influence_distance=0.6)
@@ -312,12 +298,13 @@ def test_make_policy_defaults_and_errors():
 
 def test_a_non_finite_sensor_value_is_named():
     spec = EnvSpec(agents=("f0",), control_dt=0.01, torque_limit=5.0, radius=0.5, side=1.5,
-                   layout=_SensorLayout(0, width=3), robot=RobotParams(),
+                   layout=ObservationLayout(0, sensor="nearest", nearest_obstacles=1),
+                   robot=RobotParams(),
                    world=ObstacleWorld(follower_sensor="nearest", nearest_obstacles=1))
     policy = PotentialFieldPolicy(spec, obstacles=SensorObstacles(spec.layout, spec.world))
     policy.reset(0)
     obs = np.zeros((1, 1, spec.layout.size))
     obs[..., 2] = 1.0
     obs[..., 13] = np.nan
-    with pytest.raises(ValueError, match=r"field obstacle_sensor\[1\]"):
+    with pytest.raises(ValueError, match=r"field obstacles\[0\]\.y"):
         policy.act_batch(obs)
