@@ -347,12 +347,12 @@ def test_the_core_refuses_an_update_without_room() -> None:
     lm, pending, meta = np.zeros((3, 1), dtype=np.int64), np.zeros(2), np.array([3, 0, 0])
     z = np.array([[1.0, 0.1], [2.0, -0.1]])
     out = core.update(x, P, work, lm, pending, meta, z, np.array([0, 1]), True, R,
-                      np.array([0.0, 4.0, 1.5]), np.array([9.21, 13.82, 5.0, 2.0]), 0.0, False,
+                      np.array([0.0, 4.0, 1.5]), np.array([9.21, 13.82, 5.0, 2.0]), 0.0, False, False,
                       np.empty(2, np.int8), np.empty(2, np.int64), np.empty(2))
     assert out[0] == core.NO_ROOM and meta[0] == 3 and not x.any()
     x, P, work, lm = core.reserve(x, P, work, lm, 3, 3 + 2 * 2)
     out = core.update(x, P, work, lm, pending, meta, z, np.array([0, 1]), True, R,
-                      np.array([0.0, 4.0, 1.5]), np.array([9.21, 13.82, 5.0, 2.0]), 0.0, False,
+                      np.array([0.0, 4.0, 1.5]), np.array([9.21, 13.82, 5.0, 2.0]), 0.0, False, False,
                       np.empty(2, np.int8), np.empty(2, np.int64), np.empty(2))
     assert out[0] == core.OK and meta[0] == 7 and lm[core.IDS, :2].tolist() == [0, 1]
 

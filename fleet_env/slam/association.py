@@ -26,6 +26,7 @@ class ObsStatus(IntEnum):
     AMBIGUOUS = 2  #: between the gates, or its best landmark was taken by a closer observation
     INVALID = 3  #: NaN/inf, or range <= 0
     OUT_OF_VIEW = 4  #: outside the sensor limits (range or field of view)
+    TENTATIVE = 5  #: a new feature held outside the map by the track-and-reject rule (fleet_env.slam.tentative)
 
 
 @dataclass(frozen=True, kw_only=True)

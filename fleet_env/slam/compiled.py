@@ -45,11 +45,12 @@ Entry points
 ``reserve(x, P, work, lm, n, need) -> (x, P, work, lm)``
     The same arrays, or copies with capacity doubled as needed for ``need`` state entries.
 ``update(x, P, work, lm, pending, meta, z (k, 2), ids (k,), known, R, sensor, gates,
-bearing_offset, raise_invalid, status (k,) int8, landmark_id (k,) int64, nis (k,))``
+bearing_offset, raise_invalid, hold_new, status (k,) int8, landmark_id (k,) int64, nis (k,))``
     Returns ``(code, n_nis, joint_nis, n_pruned)``; ``nis[:n_nis]`` are the associated
     observations' NIS in scan order, ``ids`` is read only with ``known``. One scan (screening,
     association, Joseph-form correction, augmentation, tentative
-    landmarks). ``z`` is overwritten (bearings wrapped). Needs capacity for ``k`` new landmarks
+    landmarks; with ``hold_new`` the new-landmark observations are left to the caller, e.g. the
+    track-and-reject rule of :mod:`fleet_env.slam.tentative`). ``z`` is overwritten (bearings wrapped). Needs capacity for ``k`` new landmarks
     (:func:`reserve` with ``need = meta[0] + 2k``). ``code``: :data:`OK`, :data:`BAD_CORRECTION`
     (nothing changed), :data:`BAD_LANDMARK` (the correction was committed, no landmark added),
     :data:`BAD_ROWS` (an invalid row with ``raise_invalid``; nothing changed), :data:`NO_ROOM`
@@ -743,9 +744,10 @@ def _manage_tentative(x, P, lm, meta, n_old, seen, n_seen, sensor, gates, bearin
 
 @_jit
 def update(x, P, work, lm, pending, meta, z, ids, known, R, sensor, gates, bearing_offset,
-           raise_invalid, status, landmark_id, nis):
-    """One scan: screen, associate, correct (SPEC §5.5), initialise new landmarks (SPEC §5.3),
-    manage tentative landmarks (SPEC §5.4 step 6; ``"nearest"`` only). See the module docstring."""
+           raise_invalid, hold_new, status, landmark_id, nis):
+    """One scan: screen, associate, correct (SPEC §5.5), initialise new landmarks (SPEC §5.3;
+    not with ``hold_new``: they stay status NEW with landmark_id −1 for the caller), manage
+    tentative landmarks (SPEC §5.4 step 6; ``"nearest"`` only). See the module docstring."""
     k = z.shape[0]
     if (meta[0] + 2 * k > x.shape[0] or P.shape[0] < x.shape[0] or P.shape[1] < x.shape[0]
             or work.shape[0] < x.shape[0] * x.shape[0] or 2 * lm.shape[1] + 3 < x.shape[0]):
@@ -796,7 +798,7 @@ def update(x, P, work, lm, pending, meta, z, ids, known, R, sensor, gates, beari
     new_ids = np.empty(n_use, dtype=np.int64)
     for a in range(n_use):
         r = use[a]
-        if status[r] == _NEW:
+        if status[r] == _NEW and not hold_new:
             rows[q] = r
             if known:
                 new_ids[q] = ids[r]

@@ -85,7 +85,7 @@ def run_episode(model, x0, P0, Q, R, sensor, gates, known, blk_poses, blk_covs, 
         lid = np.empty(k, dtype=np.int64)
         nis_s = np.empty(k)
         code, n_s, _, _ = core.update(x, P, work, lm, pending, meta, zs, ids_s, known, R, sensor,
-                                      gates, 0.0, False, st, lid, nis_s)
+                                      gates, 0.0, False, False, st, lid, nis_s)
         if code != core.OK:
             return code, s, poses, covs, n_lm, status, landmark_id, nis, n_nis, x, lm, meta
         for t in range(k):

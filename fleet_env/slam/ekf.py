@@ -45,6 +45,7 @@ from fleet_env.slam.models import (
     observe_with_jacobian,
 )
 from fleet_env.slam.prediction import OdometryIncrement, apply_increment, predict_steps
+from fleet_env.slam.tentative import MoverRejection, TentativeTracks
 
 __all__ = ["EKFSLAM", "MAX_LANDMARK_ID", "MAX_RANGE", "UpdateInfo"]
 
@@ -52,7 +53,7 @@ Association = Literal["known", "nearest"]
 Backend = Literal["compiled", "numpy"]
 
 # plain ints of ObsStatus for the hot path (enum attribute access costs microseconds)
-_ASSOCIATED, _NEW, _AMBIGUOUS, _INVALID, _OUT_OF_VIEW = (int(s) for s in ObsStatus)
+_ASSOCIATED, _NEW, _AMBIGUOUS, _INVALID, _OUT_OF_VIEW, _TENTATIVE = (int(s) for s in ObsStatus)
 #: Largest range [m] an observation may have: rows beyond it are INVALID (like NaN or range <= 0),
 #: since a range of 1e200 would square to inf in the new landmark's covariance ``G_z R G_zᵀ``.
 MAX_RANGE = 1e6
@@ -122,7 +123,7 @@ class UpdateInfo:
 
     @property
     def n_rejected(self) -> int:
-        """Observations not used: ambiguous, invalid or out of view."""
+        """Observations not used: ambiguous, invalid, out of view or held as tentative."""
         return self.status.size - self.n_associated - self.n_new
 
 
@@ -190,6 +191,11 @@ class EKFSLAM:
         ``"compiled"``: the numba core :mod:`fleet_env.slam.compiled` (motion models other than
         :class:`UnicycleModel` and :class:`CarLikeModel` are predicted by numpy);
         ``"numpy"``: the vectorised reference. Same API, validation and results to rounding.
+    mover_rejection : MoverRejection, optional
+        The track-and-reject rule of :mod:`fleet_env.slam.tentative` (``"nearest"`` only): a new
+        feature is mapped only after ``confirm_sightings`` sightings at a consistent world
+        position; one that drifts is rejected as a moving object. ``None`` (default): every
+        new feature is mapped at once (SPEC §5.4).
 
     Attributes
     ----------
@@ -199,6 +205,8 @@ class EKFSLAM:
         Map (N, 2) [m], ids (N,), marginal covariances (N, 2, 2).
     last_update : UpdateInfo or None
         Diagnostics of the latest :meth:`update` (status per observation, NIS, counts).
+    tentative : TentativeTracks or None
+        The track-and-reject rule's tracks and counts (``n_promoted``, ``n_rejected``).
 
     Examples
     --------
@@ -239,6 +247,7 @@ class EKFSLAM:
         invalid: Literal["drop", "raise"] = "drop",
         capacity: int = 32,
         backend: Backend = "compiled",
+        mover_rejection: MoverRejection | None = None,
     ) -> None:
         check_instance("motion", motion, MotionModel)
         check_choice("association", association, ("known", "nearest"))
@@ -249,6 +258,11 @@ class EKFSLAM:
         if gates is not None:
             check_instance("gates", gates, AssociationConfig)
         check_count("capacity", capacity, 1)
+        if mover_rejection is not None:
+            check_instance("mover_rejection", mover_rejection, MoverRejection)
+            if association != "nearest":
+                raise ValueError("invalid mover_rejection: needs association='nearest'")
+        self.tentative = None if mover_rejection is None else TentativeTracks(mover_rejection)
         self.motion = motion
         self.association: Association = association
         self.bearing_offset = check_number("bearing_offset", bearing_offset)
@@ -530,6 +544,8 @@ class EKFSLAM:
         self._lm.hits[seen] += 1
 
         new = use[status[use] == _NEW]
+        if self.tentative is not None:
+            new = new[:0]  # the rule decides after the pruning, as the compiled core (hold_new)
         if self.association == "known":
             new_ids = ids_arr[new]
         else:
@@ -541,6 +557,8 @@ class EKFSLAM:
         n_pruned = 0
         if self.association == "nearest" and self.gates.prunes:
             n_pruned = self._manage_tentative(n_old, seen)
+        if self.tentative is not None:
+            self._promote(z, status, landmark_id)
         info = UpdateInfo(status=status, landmark_id=landmark_id, nis=nis, joint_nis=joint, n_pruned=n_pruned)
         self.last_update = info
         return info
@@ -557,7 +575,7 @@ class EKFSLAM:
         code, n_nis, joint, n_pruned = _core.update(
             self._x, self._P, self._work, self._lm.table, self._pending, self._meta, z, ids,
             self.association == "known", self.R, self._sensor, self._gates, self.bearing_offset, False,
-            status, landmark_id, nis)
+            self.tentative is not None, status, landmark_id, nis)
         if code == _core.BAD_CORRECTION:
             raise ValueError(f"update: the observations z = {z[status == _ASSOCIATED].tolist()} make the "
                              f"state or covariance non-finite; the filter is unchanged")
@@ -566,10 +584,24 @@ class EKFSLAM:
                              f"non-finite position or covariance; none was added")
         if code != _core.OK:  # NO_ROOM: _reserve above makes room for every row
             raise RuntimeError(f"compiled update refused the call (code {code})")
+        if self.tentative is not None:
+            self._promote(z, status, landmark_id)
         info = UpdateInfo(status=status, landmark_id=landmark_id, nis=nis[:n_nis].copy(), joint_nis=float(joint),
                           n_pruned=int(n_pruned))
         self.last_update = info
         return info
+
+    def _promote(self, z: np.ndarray, status: np.ndarray, landmark_id: np.ndarray) -> None:
+        """The track-and-reject rule over the scan's new-feature rows of ``z`` (bearings
+        wrapped): map those it promotes (status NEW), hold the rest (TENTATIVE), in place."""
+        new = np.flatnonzero(status == _NEW)
+        promote = self.tentative.screen(z[new], self._x[:3], self.R, self.bearing_offset)
+        status[new[~promote]] = _TENTATIVE
+        rows = new[promote]
+        ids = self._next_id + np.arange(rows.size, dtype=np.int64)
+        self._next_id += rows.size
+        self._augment(z[rows], ids)
+        landmark_id[rows] = ids
 
     @staticmethod
     def _valid_rows(z: np.ndarray) -> np.ndarray:

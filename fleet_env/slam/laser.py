@@ -81,8 +81,9 @@ def simulate_scans(
     ----------
     poses : ndarray, shape (S, 3)
         Sensor poses ``[x [m], y [m], φ [rad]]``.
-    landmarks : ndarray, shape (N, 2)
-        True landmark positions [m]; their row index is the id.
+    landmarks : ndarray, shape (N, 2) or (S, N, 2)
+        True landmark positions [m], the same for every scan or one set per scan (moving
+        objects, :mod:`fleet_env.slam.movers`); their row index is the id.
     config : LaserConfig
         Sensor model.
     rng : numpy.random.Generator
@@ -113,9 +114,14 @@ def simulate_scans_flat(
     offsets : ndarray of int64, shape (S + 1,)
     """
     poses = np.asarray(poses, dtype=np.float64)
-    landmarks = np.asarray(landmarks, dtype=np.float64).reshape(-1, 2)
-    S, N = poses.shape[0], landmarks.shape[0]
-    z = observe(poses[:, None, :], landmarks[None, :, :])  # (S, N, 2)
+    landmarks = np.asarray(landmarks, dtype=np.float64)
+    if landmarks.ndim != 3:
+        landmarks = landmarks.reshape(1, -1, 2)
+    elif landmarks.shape[0] != poses.shape[0] or landmarks.shape[2] != 2:
+        raise ValueError(f"per-scan landmarks must have shape (S, N, 2) with S = {poses.shape[0]} poses, "
+                         f"got {landmarks.shape}")
+    S, N = poses.shape[0], landmarks.shape[1]
+    z = observe(poses[:, None, :], landmarks)  # (S, N, 2)
     z += rng.standard_normal((S, N, 2)) * np.array([config.sigma_range, config.sigma_bearing])
     z[..., 1] = wrap_angle(z[..., 1])
     seen = config.limits.contains(z) & (z[..., 0] > 0.0) & (rng.random((S, N)) < config.detection_prob)

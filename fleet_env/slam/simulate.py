@@ -13,7 +13,7 @@ agree to rounding.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -23,10 +23,12 @@ from fleet_env.slam import compiled as _core
 from fleet_env.slam.ekf import EKFSLAM, Association, Backend
 from fleet_env.slam.laser import LaserConfig, simulate_scans_flat
 from fleet_env.slam.models import CarLikeModel, MotionModel
+from fleet_env.slam.movers import MovingObjects
+from fleet_env.slam.tentative import MoverRejection
 from fleet_env.slam.prediction import preintegrate
 from fleet_env.validation import check_count, check_covariance, check_positive
 
-__all__ = ["SMALL_CAR", "OdometryNoise", "ScanTally", "SlamRun", "run_simulated_slam",
+__all__ = ["SMALL_CAR", "OdometryNoise", "ScanTally", "SlamRun", "merge_scans", "run_simulated_slam",
            "simulate_trajectory"]
 
 #: The small-scale car leader of SPEC §5.6: L_w = 0.6 m, a = 0.3 m, b = 0.1 m, H = 0.
@@ -86,6 +88,11 @@ class SlamRun:
         Associated observations whose true id differs from their landmark's (clutter included).
     measured_inputs : ndarray, shape (T, 2)
         The noisy odometry the filter was given (``true_inputs`` plus noise).
+    n_mapped_movers : int
+        Moving objects that were put into the map at least once (a landmark created from one
+        of their returns, even if pruned later): wrongly mapped movers.
+    n_rejected_tracks : int
+        Tentative tracks the track-and-reject rule rejected as moving (0 without the rule).
     """
 
     poses: np.ndarray
@@ -99,6 +106,8 @@ class SlamRun:
     nis: np.ndarray
     n_wrong_associations: int
     measured_inputs: np.ndarray
+    n_mapped_movers: int = 0
+    n_rejected_tracks: int = 0
 
     @property
     def n_duplicate_landmarks(self) -> int:
@@ -131,6 +140,8 @@ def run_simulated_slam(
     initial_cov: np.ndarray | None = None,
     gates: AssociationConfig | None = None,
     backend: Backend = "compiled",
+    movers: MovingObjects | None = None,
+    mover_rejection: MoverRejection | None = None,
 ) -> SlamRun:
     """Run EKF-SLAM over one simulated episode, SPEC §5 with the constants of §5.6.
 
@@ -164,9 +175,15 @@ def run_simulated_slam(
         Gates for ``"nearest"``.
     backend : {"compiled", "numpy"}
         ``"compiled"``: one numba loop over the episode (for :class:`CarLikeModel` and
-        :class:`UnicycleModel`; other models run :class:`EKFSLAM`); ``"numpy"``: the
-        :class:`EKFSLAM` numpy reference, step by step. Same random draws; results equal to
-        rounding.
+        :class:`UnicycleModel`; other models, and ``mover_rejection``, run :class:`EKFSLAM`
+        scan by scan with its compiled core); ``"numpy"``: the :class:`EKFSLAM` numpy
+        reference, step by step. Same random draws; results equal to rounding.
+    movers : MovingObjects, optional
+        Moving objects the laser also sees (true ids ``N, N + 1, …`` after the N landmarks of
+        ``world``), at their positions at each scan time ``k dt``. With none (or zero movers)
+        the random draws are those of a static world.
+    mover_rejection : MoverRejection, optional
+        The filter's track-and-reject rule (:mod:`fleet_env.slam.tentative`; ``"nearest"`` only).
 
     Returns
     -------
@@ -180,13 +197,19 @@ def run_simulated_slam(
     x0 = true_poses[0] + np.linalg.cholesky(P0) @ rng.standard_normal(3)
     u_meas = true_inputs + rng.standard_normal((T, 2)) * np.sqrt(np.diag(noise.Q))
     scan_steps = np.arange(scan_every, T + 1, scan_every)
+    world = np.asarray(world, dtype=np.float64).reshape(-1, 2)
     z_all, id_all, offsets = simulate_scans_flat(true_poses[scan_steps], world, laser, rng)
+    if movers is not None and movers.count:
+        # the movers' returns are drawn after the static world's, which keep their draws
+        moving = simulate_scans_flat(true_poses[scan_steps], movers.positions(scan_steps * float(dt)),
+                                     replace(laser, clutter_rate=0.0), rng)
+        z_all, id_all, offsets = merge_scans((z_all, id_all, offsets), moving, world.shape[0])
 
     slam = EKFSLAM(
         motion=motion, x0=x0, P0=P0, Q=noise.Q, R=laser.R, association=association,
-        sensor=laser.limits, gates=gates, backend=backend,
+        sensor=laser.limits, gates=gates, backend=backend, mover_rejection=mover_rejection,
     )
-    if backend == "compiled" and _core.model_params(motion) is not None:
+    if backend == "compiled" and _core.model_params(motion) is not None and mover_rejection is None:
         poses, covs, n_lm, landmarks, landmark_ids, tally = _filter_episode_compiled(
             slam, motion, u_meas, dt, noise, (z_all, id_all, offsets), scan_every, association)
     else:
@@ -206,6 +229,8 @@ def run_simulated_slam(
         nis=np.concatenate(tally.nis) if tally.nis else np.zeros(0),
         n_wrong_associations=int(tally.n_wrong),
         measured_inputs=u_meas,
+        n_mapped_movers=tally.mapped_movers(world.shape[0]),
+        n_rejected_tracks=0 if slam.tentative is None else slam.tentative.n_rejected,
     )
 
 
@@ -281,6 +306,25 @@ def _filter_episode_compiled(slam: EKFSLAM, motion: MotionModel, u_meas: np.ndar
     return poses, covs, n_lm, x[3: 3 + 2 * N].reshape(N, 2).copy(), lm[_core.IDS, :N].copy(), tally
 
 
+def merge_scans(first: tuple[np.ndarray, np.ndarray, np.ndarray],
+                second: tuple[np.ndarray, np.ndarray, np.ndarray], id_shift: int
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Stacked scans ``(z, ids, offsets)`` of :func:`~fleet_env.slam.laser.simulate_scans_flat`
+    over the same S poses, merged scan by scan: ``first``'s rows, then ``second``'s with their
+    ids (those >= 0) shifted by ``id_shift``."""
+    (z1, i1, o1), (z2, i2, o2) = first, second
+    offsets = o1 + o2
+    n1, n2 = np.diff(o1), np.diff(o2)
+    scan1, scan2 = np.repeat(np.arange(n1.size), n1), np.repeat(np.arange(n2.size), n2)
+    rows1 = offsets[scan1] + np.arange(z1.shape[0]) - o1[scan1]
+    rows2 = offsets[scan2] + n1[scan2] + np.arange(z2.shape[0]) - o2[scan2]
+    z = np.empty((int(offsets[-1]), 2))
+    ids = np.empty(int(offsets[-1]), dtype=np.int64)
+    z[rows1], ids[rows1] = z1, i1
+    z[rows2], ids[rows2] = z2, np.where(i2 >= 0, i2 + id_shift, i2)
+    return z, ids, offsets
+
+
 def _checked_episode(true_poses: np.ndarray, true_inputs: np.ndarray, dt: float, scan_every: int,
                      initial_cov: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The arguments of :func:`run_simulated_slam` checked: poses (T + 1, 3), inputs (T, 2)
@@ -325,3 +369,8 @@ class ScanTally:
         self.n_wrong += sum(self.truth_of[lid] != tid
                             for lid, tid in zip(info.landmark_id[used].tolist(), ids[used].tolist()))
         self.nis.append(info.nis)
+
+    def mapped_movers(self, n_landmarks: int) -> int:
+        """Distinct moving objects (true ids >= ``n_landmarks``, the static world's size) that
+        created a landmark."""
+        return len({t for t in self.truth_of.values() if t >= n_landmarks})
