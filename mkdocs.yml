@@ -59,6 +59,7 @@ nav:
   - Fleet management: fleet_management.md
   - Action interfaces: action_modes.md
   - The leader: leader.md
+  - Moving objects in SLAM: slam_moving.md
   - Reactive leader: reactive_leader.md
   - Results: []           # filled in by docs/site_hooks.py from benchmarks/results
   - API reference:

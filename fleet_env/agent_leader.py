@@ -26,6 +26,7 @@ from fleet_env.config import FleetConfig
 from fleet_env.geometry import wrap_angle
 from fleet_env.leader_slam import (
     axle_covariance,
+    episode_movers,
     episode_world,
     leader_model,
     scan_period,
@@ -151,6 +152,7 @@ class AgentLeader:
         if self.slam_on:
             planned = None if self.spec.scenario in PATH_SCENARIOS else track_for(self.spec)
             self.world = episode_world(self.spec, path, planned, self.config.slam, rng)
+            self.movers = episode_movers(self.world, self.config.slam, rng)
             self.slam = start_filter(self.model, start, self.config.slam, rng)
             self.tally = ScanTally()
         else:
@@ -205,7 +207,8 @@ class AgentLeader:
         if self.slam_on:
             measured = sense_and_filter(self.slam, self.tally, self.model, self.pose, odometry,
                                         self.world, cfg.slam, self._rng, cfg.control_dt,
-                                        (k + 1) % self.scan_every == 0)
+                                        (k + 1) % self.scan_every == 0, self.movers,
+                                        (k + 1) * cfg.control_dt)
             self._filter(measured)
         self._write_estimate(k + 1)
         return self._progress(speed)

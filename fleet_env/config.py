@@ -25,6 +25,7 @@ from fleet_env.presets import task_overrides
 from fleet_env.slam.association import AssociationConfig
 from fleet_env.slam.laser import LaserConfig
 from fleet_env.slam.simulate import OdometryNoise
+from fleet_env.slam.tentative import MoverRejection
 from fleet_env.world import ObstacleWorld
 from fleet_env.validation import (
     check_choice,
@@ -162,8 +163,19 @@ class SlamSettings:
     landmark_margin : [m]; landmark_spacing : minimum distance between landmarks [m].
     velocity_filter_time : first-order low-pass time constant of the leader velocity and
         acceleration estimates taken from odometry (SPEC §5.6) [s].
+    moving_landmarks : number of moving point objects the laser also sees (issue 13, thesis
+        future work 3; docs/slam_moving.md): each goes straight at ``mover_speed`` and bounces
+        inside the landmark world's bounding box, drawn per realisation from a child of its
+        generator (so the static world, odometry and laser draws stay those of a static
+        world). 0 (default): today's static world, bit for bit. Needs ``association="nearest"``
+        (known association would hand the filter the movers' labels).
+    mover_speed : speed of every moving object [m/s] (0.3).
+    mover_rejection : the leader filter's track-and-reject rule for new features
+        (:class:`fleet_env.slam.tentative.MoverRejection`), used when ``moving_landmarks > 0``;
+        ``None``: plain nearest-neighbour mapping, which maps the movers.
 
-    Example: ``SlamSettings(laser=LaserConfig(sigma_range=0.1), pool_size=None)``.
+    Example: ``SlamSettings(laser=LaserConfig(sigma_range=0.1), pool_size=None)``,
+    ``SlamSettings(moving_landmarks=5)``.
     """
 
     association: str = "nearest"
@@ -177,6 +189,9 @@ class SlamSettings:
     landmark_margin: float = 3.0
     landmark_spacing: float = 1.0
     velocity_filter_time: float = 0.5
+    moving_landmarks: int = 0
+    mover_speed: float = 0.3
+    mover_rejection: MoverRejection | None = field(default_factory=MoverRejection)
 
     def __post_init__(self) -> None:
         check_choice("slam.association", self.association, ASSOCIATIONS)
@@ -190,6 +205,19 @@ class SlamSettings:
                       ("laser_period", "landmark_density", "velocity_filter_time"))
         _check_fields(self, "slam.", check_positive, ("landmark_margin", "landmark_spacing"),
                       allow_zero=True)
+        _set(self, "moving_landmarks", check_count("slam.moving_landmarks", self.moving_landmarks))
+        _set(self, "mover_speed", check_positive("slam.mover_speed", self.mover_speed))
+        if self.mover_rejection is not None:
+            check_instance("slam.mover_rejection", self.mover_rejection, MoverRejection)
+        if self.moving_landmarks and self.association != "nearest":
+            fail("slam.moving_landmarks", "needs slam.association='nearest' (known association "
+                 "would give the filter the movers' labels)", self.moving_landmarks)
+
+    @property
+    def filter_rejection(self) -> MoverRejection | None:
+        """The rule the leader's filter runs: ``mover_rejection`` with movers, else none
+        (a static world keeps today's filter)."""
+        return self.mover_rejection if self.moving_landmarks else None
 
 
 @dataclass(frozen=True, kw_only=True)

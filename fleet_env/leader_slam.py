@@ -18,12 +18,18 @@ steering uses its own estimate, so the true track is made together with the esti
 step; a realisation is then a (track, estimate) pair, pooled in the same way for a fixed path.
 Random and custom paths get a landmark world along the path (:func:`band_world`); the thesis
 scenarios keep theirs over the path's bounding box (:func:`landmark_world`).
+
+With ``slam.moving_landmarks`` the world also holds moving objects (:func:`episode_movers`,
+drawn from a child of the realisation's generator so that every other draw is a static
+world's) and the filter runs the track-and-reject rule ``slam.mover_rejection``; the estimate's
+``mapped_movers`` counts the movers it mapped (docs/slam_moving.md).
 """
 
 from __future__ import annotations
 
 import functools
 import math
+from dataclasses import replace
 
 import numpy as np
 from scipy.signal import lfilter, lfilter_zi
@@ -55,7 +61,8 @@ from fleet_env.slam.consistency import nees
 from fleet_env.slam.ekf import Backend
 from fleet_env.slam.laser import simulate_scan
 from fleet_env.slam.models import CarLikeModel
-from fleet_env.slam.simulate import ScanTally
+from fleet_env.slam.movers import MovingObjects, random_movers
+from fleet_env.slam.simulate import ScanTally, merge_scans
 
 #: The leader's initial pose prior in the closed loop, that of
 #: :func:`fleet_env.slam.run_simulated_slam`: diag(1 cm^2, 1 cm^2, (0.5 deg)^2).
@@ -124,6 +131,17 @@ def episode_world(spec: TrackSpec, path: PathSpline | None, track: LeaderTrack,
     return landmark_world(track, settings, rng)
 
 
+def episode_movers(world: np.ndarray, settings: SlamSettings, rng: np.random.Generator
+                   ) -> MovingObjects | None:
+    """``slam.moving_landmarks`` movers at ``slam.mover_speed`` bouncing in the bounding box of
+    ``world`` (M, 2), drawn from ``rng.spawn(1)[0]`` (``rng``'s own draws are untouched);
+    ``None`` without movers."""
+    if not settings.moving_landmarks:
+        return None
+    return random_movers(settings.moving_landmarks, world.min(axis=0), world.max(axis=0),
+                         settings.mover_speed, rng.spawn(1)[0])
+
+
 def low_pass(signal: np.ndarray, dt: float, time_constant: float) -> tuple[np.ndarray, np.ndarray]:
     """First-order low-pass ``y' = (u - y)/tau`` (exact discretisation for a held input,
     y(0) = u(0)) of a signal (T,) sampled every ``dt``; returns y and its rate y'."""
@@ -149,7 +167,9 @@ def run_leader_slam(track: LeaderTrack, settings: SlamSettings, dt: float,
     run = run_simulated_slam(true_poses, inputs, dt, world, settings.laser, settings.odometry,
                              rng, association=settings.association, motion=model,
                              scan_every=max(1, int(round(settings.laser_period / dt))),
-                             gates=settings.gates, backend=backend)
+                             gates=settings.gates, backend=backend,
+                             movers=episode_movers(world, settings, rng),
+                             mover_rejection=settings.filter_rejection)
     return run, world
 
 
@@ -192,7 +212,8 @@ def estimate_from_run(track: LeaderTrack, run: SlamRun, world: np.ndarray, dt: f
         acceleration=speed_rate[:, None] * direction + (speed * yaw_rate)[:, None] * normal,
         position_error=np.linalg.norm(axle[:, :2] - track.position, axis=1), nees=run.nees,
         map_size=run.n_landmarks, pose_covariance=cov,
-        map_landmarks=run.landmarks[np.argsort(run.landmark_ids)], true_landmarks=world)
+        map_landmarks=run.landmarks[np.argsort(run.landmark_ids)], true_landmarks=world,
+        mapped_movers=run.n_mapped_movers)
 
 
 def episode_estimate(track: LeaderTrack, settings: SlamSettings, dt: float,
@@ -223,6 +244,7 @@ def navigated_realisation(spec: TrackSpec, path: PathSpline, settings: SlamSetti
     model = leader_model(params)
     reference = path_reference(spec, path)
     world = episode_world(spec, path, _planned(spec, params, path), settings, rng)
+    movers = episode_movers(world, settings, rng)
     n_steps, substeps = reference.n_steps, spec.control_substeps
     dt, control_dt = spec.physics_dt, spec.control_dt
     scan_every = scan_period(settings, control_dt)
@@ -246,7 +268,8 @@ def navigated_realisation(spec: TrackSpec, path: PathSpline, settings: SlamSetti
                                            reference.speed[j:j + 2 * substeps + 1], dt, lw)
         poses[k + 1] = pose
         measured[k] = sense_and_filter(slam, tally, model, pose, odometry[k], world,
-                                       settings, rng, control_dt, (k + 1) % scan_every == 0)
+                                       settings, rng, control_dt, (k + 1) % scan_every == 0,
+                                       movers, (k + 1) * control_dt)
         estimates[k + 1], covs[k + 1], mapped[k + 1] = slam.pose, slam.pose_cov, slam.n_landmarks
     nav = model.axle_pose(estimates[-1])
     steering[-1] = car.steering(nav[0], nav[1], nav[2], *reference.ref[-1], lw, limit)
@@ -259,7 +282,9 @@ def navigated_realisation(spec: TrackSpec, path: PathSpline, settings: SlamSetti
                                           dtype=np.int64),
                   scan_steps=np.arange(scan_every, n_steps + 1, scan_every),
                   nis=np.concatenate(tally.nis) if tally.nis else np.zeros(0),
-                  n_wrong_associations=int(tally.n_wrong), measured_inputs=measured)
+                  n_wrong_associations=int(tally.n_wrong), measured_inputs=measured,
+                  n_mapped_movers=tally.mapped_movers(world.shape[0]),
+                  n_rejected_tracks=0 if slam.tentative is None else slam.tentative.n_rejected)
     return track, estimate_from_run(track, run, world, control_dt,
                                     settings.velocity_filter_time)
 
@@ -284,18 +309,26 @@ def start_filter(model: CarLikeModel, pose: np.ndarray, settings: SlamSettings,
     x0 = model.laser_pose(pose) + np.linalg.cholesky(INITIAL_POSE_COV) @ rng.standard_normal(3)
     return EKFSLAM(motion=model, x0=x0, P0=INITIAL_POSE_COV, Q=settings.odometry.Q,
                    R=settings.laser.R, association=settings.association,
-                   sensor=settings.laser.limits, gates=settings.gates)
+                   sensor=settings.laser.limits, gates=settings.gates,
+                   mover_rejection=settings.filter_rejection)
 
 
 def sense_and_filter(slam: EKFSLAM, tally: ScanTally, model: CarLikeModel, pose: np.ndarray,
                      odometry: np.ndarray, world: np.ndarray, settings: SlamSettings,
-                     rng: np.random.Generator, dt: float, scan: bool) -> np.ndarray:
+                     rng: np.random.Generator, dt: float, scan: bool,
+                     movers: MovingObjects | None = None, time: float = 0.0) -> np.ndarray:
     """One env step of the leader's sensing and filter, after the car reached the true
     ``pose`` (3,) with true odometry ``odometry`` (2,) = [V, alpha] over the step of ``dt``
-    [s]: the odometer's noisy reading, a laser scan of ``world`` from the true laser pose if
+    [s]: the odometer's noisy reading, a laser scan of ``world`` (and of the ``movers`` at
+    ``time`` [s], drawn after it, ids after the world's) from the true laser pose if
     ``scan``, then predict and update (:func:`_slam_step`). Returns the measured odometry."""
     measured = odometry + rng.standard_normal(2) * np.sqrt(np.diag(settings.odometry.Q))
     z = simulate_scan(model.laser_pose(pose), world, settings.laser, rng) if scan else None
+    if scan and movers is not None:
+        laser = replace(settings.laser, clutter_rate=0.0)
+        zm, im = simulate_scan(model.laser_pose(pose), movers.positions(np.array([time]))[0], laser, rng)
+        z = merge_scans((z[0], z[1], np.array([0, z[0].shape[0]])), (zm, im, np.array([0, zm.shape[0]])),
+                        world.shape[0])[:2]
     _slam_step(slam, tally, measured, dt, z, settings.association)
     return measured
 

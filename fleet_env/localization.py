@@ -26,7 +26,8 @@ class LeaderEstimate:
     ``pose_covariance`` (n_steps + 1, 3, 3) is zero without SLAM. ``map_landmarks`` (M, 2)
     holds the final landmark estimates in the order they were first mapped (so the first
     ``map_size[k]`` rows are those mapped by step k), ``true_landmarks`` (M_true, 2) the
-    world's landmarks; both are empty without SLAM.
+    world's landmarks; both are empty without SLAM. ``mapped_movers`` counts the moving
+    objects (``slam.moving_landmarks``) the leader's SLAM put into its map (0 without movers).
     """
 
     position: np.ndarray
@@ -39,6 +40,7 @@ class LeaderEstimate:
     pose_covariance: np.ndarray
     map_landmarks: np.ndarray
     true_landmarks: np.ndarray
+    mapped_movers: int = 0
 
 
 def truth_estimate(track: LeaderTrack) -> LeaderEstimate:

@@ -56,6 +56,8 @@ Modules: :mod:`.models` (process/observation models and Jacobians), :mod:`.predi
 (closed-form many-step prediction), :mod:`.ekf` (the filter), :mod:`.compiled` and
 :mod:`.compiled_run` (the numba core and its episode loop), :mod:`.association`,
 :mod:`.consistency` (NEES/NIS bands, metrics), :mod:`.laser` and :mod:`.world` (simulation),
+:mod:`.movers` (moving objects) and :mod:`.tentative` (the track-and-reject rule that keeps them
+out of the map, ``EKFSLAM(mover_rejection=MoverRejection())``),
 :mod:`.simulate` (a whole simulated episode), :mod:`.victoria_park` (real data; imported on demand).
 """
 
