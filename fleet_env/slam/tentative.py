@@ -6,8 +6,8 @@ outside the EKF state: a short list of the feature's world-frame sightings
 ``p_i = g(x̂_v, z_i)`` (SPEC §5.3) with the laser's covariances ``C_i = G_z R G_zᵀ``. The
 pose term ``G_v P_vv G_vᵀ`` is left out: the pose error changes little over the few seconds of
 a track, so it shifts all the sightings alike rather than spreading them, and with it the
-test would lose its power as the map-frame uncertainty grows along the path (measured: 3 of
-20 movers mapped with it, 1 of 20 without, with one static landmark of ~100 rejected). Each scan:
+test would lose its power as the map-frame uncertainty grows along the path (measured with the
+spread test alone: 6 of 20 movers mapped with it, 1 of 20 without). Each scan:
 
 1. every new-feature observation joins the track whose last sighting is nearest, if within
    ``follow_radius`` (greedy one-to-one, :func:`~fleet_env.slam.association.greedy_assign`);
