@@ -68,6 +68,8 @@ from fleet_env.slam.laser import LaserConfig, simulate_scan, simulate_scans
 from fleet_env.slam.models import CarLikeModel, MotionModel, SensorLimits, UnicycleModel
 from fleet_env.slam.simulate import SMALL_CAR, OdometryNoise, SlamRun, run_simulated_slam, simulate_trajectory
 from fleet_env.slam.world import WorldConfig, random_world
+from fleet_env.slam.movers import MovingObjects, random_movers
+from fleet_env.slam.tentative import MoverRejection
 
 __all__ = [
     "EKFSLAM",
@@ -76,6 +78,8 @@ __all__ = [
     "CarLikeModel",
     "LaserConfig",
     "MotionModel",
+    "MoverRejection",
+    "MovingObjects",
     "ObsStatus",
     "OdometryNoise",
     "SensorLimits",
@@ -87,6 +91,7 @@ __all__ = [
     "average_nees_band",
     "mean_nis_band",
     "nees",
+    "random_movers",
     "random_world",
     "run_simulated_slam",
     "simulate_scan",
