@@ -56,6 +56,8 @@ Modules: :mod:`.models` (process/observation models and Jacobians), :mod:`.predi
 (closed-form many-step prediction), :mod:`.ekf` (the filter), :mod:`.compiled` and
 :mod:`.compiled_run` (the numba core and its episode loop), :mod:`.association`,
 :mod:`.consistency` (NEES/NIS bands, metrics), :mod:`.laser` and :mod:`.world` (simulation),
+:mod:`.movers` (moving objects) and :mod:`.tentative` (the track-and-reject rule that keeps them
+out of the map, ``EKFSLAM(mover_rejection=MoverRejection())``),
 :mod:`.simulate` (a whole simulated episode), :mod:`.victoria_park` (real data; imported on demand).
 """
 
@@ -66,6 +68,8 @@ from fleet_env.slam.laser import LaserConfig, simulate_scan, simulate_scans
 from fleet_env.slam.models import CarLikeModel, MotionModel, SensorLimits, UnicycleModel
 from fleet_env.slam.simulate import SMALL_CAR, OdometryNoise, SlamRun, run_simulated_slam, simulate_trajectory
 from fleet_env.slam.world import WorldConfig, random_world
+from fleet_env.slam.movers import MovingObjects, random_movers
+from fleet_env.slam.tentative import MoverRejection
 
 __all__ = [
     "EKFSLAM",
@@ -74,6 +78,8 @@ __all__ = [
     "CarLikeModel",
     "LaserConfig",
     "MotionModel",
+    "MoverRejection",
+    "MovingObjects",
     "ObsStatus",
     "OdometryNoise",
     "SensorLimits",
@@ -85,6 +91,7 @@ __all__ = [
     "average_nees_band",
     "mean_nis_band",
     "nees",
+    "random_movers",
     "random_world",
     "run_simulated_slam",
     "simulate_scan",
