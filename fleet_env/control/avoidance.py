@@ -20,6 +20,15 @@ is a local minimum of the scan (over the circular beam order). The range along t
 hit one disc is unimodal in the beam angle, so each disc gives one point, close to its nearest
 surface point, whatever the beam count: the total force does not grow with ``lidar_beams``.
 
+Local minima: where the formation's pull ``-grad U`` points through an obstacle the two
+forces can cancel in front of it, and a follower then waits (or, when the pull exceeds the
+cap, presses) there. :func:`avoidance_force` adds to each point's repulsion a tangential
+companion of ``circulation`` times its magnitude, turned to the side the pull points to: a
+vortex field (De Luca & Oriolo 1994, "Local incremental planning for nonholonomic mobile
+robots", ICRA), which slides the follower round the obstacle. It does no work along the
+normal and vanishes with the repulsion beyond ``rho_0``; it is not a gradient, so the
+Lyapunov argument above holds for ``circulation = 0`` only.
+
 Arrays: obstacle offsets ``o - p`` (..., P, 2) [m] with a mask (..., P); forces (..., 2) [N].
 """
 
@@ -31,8 +40,8 @@ import numpy as np
 
 from fleet_env.validation import check_positive
 
-__all__ = ["AvoidanceGains", "lidar_points", "point_forces", "repulsion_force",
-           "repulsion_potential"]
+__all__ = ["AvoidanceGains", "avoidance_force", "lidar_points", "point_forces",
+           "repulsion_force", "repulsion_potential"]
 
 _EPS = 1e-9   # the direction is undefined at ||o - p|| = 0 (that of potential.py)
 
@@ -50,20 +59,27 @@ class AvoidanceGains:
         ``L - 2 b = 1.0 m``, the clearance between two followers of the polygon, so a lidar
         that sees the neighbours' bodies leaves the formation's equilibrium unchanged; a
         1 m gate (b = 0.25 m) gives 3.2 N from each side at its centre, which cancel.
-    max_repulsion : cap of ``f`` per obstacle point [N]. 40 N (reached at 0.124 m clearance):
-        applied at the offset point it costs at most ``r_w/2 (1 + d/R) 40 = 2.6 N m`` per
-        wheel, within the 5 N m limit, and it exceeds the formation's bounded pulls (K_a L
-        = 45 N is shared among the neighbours; K_c times the error).
+    max_repulsion : cap of ``f`` per obstacle point [N]. 60 N: applied at the offset point
+        it costs at most ``r_w/2 (1 + d/R) 60 = 3.9 N m`` per wheel, within the 5 N m limit,
+        and it exceeds the formation's bounded pulls (K_a L = 45 N is shared among the
+        neighbours; K_c times the error). 40 N let a follower catching up with the formation
+        graze a tree in 2 of 6 forest episodes.
+    circulation : the tangential companion's magnitude over the repulsion's (module
+        docstring; 0: FIRAS alone). 1.0: on the forest tasks FIRAS alone left 1 in 4
+        episodes with a follower held against a tree by the formation's pull.
     """
 
     repulsion_gain: float = 0.1
     influence_distance: float = 0.5
-    max_repulsion: float = 40.0
+    max_repulsion: float = 60.0
+    circulation: float = 1.0
 
     def __post_init__(self) -> None:
         for name in ("repulsion_gain", "influence_distance", "max_repulsion"):
             object.__setattr__(self, name,
                                check_positive(f"AvoidanceGains.{name}", getattr(self, name)))
+        object.__setattr__(self, "circulation", check_positive(
+            "AvoidanceGains.circulation", self.circulation, allow_zero=True))
 
     @property
     def cap_distance(self) -> float:
@@ -116,6 +132,20 @@ def repulsion_force(offsets: np.ndarray, mask: np.ndarray, body_radius: float,
     """The total repulsion ``-sum_P grad_p U_rep`` (..., 2) [N] of the points (see
     :func:`point_forces`); it adds to ``-grad_p U`` of the formation laws."""
     return point_forces(offsets, mask, body_radius, gains).sum(axis=-2)
+
+
+def avoidance_force(offsets: np.ndarray, mask: np.ndarray, body_radius: float,
+                    gains: AvoidanceGains, pull: np.ndarray) -> np.ndarray:
+    """The repulsion ``F`` (..., 2) [N] plus its tangential companion (module docstring):
+    ``circulation * R(+-90 deg) F``, turned to the side of ``pull`` (..., 2), the
+    formation's ``-grad U`` (counter-clockwise when the pull is normal to it). One side per
+    follower, from the total: a follower wedged between two discs slides along both."""
+    total = repulsion_force(offsets, mask, body_radius, gains)
+    if gains.circulation == 0.0:
+        return total
+    tangent = np.stack((-total[..., 1], total[..., 0]), axis=-1)
+    side = np.where(np.einsum("...k,...k->...", tangent, pull) < 0.0, -1.0, 1.0)
+    return total + gains.circulation * side[..., None] * tangent
 
 
 def lidar_points(ranges: np.ndarray, heading: np.ndarray, max_range: float

@@ -197,12 +197,13 @@ def _forest(world: ObstacleWorld, path: _Path, count: int, rng: np.random.Genera
         ok = path.distances(centres) >= world.path_clearance + radius
         gap = (np.linalg.norm(centres[:, None] - placed[None, :, :2], axis=-1)
                - radius[:, None] - placed[None, :, 2])
-        ok &= (gap >= 0.0).all(axis=1)
+        ok &= (gap >= world.forest_gap).all(axis=1)
         for j in np.flatnonzero(ok):
             if len(placed) == count:
                 break
             others = placed[:, :2] - centres[j]
-            if np.all(np.hypot(others[:, 0], others[:, 1]) - placed[:, 2] - radius[j] >= 0.0):
+            if np.all(np.hypot(others[:, 0], others[:, 1]) - placed[:, 2] - radius[j]
+                      >= world.forest_gap):
                 placed = np.concatenate((placed, [(centres[j, 0], centres[j, 1], radius[j])]))
     return placed
 

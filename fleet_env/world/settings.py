@@ -60,7 +60,10 @@ class ObstacleWorld:
         of ``gate_width`` [m] centred on it, at the path's middle) or an (m, 3) array of
         ``[x, y, radius]`` [m] in the world frame (stored as a tuple of triples). The
         leader's path is kept ``path_clearance`` [m] clear of the forest's discs (so
-        ``forest_band`` must reach beyond ``path_clearance`` + the smallest radius).
+        ``forest_band`` must reach beyond ``path_clearance`` + the smallest radius), and no
+        two trees are closer than ``forest_gap`` [m] surface to surface (default 0.6 m, a
+        follower's body and 0.1 m: one follower fits between any two trees; 0: they may
+        touch).
     moving_obstacles : discs (other robots) of radius ``mover_radius`` that go back and forth
         across the leader's path at ``mover_speed`` [m/s] (count >= 0, default 0).
     contact : whether bodies are solid (the followers to the obstacles and to each other):
@@ -80,6 +83,7 @@ class ObstacleWorld:
     forest_density: float = 1.5
     forest_radius: tuple[float, float] = (0.1, 0.3)
     forest_band: tuple[float, float] = (0.5, 2.5)
+    forest_gap: float = 0.6
     corridor_width: float = 1.8
     gate_width: float = 1.0
     wall_radius: float = 0.15
@@ -109,6 +113,7 @@ class ObstacleWorld:
                      "path_clearance", "mover_radius", "mover_speed", "contact_stiffness",
                      "lidar_range"):
             store(name, check_positive(name, getattr(self, name)))
+        store("forest_gap", check_positive("forest_gap", self.forest_gap, allow_zero=True))
         store("contact_damping",
               check_positive("contact_damping", self.contact_damping, allow_zero=True))
         for name in ("forest_radius", "forest_band"):

@@ -29,7 +29,7 @@ import numpy as np
 
 from fleet_env.config import FleetConfig, RobotParams
 from fleet_env.control import equivalent_velocity_command, is_present
-from fleet_env.control.avoidance import AvoidanceGains, repulsion_force
+from fleet_env.control.avoidance import AvoidanceGains, avoidance_force
 from fleet_env.tasks import ObservationLayout, observation_layout
 from fleet_env.world import ObstacleWorld
 
@@ -195,17 +195,20 @@ class BatchedPolicy:
         :meth:`law_settings`)."""
         return () if self.obstacles is None else (self.obstacle_knowledge, self.avoidance)
 
-    def _obstacle_force(self, view: dict[str, np.ndarray], shift: np.ndarray | None = None
-                        ) -> np.ndarray | None:
-        """The repulsion (B, N, 2) [N] on each follower, or at the point ``p + shift``
-        (``shift`` (B, N, 2) [m], e.g. a virtual agent's ``p_d - p``); None without avoidance."""
+    def _obstacle_force(self, view: dict[str, np.ndarray], gradient: np.ndarray,
+                        shift: np.ndarray | None = None) -> np.ndarray:
+        """``gradient`` (B, N, 2), the formation's grad U, with the obstacles' force taken
+        off: the repulsion and its circulation turned along ``-gradient``
+        (:func:`~fleet_env.control.avoidance.avoidance_force`) on each follower, or at the
+        point ``p + shift`` (``shift`` (B, N, 2) [m], e.g. a virtual agent's ``p_d - p``);
+        ``gradient`` itself without avoidance."""
         if self.obstacles is None:
-            return None
+            return gradient
         offsets = view["obstacle_offsets"]
         if shift is not None:   # o - (p + shift)
             offsets = offsets - shift[..., None, :]
-        return repulsion_force(offsets, view["obstacle_mask"], self.spec.body_radius,
-                               self.avoidance)
+        return gradient - avoidance_force(offsets, view["obstacle_mask"], self.spec.body_radius,
+                                          self.avoidance, -gradient)
 
     def _residual_reference(self) -> BatchedPolicy | None:
         """The env's residual reference controller, when this policy is another law (built

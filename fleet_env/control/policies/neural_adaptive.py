@@ -169,8 +169,6 @@ class NeuralAdaptivePolicy(BatchedPolicy):
         gains, spec = self.reference, self.spec
         kwargs = dict(radius=target.radius, side=spec.side, center_gain=gains.center_gain,
                       agent_gain=gains.agent_gain)
-        # grad (U + U_rep) = grad U - F_rep, F_rep where the variant evaluates U
-        repulsion = self._obstacle_force(view, None if gains.variant == "closed" else error)
         if gains.variant == "open":   # every follower's virtual point (centralized, no slots)
             origin = np.zeros(error.shape[:1] + (2,))
             gradient = potential_gradient(self.reference_position, origin, **kwargs)
@@ -184,7 +182,8 @@ class NeuralAdaptivePolicy(BatchedPolicy):
             gradient = local_potential_gradient(
                 self.reference_position, offsets, view["neighbor_mask"], **kwargs,
                 slot=target.slot, slot_active=target.slot_active)
-        return gradient if repulsion is None else gradient - repulsion
+        # grad (U + U_rep) = grad U - F_rep, F_rep where the variant evaluates U
+        return self._obstacle_force(view, gradient, None if gains.variant == "closed" else error)
 
     def _observation_torques(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if self._coefficients is None:

@@ -79,9 +79,7 @@ class PotentialFieldPolicy(BatchedPolicy):
             target.relative_position, view["neighbors"], view["neighbor_mask"],
             radius=target.radius, side=self.spec.side, center_gain=gains.center_gain,
             agent_gain=gains.agent_gain, slot=target.slot, slot_active=target.slot_active)
-        repulsion = self._obstacle_force(view)
-        if repulsion is not None:   # grad (U + U_rep) = grad U - F_rep
-            gradient = gradient - repulsion
+        gradient = self._obstacle_force(view, gradient)   # grad (U + U_rep) = grad U - F_rep
         nu, theta = view["body_velocity"], view["heading"]
         leader = ((target.target_velocity, target.target_acceleration) if gains.feedforward
                   else (None, None))
