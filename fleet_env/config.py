@@ -26,7 +26,6 @@ from fleet_env.slam.association import AssociationConfig
 from fleet_env.slam.laser import LaserConfig
 from fleet_env.slam.simulate import OdometryNoise
 from fleet_env.slam.tentative import MoverRejection
-from fleet_env.world import ObstacleWorld
 from fleet_env.validation import (
     check_choice,
     check_count,
@@ -37,6 +36,7 @@ from fleet_env.validation import (
     check_positive,
     fail,
 )
+from fleet_env.world import ObstacleWorld
 
 SCENARIOS = ("thesis_s1", "thesis_s2", "static", "victoria_park", "random", "custom")
 DYNAMICS = ("known", "unknown")

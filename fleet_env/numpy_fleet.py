@@ -28,7 +28,6 @@ from fleet_env.kernel import (
 )
 from fleet_env.leader_clock import LeaderSample, true_rows
 from fleet_env.noise import counter_normals
-from fleet_env.world.contact import obstacle_contacts
 from fleet_env.tasks import (
     LEADER_REPORT_KEYS,
     TABLE_COLUMNS,
@@ -37,6 +36,7 @@ from fleet_env.tasks import (
     nearest_neighbors,
     pair_geometry,
 )
+from fleet_env.world.contact import obstacle_contacts
 
 
 class FleetView:

@@ -46,7 +46,6 @@ from fleet_env.leader_clock import (
 )
 from fleet_env.noise import counter_normals
 from fleet_env.numpy_fleet import FleetView
-from fleet_env.world.contact import ContactModel, obstacle_contacts
 from fleet_env.tasks import (
     LEADER_REPORT_KEYS,
     TABLE_COLUMNS,
@@ -55,6 +54,7 @@ from fleet_env.tasks import (
     observation_layout,
     pair_geometry,
 )
+from fleet_env.world.contact import ContactModel, obstacle_contacts
 
 Status = tuple[int, int, int, int]
 

@@ -67,9 +67,6 @@ from fleet_env.scenarios import (
     start_poses,
     track_for,
 )
-from fleet_env.world import SENSORS
-from fleet_env.world.field import ObstacleField
-from fleet_env.world.geometry import nearest_obstacle_points
 from fleet_env.tasks import (
     METRIC_KEYS,
     TABLE_COLUMNS,
@@ -77,6 +74,9 @@ from fleet_env.tasks import (
     RewardTerms,
     observation_layout,
 )
+from fleet_env.world import SENSORS
+from fleet_env.world.field import ObstacleField
+from fleet_env.world.geometry import nearest_obstacle_points
 
 __all__ = ["BACKENDS", "METRIC_KEYS", "FleetSimulator", "NonFiniteTorqueError", "StepResult"]
 

@@ -8,15 +8,28 @@ import pytest
 
 import fleet_env
 from fleet_env.config import RobotParams, make_config
-from fleet_env.control import (FormationGains, formation_acceleration, linearizing_torques,
-                               local_potential_gradient, nominal_inertia)
-from fleet_env.control.avoidance import (AvoidanceGains, lidar_points, point_forces,
-                                         repulsion_force, repulsion_potential)
+from fleet_env.control import (
+    FormationGains,
+    formation_acceleration,
+    linearizing_torques,
+    local_potential_gradient,
+    nominal_inertia,
+)
+from fleet_env.control.avoidance import (
+    AvoidanceGains,
+    lidar_points,
+    point_forces,
+    repulsion_force,
+    repulsion_potential,
+)
 from fleet_env.control.policies import make_policy
 from fleet_env.control.policies.base import EnvSpec
 from fleet_env.control.policies.neural_adaptive import NeuralAdaptivePolicy
-from fleet_env.control.policies.obstacles import (MapObstacles, SensorObstacles,
-                                                  sensed_obstacle_points)
+from fleet_env.control.policies.obstacles import (
+    MapObstacles,
+    SensorObstacles,
+    sensed_obstacle_points,
+)
 from fleet_env.control.policies.potential_field import PotentialFieldPolicy
 from fleet_env.dynamics import PlantParams, rk4_step
 from fleet_env.tasks import ObservationLayout
@@ -267,8 +280,11 @@ def test_make_policy_defaults_and_errors():
     lidar = make_config(n_followers=3, obstacles="forest", follower_sensor="lidar")
     for name in ("pf_fbl", "pf_fbl_ff", "nn_adaptive", "nn_pd"):
         assert make_policy(name, plain).obstacle_knowledge == "none"
-        with pytest.raises(ValueError, match="obstacle_knowledge='map'.*known_obstacles"):
-            make_policy(name, forest)          # a config has no map
+        unbound = make_policy(name, forest)   # a config has no map until one is bound
+        assert unbound.obstacle_knowledge == "map"
+        unbound.reset(0)
+        with pytest.raises(ValueError, match="obstacle_knowledge='map'.*bind_obstacle_map"):
+            unbound.act_batch(np.zeros((1, 3, EnvSpec.from_env(forest).layout.size)))
         with pytest.raises(ValueError, match="obstacle_knowledge: 'sensor'.*follower_sensor"):
             make_policy(name, forest, obstacle_knowledge="sensor")
         with pytest.raises(ValueError, match="invalid obstacle_knowledge"):

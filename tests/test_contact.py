@@ -3,13 +3,12 @@ no passing through, separation, no energy from contact, and the kernel against n
 
 import numpy as np
 import pytest
+from test_kernel import compare_backends
 
 from fleet_env.config import make_config
 from fleet_env.dynamics import PlantParams, kinetic_energy
 from fleet_env.sim import FleetSimulator
 from fleet_env.world.contact import clearances, contact_generalized_forces
-
-from test_kernel import compare_backends
 
 WALL = [[3.0, y, 0.15] for y in np.arange(-3.0, 3.01, 0.15)]   # a wall at x = 3 m
 

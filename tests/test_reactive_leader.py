@@ -238,7 +238,10 @@ def test_scripted_default_episode_is_bit_for_bit_the_old_code():
         obs, _, _, _, infos = env.step(policy.act(obs))
         for a in sorted(obs):
             h.update(obs[a].tobytes())
-            h.update(np.array(list(infos[a].values())).tobytes())
+            # the infos the old code had (issue 13 added the obstacle ones after them)
+            h.update(np.array([v for k, v in infos[a].items()
+                               if k not in ("obstacle_collisions", "min_obstacle_distance")]
+                              ).tobytes())
         h.update(env.state().tobytes())
     assert h.hexdigest() == SCRIPTED_DIGEST
 

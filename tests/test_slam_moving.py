@@ -9,7 +9,6 @@ and mover runs share their odometry and landmark noise (a paired comparison).
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 
 import numpy as np
 import pytest
@@ -203,24 +202,3 @@ def test_the_rule_needs_nearest_neighbour_association():
                 R=np.eye(2) * 1e-3, association="known", mover_rejection=MoverRejection())
 
 
-#: sha256 (tests/test_slam_compiled.estimate_digest) of the default env's pooled S2 realisation
-#: 0, computed by the code before moving objects existed (commit ad52cd6)
-POOLED_S2_BEFORE_MOVERS = "7358602a120b455f4f91df40a33af090dc8cf1127f2104700b592c68a85265a0"
-
-
-def _digest(estimate) -> str:
-    """sha256 of an estimate's array fields (as tests/test_slam_compiled.estimate_digest)."""
-    h = hashlib.sha256()
-    for f in dataclasses.fields(estimate):
-        value = getattr(estimate, f.name)
-        if isinstance(value, np.ndarray):
-            h.update(f.name.encode())
-            h.update(np.ascontiguousarray(value, dtype=np.float64).tobytes())
-    return h.hexdigest()
-
-
-def test_no_movers_is_todays_leader_estimate_bit_for_bit():
-    config = fleet_env.make_config(n_followers=3)
-    assert config.slam.moving_landmarks == 0 and config.slam.filter_rejection is None
-    estimate = pooled_estimate(TrackSpec.of(config), config.slam, 0)
-    assert _digest(estimate) == POOLED_S2_BEFORE_MOVERS

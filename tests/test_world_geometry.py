@@ -11,8 +11,12 @@ import pytest
 
 from fleet_env.config import make_config
 from fleet_env.tasks import build_observations, observation_layout, pair_geometry
-from fleet_env.world.geometry import (beam_angles, lidar_ranges, nearest_obstacle_points,
-                                      surface_distances)
+from fleet_env.world.geometry import (
+    beam_angles,
+    lidar_ranges,
+    nearest_obstacle_points,
+    surface_distances,
+)
 from fleet_env.world.layouts import PADDING
 
 FAR = np.array([PADDING])

@@ -9,10 +9,20 @@ import numpy as np
 import pytest
 
 from fleet_env.world import ObstacleWorld
-from fleet_env.world.layouts import (GATE_ARM, MOVER_ANGLE, MOVER_HALF_BEAT, PADDING,
-                                     MoverPaths, current_discs, layout_capacity,
-                                     max_obstacle_radius, mover_discs, mover_paths,
-                                     mover_positions, static_obstacles)
+from fleet_env.world.layouts import (
+    GATE_ARM,
+    MOVER_ANGLE,
+    MOVER_HALF_BEAT,
+    PADDING,
+    MoverPaths,
+    current_discs,
+    layout_capacity,
+    max_obstacle_radius,
+    mover_discs,
+    mover_paths,
+    mover_positions,
+    static_obstacles,
+)
 
 HOLD = 15      # the leader stands still for the first HOLD samples (repeated points)
 

@@ -52,6 +52,9 @@ def rollout(config: FleetConfig, policy: Policy, seeds: Sequence[int]) -> Episod
     sim = FleetSimulator(config, num_envs=len(seeds))
     for index, seed in enumerate(seeds):
         sim.reset_env(index, np.random.default_rng(seed))
+    bind = getattr(policy, "bind_obstacle_map", None)
+    if callable(bind):        # a reference controller that knows the obstacle map
+        bind(sim.known_obstacles)
     actions = ActionMap(config, len(seeds))
     actions.reset_envs(range(len(seeds)), seeds)
     policy.reset(seeds)

@@ -9,8 +9,16 @@ import math
 from dataclasses import dataclass, field, fields
 from typing import Any
 
-from fleet_env.validation import (check_choice, check_count, check_flag, check_instance,
-                                  check_positive, fail, is_integer, is_number)
+from fleet_env.validation import (
+    check_choice,
+    check_count,
+    check_flag,
+    check_instance,
+    check_positive,
+    fail,
+    is_integer,
+    is_number,
+)
 
 VIEWS = ("follow", "track", "fixed")
 #: ``body_scale=None``: a drawn robot fits in a circle of this fraction of the formation's

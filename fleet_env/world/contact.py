@@ -1,4 +1,4 @@
-"""Contact between the followers' bodies, the obstacles and each other (issue 13, docs/obstacles.md).
+"""Contact between the followers' bodies, the obstacles and each other (docs/obstacles.md).
 
 A follower's body is a disc of radius ``rho_b`` centred on its tracked point ``p = (x, y)``
 (the point ``d`` ahead of the wheel axle that the thesis's collision distance is measured
@@ -42,7 +42,8 @@ def clearances(points: np.ndarray, discs: np.ndarray, body_radius: float) -> np.
     """Clearance ``||p - c|| - r - rho_b`` (..., N, M) [m] between each body disc at
     ``points`` (..., N, 2) and each obstacle ``discs`` (..., M, 3); negative = penetration."""
     delta = points[..., :, None, :] - discs[..., None, :, :2]
-    return np.sqrt(np.einsum("...k,...k->...", delta, delta)) - discs[..., None, :, 2] - body_radius
+    distance = np.sqrt(np.einsum("...k,...k->...", delta, delta))
+    return distance - discs[..., None, :, 2] - body_radius
 
 
 def _normal_forces(offsets: np.ndarray, overlap_radius: np.ndarray | float,

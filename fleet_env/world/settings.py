@@ -12,8 +12,14 @@ from typing import Any
 
 import numpy as np
 
-from fleet_env.validation import (check_choice, check_count, check_flag, check_interval,
-                                  check_positive, fail)
+from fleet_env.validation import (
+    check_choice,
+    check_count,
+    check_flag,
+    check_interval,
+    check_positive,
+    fail,
+)
 
 __all__ = ["LAYOUTS", "SENSORS", "ObstacleWorld", "check_obstacle_array"]
 

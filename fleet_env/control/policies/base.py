@@ -21,7 +21,7 @@ The protocol every policy follows is :class:`baselines.policies.protocol.Policy`
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -189,6 +189,13 @@ class BatchedPolicy:
     def obstacle_knowledge(self) -> str:
         """Where the law learns the obstacles: ``"map"``, ``"sensor"`` or ``"none"``."""
         return "none" if self.obstacles is None else self.obstacles.knowledge
+
+    def bind_obstacle_map(self, provider: Callable[[], tuple[np.ndarray, np.ndarray]]) -> None:
+        """Give an ``obstacle_knowledge="map"`` policy made from a config its simulator's map
+        (``provider``: e.g. :meth:`fleet_env.sim.FleetSimulator.known_obstacles`); a policy
+        with another knowledge ignores it."""
+        if getattr(self.obstacles, "knowledge", None) == "map":
+            self.obstacles.provider = provider
 
     def avoidance_settings(self) -> tuple:
         """``()`` without avoidance, else ``(obstacle_knowledge, AvoidanceGains)`` (a part of

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from fleet_env.control.avoidance import lidar_points
+from fleet_env.config import FleetConfig
 from fleet_env.tasks import ObservationLayout
 from fleet_env.world import ObstacleWorld
 
@@ -85,15 +86,21 @@ class SensorObstacles:
 
 
 class MapObstacles:
-    """``"map"`` knowledge: the env's true obstacle map through ``provider``."""
+    """``"map"`` knowledge: the env's true obstacle map through ``provider`` (None: a policy
+    made from a config, bound to its simulator's map later, e.g. by the batched rollout)."""
 
     knowledge = "map"
 
-    def __init__(self, provider: ObstacleProvider) -> None:
+    def __init__(self, provider: ObstacleProvider | None) -> None:
         self.provider = provider
 
     def __call__(self, obs: np.ndarray, view: dict[str, np.ndarray]
                  ) -> tuple[np.ndarray, np.ndarray]:
+        if self.provider is None:
+            raise ValueError("obstacle_knowledge='map' needs the env's obstacle map (a "
+                             "known_obstacles() method): make the policy from the env, or "
+                             "bind it with policy.bind_obstacle_map(simulator.known_obstacles)"
+                             "; or choose obstacle_knowledge='sensor' or 'none'")
         offsets, mask = self.provider()
         offsets, mask = np.asarray(offsets, dtype=np.float64), np.asarray(mask, dtype=bool)
         batch = obs.shape[:-1]
@@ -105,16 +112,21 @@ class MapObstacles:
         return offsets, mask
 
 
-def map_provider(env: Any) -> ObstacleProvider:
+def map_provider(env: Any) -> ObstacleProvider | None:
     """The ``known_obstacles`` method of ``env`` (or of its ``unwrapped`` env, or of their
-    ``simulator``); ``ValueError`` naming ``obstacle_knowledge`` if there is none (a config
-    or an :class:`EnvSpec` has no map)."""
+    ``simulator``); None for a config or an :class:`EnvSpec` (no map yet: the policy is
+    bound to one later, :meth:`BatchedPolicy.bind_obstacle_map`); ``ValueError`` naming
+    ``obstacle_knowledge`` for another object without one."""
     candidates = [env, getattr(env, "unwrapped", None)]
     candidates += [getattr(c, "simulator", None) for c in candidates if c is not None]
     for candidate in candidates:
         method = getattr(candidate, "known_obstacles", None)
         if callable(method):
             return method
+    from fleet_env.control.policies.base import EnvSpec   # base imports this module
+
+    if isinstance(env, (FleetConfig, EnvSpec)):
+        return None
     raise ValueError(f"obstacle_knowledge='map' needs an env that exposes its obstacle map "
                      f"(a known_obstacles() method on the env or its simulator); "
                      f"{type(env).__name__} has none: pass the env itself, or choose "

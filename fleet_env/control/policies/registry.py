@@ -10,8 +10,13 @@ from fleet_env.control import FormationGains, NeuralGains, ReferenceGains
 from fleet_env.control.avoidance import AvoidanceGains
 from fleet_env.control.policies.base import BatchedPolicy, EnvSpec
 from fleet_env.control.policies.neural_adaptive import NeuralAdaptivePolicy
-from fleet_env.control.policies.obstacles import (KNOWLEDGE, MapObstacles, SensorObstacles,
-                                                  default_knowledge, map_provider)
+from fleet_env.control.policies.obstacles import (
+    KNOWLEDGE,
+    MapObstacles,
+    SensorObstacles,
+    default_knowledge,
+    map_provider,
+)
 from fleet_env.control.policies.potential_field import PotentialFieldPolicy
 from fleet_env.validation import check_choice
 
