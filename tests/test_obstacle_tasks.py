@@ -143,3 +143,31 @@ def test_bad_obstacle_arrays_name_the_field(value, field):
 def test_bad_obstacle_settings_name_the_field(overrides, field):
     with pytest.raises(ValueError, match=field):
         fleet_env.make_config(**overrides)
+
+
+def _colour_pixels(frame, colour):
+    return int((np.abs(frame.astype(int) - colour).sum(axis=-1) < 8).sum())
+
+
+def test_frames_draw_the_obstacles_the_contacts_and_the_lidar_toggle():
+    from fleet_env.render import RenderConfig, snapshot_of
+    palette = RenderConfig().palette
+    frames = {}
+    for lidar in (True, False):
+        env = fleet_env.parallel_env(obstacles=[[0.0, 0.5, 0.4]], moving_obstacles=1,
+                                     follower_sensor="lidar", render_mode="rgb_array",
+                                     render_config=RenderConfig(show_lidar=lidar,
+                                                                show_landmarks=False),
+                                     **TRUTH)
+        env.reset(seed=0)
+        sim = env.unwrapped._episode.sim
+        sim.follower_states[0, 0, :2] = [0.0, 0.5 - 0.4 - 0.2]      # 5 cm into the disc
+        env.step({a: np.zeros(2, np.float32) for a in env.agents})
+        frames[lidar] = env.render()
+    with_rays = frames[True]
+    assert _colour_pixels(with_rays, palette.obstacle) > 50      # the static disc
+    scene = snapshot_of(sim)                                    # the mover is in the scene
+    assert scene.movers == 1 and len(scene.obstacles) == 2 and scene.touching[0]
+    assert _colour_pixels(with_rays, palette.contact) > 0        # follower_0's contact ring
+    assert _colour_pixels(with_rays, palette.lidar) > _colour_pixels(frames[False],
+                                                                     palette.lidar) + 50
