@@ -74,7 +74,7 @@ from fleet_env.leader_clock import CLOCK, ERROR, RATE, RATE_CHANGE, STOPPED
 from fleet_env.noise import _COUNTER_STRIDE, _GOLDEN, _MIX1, _MIX2, _TO_UNIT
 from fleet_env.tasks import TABLE_COLUMNS
 from fleet_env.world.contact import FAR_CLEARANCE
-from fleet_env.world.kernel_sensor import write_lidar, write_nearest
+from fleet_env.world.kernel_sensor import insert_nearest, write_lidar, write_nearest
 
 
 # ---------------------------------------------------------------- structures
@@ -1012,18 +1012,7 @@ def _k_nearest(dist, i, k_near, near_d, near_j):
     for j in range(dist.shape[1]):
         if j == i:
             continue
-        dij = dist[i, j]
-        if count == k_near and not dij < near_d[k_near - 1]:
-            continue
-        pos = count if count < k_near else k_near - 1
-        while pos > 0 and near_d[pos - 1] > dij:
-            near_d[pos] = near_d[pos - 1]
-            near_j[pos] = near_j[pos - 1]
-            pos -= 1
-        near_d[pos] = dij
-        near_j[pos] = j
-        if count < k_near:
-            count += 1
+        count = insert_nearest(near_d, near_j, count, k_near, dist[i, j], j)
 
 
 @njit(cache=True, inline="always", error_model="numpy")

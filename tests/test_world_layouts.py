@@ -233,18 +233,3 @@ def test_layouts_pad_to_the_rows_of_a_vector_env():
         world, 45.0) > len(natural)
     with pytest.raises(ValueError, match="rows"):
         static_obstacles(world, track, None, rows=len(natural) - 1)
-
-
-def test_compiled_movers_match_mover_discs():
-    from fleet_env.world.kernel_sensor import place_movers
-    _, _, _, one = _movers(count=3, seed=1)
-    _, _, _, two = _movers(count=3, seed=2)
-    stacked = MoverPaths.stack([one, two])
-    t = np.array([4.25, 71.0])
-    discs = np.zeros((2, 5, 3))
-    for b in range(2):
-        place_movers(discs, b, 2, stacked.centre[b], stacked.direction[b],
-                     stacked.half_length[b], stacked.speed[b], stacked.phase[b],
-                     stacked.radius[b], t[b])
-    np.testing.assert_allclose(discs[:, 2:], mover_discs(stacked, t), rtol=0, atol=1e-12)
-    assert np.all(discs[:, :2] == 0.0)

@@ -13,8 +13,8 @@ the beams inside its angular interval ``bearing +- asin(r / D)`` (widened by
 :data:`ANGLE_SLACK`; each visited beam is then tested exactly, so the slack only costs a
 test). The floating-point operations follow the numpy reference's order.
 
-:func:`place_movers` writes an env's moving obstacles at the current time into its disc rows
-(the triangle wave of :func:`fleet_env.world.layouts.mover_positions`).
+The moving obstacles are placed by :meth:`fleet_env.world.field.ObstacleField.update` before
+each step (numpy, shared by both backends).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["ANGLE_SLACK", "lidar_batch", "lidar_scan", "nearest_batch", "place_movers",
+__all__ = ["ANGLE_SLACK", "insert_nearest", "lidar_batch", "lidar_scan", "nearest_batch",
            "write_lidar", "write_nearest"]
 
 #: Widening of a disc's angular interval [rad] so that rounding never drops a grazing beam.
@@ -88,6 +88,23 @@ def lidar_scan(discs, x, b, i, dist, beams, max_range, robots, robot_radius, ran
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def insert_nearest(near_d, near_i, count, k, key, index):
+    """Insert ``key`` (for ``index``) into the ascending ``near_d[:count]`` (and ``near_i``)
+    kept to its ``k`` smallest; strict comparisons keep the earlier index first among equal
+    keys (a stable selection). Returns the new count."""
+    if count == k and not key < near_d[k - 1]:
+        return count
+    pos = count if count < k else k - 1
+    while pos > 0 and near_d[pos - 1] > key:
+        near_d[pos] = near_d[pos - 1]
+        near_i[pos] = near_i[pos - 1]
+        pos -= 1
+    near_d[pos] = key
+    near_i[pos] = index
+    return count + 1 if count < k else count
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _put(obs, b, i, s, value, low, high):
     """float32 entry clipped to the Box bounds (cast first, as numpy does)."""
     v32 = np.float32(value)
@@ -121,17 +138,7 @@ def write_nearest(obs, b, i, start, discs, x, k, max_range, near_d, near_m, low,
         key = math.sqrt(dx * dx + dy * dy) - discs[b, m, 2]
         if not discs[b, m, 2] > 0.0:
             key = np.inf
-        if count == k and not key < near_d[k - 1]:
-            continue
-        pos = count if count < k else k - 1
-        while pos > 0 and near_d[pos - 1] > key:
-            near_d[pos] = near_d[pos - 1]
-            near_m[pos] = near_m[pos - 1]
-            pos -= 1
-        near_d[pos] = key
-        near_m[pos] = m
-        if count < k:
-            count += 1
+        count = insert_nearest(near_d, near_m, count, k, key, m)
     for slot in range(k):
         valid = slot < count and near_d[slot] <= max_range
         ox = 0.0
@@ -147,21 +154,6 @@ def write_nearest(obs, b, i, start, discs, x, k, max_range, near_d, near_m, low,
         _put(obs, b, i, start + 2 * slot, ox, low, high)
         _put(obs, b, i, start + 2 * slot + 1, oy, low, high)
         _put(obs, b, i, start + 2 * k + slot, 1.0 if valid else 0.0, low, high)
-
-
-@njit(cache=True, error_model="numpy")
-def place_movers(discs, b, start, centre, direction, half_length, speed, phase, radius, t):
-    """The K movers of env ``b`` at time ``t`` [s] into ``discs[b, start:start + K]``, from
-    the env's beat arrays (``centre``/``direction`` (K, 2), the rest (K,); the fields of
-    :class:`fleet_env.world.layouts.MoverPaths`): the triangle wave of
-    :func:`fleet_env.world.layouts.mover_positions`."""
-    for k in range(half_length.shape[0]):
-        h = half_length[k]
-        u = (phase[k] + speed[k] * t) % (4.0 * h)
-        q = abs(u - 2.0 * h) - h
-        discs[b, start + k, 0] = centre[k, 0] + q * direction[k, 0]
-        discs[b, start + k, 1] = centre[k, 1] + q * direction[k, 1]
-        discs[b, start + k, 2] = radius[k]
 
 
 @njit(cache=True, error_model="numpy")
