@@ -39,7 +39,8 @@ CASES = {
     "forest 16, no sensor": dict(_FOREST),
     "lidar 16, no obstacles": {"follower_sensor": "lidar", "lidar_beams": 16},
     "nearest 4, forest 16": {**_FOREST, "follower_sensor": "nearest"},
-    "forest 64 + lidar 16": {**_FOREST, "forest_density": 6.0, "follower_sensor": "lidar"},
+    "forest 64 + lidar 16": {**_FOREST, "forest_density": 6.0, "forest_gap": 0.0,
+                             "follower_sensor": "lidar"},
     "forest 16 + lidar 8": {**_FOREST, "follower_sensor": "lidar", "lidar_beams": 8},
     "forest 16 + lidar 32": {**_FOREST, "follower_sensor": "lidar", "lidar_beams": 32},
 }

@@ -57,8 +57,9 @@ PADDING = (1.0e6, 1.0e6, 0.0)
 WALL_SPACING = 1.0
 #: Length of each arm of the gate's wall from the path [m].
 GATE_ARM = 6.0
-#: Draws per forest disc before giving up (the rest of the rows stay padding).
-FOREST_ATTEMPTS = 200
+#: Draws per forest disc before giving up (the rest of the rows stay padding): a forest too
+#: dense for its band and gap costs at most this many candidates per disc at each reset.
+FOREST_ATTEMPTS = 20
 #: Half-length of a mover's beat [m].
 MOVER_HALF_BEAT = 3.0
 #: Largest angle between a mover's beat and the path's normal [rad].
