@@ -358,8 +358,9 @@ def _clip(value, limit):
 
 # Rows of the per-thread physics scratch (structure of arrays over a chunk's agents).
 (S_X, S_Y, S_TH, S_V, S_W, S_F0, S_F1, S_MASS, S_INERTIA, S_THS, S_VS, S_WS, S_KT, S_KV,
- S_KW, S_AX, S_AY, S_AT, S_AV, S_AW, S_R0, S_R1, S_N0, S_N1, S_KX, S_KY, S_XS, S_YS) = range(28)
-SCRATCH_ROWS = 28
+ S_KW, S_AX, S_AY, S_AT, S_AV, S_AW, S_R0, S_R1, S_N0, S_N1, S_KX, S_KY, S_XS, S_YS, S_PX, S_PY,
+ S_CS, S_SN) = range(32)
+SCRATCH_ROWS = 32
 # RK4 stages: offset of the stage point (x + c k_prev) and weight in the final sum.
 _STAGE_OFFSET = (0.0, 0.5, 0.5, 1.0)
 _STAGE_WEIGHT = (1.0, 2.0, 2.0, 1.0)
@@ -564,13 +565,21 @@ def _stage_point(count, stage, p, sc):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _stage_pose(count, stage, p, sc):
-    """The stage point's position and heading, for contact (velocities: :func:`_stage_point`)."""
+def _stage_pose(count, stage, exact, p, sc):
+    """For contact, at the stage point (its velocities from :func:`_stage_point`): the
+    position, (cos, sin) of the heading and ``p_dot = S(theta) nu`` (thesis (3.5))."""
     c = _STAGE_OFFSET[stage] * p.physics_dt
+    d = p.offset
     for a in range(count):
         sc[S_XS, a] = sc[S_X, a] + c * sc[S_KX, a]
         sc[S_YS, a] = sc[S_Y, a] + c * sc[S_KY, a]
-        sc[S_THS, a] = sc[S_TH, a] + c * sc[S_KT, a]
+        sin_t, cos_t = _sin_cos(sc[S_TH, a] + c * sc[S_KT, a], exact)
+        v = sc[S_VS, a]
+        w = sc[S_WS, a]
+        sc[S_CS, a] = cos_t
+        sc[S_SN, a] = sin_t
+        sc[S_PX, a] = v * cos_t - d * w * sin_t
+        sc[S_PY, a] = v * sin_t + d * w * cos_t
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -578,22 +587,17 @@ def _spring(ox, oy, reach, vx, vy, p):
     """The no-tension spring-damper force (fx, fy) on a body at offset ``(ox, oy)`` from the
     other's centre, touching closer than ``reach``, with relative velocity ``(vx, vy)``
     (:mod:`fleet_env.world.contact`)."""
-    dist = math.sqrt(ox * ox + oy * oy)
-    if not (reach - dist > 0.0 and dist > 0.0):
+    d2 = ox * ox + oy * oy
+    if not (d2 < reach * reach and d2 > 0.0):     # apart (one test, no square root)
+        return 0.0, 0.0
+    dist = math.sqrt(d2)
+    if not reach - dist > 0.0:
         return 0.0, 0.0
     nx = ox / dist
     ny = oy / dist
     delta_dot = -(vx * nx + vy * ny)
     f = max(p.contact_stiffness * (reach - dist) + p.contact_damping * delta_dot, 0.0)
     return f * nx, f * ny
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _point_velocity(th, v, w, exact, p):
-    """``p_dot = S(theta) nu`` of the tracked point, thesis (3.5)."""
-    sin_t, cos_t = _sin_cos(th, exact)
-    d = p.offset
-    return v * cos_t - d * w * sin_t, v * sin_t + d * w * cos_t, sin_t, cos_t
 
 
 @njit(cache=True, error_model="numpy")
@@ -624,8 +628,8 @@ def _contact_stage(start, stop, exact, st, p, modes, sc, env_exact, env_touch):
                 continue
             px = sc[S_XS, k]
             py = sc[S_YS, k]
-            vx, vy, sin_t, cos_t = _point_velocity(sc[S_THS, k], sc[S_VS, k], sc[S_WS, k],
-                                                   exact, p)
+            vx = sc[S_PX, k]
+            vy = sc[S_PY, k]
             fx = 0.0
             fy = 0.0
             for j in range(m):
@@ -639,10 +643,8 @@ def _contact_stage(start, stop, exact, st, p, modes, sc, env_exact, env_touch):
             for j in range(n):
                 moving = _moves(st, p, b, j)
                 if j != i and moving:
-                    ux, uy, _, _ = _point_velocity(sc[S_THS, other], sc[S_VS, other],
-                                                   sc[S_WS, other], exact, p)
                     gx, gy = _spring(px - sc[S_XS, other], py - sc[S_YS, other], 2.0 * body,
-                                     vx - ux, vy - uy, p)
+                                     vx - sc[S_PX, other], vy - sc[S_PY, other], p)
                     qx += gx
                     qy += gy
                 elif j != i and st.status[b, j] != ABSENT:    # failed: braked where it is
@@ -653,6 +655,8 @@ def _contact_stage(start, stop, exact, st, p, modes, sc, env_exact, env_touch):
                     other += 1
             fx = fx + qx
             fy = fy + qy
+            cos_t = sc[S_CS, k]
+            sin_t = sc[S_SN, k]
             sc[S_R0, k] = sc[S_R0, k] - (fx * cos_t + fy * sin_t)
             sc[S_R1, k] = sc[S_R1, k] - p.offset * (fy * cos_t - fx * sin_t)
             k += 1
@@ -729,7 +733,7 @@ def _integrate(start, stop, exact, count, st, plant, p, modes, sc, env_exact, en
                     for a in range(count):
                         sc[S_R0, a] = 0.0
                         sc[S_R1, a] = 0.0
-                _stage_pose(count, stage, p, sc)
+                _stage_pose(count, stage, exact, p, sc)
                 _contact_stage(start, stop, exact, st, p, modes, sc, env_exact, env_touch)
             _stage_loop(count, stage, exact, p, sc)
         _update(count, p, sc)
@@ -1407,7 +1411,7 @@ def _run_span(start, stop, st, plant, bank, params, torques, modes, out):
     fscratch = np.empty((n + 2, n))
     iscratch = np.empty((2, n), dtype=np.int64)
     rot = np.empty(2 * n)
-    sensor_f = np.empty(max(p.lidar_beams, p.nearest_obstacles))   # the sensor's scratch
+    sensor_f = np.empty(max(3 * p.lidar_beams, p.nearest_obstacles))   # the sensor's scratch
     sensor_i = np.empty(p.nearest_obstacles, dtype=np.int64)
     # the reactive leader's re-timed bank of one row and one step (per thread)
     retimed = LeaderBank(np.zeros((1, 1, 2)), np.zeros((1, 1, 2)), np.zeros((1, 1, 2)),

@@ -203,7 +203,7 @@ def test_compiled_sensor_blocks_match_build_observations():
         got = np.zeros_like(obs)
         start = layout.sensor_block.start
         if sensor == "lidar":
-            ranges = np.empty(layout.lidar_beams)
+            ranges = np.empty(3 * layout.lidar_beams)   # write_lidar's scratch
             for b in range(16):
                 for i in range(4):
                     write_lidar(got, b, i, start, discs, x, dist[b], layout.lidar_beams,

@@ -7,11 +7,10 @@ follower ``i`` of env ``b`` at a time, from plain arrays: the discs ``(B, M, 3)`
 states ``(B, N, 5)`` and the env's pair distances ``(N, N)`` (infinite on the diagonal and for
 robots not in the world, as the kernel's scratch holds them).
 
-The lidar costs O(M + N + hits) per follower, not O(M x beams): a disc whose nearest point
-is beyond ``max_range`` is skipped after one distance test, and a disc in range only visits
-the beams inside its angular interval ``bearing +- asin(r / D)`` (widened by
-:data:`ANGLE_SLACK`; each visited beam is then tested exactly, so the slack only costs a
-test). The floating-point operations follow the numpy reference's order.
+The lidar costs one distance test per disc, and ``O(beams)`` multiply-adds (no
+transcendental but a square root per hit) for each disc within reach; the beam directions are
+turned from the heading by repeated rotation (four trig calls per scan). The ranges agree with
+the numpy reference to a few ulp.
 
 The moving obstacles are placed by :meth:`fleet_env.world.field.ObstacleField.update` before
 each step (numpy, shared by both backends).
@@ -24,17 +23,14 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["ANGLE_SLACK", "insert_nearest", "lidar_batch", "lidar_scan", "nearest_batch",
+__all__ = ["insert_nearest", "lidar_batch", "lidar_scan", "nearest_batch",
            "write_lidar", "write_nearest"]
 
-#: Widening of a disc's angular interval [rad] so that rounding never drops a grazing beam.
-ANGLE_SLACK = 1e-9
-
-
 @njit(cache=True, inline="always", error_model="numpy")
-def _disc_hits(ox, oy, heading, cx, cy, r, beams, max_range, ranges):
-    """Lower ``ranges`` (beams,) to the first intersection of each beam with the disc
-    (cx, cy, r); all zero if the origin is inside it."""
+def _disc_hits(ox, oy, cx, cy, r, beams, max_range, ranges, dx, dy):
+    """Lower ``ranges`` (beams,) to the first intersection of each beam (unit directions
+    ``dx``, ``dy`` (beams,), world frame) with the disc (cx, cy, r); all zero if the origin
+    is inside it. A beam pointing away from the centre (``b >= 0``) cannot hit it."""
     fx = ox - cx
     fy = oy - cy
     d2 = fx * fx + fy * fy
@@ -46,45 +42,58 @@ def _disc_hits(ox, oy, heading, cx, cy, r, beams, max_range, ranges):
         for j in range(beams):
             ranges[j] = 0.0
         return
-    step = 2.0 * math.pi / beams
-    bearing = math.atan2(-fy, -fx) - heading
-    half = math.asin(min(r / math.sqrt(d2), 1.0)) + ANGLE_SLACK
-    lo = int(math.ceil((bearing - half) / step))
-    hi = int(math.floor((bearing + half) / step))
-    if hi - lo >= beams:
-        hi = lo + beams - 1
-    for jj in range(lo, hi + 1):
-        j = jj % beams
-        angle = heading + (2.0 * math.pi * j) / beams
-        b = fx * math.cos(angle) + fy * math.sin(angle)
+    for j in range(beams):
+        b = fx * dx[j] + fy * dy[j]
+        if b >= 0.0:
+            continue
         disc = b * b - q
         if disc >= 0.0:
             t = -b - math.sqrt(disc)
-            if t >= 0.0 and t < ranges[j]:
+            if t < ranges[j]:
                 ranges[j] = t
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _beam_directions(heading, beams, dx, dy):
+    """World-frame unit directions of the beams at ``heading + 2 pi j / beams``, by repeated
+    rotation (four trig calls per scan, not two per beam; the rounding grows by an ulp per
+    beam)."""
+    cos_h = math.cos(heading)
+    sin_h = math.sin(heading)
+    step = 2.0 * math.pi / beams
+    cos_s = math.cos(step)
+    sin_s = math.sin(step)
+    for j in range(beams):
+        dx[j] = cos_h
+        dy[j] = sin_h
+        cos_h, sin_h = cos_h * cos_s - sin_h * sin_s, sin_h * cos_s + cos_h * sin_s
+
+
 @njit(cache=True, error_model="numpy")
-def lidar_scan(discs, x, b, i, dist, beams, max_range, robots, robot_radius, ranges):
-    """Ranges (beams,) [m] into ``ranges`` of follower ``i`` of env ``b`` (states ``x``
+def lidar_scan(discs, x, b, i, dist, beams, max_range, robots, robot_radius, scratch):
+    """Ranges [m] into ``scratch[:beams]`` of follower ``i`` of env ``b`` (states ``x``
     (B, N, 5)) among ``discs`` (B, M, 3) and, with ``robots``, the body discs (radius
     ``robot_radius``) of the followers j with a finite ``dist[i, j]``; as
-    :func:`fleet_env.world.geometry.lidar_ranges`."""
+    :func:`fleet_env.world.geometry.lidar_ranges`. ``scratch`` (3 beams,) also holds the
+    beam directions. O(beams) per disc within reach, after one distance test per disc."""
+    ranges = scratch[:beams]
+    dx = scratch[beams:2 * beams]
+    dy = scratch[2 * beams:3 * beams]
     ox = x[b, i, 0]
     oy = x[b, i, 1]
-    heading = x[b, i, 2]
+    _beam_directions(x[b, i, 2], beams, dx, dy)
     for j in range(beams):
         ranges[j] = max_range
     for m in range(discs.shape[1]):
         r = discs[b, m, 2]
         if r > 0.0:
-            _disc_hits(ox, oy, heading, discs[b, m, 0], discs[b, m, 1], r, beams, max_range,
-                       ranges)
+            _disc_hits(ox, oy, discs[b, m, 0], discs[b, m, 1], r, beams, max_range, ranges,
+                       dx, dy)
     if robots:
         for j in range(x.shape[1]):
             if j != i and dist[i, j] < np.inf:
-                _disc_hits(ox, oy, heading, x[b, j, 0], x[b, j, 1], robot_radius, beams,
-                           max_range, ranges)
+                _disc_hits(ox, oy, x[b, j, 0], x[b, j, 1], robot_radius, beams, max_range,
+                           ranges, dx, dy)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -112,14 +121,14 @@ def _put(obs, b, i, s, value, low, high):
 
 
 @njit(cache=True, error_model="numpy")
-def write_lidar(obs, b, i, start, discs, x, dist, beams, max_range, robot_radius, ranges,
+def write_lidar(obs, b, i, start, discs, x, dist, beams, max_range, robot_radius, scratch,
                 low, high):
     """The lidar block (ranges / max_range, the other followers' bodies seen) of follower
     ``i`` of env ``b`` at ``obs[b, i, start:start + beams]``, clipped to ``low``/``high``
-    (the layout's bounds); ``ranges`` (beams,) is scratch."""
-    lidar_scan(discs, x, b, i, dist, beams, max_range, True, robot_radius, ranges)
+    (the layout's bounds); ``scratch`` (3 beams,) is :func:`lidar_scan`'s."""
+    lidar_scan(discs, x, b, i, dist, beams, max_range, True, robot_radius, scratch)
     for j in range(beams):
-        _put(obs, b, i, start + j, ranges[j] / max_range, low, high)
+        _put(obs, b, i, start + j, scratch[j] / max_range, low, high)
 
 
 @njit(cache=True, error_model="numpy")
@@ -162,10 +171,12 @@ def lidar_batch(discs, x, dist, beams, max_range, robots, robot_radius):
     batched form of :func:`lidar_scan`, for tests and timing."""
     n_env, n = x.shape[0], x.shape[1]
     out = np.empty((n_env, n, beams))
+    scratch = np.empty(3 * beams)
     for b in range(n_env):
         for i in range(n):
             lidar_scan(discs, x, b, i, dist[b], beams, max_range, robots, robot_radius,
-                       out[b, i])
+                       scratch)
+            out[b, i] = scratch[:beams]
     return out
 
 
