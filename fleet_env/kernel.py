@@ -358,9 +358,9 @@ def _clip(value, limit):
 
 # Rows of the per-thread physics scratch (structure of arrays over a chunk's agents).
 (S_X, S_Y, S_TH, S_V, S_W, S_F0, S_F1, S_MASS, S_INERTIA, S_THS, S_VS, S_WS, S_KT, S_KV,
- S_KW, S_AX, S_AY, S_AT, S_AV, S_AW, S_R0, S_R1, S_N0, S_N1, S_KX, S_KY, S_XS, S_YS, S_PX, S_PY,
- S_CS, S_SN) = range(32)
-SCRATCH_ROWS = 32
+ S_KW, S_AX, S_AY, S_AT, S_AV, S_AW, S_R0, S_R1, S_N0, S_N1, S_XS, S_YS, S_PX, S_PY, S_CS,
+ S_SN) = range(30)
+SCRATCH_ROWS = 30
 # RK4 stages: offset of the stage point (x + c k_prev) and weight in the final sum.
 _STAGE_OFFSET = (0.0, 0.5, 0.5, 1.0)
 _STAGE_WEIGHT = (1.0, 2.0, 2.0, 1.0)
@@ -402,7 +402,7 @@ def _gather(start, stop, exact, st, plant, p, torques, modes, sc, env_exact):
             sc[S_MASS, a] = plant.mass[b, i]
             sc[S_INERTIA, a] = plant.inertia[b, i]
             for row in (S_N0, S_N1, S_R0, S_R1, S_KT, S_KV, S_KW, S_AX, S_AY, S_AT, S_AV, S_AW,
-                        S_KX, S_KY):
+                        S_PX, S_PY):
                 sc[row, a] = 0.0
             a += 1
     return a
@@ -550,9 +550,6 @@ def _stage_loop(count, stage, exact, p, sc):
         sc[S_KT, a] = w
         sc[S_KV, a] = v_dot
         sc[S_KW, a] = w_dot
-        if p.contact:   # loop-invariant: LLVM unswitches it; contact reads the stage's p
-            sc[S_KX, a] = v * cos_t - d * w * sin_t
-            sc[S_KY, a] = v * sin_t + d * w * cos_t
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -567,12 +564,15 @@ def _stage_point(count, stage, p, sc):
 @njit(cache=True, inline="always", error_model="numpy")
 def _stage_pose(count, stage, exact, p, sc):
     """For contact, at the stage point (its velocities from :func:`_stage_point`): the
-    position, (cos, sin) of the heading and ``p_dot = S(theta) nu`` (thesis (3.5))."""
+    position ``X + c k_prev`` (``S_PX``/``S_PY`` hold the previous stage's ``p_dot``, which is
+    the RK4 ``k`` of x and y), (cos, sin) of the heading and this stage's
+    ``p_dot = S(theta) nu`` (thesis (3.5)). The RK4 stage loop itself is unchanged (it stays
+    vectorized with no branch for contact)."""
     c = _STAGE_OFFSET[stage] * p.physics_dt
     d = p.offset
     for a in range(count):
-        sc[S_XS, a] = sc[S_X, a] + c * sc[S_KX, a]
-        sc[S_YS, a] = sc[S_Y, a] + c * sc[S_KY, a]
+        sc[S_XS, a] = sc[S_X, a] + c * sc[S_PX, a]
+        sc[S_YS, a] = sc[S_Y, a] + c * sc[S_PY, a]
         sin_t, cos_t = _sin_cos(sc[S_TH, a] + c * sc[S_KT, a], exact)
         v = sc[S_VS, a]
         w = sc[S_WS, a]
