@@ -663,6 +663,19 @@ def _contact_stage(start, stop, exact, st, p, modes, sc, env_exact, env_touch):
 
 
 @njit(cache=True, error_model="numpy")
+def _stage_contact(start, stop, exact, count, stage, plant_terms, st, p, modes, sc, env_exact,
+                   env_touch):
+    """The contact forces of one RK4 stage into the resistance rows (zeroed first when the
+    plant has no resistance of its own): the stage pose, then :func:`_contact_stage`."""
+    if not plant_terms:
+        for a in range(count):
+            sc[S_R0, a] = 0.0
+            sc[S_R1, a] = 0.0
+    _stage_pose(count, stage, exact, p, sc)
+    _contact_stage(start, stop, exact, st, p, modes, sc, env_exact, env_touch)
+
+
+@njit(cache=True, error_model="numpy")
 def _screen_contacts(start, stop, st, p, modes, env_touch):
     """``env_touch[b - start]``: some live follower of env ``b`` may touch an obstacle or
     another follower within this control period: it is closer to it than it can travel,
@@ -728,13 +741,9 @@ def _integrate(start, stop, exact, count, st, plant, p, modes, sc, env_exact, en
                 _stage_point(count, stage, p, sc)
             if plant_terms:
                 _resistance(start, stop, exact, j, stage, st, plant, p, modes, sc, env_exact)
-            if p.contact:
-                if not plant_terms:
-                    for a in range(count):
-                        sc[S_R0, a] = 0.0
-                        sc[S_R1, a] = 0.0
-                _stage_pose(count, stage, exact, p, sc)
-                _contact_stage(start, stop, exact, st, p, modes, sc, env_exact, env_touch)
+            if p.contact:     # a call, not inlined: the plain task's loop stays as it was
+                _stage_contact(start, stop, exact, count, stage, plant_terms, st, p, modes, sc,
+                               env_exact, env_touch)
             _stage_loop(count, stage, exact, p, sc)
         _update(count, p, sc)
 

@@ -318,7 +318,9 @@ def test_vector_env_equals_parallel_envs_on_random_paths():
 #: seed 0, whole episode), recorded before issue 14's change of the leader's code.
 S1_TRACK = "a332e7c55c121abf005e34951d3346f50e86d61ae7f64d0836984c6c0b031dcd"
 S2_TRACK = "f2aa2069c39b459327d9108569f3a4f95843b7d597e12d1c4a2593baab22170f"
-C1_FF_ROLLOUT = "07bf646f1dc2c8f6da95d9e771997cabd04a6c235015184432877796cc64ab68"
+#: (re-pinned at issue 13 for the dependency versions `make setup` installs now: the code
+#: before issue 13, commit c0bd361, gives this same value with them)
+C1_FF_ROLLOUT = "be58145ca4ad275965962304b5b752119a47a4519bb4225b227c2b54547fabf4"
 
 
 def test_thesis_tracks_are_bit_for_bit():

@@ -35,7 +35,10 @@ from fleet_env.sim import FleetSimulator
 COMPLETION_FACTOR = 1.25
 #: sha256 of a default-config C1-FF episode (seed 7: observations, infos, global state)
 #: computed with the code before the reactive leader (commit 800d4c2).
-SCRIPTED_DIGEST = "78db7e3a94058bee9ee5e0603cf1738ea996bb3cd4133200151f62d1affa4cd5"
+#: Re-pinned at issue 13 for the dependency versions `make setup` installs now (the EKF-SLAM
+#: realisation's last bits follow the linear algebra): the code before issue 13, commit
+#: c0bd361, gives this same value with them.
+SCRIPTED_DIGEST = "c56557017541f9a71aa09430140ad51d8eb7bb46f4c1719d60964192fe50a205"
 
 
 def polygon_start(env):

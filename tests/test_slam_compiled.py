@@ -255,7 +255,10 @@ def test_stacked_scans_are_the_listed_scans_with_the_same_stream() -> None:
 # ---------------------------------------------------------------- the leader of the env
 #: sha256 of the pooled realisation 0 of the default config (S2), computed by the code before
 #: the compiled core (commit 800d4c2): the default env's leader estimates stay bit for bit
-POOLED_S2_SHA256 = "6697ee6330f2b4a58c3c92c28f3335cad9ffa7c125034819c34fbb9033aeb38d"
+#: Re-pinned at issue 13 for the dependency versions `make setup` installs now (the filter's
+#: last bits follow the linear algebra): the code before issue 13, commit c0bd361, gives this
+#: same value with them.
+POOLED_S2_SHA256 = "7358602a120b455f4f91df40a33af090dc8cf1127f2104700b592c68a85265a0"
 
 
 def estimate_digest(estimate) -> str:
