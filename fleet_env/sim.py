@@ -205,8 +205,7 @@ class FleetSimulator:
         #: the obstacles (docs/obstacles.md): each env's discs, read by the step
         nominal = (random_track(self._spec, np.random.default_rng(0))[0] if self._spec.random
                    else track_for(self._spec))
-        planned_length = float(np.linalg.norm(np.diff(nominal.position, axis=0), axis=-1).sum())
-        self.world = ObstacleField(config.world, b, planned_length, config.control_dt)
+        self.world = ObstacleField(config.world, b, nominal.position, config.control_dt)
         self.state = kernel.KernelState(
             follower_states=np.zeros((b, n, 5)), step_index=np.zeros(b, dtype=np.int64),
             noise_keys=np.zeros(b, dtype=np.uint64), estimate_index=np.zeros(b, dtype=np.int64),

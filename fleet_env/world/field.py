@@ -18,6 +18,7 @@ from fleet_env.world.layouts import (
     mover_paths,
     mover_positions,
     static_obstacles,
+    track_length,
 )
 from fleet_env.world.settings import ObstacleWorld
 
@@ -27,16 +28,16 @@ __all__ = ["ObstacleField"]
 class ObstacleField:
     """The obstacles of ``num_envs`` episodes of one configuration's world.
 
-    ``path_length``: the planned path's arc length [m], from which the layout's size is taken
+    ``planned``: the planned leader track (T, 2) [m], whose arc length sets the layout's size
     (:func:`~fleet_env.world.layouts.layout_capacity`, so that it does not depend on each
-    episode's track sampling); ``control_dt``: the env step [s] (the movers' clock).
+    episode's own track); ``control_dt``: the env step [s] (the movers' clock).
     """
 
-    def __init__(self, world: ObstacleWorld, num_envs: int, path_length: float,
+    def __init__(self, world: ObstacleWorld, num_envs: int, planned: np.ndarray,
                  control_dt: float) -> None:
         self.world = world
-        self.static = layout_capacity(world, path_length)
-        self.path_length = path_length
+        self.path_length = track_length(planned)
+        self.static = layout_capacity(world, self.path_length)
         self.control_dt = control_dt
         self.discs = np.tile(np.asarray(PADDING), (num_envs, self.static + world.moving_obstacles,
                                                    1))

@@ -49,7 +49,7 @@ from fleet_env.world.settings import ObstacleWorld
 __all__ = ["FOREST_ATTEMPTS", "GATE_ARM", "MOVER_ANGLE", "MOVER_HALF_BEAT", "PADDING",
            "WALL_SPACING", "MoverPaths", "current_discs", "layout_capacity",
            "max_obstacle_radius", "mover_discs", "mover_paths", "mover_positions",
-           "pad_discs", "static_obstacles"]
+           "pad_discs", "static_obstacles", "track_length"]
 
 #: A padding row: radius 0, far away.
 PADDING = (1.0e6, 1.0e6, 0.0)
@@ -113,7 +113,9 @@ class _Path:
         return np.linalg.norm(rel - w[..., None] * ab, axis=-1).min(axis=1)
 
 
-def _track_length(track: np.ndarray) -> float:
+def track_length(track: np.ndarray) -> float:
+    """The arc length [m] of a track (T, 2) (repeated points where the leader holds still
+    add nothing)."""
     return _Path.of(track).length
 
 
