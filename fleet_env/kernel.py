@@ -49,10 +49,13 @@ reward and metrics at the env's). The followers' obstacle sensor (``params.senso
 last observation block, written by :mod:`fleet_env.world.kernel_sensor`.
 
 Obstacles (``params.contact``, docs/obstacles.md): ``obstacles`` (B, M, 3) discs held over
-the step. Each control period first screens which envs have a follower within reach of an
-obstacle or another follower (:func:`_screen_contacts`); in those, every RK4 stage adds the
-spring-damper contact forces at the stage point (:func:`_contact_stage`) to the resistance
-rows, and the evaluation reports each follower's obstacle contacts and clearance.
+the step, an argument of their own (``discs`` inside; one more array in :class:`KernelState`
+made the plain task's step 1.3x slower). Each control period first screens which envs have a
+follower within reach of an obstacle or another follower (:func:`_screen_contacts`); in
+those, every RK4 stage adds the spring-damper contact forces at the stage point
+(:func:`_contact_stage`) to the resistance rows. The obstacle columns and the sensor block
+are written per chunk, around the per-env evaluation (:func:`_obstacle_chunk`,
+:func:`_sensor_chunk`), so that the plain task's evaluation loop carries none of it.
 
 The reactive leader (``params.reactive``, docs/reactive_leader.md): an advancing env first
 steps its leader clock by the rate law (:func:`_advance_clock`); the bank re-timed at the
@@ -93,8 +96,6 @@ class KernelState(NamedTuple):
     next_event: np.ndarray        # (B,) int64 step of the env's next fleet event
     # the reactive leader (read only with KernelParams.reactive; fleet_env.leader_clock)
     leader_clock: np.ndarray      # (B, CLOCK_SIZE) clock, rate, rate change, error, stopped
-    # the obstacles (read only with KernelParams.contact; docs/obstacles.md)
-    obstacles: np.ndarray         # (B, M, 3) discs [x, y, radius] [m] held over the step
 
 
 class Plant(NamedTuple):
@@ -206,7 +207,7 @@ class KernelParams(NamedTuple):
 
 _N_SCALARS = len(KernelParams._fields) - 3
 #: The entries' arguments, in order: the fields of the structures, flat.
-ENTRY_ARGUMENTS = (KernelState._fields + Plant._fields + LeaderBank._fields
+ENTRY_ARGUMENTS = (KernelState._fields + ("obstacles",) + Plant._fields + LeaderBank._fields
                    + ("params", "torques", "modes") + Outputs._fields + ("spans",))
 
 
@@ -601,14 +602,13 @@ def _spring(ox, oy, reach, vx, vy, p):
 
 
 @njit(cache=True, error_model="numpy")
-def _contact_stage(start, stop, exact, st, p, modes, sc, env_exact, env_touch):
+def _contact_stage(start, stop, exact, st, discs, p, modes, sc, env_exact, env_touch):
     """The contact forces at the stage point of every gathered agent of the envs screened in
     (``env_touch``), as ``S^T f`` subtracted from its resistance rows
     (:func:`fleet_env.world.contact.contact_generalized_forces`): from the obstacle discs,
     then from the other followers in the world (moving ones at their stage point, failed
     ones where they stand, still)."""
     x = st.follower_states
-    discs = st.obstacles
     n = x.shape[1]
     m = discs.shape[1]
     body = p.body_radius
@@ -663,7 +663,8 @@ def _contact_stage(start, stop, exact, st, p, modes, sc, env_exact, env_touch):
 
 
 @njit(cache=True, error_model="numpy")
-def _stage_contact(start, stop, exact, count, stage, plant_terms, st, p, modes, sc, env_exact,
+def _stage_contact(start, stop, exact, count, stage, plant_terms, st, discs, p, modes, sc,
+                   env_exact,
                    env_touch):
     """The contact forces of one RK4 stage into the resistance rows (zeroed first when the
     plant has no resistance of its own): the stage pose, then :func:`_contact_stage`."""
@@ -672,18 +673,17 @@ def _stage_contact(start, stop, exact, count, stage, plant_terms, st, p, modes, 
             sc[S_R0, a] = 0.0
             sc[S_R1, a] = 0.0
     _stage_pose(count, stage, exact, p, sc)
-    _contact_stage(start, stop, exact, st, p, modes, sc, env_exact, env_touch)
+    _contact_stage(start, stop, exact, st, discs, p, modes, sc, env_exact, env_touch)
 
 
 @njit(cache=True, error_model="numpy")
-def _screen_contacts(start, stop, st, p, modes, env_touch):
+def _screen_contacts(start, stop, st, discs, p, modes, env_touch):
     """``env_touch[b - start]``: some live follower of env ``b`` may touch an obstacle or
     another follower within this control period: it is closer to it than it can travel,
     ``(|v| + d |omega|) control_dt + contact_margin`` (each of a pair). Contact is computed
     only for these envs (a robot can gain at most ~2.5 cm of travel from a standing start
     at full torque within a period, well inside the default 0.1 m margin)."""
     x = st.follower_states
-    discs = st.obstacles
     n = x.shape[1]
     body = p.body_radius
     for b in range(start, stop):
@@ -731,7 +731,8 @@ def _update(count, p, sc):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _integrate(start, stop, exact, count, st, plant, p, modes, sc, env_exact, env_touch):
+def _integrate(start, stop, exact, count, st, discs, plant, p, modes, sc, env_exact,
+               env_touch):
     """``control_substeps`` RK4 steps of the ``count`` gathered agents (SPEC §1.3,
     zero-order-hold torques; contact forces at every stage point, docs/obstacles.md)."""
     plant_terms = p.plant_active or p.noise_std_v > 0.0 or p.noise_std_w > 0.0
@@ -742,8 +743,8 @@ def _integrate(start, stop, exact, count, st, plant, p, modes, sc, env_exact, en
             if plant_terms:
                 _resistance(start, stop, exact, j, stage, st, plant, p, modes, sc, env_exact)
             if p.contact:     # a call, not inlined: the plain task's loop stays as it was
-                _stage_contact(start, stop, exact, count, stage, plant_terms, st, p, modes, sc,
-                               env_exact, env_touch)
+                _stage_contact(start, stop, exact, count, stage, plant_terms, st, discs, p,
+                               modes, sc, env_exact, env_touch)
             _stage_loop(count, stage, exact, p, sc)
         _update(count, p, sc)
 
@@ -751,17 +752,19 @@ def _integrate(start, stop, exact, count, st, plant, p, modes, sc, env_exact, en
 # One compiled copy per trig path: ``exact`` is a constant inside each, so the agent loops
 # carry no branch on it and vectorize.
 @njit(cache=True, error_model="numpy")
-def _integrate_reduced(start, stop, count, st, plant, p, modes, sc, env_exact, env_touch):
-    _integrate(start, stop, False, count, st, plant, p, modes, sc, env_exact, env_touch)
+def _integrate_reduced(start, stop, count, st, discs, plant, p, modes, sc, env_exact,
+                       env_touch):
+    _integrate(start, stop, False, count, st, discs, plant, p, modes, sc, env_exact, env_touch)
 
 
 @njit(cache=True, error_model="numpy")
-def _integrate_libm(start, stop, count, st, plant, p, modes, sc, env_exact, env_touch):
-    _integrate(start, stop, True, count, st, plant, p, modes, sc, env_exact, env_touch)
+def _integrate_libm(start, stop, count, st, discs, plant, p, modes, sc, env_exact, env_touch):
+    _integrate(start, stop, True, count, st, discs, plant, p, modes, sc, env_exact, env_touch)
 
 
 @njit(cache=True, error_model="numpy")
-def _advance_chunk(start, stop, st, plant, p, torques, modes, sc, env_exact, env_touch):
+def _advance_chunk(start, stop, st, discs, plant, p, torques, modes, sc, env_exact,
+                   env_touch):
     """One control period for the advancing envs of ``[start, stop)`` (at most
     ``sc.shape[1]`` agents) with clipped torques. Returns the numbers of envs that diverged
     and of envs that reached their next fleet event.
@@ -772,15 +775,16 @@ def _advance_chunk(start, stop, st, plant, p, torques, modes, sc, env_exact, env
     due = 0
     _mark_exact_trig(start, stop, st.follower_states, env_exact)
     if p.contact:
-        _screen_contacts(start, stop, st, p, modes, env_touch)
+        _screen_contacts(start, stop, st, discs, p, modes, env_touch)
     for exact in (False, True):
         count = _gather(start, stop, exact, st, plant, p, torques, modes, sc, env_exact)
         if count == 0 and not p.fleet:      # with fleet events an env may have none live
             continue
         if count > 0 and exact:
-            _integrate_libm(start, stop, count, st, plant, p, modes, sc, env_exact, env_touch)
+            _integrate_libm(start, stop, count, st, discs, plant, p, modes, sc, env_exact,
+                            env_touch)
         elif count > 0:
-            _integrate_reduced(start, stop, count, st, plant, p, modes, sc, env_exact,
+            _integrate_reduced(start, stop, count, st, discs, plant, p, modes, sc, env_exact,
                                env_touch)
         diverged, reached = _scatter(start, stop, exact, st, p, modes, sc, env_exact)
         bad += diverged
@@ -951,24 +955,53 @@ def _reward_row(table, b, i, share, hits, touching, raw0, raw1, p):
     table[b, i, C_REWARD] = r_potential + r_effort + r_collision
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def _obstacle_row(table, b, i, xi, yi, st, p):
-    """Follower ``i``'s ``obstacle_collisions`` (discs its body touches) and
+@njit(cache=True, error_model="numpy")
+def _obstacle_chunk(start, stop, st, discs, p, modes, table):
+    """Every follower's ``obstacle_collisions`` (discs its body touches) and
     ``min_obstacle_distance`` (smallest clearance, negative = penetration, at most
-    FAR_CLEARANCE) (:func:`fleet_env.world.contact.obstacle_contacts`); returns the former."""
-    discs = st.obstacles
-    touching = 0.0
-    nearest = FAR_CLEARANCE
-    for j in range(discs.shape[1]):
-        ox = xi - discs[b, j, 0]
-        oy = yi - discs[b, j, 1]
-        gap = math.sqrt(ox * ox + oy * oy) - discs[b, j, 2] - p.body_radius
-        nearest = min(nearest, gap)
-        if gap < 0.0:
-            touching += 1.0
-    table[b, i, C_OBSTACLE_COLLISIONS] = touching
-    table[b, i, C_MIN_OBSTACLE] = nearest
-    return touching
+    FAR_CLEARANCE; FAR_CLEARANCE in an empty world) in the evaluated envs of ``[start, stop)``
+    (:func:`fleet_env.world.contact.obstacle_contacts`), before :func:`_evaluate_chunk` reads
+    the former into the reward. One call per chunk, outside the per-env evaluation: obstacle
+    work inside it made the plain task's evaluation slower."""
+    x = st.follower_states
+    for b in range(start, stop):
+        if modes[b] == SKIP:
+            continue
+        for i in range(x.shape[1]):
+            touching = 0.0
+            nearest = FAR_CLEARANCE
+            for j in range(discs.shape[1]):
+                ox = x[b, i, 0] - discs[b, j, 0]
+                oy = x[b, i, 1] - discs[b, j, 1]
+                gap = math.sqrt(ox * ox + oy * oy) - discs[b, j, 2] - p.body_radius
+                nearest = min(nearest, gap)
+                if gap < 0.0:
+                    touching += 1.0
+            table[b, i, C_OBSTACLE_COLLISIONS] = touching
+            table[b, i, C_MIN_OBSTACLE] = nearest
+
+
+@njit(cache=True, error_model="numpy")
+def _sensor_chunk(start, stop, st, discs, p, modes, obs, dist, sensor_f, sensor_i):
+    """The obstacle sensor's block (the observation's last) of every live follower of the
+    evaluated envs of ``[start, stop)`` (:mod:`fleet_env.world.kernel_sensor`), after
+    :func:`_evaluate_chunk`; ``dist`` (N, N) scratch for the pair distances (absent
+    followers at infinity: not seen). Called only with a sensor."""
+    x = st.follower_states
+    for b in range(start, stop):
+        if modes[b] == SKIP:
+            continue
+        _pair_distances(x, b, dist)
+        _remove_absent(st, b, dist, p)
+        for i in range(x.shape[1]):
+            if p.fleet and st.status[b, i] != LIVE:
+                continue
+            if p.sensor == SENSOR_LIDAR:
+                write_lidar(obs, b, i, p.at_sensor, discs, x, dist, p.lidar_beams,
+                            p.lidar_range, p.body_radius, sensor_f, p.low, p.high)
+            else:
+                write_nearest(obs, b, i, p.at_sensor, discs, x, p.nearest_obstacles,
+                              p.lidar_range, sensor_f, sensor_i, p.low, p.high)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -1206,12 +1239,12 @@ def _fleet_entries(obs, table, b, i, st, bank, row, step, msg, error, live, p, f
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _follower_row(b, i, st, plant, bank, row, step, msg, live, p, torques, out, dist, near_d,
-                  near_j, seed, fleet, sensor_f, sensor_i):
+                  near_j, seed, fleet):
     """Follower ``i`` of env ``b``: its reward and metric rows against the leader estimate of
     bank ``row`` at the env's ``step``, and its observation from the leader message of step
     ``msg`` it holds (``msg = step`` with a perfect link). Returns (collisions, runaway,
-    angle key about x_c_hat). ``sensor_f``/``sensor_i``: the obstacle sensor's scratch
-    (:mod:`fleet_env.world.kernel_sensor`, whose block is written last)."""
+    angle key about x_c_hat). Its obstacle columns are already written
+    (:func:`_obstacle_chunk`), its sensor block is written after (:func:`_sensor_chunk`)."""
     x = st.follower_states
     xi = x[b, i, 0]
     yi = x[b, i, 1]
@@ -1227,7 +1260,7 @@ def _follower_row(b, i, st, plant, bank, row, step, msg, live, p, torques, out, 
     true_row = row if bank.true_position.shape[0] > 1 else 0   # own track, or the shared one
     hits += _leader_contact(xi, yi, bank.true_position[true_row, step, 0],
                             bank.true_position[true_row, step, 1], p)
-    touching = _obstacle_row(out.table, b, i, xi, yi, st, p)
+    touching = out.table[b, i, C_OBSTACLE_COLLISIONS]      # by _obstacle_chunk
     _reward_row(out.table, b, i, share, hits, touching, torques[b, i, 0], torques[b, i, 1], p)
     _metric_row(out.table, b, i, radius_error, nearest, bank.reported, row, step, v, w,
                 plant.mass[b, i], plant.inertia[b, i], p)
@@ -1241,12 +1274,6 @@ def _follower_row(b, i, st, plant, bank, row, step, msg, live, p, torques, out, 
     k_near = min(p.n_neighbors, x.shape[1] - 1)
     _k_nearest(dist, i, k_near, near_d, near_j)
     _write_neighbours(obs, b, i, x, near_d, near_j, k_near, seed, p, fleet)
-    if p.sensor == SENSOR_LIDAR:
-        write_lidar(obs, b, i, p.at_sensor, st.obstacles, x, dist, p.lidar_beams, p.lidar_range,
-                    p.body_radius, sensor_f, p.low, p.high)
-    elif p.sensor == SENSOR_NEAREST:
-        write_nearest(obs, b, i, p.at_sensor, st.obstacles, x, p.nearest_obstacles,
-                      p.lidar_range, sensor_f, sensor_i, p.low, p.high)
     return hits + touching, runaway, _angle_key(dy, dx)
 
 
@@ -1297,7 +1324,7 @@ def _neighbour_seed(st, b, step, p):
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _follower_loop(b, st, plant, bank, p, torques, out, dist, keys, near_d, order, near_j, step,
-                   row, live, seed, fleet, sensor_f, sensor_i):
+                   row, live, seed, fleet):
     """Every follower's row of env ``b`` (:func:`_follower_row`; an absent or failed one gets
     :func:`_idle_row`), the live ones' angle keys and indices into ``keys``/``order``.
     Returns (live count written, any collision, any runaway)."""
@@ -1311,7 +1338,7 @@ def _follower_loop(b, st, plant, bank, p, torques, out, dist, keys, near_d, orde
         msg = st.message_step[b, i] if fleet and not p.link_perfect else step
         hits, runs_away, keys[count] = _follower_row(
             b, i, st, plant, bank, row, step, msg, live, p, torques, out, dist, near_d,
-            near_j, seed, fleet, sensor_f, sensor_i)
+            near_j, seed, fleet)
         order[count] = i
         count += 1
         any_collision = any_collision or hits > 0.0
@@ -1321,7 +1348,7 @@ def _follower_loop(b, st, plant, bank, p, torques, out, dist, keys, near_d, orde
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _evaluate_env(b, advanced, st, plant, bank, p, torques, out, fscratch, iscratch, rot,
-                  retimed, sensor_f, sensor_i):
+                  retimed):
     """Observations, reward terms, metrics and episode ends of env ``b`` (``advanced``: it
     was just advanced, so a reactive leader's clock steps first; the evaluation then reads the
     re-timed leader, ``retimed`` at row 0, step 0, as the bank). Scratch:
@@ -1351,11 +1378,11 @@ def _evaluate_env(b, advanced, st, plant, bank, p, torques, out, fscratch, iscra
     if p.fleet:
         count, any_collision, runaway = _follower_loop(
             b, st, plant, leader, p, torques, out, dist, keys, near_d, order, near_j, at, row,
-            live, seed, True, sensor_f, sensor_i)
+            live, seed, True)
     else:
         count, any_collision, runaway = _follower_loop(
             b, st, plant, leader, p, torques, out, dist, keys, near_d, order, near_j, at, row,
-            live, seed, False, sensor_f, sensor_i)
+            live, seed, False)
     runaway = runaway or (p.fleet and live == 0)
     _angular_order(keys, order, count)
     _shape_fit(x, b, order, count, _rotations(count, p, rot), leader.position[row, at, 0],
@@ -1367,13 +1394,13 @@ def _evaluate_env(b, advanced, st, plant, bank, p, torques, out, fscratch, iscra
 
 @njit(cache=True, error_model="numpy")
 def _evaluate_chunk(start, stop, st, plant, bank, p, torques, modes, out, fscratch, iscratch,
-                    rot, retimed, sensor_f, sensor_i):
+                    rot, retimed):
     """:func:`_evaluate_env` for the envs of ``[start, stop)`` that are not skipped (one call
     per chunk: the structures are many arguments to pass per env)."""
     for b in range(start, stop):
         if modes[b] != SKIP:
             _evaluate_env(b, modes[b] == ADVANCE, st, plant, bank, p, torques, out, fscratch,
-                          iscratch, rot, retimed, sensor_f, sensor_i)
+                          iscratch, rot, retimed)
 
 
 # ---------------------------------------------------------------- drivers
@@ -1405,7 +1432,7 @@ def _check(st, bank, torques, modes, step_limit=-1):
 
 
 @njit(cache=True, error_model="numpy")
-def _run_span(start, stop, st, plant, bank, params, torques, modes, out):
+def _run_span(start, stop, st, discs, plant, bank, params, torques, modes, out):
     """Envs ``[start, stop)`` chunk by chunk (AGENTS_PER_CHUNK agents): advance, then evaluate
     while the chunk is in cache. Returns the numbers of diverged envs and of envs at their
     next fleet event. ``params`` is the
@@ -1429,12 +1456,16 @@ def _run_span(start, stop, st, plant, bank, params, torques, modes, out):
     due = 0
     for first in range(start, stop, chunk):
         last = min(first + chunk, stop)
-        diverged, reached = _advance_chunk(first, last, st, plant, p, torques, modes, sc,
+        diverged, reached = _advance_chunk(first, last, st, discs, plant, p, torques, modes, sc,
                                            env_exact, env_touch)
         bad += diverged
         due += reached
+        _obstacle_chunk(first, last, st, discs, p, modes, out.table)
         _evaluate_chunk(first, last, st, plant, bank, p, torques, modes, out, fscratch,
-                        iscratch, rot, retimed, sensor_f, sensor_i)
+                        iscratch, rot, retimed)
+        if p.sensor != SENSOR_NONE:
+            _sensor_chunk(first, last, st, discs, p, modes, out.observations, fscratch[:n],
+                          sensor_f, sensor_i)
     return bad, due
 
 
@@ -1456,20 +1487,20 @@ def run_serial(follower_states, step_index, noise_keys, estimate_index, status, 
     """One fused step of every env on the calling thread; see :func:`run_parallel`
     (``spans`` is accepted for the common signature and not used)."""
     st = KernelState(follower_states, step_index, noise_keys, estimate_index, status,
-                     slot_offsets, formation, message_step, next_event, leader_clock, obstacles)
+                     slot_offsets, formation, message_step, next_event, leader_clock)
     plant = Plant(mass, inertia, viscous, coulomb, disturbance_amplitude)
     bank = LeaderBank(position, velocity, acceleration, reported, heading, true_position)
     out = Outputs(observations, table, ends)
-    return _step_serial(st, plant, bank, params, torques, modes, out)
+    return _step_serial(st, obstacles, plant, bank, params, torques, modes, out)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _step_serial(st, plant, bank, params, torques, modes, out):
+def _step_serial(st, discs, plant, bank, params, torques, modes, out):
     """:func:`run_serial` on its structures: check, then every env in one span."""
     status = _check(st, bank, torques, modes, unpack_params(params).step_limit)
     if status[0] != OK:
         return status
-    bad, due = _run_span(0, st.follower_states.shape[0], st, plant, bank, params, torques,
+    bad, due = _run_span(0, st.follower_states.shape[0], st, discs, plant, bank, params, torques,
                          modes, out)
     return _status(bad, due)
 
@@ -1493,7 +1524,7 @@ def run_parallel(follower_states, step_index, noise_keys, estimate_index, status
     number of envs that reached their next fleet event)``).
     """
     st = KernelState(follower_states, step_index, noise_keys, estimate_index, status,
-                     slot_offsets, formation, message_step, next_event, leader_clock, obstacles)
+                     slot_offsets, formation, message_step, next_event, leader_clock)
     plant = Plant(mass, inertia, viscous, coulomb, disturbance_amplitude)
     bank = LeaderBank(position, velocity, acceleration, reported, heading, true_position)
     out = Outputs(observations, table, ends)
@@ -1508,7 +1539,8 @@ def run_parallel(follower_states, step_index, noise_keys, estimate_index, status
     for t in prange(spans):
         start = min(t * span, b_count)
         stop = min(start + span, b_count)
-        diverged, reached = _run_span(start, stop, st, plant, bank, params, torques, modes, out)
+        diverged, reached = _run_span(start, stop, st, obstacles, plant, bank, params, torques,
+                                      modes, out)
         bad += diverged
         due += reached
     return _status(bad, due)

@@ -44,14 +44,15 @@ class FleetView:
     ``lead`` they see now (held messages of a delayed or lossy link read ``bank``)."""
 
     def __init__(self, config: FleetConfig, layout: ObservationLayout, state: KernelState,
-                 bank: LeaderBank, rows: np.ndarray, lead: LeaderSample) -> None:
+                 discs: np.ndarray, bank: LeaderBank, rows: np.ndarray, lead: LeaderSample
+                 ) -> None:
         self.config, self.layout, self.bank, self.rows = config, layout, bank, rows
         self.lead = lead
         self.steps = state.step_index[rows]
         self.est = state.estimate_index[rows]
         self.keys = state.noise_keys[rows]
         self.status = state.status[rows]
-        self.discs = state.obstacles[rows]
+        self.discs = discs[rows]
         self.live = self.status == LIVE
         self.n_live = self.live.sum(axis=-1)
         self.formation = state.formation[rows]

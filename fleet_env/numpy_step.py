@@ -117,10 +117,10 @@ class NumpyStep:
             return retimed_sample(bank, est, state.leader_clock[rows], self.config.control_dt)
         return scripted_sample(bank, est, state.step_index[rows])
 
-    def __call__(self, state: KernelState, plant: Plant, bank: LeaderBank, torques: np.ndarray,
-                 modes: np.ndarray, out: Outputs) -> Status:
+    def __call__(self, state: KernelState, discs: np.ndarray, plant: Plant, bank: LeaderBank,
+                 torques: np.ndarray, modes: np.ndarray, out: Outputs) -> Status:
         """Same effects and return value as :func:`fleet_env.kernel.run_serial` given the
-        fields of these structures."""
+        fields of these structures and the obstacle ``discs`` (B, M, 3)."""
         cfg = self.config
         status = check_inputs(state, bank, torques, modes,
                               self.step_limit(bank) if cfg.reactive else None)
@@ -134,7 +134,7 @@ class NumpyStep:
                              half_axle=robot.half_axle,
                              coulomb_smoothing=cfg.plant.coulomb_smoothing)
         tau = np.clip(torques[rows], -robot.torque_limit, robot.torque_limit)
-        x = self._advance(state, params, tau, rows, advance)
+        x = self._advance(state, discs, params, tau, rows, advance)
         steps = state.step_index[rows]
         diverged = int((~np.isfinite(x).all(axis=(-2, -1)) & advance).sum())
         if cfg.reactive:
@@ -144,11 +144,11 @@ class NumpyStep:
             state.leader_clock[rows[advance]] = clock
         lead = self.leader(state, bank, rows)
         if cfg.fleet_management:
-            view = FleetView(cfg, self.layout, state, bank, rows, lead)
+            view = FleetView(cfg, self.layout, state, discs, bank, rows, lead)
             view.evaluate(x, params, tau, torques[rows], out, self.episode_steps(bank))
         else:
             self._evaluate(x, steps, lead, params, tau, torques[rows], rows, out,
-                           self.episode_steps(bank), state.obstacles[rows])
+                           self.episode_steps(bank), discs[rows])
         if cfg.reactive:   # the rate law's input at the next step; a finished leader truncates
             formation = TABLE_COLUMNS.index("formation_error")
             state.leader_clock[rows, ERROR] = out.table[rows, :, formation].max(axis=-1)
@@ -161,8 +161,8 @@ class NumpyStep:
             due = int((advance & (steps >= state.next_event[rows])).sum())
         return OK, -1, -1, due
 
-    def _advance(self, state: KernelState, plant: PlantParams, tau: np.ndarray,
-                 rows: np.ndarray, advance: np.ndarray) -> np.ndarray:
+    def _advance(self, state: KernelState, discs: np.ndarray, plant: PlantParams,
+                 tau: np.ndarray, rows: np.ndarray, advance: np.ndarray) -> np.ndarray:
         """``control_substeps`` RK4 steps (SPEC §1.3-§1.4, zero-order hold) of the advancing
         rows; writes the state and step counters back, returns the rows' states."""
         cfg = self.config
@@ -178,7 +178,7 @@ class NumpyStep:
         if cfg.world.solid:
             status = state.status[rows] if cfg.fleet_management else np.full(x.shape[:2], LIVE)
             world = cfg.world
-            contact = ContactModel(state.obstacles[rows], status != ABSENT, status == LIVE, x,
+            contact = ContactModel(discs[rows], status != ABSENT, status == LIVE, x,
                                    cfg.body_radius, world.contact_stiffness,
                                    world.contact_damping, plant.offset)
         for j in range(substeps):

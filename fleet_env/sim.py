@@ -214,8 +214,7 @@ class FleetSimulator:
             formation=np.tile([0.0, self.radius], (b, 1)),
             message_step=np.zeros((b, n), dtype=np.int64),
             next_event=np.full(b, np.iinfo(np.int64).max, dtype=np.int64),
-            leader_clock=np.tile(start_clock(), (b, 1)),
-            obstacles=self.world.discs)
+            leader_clock=np.tile(start_clock(), (b, 1)))
         self.manager = (FleetManager(config, self.state, self.n_steps)
                         if config.fleet_management else None)
         self._plant = PlantParams.nominal(config, (b, n))
@@ -362,7 +361,8 @@ class FleetSimulator:
                                       # writable: the type of the kernel's re-timed bank
                                       self._true_position)
         # the compiled entries' leading arguments (kernel.ENTRY_ARGUMENTS), splatted per call
-        self._kernel_inputs = (*self.state, *self._plant_arrays, *self.bank, self._params)
+        self._kernel_inputs = (*self.state, self.world.discs, *self._plant_arrays, *self.bank,
+                               self._params)
         if index is not None:
             index = np.asarray(index, dtype=np.int64)
             if index.shape != (self.num_envs,) or index.min() < 0 or index.max() >= len(estimates):
@@ -561,7 +561,7 @@ class FleetSimulator:
         self.world.update(self.step_index)     # the movers now, held over the step
         if self._numpy_step is not None:
             code, first, second, third = self._numpy_step(
-                self.state, self._plant_arrays, self.bank, torques, modes,
+                self.state, self.world.discs, self._plant_arrays, self.bank, torques, modes,
                 kernel.Outputs(result.observations, result.table, result.ends))
         else:
             code, first, second, third = self._run_kernel(

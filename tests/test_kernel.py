@@ -160,7 +160,7 @@ def test_entries_take_the_structures_fields_in_order():
     for entry in (kernel.run_serial, kernel.run_parallel):
         assert tuple(inspect.signature(entry.py_func).parameters) == kernel.ENTRY_ARGUMENTS
     sim = FleetSimulator(FleetConfig(n_followers=3), 1)
-    fields = (*sim.state, *sim._plant_arrays, *sim.bank)
+    fields = (*sim.state, sim.world.discs, *sim._plant_arrays, *sim.bank)
     assert all(a is b for a, b in zip(sim._kernel_inputs, fields))
     assert len(sim._kernel_inputs) == len(fields) + 1
 
@@ -179,8 +179,7 @@ def test_input_checks_agree_between_backends():
                                    np.zeros(b, dtype=np.uint64), rng.integers(-1, rows + 1, b),
                                    np.ones((b, n), dtype=np.int8), np.zeros((b, n, 2)),
                                    np.zeros((b, 2)), np.zeros((b, n), dtype=np.int64),
-                                   np.zeros(b, dtype=np.int64), np.zeros((b, CLOCK_SIZE)),
-                                   np.zeros((b, 0, 3)))
+                                   np.zeros(b, dtype=np.int64), np.zeros((b, CLOCK_SIZE)))
         modes = rng.integers(0, 3, b).astype(np.int8)
         torques = rng.normal(size=(b, n, 2))
         torques[rng.random((b, n, 2)) < 0.05] = rng.choice([np.nan, np.inf, -np.inf])
