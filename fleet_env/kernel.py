@@ -362,16 +362,22 @@ def _clip(value, limit):
  S_KW, S_AX, S_AY, S_AT, S_AV, S_AW, S_R0, S_R1, S_N0, S_N1, S_XS, S_YS, S_PX, S_PY, S_CS,
  S_SN) = range(30)
 SCRATCH_ROWS = 30
+# A follower's contact candidates (:func:`_screen_contacts`): up to NEAR_DISCS discs listed,
+# then one flag per follower from NEAR_PAIRS on.
+NEAR_DISCS = 8
+NEAR_PAIRS = 1 + NEAR_DISCS
 # RK4 stages: offset of the stage point (x + c k_prev) and weight in the final sum.
 _STAGE_OFFSET = (0.0, 0.5, 0.5, 1.0)
 _STAGE_WEIGHT = (1.0, 2.0, 2.0, 1.0)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _moves(st, p, b, i):
+def _moves(status, fleet, b, i):
     """Follower ``i`` of env ``b`` is integrated: it is live (absent and failed robots
-    stand still: a failed robot's brakes hold it where it stopped)."""
-    return not p.fleet or st.status[b, i] == LIVE
+    stand still: a failed robot's brakes hold it where it stopped). Scalars and the status
+    array, not the structures: an inlined helper taking :class:`KernelState` or
+    :class:`KernelParams` pays reference counts on every array in them at each call."""
+    return not fleet or status[b, i] == LIVE
 
 
 @njit(cache=True, error_model="numpy")
@@ -383,12 +389,16 @@ def _gather(start, stop, exact, st, plant, p, torques, modes, sc, env_exact):
     x = st.follower_states
     n = x.shape[1]
     limit = p.torque_limit
+    mass = plant.mass
+    inertia = plant.inertia
+    status = st.status
+    fleet = p.fleet
     a = 0
     for b in range(start, stop):
         if modes[b] != ADVANCE or env_exact[b - start] != exact:
             continue
         for i in range(n):
-            if not _moves(st, p, b, i):
+            if not _moves(status, fleet, b, i):
                 continue
             tau0 = _clip(torques[b, i, 0], limit)
             tau1 = _clip(torques[b, i, 1], limit)
@@ -400,8 +410,8 @@ def _gather(start, stop, exact, st, plant, p, torques, modes, sc, env_exact):
             # B_bar tau of SPEC §1.3 (dynamics.generalized_forces)
             sc[S_F0, a] = (tau0 + tau1) / p.wheel_radius
             sc[S_F1, a] = p.half_axle * (tau0 - tau1) / p.wheel_radius
-            sc[S_MASS, a] = plant.mass[b, i]
-            sc[S_INERTIA, a] = plant.inertia[b, i]
+            sc[S_MASS, a] = mass[b, i]
+            sc[S_INERTIA, a] = inertia[b, i]
             for row in (S_N0, S_N1, S_R0, S_R1, S_KT, S_KV, S_KW, S_AX, S_AY, S_AT, S_AV, S_AW,
                         S_PX, S_PY):
                 sc[row, a] = 0.0
@@ -426,6 +436,8 @@ def _scatter(start, stop, exact, st, p, modes, sc, env_exact):
     leader messages (:func:`_receive_messages`); return the number of envs whose state is no
     longer finite, and the number that reached their next fleet event."""
     x = st.follower_states
+    status = st.status
+    fleet = p.fleet
     n = x.shape[1]
     a = 0
     bad = 0
@@ -435,7 +447,7 @@ def _scatter(start, stop, exact, st, p, modes, sc, env_exact):
             continue
         finite = True
         for i in range(n):
-            if not _moves(st, p, b, i):
+            if not _moves(status, fleet, b, i):
                 continue
             x[b, i, 0] = sc[S_X, a]
             x[b, i, 1] = sc[S_Y, a]
@@ -487,23 +499,29 @@ def _resistance(start, stop, exact, j, stage, st, plant, p, modes, sc, env_exact
     std_v = p.noise_std_v
     std_w = p.noise_std_w
     noisy = std_v > 0.0 or std_w > 0.0
+    status = st.status
+    fleet = p.fleet
+    steps = st.step_index
+    viscous = plant.viscous
+    coulomb = plant.coulomb
+    amplitude = plant.disturbance_amplitude
     a = 0
     for b in range(start, stop):
         if modes[b] != ADVANCE or env_exact[b - start] != exact:
             continue
-        t = st.step_index[b] * p.control_dt + j * dt
+        t = steps[b] * p.control_dt + j * dt
         if stage == 1 or stage == 2:
             t = t + 0.5 * dt
         elif stage == 3:
             t = t + dt
         seed = np.uint64(0)
         if noisy and stage == 0:
-            counter = np.uint64(st.step_index[b] * p.substeps + j)
+            counter = np.uint64(steps[b] * p.substeps + j)
             seed = _splitmix64(st.noise_keys[b]) ^ (counter * _COUNTER_STRIDE)
         disturbance_v = math.sin(0.5 * t)
         disturbance_w = math.sin(0.7 * t + 1.0)
         for i in range(n):
-            if not _moves(st, p, b, i):
+            if not _moves(status, fleet, b, i):
                 continue
             if noisy and stage == 0:
                 sc[S_N0, a] = std_v * _normal(seed, 2 * i, 2 * n)
@@ -511,13 +529,13 @@ def _resistance(start, stop, exact, j, stage, st, plant, p, modes, sc, env_exact
             if p.plant_active:
                 v = sc[S_VS, a]
                 w = sc[S_WS, a]
-                sc[S_R0, a] = ((plant.viscous[b, i, 0] * v
-                                + plant.coulomb[b, i, 0] * math.tanh(v / eps))
-                               + plant.disturbance_amplitude[b, i, 0] * disturbance_v
+                sc[S_R0, a] = ((viscous[b, i, 0] * v
+                                + coulomb[b, i, 0] * math.tanh(v / eps))
+                               + amplitude[b, i, 0] * disturbance_v
                                + sc[S_N0, a])
-                sc[S_R1, a] = ((plant.viscous[b, i, 1] * w
-                                + plant.coulomb[b, i, 1] * math.tanh(w / eps))
-                               + plant.disturbance_amplitude[b, i, 1] * disturbance_w
+                sc[S_R1, a] = ((viscous[b, i, 1] * w
+                                + coulomb[b, i, 1] * math.tanh(w / eps))
+                               + amplitude[b, i, 1] * disturbance_w
                                + sc[S_N1, a])
             else:
                 sc[S_R0, a] = sc[S_N0, a]
@@ -584,7 +602,7 @@ def _stage_pose(count, stage, exact, p, sc):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _spring(ox, oy, reach, vx, vy, p):
+def _spring(ox, oy, reach, vx, vy, stiffness, damping):
     """The no-tension spring-damper force (fx, fy) on a body at offset ``(ox, oy)`` from the
     other's centre, touching closer than ``reach``, with relative velocity ``(vx, vy)``
     (:mod:`fleet_env.world.contact`)."""
@@ -597,34 +615,39 @@ def _spring(ox, oy, reach, vx, vy, p):
     nx = ox / dist
     ny = oy / dist
     delta_dot = -(vx * nx + vy * ny)
-    f = max(p.contact_stiffness * (reach - dist) + p.contact_damping * delta_dot, 0.0)
+    f = max(stiffness * (reach - dist) + damping * delta_dot, 0.0)
     return f * nx, f * ny
 
 
 @njit(cache=True, error_model="numpy")
-def _contact_stage(start, stop, exact, st, discs, p, modes, sc, env_exact, env_touch):
+def _contact_stage(start, stop, exact, st, discs, p, modes, sc, env_exact, env_touch, near):
     """The contact forces at the stage point of every gathered agent of the envs screened in
     (``env_touch``), as ``S^T f`` subtracted from its resistance rows
-    (:func:`fleet_env.world.contact.contact_generalized_forces`): from the obstacle discs,
-    then from the other followers in the world (moving ones at their stage point, failed
-    ones where they stand, still)."""
+    (:func:`fleet_env.world.contact.contact_generalized_forces`): from its candidate discs,
+    then from its candidate followers (``near``, :func:`_screen_contacts`; moving ones at
+    their stage point, failed ones where they stand, still). The bodies left out are beyond
+    reach, where the force is zero."""
     x = st.follower_states
     n = x.shape[1]
-    m = discs.shape[1]
     body = p.body_radius
+    status = st.status
+    fleet = p.fleet
+    k_c = p.contact_stiffness
+    c_c = p.contact_damping
     a = 0
     for b in range(start, stop):
         if modes[b] != ADVANCE or env_exact[b - start] != exact:
             continue
+        e = b - start
         first = a
         for i in range(n):
-            if _moves(st, p, b, i):
+            if _moves(status, fleet, b, i):
                 a += 1
-        if not env_touch[b - start]:
+        if not env_touch[e]:
             continue
         k = first
         for i in range(n):
-            if not _moves(st, p, b, i):
+            if not _moves(status, fleet, b, i):
                 continue
             px = sc[S_XS, k]
             py = sc[S_YS, k]
@@ -632,23 +655,29 @@ def _contact_stage(start, stop, exact, st, discs, p, modes, sc, env_exact, env_t
             vy = sc[S_PY, k]
             fx = 0.0
             fy = 0.0
-            for j in range(m):
+            count = near[e, i, 0]
+            for c in range(discs.shape[1] if count < 0 else count):
+                j = c if count < 0 else near[e, i, 1 + c]
                 gx, gy = _spring(px - discs[b, j, 0], py - discs[b, j, 1],
-                                 body + discs[b, j, 2], vx, vy, p)
+                                 body + discs[b, j, 2], vx, vy, k_c, c_c)
                 fx += gx
                 fy += gy
             qx = 0.0
             qy = 0.0
             other = first
             for j in range(n):
-                moving = _moves(st, p, b, j)
-                if j != i and moving:
+                moving = _moves(status, fleet, b, j)
+                if near[e, i, NEAR_PAIRS + j] == 0:
+                    pass
+                elif moving:
                     gx, gy = _spring(px - sc[S_XS, other], py - sc[S_YS, other], 2.0 * body,
-                                     vx - sc[S_PX, other], vy - sc[S_PY, other], p)
+                                     vx - sc[S_PX, other], vy - sc[S_PY, other], k_c,
+                                     c_c)
                     qx += gx
                     qy += gy
-                elif j != i and st.status[b, j] != ABSENT:    # failed: braked where it is
-                    gx, gy = _spring(px - x[b, j, 0], py - x[b, j, 1], 2.0 * body, vx, vy, p)
+                else:                                  # failed: braked where it is
+                    gx, gy = _spring(px - x[b, j, 0], py - x[b, j, 1], 2.0 * body, vx, vy, k_c,
+                                     c_c)
                     qx += gx
                     qy += gy
                 if moving:
@@ -664,8 +693,7 @@ def _contact_stage(start, stop, exact, st, discs, p, modes, sc, env_exact, env_t
 
 @njit(cache=True, error_model="numpy")
 def _stage_contact(start, stop, exact, count, stage, plant_terms, st, discs, p, modes, sc,
-                   env_exact,
-                   env_touch):
+                   env_exact, env_touch, near):
     """The contact forces of one RK4 stage into the resistance rows (zeroed first when the
     plant has no resistance of its own): the stage pose, then :func:`_contact_stage`."""
     if not plant_terms:
@@ -673,33 +701,48 @@ def _stage_contact(start, stop, exact, count, stage, plant_terms, st, discs, p, 
             sc[S_R0, a] = 0.0
             sc[S_R1, a] = 0.0
     _stage_pose(count, stage, exact, p, sc)
-    _contact_stage(start, stop, exact, st, discs, p, modes, sc, env_exact, env_touch)
+    _contact_stage(start, stop, exact, st, discs, p, modes, sc, env_exact, env_touch, near)
 
 
 @njit(cache=True, error_model="numpy")
-def _screen_contacts(start, stop, st, discs, p, modes, env_touch):
-    """``env_touch[b - start]``: some live follower of env ``b`` may touch an obstacle or
-    another follower within this control period: it is closer to it than it can travel,
-    ``(|v| + d |omega|) control_dt + contact_margin`` (each of a pair). Contact is computed
-    only for these envs (a robot can gain at most ~2.5 cm of travel from a standing start
-    at full torque within a period, well inside the default 0.1 m margin)."""
+def _screen_contacts(start, stop, st, discs, p, modes, env_touch, near):
+    """Which bodies each live follower of env ``b`` may touch within this control period: a
+    disc or another follower closer to it than they can travel,
+    ``(|v| + d |omega|) control_dt + contact_margin`` (each of a pair). Per follower ``i``,
+    ``near[b - start, i]`` holds the count ``c`` of its candidate discs (-1: more than
+    NEAR_DISCS, every disc is visited), their indices at ``[1, 1 + c)``, and at
+    ``NEAR_PAIRS + j`` whether follower ``j`` is a candidate; ``env_touch[b - start]``:
+    the env has any candidate. The RK4 stages compute contact only for these (a robot can
+    gain at most ~2.5 cm of travel from a standing start at full torque within a period,
+    well inside the default 0.1 m margin)."""
     x = st.follower_states
     n = x.shape[1]
     body = p.body_radius
+    status = st.status
+    fleet = p.fleet
     for b in range(start, stop):
+        e = b - start
         touch = False
         if modes[b] == ADVANCE:
             for i in range(n):
-                if touch or not _moves(st, p, b, i):
+                near[e, i, 0] = 0
+                for j in range(n):
+                    near[e, i, NEAR_PAIRS + j] = 0
+                if not _moves(status, fleet, b, i):
                     continue
                 reach = ((abs(x[b, i, 3]) + p.offset * abs(x[b, i, 4])) * p.control_dt
                          + p.contact_margin)
+                count = 0
                 for j in range(discs.shape[1]):
                     ox = x[b, i, 0] - discs[b, j, 0]
                     oy = x[b, i, 1] - discs[b, j, 1]
                     limit = body + discs[b, j, 2] + reach
                     if ox * ox + oy * oy < limit * limit:
-                        touch = True
+                        if count < NEAR_DISCS:
+                            near[e, i, 1 + count] = j
+                        count += 1
+                near[e, i, 0] = count if count <= NEAR_DISCS else -1
+                touch = touch or count > 0
                 for j in range(n):
                     if j == i or (p.fleet and st.status[b, j] == ABSENT):
                         continue
@@ -709,8 +752,9 @@ def _screen_contacts(start, stop, st, discs, p, modes, env_touch):
                     oy = x[b, i, 1] - x[b, j, 1]
                     limit = 2.0 * body + reach + other
                     if ox * ox + oy * oy < limit * limit:
+                        near[e, i, NEAR_PAIRS + j] = 1
                         touch = True
-        env_touch[b - start] = touch
+        env_touch[e] = touch
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -732,7 +776,7 @@ def _update(count, p, sc):
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _integrate(start, stop, exact, count, st, discs, plant, p, modes, sc, env_exact,
-               env_touch):
+               env_touch, near):
     """``control_substeps`` RK4 steps of the ``count`` gathered agents (SPEC §1.3,
     zero-order-hold torques; contact forces at every stage point, docs/obstacles.md)."""
     plant_terms = p.plant_active or p.noise_std_v > 0.0 or p.noise_std_w > 0.0
@@ -744,7 +788,7 @@ def _integrate(start, stop, exact, count, st, discs, plant, p, modes, sc, env_ex
                 _resistance(start, stop, exact, j, stage, st, plant, p, modes, sc, env_exact)
             if p.contact:     # a call, not inlined: the plain task's loop stays as it was
                 _stage_contact(start, stop, exact, count, stage, plant_terms, st, discs, p,
-                               modes, sc, env_exact, env_touch)
+                               modes, sc, env_exact, env_touch, near)
             _stage_loop(count, stage, exact, p, sc)
         _update(count, p, sc)
 
@@ -753,18 +797,21 @@ def _integrate(start, stop, exact, count, st, discs, plant, p, modes, sc, env_ex
 # carry no branch on it and vectorize.
 @njit(cache=True, error_model="numpy")
 def _integrate_reduced(start, stop, count, st, discs, plant, p, modes, sc, env_exact,
-                       env_touch):
-    _integrate(start, stop, False, count, st, discs, plant, p, modes, sc, env_exact, env_touch)
+                       env_touch, near):
+    _integrate(start, stop, False, count, st, discs, plant, p, modes, sc, env_exact, env_touch,
+               near)
 
 
 @njit(cache=True, error_model="numpy")
-def _integrate_libm(start, stop, count, st, discs, plant, p, modes, sc, env_exact, env_touch):
-    _integrate(start, stop, True, count, st, discs, plant, p, modes, sc, env_exact, env_touch)
+def _integrate_libm(start, stop, count, st, discs, plant, p, modes, sc, env_exact, env_touch,
+                    near):
+    _integrate(start, stop, True, count, st, discs, plant, p, modes, sc, env_exact, env_touch,
+               near)
 
 
 @njit(cache=True, error_model="numpy")
 def _advance_chunk(start, stop, st, discs, plant, p, torques, modes, sc, env_exact,
-                   env_touch):
+                   env_touch, near):
     """One control period for the advancing envs of ``[start, stop)`` (at most
     ``sc.shape[1]`` agents) with clipped torques. Returns the numbers of envs that diverged
     and of envs that reached their next fleet event.
@@ -775,17 +822,17 @@ def _advance_chunk(start, stop, st, discs, plant, p, torques, modes, sc, env_exa
     due = 0
     _mark_exact_trig(start, stop, st.follower_states, env_exact)
     if p.contact:
-        _screen_contacts(start, stop, st, discs, p, modes, env_touch)
+        _screen_contacts(start, stop, st, discs, p, modes, env_touch, near)
     for exact in (False, True):
         count = _gather(start, stop, exact, st, plant, p, torques, modes, sc, env_exact)
         if count == 0 and not p.fleet:      # with fleet events an env may have none live
             continue
         if count > 0 and exact:
             _integrate_libm(start, stop, count, st, discs, plant, p, modes, sc, env_exact,
-                            env_touch)
+                            env_touch, near)
         elif count > 0:
             _integrate_reduced(start, stop, count, st, discs, plant, p, modes, sc, env_exact,
-                               env_touch)
+                               env_touch, near)
         diverged, reached = _scatter(start, stop, exact, st, p, modes, sc, env_exact)
         bad += diverged
         due += reached
@@ -1444,6 +1491,7 @@ def _run_span(start, stop, st, discs, plant, bank, params, torques, modes, out):
     sc = np.empty((SCRATCH_ROWS, chunk * n))
     env_exact = np.empty(chunk, dtype=np.bool_)
     env_touch = np.zeros(chunk, dtype=np.bool_)
+    near = np.zeros((chunk, n, NEAR_PAIRS + n), dtype=np.int64)   # contact candidates
     fscratch = np.empty((n + 2, n))
     iscratch = np.empty((2, n), dtype=np.int64)
     rot = np.empty(2 * n)
@@ -1457,7 +1505,7 @@ def _run_span(start, stop, st, discs, plant, bank, params, torques, modes, out):
     for first in range(start, stop, chunk):
         last = min(first + chunk, stop)
         diverged, reached = _advance_chunk(first, last, st, discs, plant, p, torques, modes, sc,
-                                           env_exact, env_touch)
+                                           env_exact, env_touch, near)
         bad += diverged
         due += reached
         _obstacle_chunk(first, last, st, discs, p, modes, out.table)
