@@ -307,6 +307,32 @@ def test_e_modification_term(rng):
     assert not Wz.any() and not Vz.any()
 
 
+@pytest.mark.parametrize("scale", [0.01, 50.0])
+def test_capped_leakage_is_euler_below_the_cap_and_never_flips_the_weights(rng, scale):
+    """An Euler step of h = 0.05 s: for a small ||r_nu|| (below 1 / (h F kappa) = 0.1) the
+    capped rates are the plain ones bit for bit; for a large one the uncapped leakage step
+    flips the weights' signs (and amplifies them), the capped one only shrinks them."""
+    W, V = rng.normal(size=(11, 2)), rng.normal(size=(7, 10))
+    x = network_input(*rng.normal(size=(3, 2)))
+    f_hat, z, sigma = network_output(W, V, x)
+    r_nu = scale * rng.normal(size=2)
+    h, kw = 0.05, dict(output_rate=20.0, hidden_rate=20.0)
+    plain = tuning_rates(W, V, x, z, sigma, r_nu, e_modification=0.5, **kw)
+    capped = tuning_rates(W, V, x, z, sigma, r_nu, e_modification=0.5, step=h, **kw)
+    driving = tuning_rates(W, V, x, z, sigma, r_nu, e_modification=0.0, **kw)
+    if scale < 1.0:
+        for a, b in zip(plain, capped):
+            np.testing.assert_array_equal(a, b)
+        return
+    for weights, rate, leak_free in zip((W, V), capped, driving):
+        after = weights + h * (rate - leak_free)          # the leakage part of the step
+        # at the cap the step takes them to 0 (to the rounding of the rates' difference)
+        assert np.all(after * weights >= -1e-12)
+        assert np.all(np.abs(after) <= np.abs(weights) + 1e-12)
+    flipped = W + h * (plain[0] - driving[0])
+    assert np.any(flipped * W < 0.0)
+
+
 # ---------------------------------------------------------------- gains and the bandwidth rule
 def test_gain_validation_names_the_field():
     with pytest.raises(ValueError, match="FormationGains.damping"):

@@ -171,3 +171,27 @@ def test_frames_draw_the_obstacles_the_contacts_and_the_lidar_toggle():
     assert _colour_pixels(with_rays, palette.contact) > 0        # follower_0's contact ring
     assert _colour_pixels(with_rays, palette.lidar) > _colour_pixels(frames[False],
                                                                      palette.lidar) + 50
+
+
+def test_c2_does_not_diverge_on_traffic_with_the_capped_leakage(monkeypatch):
+    """Seed 100013 of traffic3 made C2's weights non-finite (the explicit e-modification step
+    flipping and amplifying them when the repulsion made r_nu jump, fleet_env.control.neural).
+    With the capped leakage the episode completes; with the cap removed it diverges again."""
+    from baselines.evaluation.harness import FIRST_SEED, Case, evaluate
+    from fleet_env.control.policies import neural_adaptive
+
+    case = Case("thesis_s2", "known", 3, task="traffic3")
+
+    def run():
+        factory = {"C2": lambda config: make_policy("nn_adaptive", config,
+                                                    obstacle_knowledge="map")}
+        return evaluate(factory, cases=[case], seeds=[FIRST_SEED + 13],
+                        keep_records=None).result(case, "C2")
+
+    cell = run()
+    assert not cell.failure and np.isfinite(cell.values["shape_rms_moving"]).all()
+    uncapped = neural_adaptive.tuning_rates
+    monkeypatch.setattr(neural_adaptive, "tuning_rates",
+                        lambda *args, step=0.0, **kwargs: uncapped(*args, **kwargs))
+    with np.errstate(over="ignore", invalid="ignore"):    # the divergence itself
+        assert "diverged" in (run().failure or "")

@@ -16,7 +16,13 @@ Two-layer sigmoid net ``f_hat = W^T sigma_bar(V^T x)``, ``x = [1, nu_r, nu_r_dot
 ``V_dot = G x (sigma_bar'^T W r_nu)^T - kappa G ||r_nu|| V``,
 ``sigma_bar' = [0; diag(sigma (1 - sigma))]`` (corrected (3.64), erratum 22),
 
-integrated with forward Euler at the control rate. Shapes: ``W`` (..., N_h + 1, 2),
+integrated with forward Euler at the control rate, with the leakage's ``||r_nu||`` capped at
+``1 / (h F kappa)`` for W (``1 / (h G kappa)`` for V), h the control step: the exact
+leakage ``W_dot = -kappa F ||r_nu|| W`` decays W towards 0 and never flips its sign, while an
+explicit step with ``h F kappa ||r_nu|| > 1`` flips and, beyond 2, amplifies it (C2 then
+diverged when obstacle repulsion made ``r_nu`` jump, docs/obstacles.md). Below the cap
+(``||r_nu|| <= 0.1`` m/s at the default gains and 0.05 s) the step is the plain Euler step,
+bit for bit. Shapes: ``W`` (..., N_h + 1, 2),
 ``V`` (..., 7, N_h), vectors (..., 2); ``F = F I``, ``G = G I``, ``Lambda_e = Lambda_e I``.
 """
 
@@ -116,21 +122,34 @@ def sigmoid_derivative(sigma: np.ndarray) -> np.ndarray:
     return sigma * (1.0 - sigma)
 
 
+def leakage_caps(step: float, output_rate: float, hidden_rate: float,
+                 e_modification: float) -> tuple[float, float]:
+    """The largest ``||r_nu||`` the leakage of W and of V sees in an Euler step of ``step``
+    [s]: ``1 / (h F kappa)`` and ``1 / (h G kappa)`` (infinite without leakage or step)."""
+    def cap(rate: float) -> float:
+        scale = step * rate * e_modification
+        return 1.0 / scale if scale > 0.0 else np.inf
+    return cap(output_rate), cap(hidden_rate)
+
+
 def tuning_rates(W: np.ndarray, V: np.ndarray, x: np.ndarray, z: np.ndarray,
                  sigma: np.ndarray, r_nu: np.ndarray, *, output_rate: float,
-                 hidden_rate: float, e_modification: float) -> tuple[np.ndarray, np.ndarray]:
+                 hidden_rate: float, e_modification: float, step: float = 0.0
+                 ) -> tuple[np.ndarray, np.ndarray]:
     """``W_dot`` (..., N_h + 1, 2) and ``V_dot`` (..., 7, N_h) of SPEC §6.3 (e-modification).
 
-    ``z``/``sigma`` are from :func:`network_output` for the same ``W, V, x``.
+    ``z``/``sigma`` are from :func:`network_output` for the same ``W, V, x``. ``step``: the
+    Euler step [s] the rates are for (its leakage caps, :func:`leakage_caps`; 0: uncapped).
     """
     slope = sigmoid_derivative(sigma)
     r_norm = np.sqrt(np.einsum("...k,...k->...", r_nu, r_nu))[..., None, None]
+    cap_w, cap_v = leakage_caps(step, output_rate, hidden_rate, e_modification)
     # sigma_bar - sigma_bar' V^T x = [1; sigma - sigma (1 - sigma) z]
     activation = np.concatenate((np.ones(z.shape[:-1] + (1,)), sigma - slope * z), axis=-1)
     W_dot = output_rate * (activation[..., :, None] * r_nu[..., None, :]
-                           - e_modification * r_norm * W)
+                           - e_modification * np.minimum(r_norm, cap_w) * W)
     # sigma_bar'^T W r_nu = sigma (1 - sigma) * (W[1:] r_nu): the bias row has no slope
     backprop = slope * np.einsum("...hk,...k->...h", W[..., 1:, :], r_nu)
     V_dot = hidden_rate * (x[..., :, None] * backprop[..., None, :]
-                           - e_modification * r_norm * V)
+                           - e_modification * np.minimum(r_norm, cap_v) * V)
     return W_dot, V_dot

@@ -21,7 +21,7 @@ import numba
 import numpy as np
 
 from fleet_env.config import RobotParams
-from fleet_env.control.neural import NeuralGains
+from fleet_env.control.neural import NeuralGains, leakage_caps
 from fleet_env.control.reference import ReferenceGains
 
 #: variants of the reference model the compiled pass covers
@@ -44,7 +44,9 @@ def c2_coefficients(reference: ReferenceGains, neural: NeuralGains, robot: Robot
                      reference.center_gain, reference.agent_gain, side, reference.damping,
                      reference.mass, float(reference.feedforward), float(neural.learning),
                      float(reference.variant == "closed"), radius,
-                     float(np.float32(radius))], dtype=np.float64)
+                     float(np.float32(radius)),
+                     *leakage_caps(control_dt, neural.output_rate, neural.hidden_rate,
+                                   neural.e_modification)], dtype=np.float64)
 
 
 def c2_step(obs: np.ndarray, n_neighbors: int, coefficients: np.ndarray,
@@ -82,6 +84,7 @@ def _c2_pass(obs, heading, n_neighbors, k, p_d, v_d, W, V, started, out, present
     kc, ka, side, damping, mass = k[10], k[11], k[12], k[13], k[14]
     feedforward, learning, closed, nominal, nominal32 = k[15] > 0.5, k[16] > 0.5, k[17] > 0.5, \
         k[18], k[19]
+    cap_w, cap_v = k[20], k[21]
     hidden = V.shape[3]
     x = np.empty(7)
     z = np.empty(hidden)
@@ -159,18 +162,19 @@ def _c2_pass(obs, heading, n_neighbors, k, p_d, v_d, W, V, started, out, present
                 out[b, i, 0] = out[b, i, 1] = 0.0
             r_norm = math.sqrt(r_v * r_v + r_w * r_w)
             if learning and live:   # e-modification tuning, forward Euler (SPEC §6.3)
-                decay = kappa * r_norm
+                decay_w = kappa * min(r_norm, cap_w)    # the capped leakage (neural.py)
+                decay_v = kappa * min(r_norm, cap_v)
                 for h in range(hidden):   # the rates use W before its update
                     slope = sigma[h] * (1.0 - sigma[h])
                     back[h] = slope * (Wi[1 + h, 0] * r_v + Wi[1 + h, 1] * r_w)
                     a = sigma[h] - slope * z[h]
-                    Wi[1 + h, 0] += dt * (rate_w * (a * r_v - decay * Wi[1 + h, 0]))
-                    Wi[1 + h, 1] += dt * (rate_w * (a * r_w - decay * Wi[1 + h, 1]))
-                Wi[0, 0] += dt * (rate_w * (r_v - decay * Wi[0, 0]))
-                Wi[0, 1] += dt * (rate_w * (r_w - decay * Wi[0, 1]))
+                    Wi[1 + h, 0] += dt * (rate_w * (a * r_v - decay_w * Wi[1 + h, 0]))
+                    Wi[1 + h, 1] += dt * (rate_w * (a * r_w - decay_w * Wi[1 + h, 1]))
+                Wi[0, 0] += dt * (rate_w * (r_v - decay_w * Wi[0, 0]))
+                Wi[0, 1] += dt * (rate_w * (r_w - decay_w * Wi[0, 1]))
                 for m in range(7):
                     for h in range(hidden):
-                        Vi[m, h] += dt * (rate_v * (x[m] * back[h] - decay * Vi[m, h]))
+                        Vi[m, h] += dt * (rate_v * (x[m] * back[h] - decay_v * Vi[m, h]))
             if live:   # semi-implicit Euler of the reference model (SPEC §6.4)
                 v_d[b, i, 0] += dt * acc_x
                 v_d[b, i, 1] += dt * acc_y

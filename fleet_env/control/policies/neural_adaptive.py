@@ -225,11 +225,11 @@ class NeuralAdaptivePolicy(BatchedPolicy):
                                 robot.half_axle)
         # absent followers' states stay frozen (``live`` is 0 for them)
         live = present[..., None].astype(np.float64)
-        if neural.learning:   # forward Euler at the control rate (SPEC §6.3)
+        if neural.learning:   # forward Euler at the control rate (SPEC §6.3), capped leakage
             W_dot, V_dot = tuning_rates(self.W, self.V, x, z, sigma, r_nu,
                                         output_rate=neural.output_rate,
                                         hidden_rate=neural.hidden_rate,
-                                        e_modification=neural.e_modification)
+                                        e_modification=neural.e_modification, step=dt)
             self.W += (dt * live[..., None]) * W_dot
             self.V += (dt * live[..., None]) * V_dot
         # semi-implicit Euler of the reference model at the control rate (SPEC §6.4 allows ZOH)
