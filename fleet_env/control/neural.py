@@ -21,7 +21,7 @@ integrated with forward Euler at the control rate, with the leakage's ``||r_nu||
 leakage ``W_dot = -kappa F ||r_nu|| W`` decays W towards 0 and never flips its sign, while an
 explicit step with ``h F kappa ||r_nu|| > 1`` flips and, beyond 2, amplifies it (C2 then
 diverged when obstacle repulsion made ``r_nu`` jump, docs/obstacles.md). Below the cap
-(``||r_nu|| <= 0.1`` m/s at the default gains and 0.05 s) the step is the plain Euler step,
+(``||r_nu|| <= 2`` m/s at the default gains and 0.05 s) the step is the plain Euler step,
 bit for bit. Shapes: ``W`` (..., N_h + 1, 2),
 ``V`` (..., 7, N_h), vectors (..., 2); ``F = F I``, ``G = G I``, ``Lambda_e = Lambda_e I``.
 """
