@@ -259,7 +259,10 @@ def test_default_layout_keeps_todays_torques():
         policy.reset([5, 6])
         got = np.stack([policy.act_batch(obs) for obs in stored["observations"]])
         # to the last bits of a float64 sum: BLAS/numpy builds differ by ~1e-16 (numpy 2.4.6
-        # changed C1's torques by 6e-16), which is not a change of the controllers' law
+        # changed C1's torques by 6e-16), which is not a change of the controllers' law.
+        # C2's torques were re-pinned for its capped e-modification leakage (issue 13): these
+        # synthetic observations have ||r_nu|| beyond the cap; with the cap removed the old
+        # values are reproduced to 1e-12.
         np.testing.assert_allclose(got, stored[name], rtol=1e-12, atol=1e-12, err_msg=name)
 
 
