@@ -1,6 +1,6 @@
 """The obstacle discs of a batch of episodes: drawn at each reset, moved at each step.
 
-:class:`ObstacleField` owns the (B, M, 3) array the step reads (``KernelState.obstacles``):
+:class:`ObstacleField` owns the (B, M, 3) array the step reads (the kernel's ``obstacles``):
 rows ``[0, static)`` hold each env's static discs (:func:`fleet_env.world.layouts.static_obstacles`,
 padded to the same count in every env), rows ``[static, M)`` its moving obstacles at the env's
 current time (:func:`fleet_env.world.layouts.mover_positions`, written by :meth:`update`
